@@ -1,0 +1,2 @@
+// Keeps the analysis library non-empty until its first sources land.
+namespace metabench::analysis {}

@@ -1,0 +1,3 @@
+# Spring curve features: charge/trigger forces, stroke, energies, bistability.
+target_sources(metabench_analysis PRIVATE
+)

@@ -1,0 +1,3 @@
+# Marker tracking: ArUco detection, sub-pixel refinement, frame-to-frame tracking, calibration.
+target_sources(metabench_analysis PRIVATE
+)

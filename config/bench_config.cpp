@@ -1,0 +1,42 @@
+// Reading the bench-level part of a bench config.
+#include "config/bench_config.h"
+
+namespace metabench::config {
+
+BenchConfig parseBenchConfig(const std::shared_ptr<Section>& root) {
+  BenchConfig cfg;
+  cfg.file = root->file();
+  cfg.root = root;
+  if (auto bench = root->section("bench")) {
+    cfg.name = bench->string("name", cfg.name);
+    cfg.time = bench->choice("time", "real", {"real", "simulated"}) == "real" ? TimeBase::kReal
+                                                                               : TimeBase::kSimulated;
+    cfg.sample_rate_hz = bench->number("sample_rate_hz", cfg.sample_rate_hz, 1, 100000);
+    cfg.frame_compliance_mm_per_n =
+        bench->number("frame_compliance_mm_per_n", cfg.frame_compliance_mm_per_n, 0, 10);
+  }
+  if (auto safety = root->section("safety")) {
+    cfg.safety.watchdog_ms = safety->number("watchdog_ms", cfg.safety.watchdog_ms, 1, 60000);
+    cfg.safety.max_force_n = safety->number("max_force_n", cfg.safety.max_force_n, 0, 1e6);
+    cfg.safety.contact_force_n = safety->number("contact_force_n", cfg.safety.contact_force_n, 1e-6, 1e3);
+    cfg.safety.travel_margin_mm = safety->number("travel_margin_mm", cfg.safety.travel_margin_mm, 0, 1000);
+  }
+  if (auto api = root->section("api")) {
+    cfg.api.listen = api->string("listen", cfg.api.listen);
+    cfg.api.token_file = api->string("token_file", cfg.api.token_file);
+  }
+  auto devices = root->requireSection("devices");
+  for (const auto& role : devices->keys()) {
+    DeviceSpec spec;
+    spec.role = role;
+    spec.options = devices->requireSection(role);
+    spec.driver = spec.options->requireString("driver");
+    cfg.devices.emplace(role, std::move(spec));
+  }
+  cfg.world = root->section("world");
+  return cfg;
+}
+
+BenchConfig loadBenchConfig(const std::string& path) { return parseBenchConfig(Section::load(path)); }
+
+}  // namespace metabench::config

@@ -1,0 +1,52 @@
+// The bench config: which devices the bench has (driver + options), safety limits, time base, API settings.
+#pragma once
+
+#include <map>
+#include <memory>
+#include <string>
+
+#include "config/section.h"
+
+namespace metabench::config {
+
+// One configured device: its role name (e.g. "gauge"), the driver that serves it and the driver's own options.
+// The driver's factory reads `options` into its own typed struct; keys it does not read are errors.
+struct DeviceSpec {
+  std::string role;
+  std::string driver;
+  std::shared_ptr<Section> options;
+};
+
+enum class TimeBase { kReal, kSimulated };
+
+struct SafetyConfig {
+  double watchdog_ms = 250;         // a sampler silent this long trips the e-stop
+  double max_force_n = 0;           // bench-wide hard force limit; 0 = the gauge capacity
+  double contact_force_n = 0.05;    // force that counts as contact during approach
+  double travel_margin_mm = 0.0;    // kept clear of the stage's travel limits
+};
+
+struct ApiConfig {
+  std::string listen = "127.0.0.1:18080";
+  std::string token_file;  // default: <db>.token beside the database
+};
+
+struct BenchConfig {
+  std::string file;
+  std::string name = "bench";
+  TimeBase time = TimeBase::kReal;
+  double sample_rate_hz = 1000;               // gauge/stage sampling during runs
+  double frame_compliance_mm_per_n = 0;       // load-frame compliance, subtracted from stage position
+  SafetyConfig safety;
+  ApiConfig api;
+  std::map<std::string, DeviceSpec> devices;  // by role
+  std::shared_ptr<Section> world;             // [world]: the simulated lab (sim drivers only); may be null
+  std::shared_ptr<Section> root;              // kept for finish() once the drivers have read their options
+};
+
+// Parses the bench-level keys. Device options are read later by the driver registry; call
+// `root->finish()` after that to reject unknown keys. Throws ConfigError.
+BenchConfig parseBenchConfig(const std::shared_ptr<Section>& root);
+BenchConfig loadBenchConfig(const std::string& path);
+
+}  // namespace metabench::config

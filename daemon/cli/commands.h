@@ -1,0 +1,25 @@
+// The `metabench` command line: shared context and the registration function of each command group.
+#pragma once
+
+#include <string>
+
+#include <CLI/CLI.hpp>
+
+namespace metabench::cli {
+
+// Options every command shares. Filled by main() before a command's callback runs.
+struct Context {
+  std::string server;      // daemon URL, from --server or METABENCH_SERVER
+  std::string token_file;  // bearer token file, from --token-file or METABENCH_TOKEN_FILE
+  bool json = false;       // --json: machine-readable output on stdout
+  int exit_code = 0;       // set by a command's callback
+};
+
+// Each group adds its subcommands to `app` (or to `sim`, the `metabench sim ...` group).
+void registerDaemonCommands(CLI::App& app, Context& ctx);      // status, specimen, run, runs, show, export, ...
+void registerSimSpringCommands(CLI::App& sim, Context& ctx);   // sim spring
+void registerSimMechanismCommands(CLI::App& sim, Context& ctx);  // sim mechanism, sim mechanisms
+void registerTrackCommands(CLI::App& app, Context& ctx);       // track
+void registerDeviceCommands(CLI::App& app, Context& ctx);      // devices, device read|move|home
+
+}  // namespace metabench::cli

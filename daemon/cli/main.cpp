@@ -1,0 +1,38 @@
+// `metabench`: the command-line client of metabenchd, plus offline tools that call the libraries directly.
+#include <cstdlib>
+#include <iostream>
+
+#include "daemon/cli/commands.h"
+
+int main(int argc, char** argv) {
+  using metabench::cli::Context;
+  Context ctx;
+  if (const char* s = std::getenv("METABENCH_SERVER")) ctx.server = s;
+  if (ctx.server.empty()) ctx.server = "http://127.0.0.1:18080";
+  if (const char* t = std::getenv("METABENCH_TOKEN_FILE")) ctx.token_file = t;
+
+  CLI::App app{"metabench: test-bench controller for 3D-printed metamaterial cells"};
+  app.require_subcommand(1);
+  app.set_help_all_flag("--help-all", "Show help for every command");
+  app.add_option("--server", ctx.server, "daemon URL (default $METABENCH_SERVER or http://127.0.0.1:18080)");
+  app.add_option("--token-file", ctx.token_file, "bearer token file (default: ask the daemon where it is)");
+  app.add_flag("--json", ctx.json, "machine-readable JSON on stdout");
+
+  auto* sim = app.add_subcommand("sim", "predictions without hardware");
+  sim->require_subcommand(1);
+  metabench::cli::registerDaemonCommands(app, ctx);
+  metabench::cli::registerSimSpringCommands(*sim, ctx);
+  metabench::cli::registerSimMechanismCommands(*sim, ctx);
+  metabench::cli::registerTrackCommands(app, ctx);
+  metabench::cli::registerDeviceCommands(app, ctx);
+
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e);
+  } catch (const std::exception& e) {
+    std::cerr << "metabench: " << e.what() << "\n";
+    return 1;
+  }
+  return ctx.exit_code;
+}

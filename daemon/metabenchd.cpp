@@ -1,0 +1,2 @@
+// metabenchd: the bench daemon.
+int main() { return 0; }

@@ -1,0 +1,3 @@
+# Camera drivers (OpenCV VideoCapture) and the simulated camera device.
+target_sources(metabench_drivers PRIVATE
+)

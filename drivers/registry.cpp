@@ -1,0 +1,44 @@
+// The driver table. Adding a driver: a folder, one line here, one CMake line, its tests.
+#include "drivers/registry.h"
+
+#include "drivers/sim/sim_gauge.h"
+#include "drivers/sim/sim_stage.h"
+
+namespace metabench::drivers {
+
+const char* deviceKindName(DeviceKind kind) {
+  switch (kind) {
+    case DeviceKind::kForceGauge: return "force-gauge";
+    case DeviceKind::kLinearStage: return "linear-stage";
+    case DeviceKind::kCamera: return "camera";
+  }
+  return "unknown";
+}
+
+const std::vector<DriverEntry>& driverTable() {
+  static const std::vector<DriverEntry> table = {
+      {"sim-gauge", DeviceKind::kForceGauge, "simulated force gauge reading the virtual specimen", &createSimGauge},
+      {"sim-stage", DeviceKind::kLinearStage, "simulated linear stage with acceleration limits and latency",
+       &createSimStage},
+  };
+  return table;
+}
+
+const DriverEntry* findDriver(const std::string& name) {
+  for (const auto& entry : driverTable()) {
+    if (name == entry.name) return &entry;
+  }
+  return nullptr;
+}
+
+std::unique_ptr<Device> createDevice(const config::DeviceSpec& spec, const DriverContext& ctx) {
+  const DriverEntry* entry = findDriver(spec.driver);
+  if (!entry) {
+    std::string names;
+    for (const auto& e : driverTable()) names += (names.empty() ? "" : ", ") + std::string(e.name);
+    throw spec.options->error("driver", "unknown driver '" + spec.driver + "' (known: " + names + ")");
+  }
+  return entry->create(spec.role, *spec.options, ctx);
+}
+
+}  // namespace metabench::drivers

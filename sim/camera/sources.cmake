@@ -1,0 +1,3 @@
+# Simulated camera: renders fiducial markers with known ground truth.
+target_sources(metabench_sim PRIVATE
+)

@@ -1,0 +1,3 @@
+# Mechanism simulator: grid model, constraint graph, Ipopt motion (issue: mechanism simulator).
+target_sources(metabench_sim PRIVATE
+)

@@ -1,0 +1,3 @@
+# Bistable spring models.
+target_sources(metabench_sim PRIVATE
+)

@@ -1,0 +1,1 @@
+# Tests of this area: metabench_test(...) calls.
