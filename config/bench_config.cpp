@@ -10,7 +10,7 @@ BenchConfig parseBenchConfig(const std::shared_ptr<Section>& root) {
   if (auto bench = root->section("bench")) {
     cfg.name = bench->string("name", cfg.name);
     cfg.time = bench->choice("time", "real", {"real", "simulated"}) == "real" ? TimeBase::kReal
-                                                                               : TimeBase::kSimulated;
+                                                                              : TimeBase::kSimulated;
     cfg.sample_rate_hz = bench->number("sample_rate_hz", cfg.sample_rate_hz, 1, 100000);
     cfg.frame_compliance_mm_per_n =
         bench->number("frame_compliance_mm_per_n", cfg.frame_compliance_mm_per_n, 0, 10);
@@ -37,6 +37,8 @@ BenchConfig parseBenchConfig(const std::shared_ptr<Section>& root) {
   return cfg;
 }
 
-BenchConfig loadBenchConfig(const std::string& path) { return parseBenchConfig(Section::load(path)); }
+BenchConfig loadBenchConfig(const std::string& path) {
+  return parseBenchConfig(Section::load(path));
+}
 
 }  // namespace metabench::config

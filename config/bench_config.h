@@ -9,8 +9,8 @@
 
 namespace metabench::config {
 
-// One configured device: its role name (e.g. "gauge"), the driver that serves it and the driver's own options.
-// The driver's factory reads `options` into its own typed struct; keys it does not read are errors.
+// One configured device: its role name (e.g. "gauge"), the driver that serves it and the driver's own
+// options. The driver's factory reads `options` into its own typed struct; keys it does not read are errors.
 struct DeviceSpec {
   std::string role;
   std::string driver;
@@ -20,10 +20,10 @@ struct DeviceSpec {
 enum class TimeBase { kReal, kSimulated };
 
 struct SafetyConfig {
-  double watchdog_ms = 250;         // a sampler silent this long trips the e-stop
-  double max_force_n = 0;           // bench-wide hard force limit; 0 = the gauge capacity
-  double contact_force_n = 0.05;    // force that counts as contact during approach
-  double travel_margin_mm = 0.0;    // kept clear of the stage's travel limits
+  double watchdog_ms = 250;       // a sampler silent this long trips the e-stop
+  double max_force_n = 0;         // bench-wide hard force limit; 0 = the gauge capacity
+  double contact_force_n = 0.05;  // force that counts as contact during approach
+  double travel_margin_mm = 0.0;  // kept clear of the stage's travel limits
 };
 
 struct ApiConfig {
@@ -35,8 +35,8 @@ struct BenchConfig {
   std::string file;
   std::string name = "bench";
   TimeBase time = TimeBase::kReal;
-  double sample_rate_hz = 1000;               // gauge/stage sampling during runs
-  double frame_compliance_mm_per_n = 0;       // load-frame compliance, subtracted from stage position
+  double sample_rate_hz = 1000;          // gauge/stage sampling during runs
+  double frame_compliance_mm_per_n = 0;  // load-frame compliance, subtracted from stage position
   SafetyConfig safety;
   ApiConfig api;
   std::map<std::string, DeviceSpec> devices;  // by role

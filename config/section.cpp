@@ -11,7 +11,8 @@ namespace metabench::config {
 
 namespace {
 
-std::string formatError(const std::string& file, int line, const std::string& key, const std::string& message) {
+std::string formatError(const std::string& file, int line, const std::string& key,
+                        const std::string& message) {
   std::ostringstream out;
   out << (file.empty() ? "<config>" : file);
   if (line > 0) out << ":" << line;
@@ -21,11 +22,14 @@ std::string formatError(const std::string& file, int line, const std::string& ke
   return out.str();
 }
 
-int lineOf(const toml::node& node) { return static_cast<int>(node.source().begin.line); }
+int lineOf(const toml::node& node) {
+  return static_cast<int>(node.source().begin.line);
+}
 
 Value convert(const toml::node& node, const std::string& file, const std::string& path);
 
-std::shared_ptr<Section> convertTable(const toml::table& table, const std::string& file, const std::string& path) {
+std::shared_ptr<Section> convertTable(const toml::table& table, const std::string& file,
+                                      const std::string& path) {
   auto section = std::make_shared<Section>(file, path, lineOf(table));
   for (const auto& [key, node] : table) {
     std::string name(key.str());
@@ -100,7 +104,9 @@ std::shared_ptr<Section> Section::load(const std::string& path) {
   return parse(text.str(), path);
 }
 
-bool Section::has(std::string_view key) const { return values_.find(key) != values_.end(); }
+bool Section::has(std::string_view key) const {
+  return values_.find(key) != values_.end();
+}
 
 std::vector<std::string> Section::keys() const {
   std::vector<std::string> out;
@@ -136,7 +142,9 @@ const Value& Section::require(std::string_view key) {
   return *value;
 }
 
-void Section::markUsed(std::string_view key) { find(key); }
+void Section::markUsed(std::string_view key) {
+  find(key);
+}
 
 double Section::number(std::string_view key, double fallback, double min, double max) {
   if (!has(key)) return fallback;
@@ -161,7 +169,8 @@ double Section::requireNumber(std::string_view key, double min, double max) {
   return number;
 }
 
-std::int64_t Section::integer(std::string_view key, std::int64_t fallback, std::int64_t min, std::int64_t max) {
+std::int64_t Section::integer(std::string_view key, std::int64_t fallback, std::int64_t min,
+                              std::int64_t max) {
   if (!has(key)) return fallback;
   const Value& value = require(key);
   auto* i = std::get_if<std::int64_t>(&value.data);
@@ -193,7 +202,8 @@ std::string Section::requireString(std::string_view key) {
   return *s;
 }
 
-std::string Section::choice(std::string_view key, std::string fallback, const std::vector<std::string>& allowed) {
+std::string Section::choice(std::string_view key, std::string fallback,
+                            const std::vector<std::string>& allowed) {
   std::string value = string(key, std::move(fallback));
   for (const auto& a : allowed) {
     if (a == value) return value;

@@ -58,7 +58,8 @@ class Section {
   // Marks a key as read without reading it (for keys a later stage consumes).
   void markUsed(std::string_view key);
 
-  // Throws ConfigError for the first key no reader asked for, here or in any nested table read through section().
+  // Throws ConfigError for the first key no reader asked for, here or in any nested table read through
+  // section().
   void finish() const;
 
   // Builds an error about `key` of this table, with the key's line when it exists.

@@ -1,20 +1,37 @@
 # daemon: bench ownership, run engine, safety supervisor, storage, HTTP API; metabenchd and the metabench CLI.
 add_library(metabench_daemon
-  placeholder.cpp
+  bench.cpp
+  executor.cpp
+  plan.cpp
+  record_bus.cpp
+  run_state.cpp
+  safety.cpp
+  service.cpp
+  storage.cpp
+  methods/methods.cpp
+  methods/spring_method.cpp
 )
 target_include_directories(metabench_daemon PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(metabench_daemon PUBLIC metabench_drivers metabench_analysis metabench_sim metabench_config
   SQLite::SQLite3 nlohmann_json::nlohmann_json spdlog::spdlog Threads::Threads)
 
+# The HTTP layer: its own library so that httplib.h never meets Eigen in one translation unit.
+add_library(metabench_api api.cpp)
+target_link_libraries(metabench_api PUBLIC metabench_daemon PRIVATE PkgConfig::HTTPLIB)
+
 add_executable(metabench
   cli/main.cpp
+  cli/client.cpp
+  cli/output.cpp
+  cli/report_output.cpp
+  cli/cmd_daemon.cpp
   cli/cmd_sim_spring.cpp
   cli/cmd_sim_mechanism.cpp
   cli/cmd_track.cpp
   cli/cmd_device.cpp
-  cli/cmd_daemon.cpp
 )
 target_link_libraries(metabench PRIVATE metabench_daemon CLI11::CLI11 PkgConfig::HTTPLIB)
 
 add_executable(metabenchd metabenchd.cpp)
-target_link_libraries(metabenchd PRIVATE metabench_daemon CLI11::CLI11 PkgConfig::HTTPLIB)
+target_compile_definitions(metabenchd PRIVATE METABENCH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+target_link_libraries(metabenchd PRIVATE metabench_api CLI11::CLI11)

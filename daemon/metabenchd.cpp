@@ -1,2 +1,110 @@
-// metabenchd: the bench daemon.
-int main() { return 0; }
+// metabenchd: the bench daemon. Owns the bench described by its config, keeps the run queue, stores every
+// sample in SQLite and serves the local HTTP/JSON API.
+#include <csignal>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <sstream>
+#include <thread>
+
+#include <spdlog/spdlog.h>
+#include <CLI/CLI.hpp>
+
+#include "config/bench_config.h"
+#include "daemon/api.h"
+#include "daemon/bench.h"
+#include "daemon/service.h"
+
+namespace {
+
+metabench::daemon::ApiServer* g_server = nullptr;
+
+void onSignal(int) {
+  if (g_server) g_server->stop();
+}
+
+std::string defaultConfig(const char* argv0) {
+  // Installed next to the source tree's config/: look beside the binary's project, then the working
+  // directory.
+  namespace fs = std::filesystem;
+  for (fs::path p :
+       {fs::path("config/bench.sim.toml"), fs::path(METABENCH_SOURCE_DIR) / "config/bench.sim.toml"}) {
+    if (fs::exists(p)) return p.string();
+  }
+  (void)argv0;
+  return "config/bench.sim.toml";
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"metabenchd: the metabench bench daemon"};
+  std::string config_path = defaultConfig(argv[0]);
+  std::string db_path = "metabench.db";
+  std::string listen;
+  std::string time;
+  std::string token_file;
+  std::string log_level = "info";
+  app.add_option("--config", config_path,
+                 "bench config (TOML); default config/bench.sim.toml, the simulated bench");
+  app.add_option("--db", db_path, "SQLite database file (created if missing)");
+  app.add_option("--listen", listen, "HOST:PORT of the API (default from [api] listen, 127.0.0.1:18080)");
+  app.add_option("--time", time, "override [bench] time")->check(CLI::IsMember({"real", "simulated"}));
+  app.add_option("--token-file", token_file, "where to write the API token (default DB.token)");
+  app.add_option("--log-level", log_level, "trace, debug, info, warn, error")
+      ->check(CLI::IsMember({"trace", "debug", "info", "warn", "error"}));
+  CLI11_PARSE(app, argc, argv);
+  spdlog::set_level(spdlog::level::from_str(log_level));
+
+  using namespace metabench;
+  std::unique_ptr<daemon::Service> service;
+  std::string host = "127.0.0.1";
+  int port = 18080;
+  try {
+    std::ifstream in(config_path, std::ios::binary);
+    if (!in) throw config::ConfigError(config_path, 0, "", "cannot open file");
+    std::stringstream text;
+    text << in.rdbuf();
+    auto root = config::Section::parse(text.str(), config_path);
+    config::BenchConfig cfg = config::parseBenchConfig(root);
+    if (listen.empty()) listen = cfg.api.listen;
+    if (token_file.empty()) token_file = cfg.api.token_file.empty() ? db_path + ".token" : cfg.api.token_file;
+    auto colon = listen.rfind(':');
+    if (colon == std::string::npos)
+      throw std::runtime_error("--listen must be HOST:PORT, got '" + listen + "'");
+    host = listen.substr(0, colon);
+    port = std::stoi(listen.substr(colon + 1));
+    if (port < 0 || port > 65535) throw std::runtime_error("port out of range in '" + listen + "'");
+    std::optional<config::TimeBase> override;
+    if (!time.empty()) override = time == "real" ? config::TimeBase::kReal : config::TimeBase::kSimulated;
+    auto bench = std::make_unique<daemon::Bench>(std::move(cfg), text.str(), override);
+    service = std::make_unique<daemon::Service>(std::move(bench), db_path);
+  } catch (const config::ConfigError& e) {
+    std::cerr << "metabenchd: config error: " << e.what() << "\n";
+    return 2;
+  } catch (const std::exception& e) {
+    std::cerr << "metabenchd: cannot start: " << e.what() << "\n";
+    return 2;
+  }
+
+  try {
+    std::string token = daemon::writeTokenFile(token_file);
+    daemon::ApiServer server(*service, token, std::filesystem::absolute(token_file).string());
+    int bound = server.bind(host, port);
+    g_server = &server;
+    std::signal(SIGINT, onSignal);
+    std::signal(SIGTERM, onSignal);
+    spdlog::info("metabenchd: bench '{}' ({} time), database {}, listening on http://{}:{}",
+                 service->bench().config().name, service->bench().simulatedTime() ? "simulated" : "real",
+                 db_path, host, bound);
+    std::cout << "listening on http://" << host << ":" << bound << std::endl;
+    server.serve();
+    g_server = nullptr;
+  } catch (const std::exception& e) {
+    std::cerr << "metabenchd: " << e.what() << "\n";
+    return 2;
+  }
+  spdlog::info("metabenchd: stopping");
+  service.reset();
+  return 0;
+}

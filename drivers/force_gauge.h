@@ -6,9 +6,9 @@
 namespace metabench::drivers {
 
 struct ForceSample {
-  double force_n = 0;      // compression (push on the specimen) positive, tension negative
+  double force_n = 0;  // compression (push on the specimen) positive, tension negative
   Timestamp t;
-  bool overload = false;   // the gauge reports its capacity exceeded
+  bool overload = false;  // the gauge reports its capacity exceeded
 };
 
 // Threads: read() and tare() from one thread at a time (the run's sampler); capacityN() from any thread.

@@ -26,17 +26,19 @@ struct DriverContext {
 };
 
 struct DriverEntry {
-  const char* name;     // the `driver = "..."` value
+  const char* name;  // the `driver = "..."` value
   DeviceKind kind;
   const char* summary;  // one line for `metabench devices` and the docs
   // Reads `options` into the driver's typed config (ConfigError on bad values) and builds the device closed.
-  std::unique_ptr<Device> (*create)(const std::string& role, config::Section& options, const DriverContext& ctx);
+  std::unique_ptr<Device> (*create)(const std::string& role, config::Section& options,
+                                    const DriverContext& ctx);
 };
 
 const std::vector<DriverEntry>& driverTable();
 const DriverEntry* findDriver(const std::string& name);
 
-// Builds the device of one config entry. Throws ConfigError (unknown driver, bad option) naming file, line, key.
+// Builds the device of one config entry. Throws ConfigError (unknown driver, bad option) naming file, line,
+// key.
 std::unique_ptr<Device> createDevice(const config::DeviceSpec& spec, const DriverContext& ctx);
 
 }  // namespace metabench::drivers

@@ -9,12 +9,12 @@ namespace metabench::drivers {
 
 // What went wrong in a runtime device call. Setup failures throw instead (see device.h).
 enum class Errc {
-  kTimeout,       // no (complete) reply in time
-  kIo,            // the transport failed: read/write error, disconnect
-  kProtocol,      // a reply that does not parse, a wrong address, a checksum error
-  kOutOfRange,    // an argument outside the device's limits; nothing was sent
-  kNotReady,      // the device is not open, or is faulted, or not homed
-  kFault,         // the device itself reports a fault (alarm, overload, stall)
+  kTimeout,     // no (complete) reply in time
+  kIo,          // the transport failed: read/write error, disconnect
+  kProtocol,    // a reply that does not parse, a wrong address, a checksum error
+  kOutOfRange,  // an argument outside the device's limits; nothing was sent
+  kNotReady,    // the device is not open, or is faulted, or not homed
+  kFault,       // the device itself reports a fault (alarm, overload, stall)
 };
 
 const char* errcName(Errc code);
@@ -30,8 +30,8 @@ struct Unit {};
 template <class T>
 class [[nodiscard]] Result {
  public:
-  Result(T value) : data_(std::move(value)) {}                 // NOLINT(google-explicit-constructor)
-  Result(DeviceError error) : data_(std::move(error)) {}       // NOLINT(google-explicit-constructor)
+  Result(T value) : data_(std::move(value)) {}            // NOLINT(google-explicit-constructor)
+  Result(DeviceError error) : data_(std::move(error)) {}  // NOLINT(google-explicit-constructor)
   Result(Errc code, std::string detail) : data_(DeviceError{code, std::move(detail)}) {}
 
   bool ok() const { return data_.index() == 0; }
@@ -47,6 +47,8 @@ class [[nodiscard]] Result {
 };
 
 using Status = Result<Unit>;
-inline Status okStatus() { return Unit{}; }
+inline Status okStatus() {
+  return Unit{};
+}
 
 }  // namespace metabench::drivers

@@ -15,7 +15,9 @@ double RealClock::now_s() const {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
 }
 
-std::int64_t RealClock::wall_ms() const { return start_wall_ms_ + static_cast<std::int64_t>(now_s() * 1000.0); }
+std::int64_t RealClock::wall_ms() const {
+  return start_wall_ms_ + static_cast<std::int64_t>(now_s() * 1000.0);
+}
 
 void RealClock::sleepUntil(double t_s) {
   auto target = start_ + std::chrono::duration_cast<std::chrono::steady_clock::duration>(
@@ -25,9 +27,13 @@ void RealClock::sleepUntil(double t_s) {
 
 SimClock::SimClock(std::int64_t start_wall_ms) : start_wall_ms_(start_wall_ms) {}
 
-double SimClock::now_s() const { return static_cast<double>(now_ns_.load()) * 1e-9; }
+double SimClock::now_s() const {
+  return static_cast<double>(now_ns_.load()) * 1e-9;
+}
 
-std::int64_t SimClock::wall_ms() const { return start_wall_ms_ + now_ns_.load() / 1000000; }
+std::int64_t SimClock::wall_ms() const {
+  return start_wall_ms_ + now_ns_.load() / 1000000;
+}
 
 void SimClock::sleepUntil(double t_s) {
   auto target = static_cast<std::int64_t>(t_s * 1e9);
@@ -36,7 +42,9 @@ void SimClock::sleepUntil(double t_s) {
   }
 }
 
-void SimClock::advance(double dt_s) { sleepUntil(now_s() + dt_s); }
+void SimClock::advance(double dt_s) {
+  sleepUntil(now_s() + dt_s);
+}
 
 std::unique_ptr<Clock> makeClock(bool simulated) {
   if (simulated) return std::make_unique<SimClock>();

@@ -9,7 +9,7 @@
 namespace metabench::sim {
 
 struct ParamSpec {
-  std::string name;     // with its unit in the name: "thickness_mm", "youngs_modulus_mpa", "twin" (0/1)
+  std::string name;  // with its unit in the name: "thickness_mm", "youngs_modulus_mpa", "twin" (0/1)
   double fallback;
   double min;
   double max;

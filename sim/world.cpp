@@ -8,7 +8,9 @@ namespace metabench::sim {
 
 namespace {
 
-double sgn(double v) { return v > 0 ? 1.0 : (v < 0 ? -1.0 : 0.0); }
+double sgn(double v) {
+  return v > 0 ? 1.0 : (v < 0 ? -1.0 : 0.0);
+}
 
 }  // namespace
 
@@ -25,8 +27,8 @@ Kinematics World::evaluate(const Profile& p, double t_s) const {
   double distance = p.target - p.x0;
   if (std::abs(distance) < 1e-12 && std::abs(p.v0) < 1e-12) return {p.target, 0, false};
   double s = distance != 0 ? sgn(distance) : sgn(-p.v0);
-  double w0 = s * p.v0;           // speed towards the target
-  double d = s * distance;        // distance to go, >= 0
+  double w0 = s * p.v0;     // speed towards the target
+  double d = s * distance;  // distance to go, >= 0
   // Moving away, or too fast to stop in time: brake to rest first, then start again from there.
   if (w0 < 0 || w0 * w0 / (2 * a) > d + 1e-12) {
     double t1 = std::abs(p.v0) / a;
@@ -69,8 +71,9 @@ Kinematics World::evaluate(const Profile& p, double t_s) const {
 void World::commandMove(double target_mm, double speed_mm_s, double accel_mm_s2, double start_s) {
   std::lock_guard lock(mutex_);
   Kinematics k = evaluate(profile_, start_s);
-  profile_ = Profile{start_s, k.position_mm, k.velocity_mm_s, target_mm, std::abs(speed_mm_s),
-                     std::max(1e-6, accel_mm_s2), false};
+  profile_ = Profile{start_s,   k.position_mm,        k.velocity_mm_s,
+                     target_mm, std::abs(speed_mm_s), std::max(1e-6, accel_mm_s2),
+                     false};
 }
 
 void World::commandStop(double decel_mm_s2, double start_s) {
@@ -94,14 +97,12 @@ void World::mount(std::shared_ptr<SpecimenModel> specimen, double contact_mm) {
   specimen_ = std::move(specimen);
   if (specimen_) specimen_->reset();
   contact_mm_ = contact_mm;
-  latched_ = false;
   last_deflection_mm_ = 0;
 }
 
 void World::unmount() {
   std::lock_guard lock(mutex_);
   specimen_.reset();
-  latched_ = false;
 }
 
 bool World::mounted() const {
@@ -124,13 +125,11 @@ double World::forceAt(double t_s) {
   if (!specimen_) return 0;
   Kinematics k = evaluate(profile_, t_s);
   double total = k.position_mm - contact_mm_;
-  // The gauge tip latches onto the specimen at first contact; before that there is nothing to pull on.
-  if (!latched_) {
-    if (total <= 0) {
-      last_deflection_mm_ = 0;
-      return 0;
-    }
-    latched_ = true;
+  // The gauge tip is clamped to the specimen while it is deflected (so it can pull it back over its snap
+  // between the two stable states); behind the rest position the tip comes free and reads nothing.
+  if (total <= 0) {
+    last_deflection_mm_ = 0;
+    return 0;
   }
   // Solve d + c * F(d) = total for the specimen deflection d (monotone while F' > -1/c).
   const double c = config_.frame_compliance_mm_per_n;

@@ -2,8 +2,9 @@
 //
 // Geometry: the stage carriage moves along x (mm). The specimen is mounted between the gauge (fixed to the
 // carriage) and the frame; it is touched at x = contact_mm. For x > contact_mm the specimen is deflected by
-// d = x - contact_mm - F * compliance, where F is the force it pushes back with and compliance the load frame's
-// (mm/N): the gauge reads F, the stage reads x. Sim stage and sim gauge share one World, so force follows position.
+// d = x - contact_mm - F * compliance, where F is the force it pushes back with and compliance the load
+// frame's (mm/N): the gauge reads F, the stage reads x. Behind contact (x <= contact_mm) the gauge reads
+// nothing. Sim stage and sim gauge share one World, so force follows position.
 #pragma once
 
 #include <cstdint>
@@ -49,7 +50,8 @@ class World {
   void unmount();
   bool mounted() const;
   double contactMm() const;
-  // The force on the gauge at time t_s (0 when not touching). Advances the specimen's memory: call in time order.
+  // The force on the gauge at time t_s (0 when not touching). Advances the specimen's memory: call in time
+  // order.
   double forceAt(double t_s);
   // The specimen deflection that goes with the last forceAt().
   double lastDeflectionMm() const;
@@ -72,7 +74,6 @@ class World {
   std::shared_ptr<SpecimenModel> specimen_;
   double contact_mm_ = 0;
   double last_deflection_mm_ = 0;
-  bool latched_ = false;
 };
 
 }  // namespace metabench::sim

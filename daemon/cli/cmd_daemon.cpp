@@ -1,11 +1,557 @@
-// CLI commands that talk to metabenchd.
+// CLI commands that talk to metabenchd: status, devices, methods, specimen, run, runs, show, export, report,
+// abort, estop, batch.
+#include <unistd.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <iomanip>
+#include <iostream>
+#include <sstream>
+
+#include "daemon/cli/client.h"
 #include "daemon/cli/commands.h"
+#include "daemon/cli/output.h"
+#include "sim/params.h"
 
 namespace metabench::cli {
 
+namespace {
+
+nlohmann::json assignments(const std::vector<std::string>& sets) {
+  nlohmann::json out = nlohmann::json::object();
+  for (const auto& s : sets) {
+    try {
+      auto [k, v] = sim::parseAssignment(s);
+      out[k] = v;
+    } catch (const std::exception& e) {
+      throw CliError(e.what(), 2);
+    }
+  }
+  return out;
+}
+
+// Runs `body` and turns CliErrors into a message and an exit code.
+template <class F>
+void guarded(Context& ctx, F&& body) {
+  try {
+    body();
+  } catch (const CliError& e) {
+    if (ctx.json) {
+      std::cout << nlohmann::json{{"error", e.what()}}.dump() << std::endl;
+    }
+    std::cerr << "metabench: " << e.what() << "\n";
+    ctx.exit_code = e.exitCode();
+  }
+}
+
+std::string fixed(double v, int digits = 4) {
+  std::ostringstream out;
+  out << std::setprecision(digits) << v;
+  return out.str();
+}
+
+void printRun(const nlohmann::json& run) {
+  std::cout << "run " << run["id"] << "  " << run["method"].get<std::string>() << "  specimen "
+            << run["specimen"] << "  state " << run["state"].get<std::string>() << "  samples "
+            << run["sample_count"] << "\n";
+  if (!run["error"].get<std::string>().empty())
+    std::cout << "  error: " << run["error"].get<std::string>() << "\n";
+  if (run["results"].empty()) return;
+  bool truth = false;
+  for (const auto& [name, r] : run["results"].items()) truth = truth || r.contains("sim_truth");
+  std::cout << "\n  " << std::left << std::setw(20) << "quantity" << std::right << std::setw(12) << "measured"
+            << std::setw(12) << "predicted" << std::setw(10) << "error";
+  if (truth) std::cout << std::setw(14) << "hidden truth";
+  std::cout << "  unit\n";
+  auto cell = [](const nlohmann::json& r, const char* key, const std::string& unit) -> std::string {
+    if (!r.contains(key)) return "-";
+    if (r[key].is_null()) return "n/a";
+    double v = r[key];
+    if (unit.empty()) return v != 0 ? "yes" : "no";
+    return fixed(v);
+  };
+  // Spring quantities in their reading order first, then anything else.
+  std::vector<std::string> order = {"charge_force_n",    "trigger_force_n",  "stroke_mm", "charge_energy_mj",
+                                    "trigger_energy_mj", "output_energy_mj", "bistable"};
+  for (const auto& [name, r] : run["results"].items()) {
+    if (std::find(order.begin(), order.end(), name) == order.end()) order.push_back(name);
+  }
+  for (const auto& name : order) {
+    if (!run["results"].contains(name)) continue;
+    const auto& r = run["results"][name];
+    std::string unit = r.value("unit", "");
+    std::cout << "  " << std::left << std::setw(20) << name << std::right << std::setw(12)
+              << cell(r, "measured", unit) << std::setw(12) << cell(r, "predicted", unit) << std::setw(10)
+              << (r.contains("error_pct") ? fixed(r["error_pct"].get<double>(), 3) + " %" : std::string("-"));
+    if (truth) std::cout << std::setw(14) << cell(r, "sim_truth", unit);
+    std::cout << "  " << unit << "\n";
+  }
+}
+
+// A progress bar on a terminal; on a pipe or a log file, one line per step instead.
+void progressBar(const nlohmann::json& live, double force_n, double position_mm) {
+  static int last_step = -1;
+  int step = live.value("step", 0), steps = std::max(1, live.value("steps", 1));
+  double fraction = std::clamp((step + live.value("progress", 0.0)) / steps, 0.0, 1.0);
+  if (!isatty(STDERR_FILENO)) {
+    if (step != last_step)
+      std::fprintf(stderr, "step %d/%d  %8.3f mm  %8.3f N\n", step + 1, steps, position_mm, force_n);
+    last_step = step;
+    return;
+  }
+  int width = 30, filled = static_cast<int>(fraction * width);
+  std::fprintf(stderr, "\r[%s%s] %3.0f%%  step %d/%d  %8.3f mm  %8.3f N ", std::string(filled, '#').c_str(),
+               std::string(width - filled, '.').c_str(), fraction * 100, step + 1, steps, position_mm,
+               force_n);
+  std::fflush(stderr);
+}
+
+nlohmann::json waitForRun(Client& client, std::int64_t id, bool show_progress) {
+  std::int64_t after = -1;
+  double force = 0, position = 0;
+  for (;;) {
+    auto live =
+        client.get("/runs/" + std::to_string(id) + "/live?after=" + std::to_string(after) + "&wait_ms=500");
+    if (live.value("active", false)) {
+      for (const auto& s : live["samples"]) {
+        after = s[0];
+        position = s[2];
+        force = s[3];
+      }
+      if (show_progress) progressBar(live, force, position);
+    }
+    std::string state = live.value("state", "");
+    if (state != "running" && state != "queued" && state != "") break;
+    if (!live.value("active", false)) {
+      auto run = client.get("/runs/" + std::to_string(id));
+      if (run["state"] != "running" && run["state"] != "queued") break;
+    }
+  }
+  if (show_progress && isatty(STDERR_FILENO)) std::fprintf(stderr, "\n");
+  // The live buffer ends before results are stored: wait for the final record.
+  for (int i = 0; i < 600; ++i) {
+    auto run = client.get("/runs/" + std::to_string(id));
+    if (run["state"] != "running" && run["state"] != "queued") return run;
+    usleep(50000);
+  }
+  return client.get("/runs/" + std::to_string(id));
+}
+
+std::vector<std::int64_t> parseIdList(const std::string& text) {
+  std::vector<std::int64_t> out;
+  std::stringstream in(text);
+  std::string part;
+  while (std::getline(in, part, ',')) {
+    try {
+      auto dash = part.find('-');
+      if (dash == std::string::npos) {
+        out.push_back(std::stoll(part));
+      } else {
+        auto a = std::stoll(part.substr(0, dash)), b = std::stoll(part.substr(dash + 1));
+        if (b < a || b - a > 100000) throw std::invalid_argument(part);
+        for (auto i = a; i <= b; ++i) out.push_back(i);
+      }
+    } catch (const std::exception&) {
+      throw CliError("bad specimen list '" + text + "' (expected e.g. 1,2,5-9)", 2);
+    }
+  }
+  return out;
+}
+
+}  // namespace
+
 void registerDaemonCommands(CLI::App& app, Context& ctx) {
-  (void)app;
-  (void)ctx;
+  auto json_flag = [&ctx](CLI::App* cmd) {
+    cmd->add_flag("--json", ctx.json, "machine-readable JSON on stdout");
+  };
+
+  auto* status = app.add_subcommand("status", "the daemon, its bench and devices");
+  json_flag(status);
+  status->callback([&ctx] {
+    guarded(ctx, [&] {
+      Client client(ctx);
+      auto s = client.get("/status");
+      if (ctx.json) {
+        std::cout << s.dump(2) << std::endl;
+        return;
+      }
+      std::cout << "bench " << s["bench"].get<std::string>() << " (" << s["time"].get<std::string>()
+                << " time" << (s["simulated_bench"].get<bool>() ? ", simulated lab" : "") << ")\n";
+      std::cout << "database " << s["database"].get<std::string>() << " (schema " << s["schema_version"]
+                << ")\n";
+      std::cout << "e-stop "
+                << (s["estop"]["latched"].get<bool>() ? "LATCHED: " + s["estop"]["reason"].get<std::string>()
+                                                      : "clear")
+                << "\n";
+      std::cout << "active run " << (s["active_run"].is_null() ? "none" : s["active_run"].dump())
+                << ", queued " << s["queued"] << "\n";
+      printDevices(s["devices"]);
+    });
+  });
+
+  auto* devices = app.add_subcommand("devices", "the bench's configured devices and their state");
+  json_flag(devices);
+  devices->callback([&ctx] {
+    guarded(ctx, [&] {
+      Client client(ctx);
+      auto d = client.get("/devices");
+      if (ctx.json) {
+        std::cout << nlohmann::json{{"devices", d}}.dump(2) << std::endl;
+      } else {
+        printDevices(d);
+      }
+    });
+  });
+
+  auto* methods = app.add_subcommand("methods", "test methods and their parameters");
+  json_flag(methods);
+  methods->callback([&ctx] {
+    guarded(ctx, [&] {
+      Client client(ctx);
+      auto m = client.get("/methods");
+      if (ctx.json) {
+        std::cout << nlohmann::json{{"methods", m}}.dump(2) << std::endl;
+        return;
+      }
+      for (const auto& method : m) {
+        std::cout << method["name"].get<std::string>() << ": " << method["summary"].get<std::string>()
+                  << "\n";
+        for (const auto& p : method["params"]) {
+          std::cout << "  --set " << std::left << std::setw(22) << p["name"].get<std::string>() << " default "
+                    << std::setw(8) << fixed(p["default"].get<double>()) << " "
+                    << p["help"].get<std::string>() << "\n";
+        }
+      }
+    });
+  });
+
+  // specimen add | list | show | import
+  auto* specimen = app.add_subcommand("specimen", "register and list specimens");
+  specimen->require_subcommand(1);
+  {
+    auto* add = specimen->add_subcommand("add", "register one printed specimen");
+    auto opts = std::make_shared<std::map<std::string, std::string>>();
+    auto sets = std::make_shared<std::vector<std::string>>();
+    (*opts)["type"] = "bistable_spring";
+    add->add_option("--type", (*opts)["type"], "cell type (bistable_spring)");
+    add->add_option("--label", (*opts)["label"], "label (default S-NNNN)");
+    add->add_option("--model", (*opts)["model"], "simulator model (bit-cell, curved-beam)");
+    add->add_option("--material", (*opts)["material"], "material, e.g. PLA");
+    add->add_option("--printer", (*opts)["printer"], "printer");
+    add->add_option("--batch", (*opts)["batch"], "print batch");
+    add->add_option("--set", *sets,
+                    "geometry/material parameter key=value (see `metabench sim spring --help`)");
+    json_flag(add);
+    add->callback([&ctx, opts, sets] {
+      guarded(ctx, [&] {
+        nlohmann::json body{{"params", assignments(*sets)}};
+        for (const auto& [k, v] : *opts) {
+          if (!v.empty()) body[k] = v;
+        }
+        Client client(ctx);
+        auto s = client.post("/specimens", body);
+        if (ctx.json) {
+          std::cout << s.dump(2) << std::endl;
+        } else {
+          std::cout << "registered specimen " << s["id"] << " " << s["label"].get<std::string>() << " ("
+                    << s["type"].get<std::string>() << ", " << s["model"].get<std::string>() << ")\n";
+        }
+      });
+    });
+
+    auto* list = specimen->add_subcommand("list", "all specimens");
+    json_flag(list);
+    list->callback([&ctx] {
+      guarded(ctx, [&] {
+        Client client(ctx);
+        auto all = client.get("/specimens");
+        if (ctx.json) {
+          std::cout << nlohmann::json{{"specimens", all}}.dump(2) << std::endl;
+          return;
+        }
+        std::cout << std::left << std::setw(6) << "id" << std::setw(14) << "label" << std::setw(17) << "type"
+                  << std::setw(13) << "model" << std::setw(10) << "material"
+                  << "batch\n";
+        for (const auto& s : all) {
+          std::cout << std::left << std::setw(6) << s["id"].get<std::int64_t>() << std::setw(14)
+                    << s["label"].get<std::string>() << std::setw(17) << s["type"].get<std::string>()
+                    << std::setw(13) << s["model"].get<std::string>() << std::setw(10)
+                    << s["material"].get<std::string>() << s["batch"].get<std::string>() << "\n";
+        }
+      });
+    });
+
+    auto* show = specimen->add_subcommand("show", "one specimen with its parameters");
+    auto id = std::make_shared<std::int64_t>(0);
+    show->add_option("ID", *id, "specimen id")->required();
+    json_flag(show);
+    show->callback([&ctx, id] {
+      guarded(ctx, [&] {
+        Client client(ctx);
+        auto s = client.get("/specimens/" + std::to_string(*id));
+        if (ctx.json) {
+          std::cout << s.dump(2) << std::endl;
+          return;
+        }
+        std::cout << "specimen " << s["id"] << " " << s["label"].get<std::string>() << "  "
+                  << s["type"].get<std::string>() << " / " << s["model"].get<std::string>() << "\n";
+        for (const auto& [k, v] : s["params"].items())
+          std::cout << "  " << std::left << std::setw(28) << k << v << "\n";
+      });
+    });
+
+    auto* import =
+        specimen->add_subcommand("import", "register specimens from a CSV file, or the thesis sweep");
+    auto file = std::make_shared<std::string>();
+    auto sweep = std::make_shared<bool>(false);
+    auto batch = std::make_shared<std::string>("thesis-sweep");
+    import->add_option("FILE", *file,
+                       "CSV with a header: label,type,model,material,printer,batch,<param>...");
+    import->add_flag(
+        "--thesis-sweep", *sweep,
+        "the thesis's 75 bit-cell springs: 3 arm angles x 5 bridge lengths x 5 bridge strengths");
+    import->add_option("--batch", *batch, "batch name for --thesis-sweep");
+    json_flag(import);
+    import->callback([&ctx, file, sweep, batch] {
+      guarded(ctx, [&] {
+        if (file->empty() == !*sweep) throw CliError("give either FILE or --thesis-sweep", 2);
+    std::vector<nlohmann::json> rows = *sweep ? thesisSweepSpecimens(*batch) : readSpecimenCsv(*file);
+    Client client(ctx);
+    nlohmann::json added = nlohmann::json::array();
+    for (const auto& body : rows) {
+      auto s = client.post("/specimens", body);
+      added.push_back({{"id", s["id"]}, {"label", s["label"]}});
+      if (!ctx.json) std::cout << s["id"] << "\t" << s["label"].get<std::string>() << "\n";
+    }
+    if (ctx.json) std::cout << nlohmann::json{{"specimens", added}}.dump(2) << std::endl;
+  });
+});
+}  // namespace metabench::cli
+
+// run METHOD --specimen ID [--set k=v] [--wait]
+{
+  auto* run = app.add_subcommand("run", "queue a test method on a specimen");
+  auto method = std::make_shared<std::string>();
+  auto specimen_id = std::make_shared<std::int64_t>(0);
+  auto sets = std::make_shared<std::vector<std::string>>();
+  auto wait = std::make_shared<bool>(false);
+  run->add_option("METHOD", *method, "test method (see `metabench methods`)")->required();
+  run->add_option("--specimen", *specimen_id, "specimen id")->required();
+  run->add_option("--set", *sets, "method parameter key=value");
+  run->add_flag("--wait", *wait, "wait for the run to end, with a progress bar");
+  json_flag(run);
+  run->callback([&ctx, method, specimen_id, sets, wait] {
+    guarded(ctx, [&] {
+      Client client(ctx);
+      auto r = client.post("/runs",
+                           {{"method", *method}, {"specimen", *specimen_id}, {"params", assignments(*sets)}});
+      std::int64_t id = r["id"];
+      if (*wait) {
+        if (!ctx.json) std::cout << "run " << id << " queued\n";
+        r = waitForRun(client, id, !ctx.json);
+      }
+      if (ctx.json) {
+        std::cout << r.dump(2) << std::endl;
+      } else {
+        printRun(r);
+      }
+      std::string state = r["state"];
+      if (*wait && state != "completed") ctx.exit_code = 1;
+    });
+  });
+}
+
+{
+  auto* runs = app.add_subcommand("runs", "recent runs");
+  auto limit = std::make_shared<int>(20);
+  runs->add_option("--limit", *limit, "how many")->check(CLI::Range(1, 100000));
+  json_flag(runs);
+  runs->callback([&ctx, limit] {
+    guarded(ctx, [&] {
+      Client client(ctx);
+      auto all = client.get("/runs?limit=" + std::to_string(*limit));
+      if (ctx.json) {
+        std::cout << nlohmann::json{{"runs", all}}.dump(2) << std::endl;
+        return;
+      }
+      std::cout << std::left << std::setw(6) << "id" << std::setw(10) << "method" << std::setw(14)
+                << "specimen" << std::setw(13) << "state" << std::setw(26) << "created"
+                << "error\n";
+      for (const auto& r : all) {
+        std::cout << std::left << std::setw(6) << r["id"].get<std::int64_t>() << std::setw(10)
+                  << r["method"].get<std::string>() << std::setw(14) << r["label"].get<std::string>()
+                  << std::setw(13) << r["state"].get<std::string>() << std::setw(26)
+                  << r["created_at"].get<std::string>() << r["error"].get<std::string>() << "\n";
+      }
+    });
+  });
+}
+
+{
+  auto* show = app.add_subcommand("show", "one run with its results");
+  auto id = std::make_shared<std::int64_t>(0);
+  show->add_option("RUN", *id, "run id")->required();
+  json_flag(show);
+  show->callback([&ctx, id] {
+    guarded(ctx, [&] {
+      Client client(ctx);
+      auto r = client.get("/runs/" + std::to_string(*id));
+      if (ctx.json) {
+        std::cout << r.dump(2) << std::endl;
+      } else {
+        printRun(r);
+        for (const auto& e : r["events"]) {
+          std::cout << "  event " << std::fixed << std::setprecision(3) << e["t_s"].get<double>() << " s  "
+                    << e["kind"].get<std::string>() << "  " << e["detail"].get<std::string>() << "\n";
+        }
+      }
+    });
+  });
+}
+
+{
+  auto* exp = app.add_subcommand("export", "raw samples of a run");
+  auto id = std::make_shared<std::int64_t>(0);
+  auto format = std::make_shared<std::string>("csv");
+  auto out = std::make_shared<std::string>();
+  exp->add_option("RUN", *id, "run id")->required();
+  exp->add_option("--format", *format, "csv or json")->check(CLI::IsMember({"csv", "json"}));
+  exp->add_option("-o,--output", *out, "output file (default stdout)");
+  exp->callback([&ctx, id, format, out] {
+    guarded(ctx, [&] {
+      Client client(ctx);
+      std::string path =
+          "/runs/" + std::to_string(*id) + "/samples" + (*format == "csv" ? "?format=csv" : "");
+      std::string body = client.getText(path);
+      if (out->empty()) {
+        std::cout << body;
+        return;
+      }
+      std::string tmp = *out + ".part";
+      {
+        std::ofstream f(tmp, std::ios::binary);
+        if (!f) throw CliError("cannot write '" + *out + "'");
+        f << body;
+        if (!f) throw CliError("cannot write '" + *out + "'");
+      }
+      if (std::rename(tmp.c_str(), out->c_str()) != 0) throw CliError("cannot write '" + *out + "'");
+      if (!ctx.json) std::cerr << "wrote " << *out << "\n";
+    });
+  });
+}
+
+{
+  auto* report =
+      app.add_subcommand("report", "picture of a run: force over displacement, measured over predicted");
+  auto id = std::make_shared<std::int64_t>(0);
+  auto out = std::make_shared<std::string>();
+  report->add_option("RUN", *id, "run id")->required();
+  report->add_option("-o,--output", *out, "FILE.svg or FILE.png")->required();
+  json_flag(report);
+  report->callback([&ctx, id, out] {
+    guarded(ctx, [&] {
+      Client client(ctx);
+      auto data = client.get("/runs/" + std::to_string(*id) + "/report-data", 120);
+      writeRunReport(data, *out);
+      if (ctx.json) {
+        std::cout << nlohmann::json{{"run", *id}, {"report", *out}}.dump() << std::endl;
+      } else {
+        std::cout << "wrote " << *out << "\n";
+      }
+    });
+  });
+}
+
+{
+  auto* abort = app.add_subcommand("abort", "abort a queued or running run (the stage stops)");
+  auto id = std::make_shared<std::int64_t>(0);
+  abort->add_option("RUN", *id, "run id")->required();
+  json_flag(abort);
+  abort->callback([&ctx, id] {
+    guarded(ctx, [&] {
+      Client client(ctx);
+      auto r = client.post("/runs/" + std::to_string(*id) + "/abort", nlohmann::json::object());
+      if (ctx.json) {
+        std::cout << r.dump(2) << std::endl;
+      } else {
+        std::cout << "run " << *id << ": " << r["state"].get<std::string>() << "\n";
+      }
+    });
+  });
+}
+
+{
+  auto* estop = app.add_subcommand("estop", "latch the emergency stop (or --reset it)");
+  auto reset = std::make_shared<bool>(false);
+  auto reason = std::make_shared<std::string>();
+  estop->add_flag("--reset", *reset, "clear the latched emergency stop");
+  estop->add_option("--reason", *reason, "why (stored with the stop)");
+  json_flag(estop);
+  estop->callback([&ctx, reset, reason] {
+    guarded(ctx, [&] {
+      Client client(ctx);
+      auto r = *reset ? client.post("/estop/reset", nlohmann::json::object())
+                      : client.post("/estop", {{"reason", *reason}});
+      if (ctx.json) {
+        std::cout << r.dump(2) << std::endl;
+      } else {
+        std::cout << (r["latched"].get<bool>() ? "emergency stop LATCHED" : "emergency stop cleared") << "\n";
+      }
+    });
+  });
+}
+
+{
+  auto* batch = app.add_subcommand("batch", "run a method over a list of specimens and tabulate the results");
+  auto method = std::make_shared<std::string>();
+  auto list = std::make_shared<std::string>();
+  auto sets = std::make_shared<std::vector<std::string>>();
+  auto out = std::make_shared<std::string>("batch");
+  batch->add_option("METHOD", *method, "test method")->required();
+  batch->add_option("--specimens", *list, "ids, e.g. 1-75 or 3,5,9")->required();
+  batch->add_option("--set", *sets, "method parameter key=value for every run");
+  batch->add_option("-o,--output", *out, "directory for the table and picture");
+  json_flag(batch);
+  batch->callback([&ctx, method, list, sets, out] {
+    guarded(ctx, [&] {
+      Client client(ctx);
+      auto ids = parseIdList(*list);
+      nlohmann::json entries = nlohmann::json::array();
+      int index = 0, failed = 0;
+      for (auto sid : ids) {
+        ++index;
+        auto specimen = client.get("/specimens/" + std::to_string(sid));
+        nlohmann::json run;
+        try {
+          run =
+              client.post("/runs", {{"method", *method}, {"specimen", sid}, {"params", assignments(*sets)}});
+          run = waitForRun(client, run["id"], false);
+        } catch (const CliError& e) {
+          if (e.exitCode() == 3) throw;
+          run = {{"state", "refused"}, {"error", e.what()}, {"results", nlohmann::json::object()}};
+        }
+        if (run["state"] != "completed") ++failed;
+        if (!ctx.json) {
+          std::fprintf(stderr, "\r[%d/%zu] specimen %lld %s     ", index, ids.size(),
+                       static_cast<long long>(sid), run["state"].get<std::string>().c_str());
+        }
+        entries.push_back({{"specimen", specimen}, {"run", run}});
+      }
+      if (!ctx.json) std::fprintf(stderr, "\n");
+      auto files = writeBatchReport(entries, *out);
+      if (ctx.json) {
+        std::cout << nlohmann::json{{"runs", entries.size()}, {"failed", failed}, {"files", files}}.dump(2)
+                  << std::endl;
+      } else {
+        std::cout << entries.size() << " runs, " << failed << " not completed\n";
+        for (const auto& f : files) std::cout << "wrote " << f.get<std::string>() << "\n";
+      }
+      if (failed) ctx.exit_code = 1;
+    });
+  });
+}
 }
 
 }  // namespace metabench::cli

@@ -51,18 +51,22 @@ TEST_P(SectionErrors, NameFileLineAndKey) {
 
 INSTANTIATE_TEST_SUITE_P(
     All, SectionErrors,
-    ::testing::Values(
-        BadCase{"x = 1\nspeed = 5\n", [](Section& s) { s.number("x", 0, 0, 9); },
-                "bench.toml:2: key 'speed': unknown key"},
-        BadCase{"[stage]\nmax_mm = \"far\"\n",
-                [](Section& s) { s.requireSection("stage")->number("max_mm", 0, 0, 9); },
-                "bench.toml:2: key 'stage.max_mm': expected a number, got a string"},
-        BadCase{"v = 12\n", [](Section& s) { s.number("v", 0, 0, 10); }, "bench.toml:1: key 'v': value 12 is out of range"},
-        BadCase{"[a]\n[a.b]\nzz = 1\n",
-                [](Section& s) { s.requireSection("a")->requireSection("b"); }, "key 'a.b.zz': unknown key"},
-        BadCase{"x = = 1\n", [](Section&) {}, "bench.toml:1:"},
-        BadCase{"m = \"fast\"\n", [](Section& s) { s.choice("m", "real", {"real", "simulated"}); },
-                "'fast' is not one of: real, simulated"}));
+    ::testing::Values(BadCase{"x = 1\nspeed = 5\n", [](Section& s) { s.number("x", 0, 0, 9); },
+                              "bench.toml:2: key 'speed': unknown key"},
+                      BadCase{"[stage]\nmax_mm = \"far\"\n",
+                              [](Section& s) { s.requireSection("stage")->number("max_mm", 0, 0, 9); },
+                              "bench.toml:2: key 'stage.max_mm': expected a number, got a string"},
+                      BadCase{"v = 12\n", [](Section& s) { s.number("v", 0, 0, 10); },
+                              "bench.toml:1: key 'v': value 12 is out of range"},
+                      BadCase{"[a]\n[a.b]\nzz = 1\n",
+                              [](Section& s) { s.requireSection("a")->requireSection("b"); },
+                              "key 'a.b.zz': unknown key"},
+                      BadCase{"x = = 1\n", [](Section&) {}, "bench.toml:1:"},
+                      BadCase{"m = \"fast\"\n",
+                              [](Section& s) {
+                                s.choice("m", "real", {"real", "simulated"});
+                              },
+                              "'fast' is not one of: real, simulated"}));
 
 TEST(BenchConfig, UnknownDeviceTableNeedsDriver) {
   auto root = Section::parse("[devices.gauge]\ncapacity_n = 5\n", "b.toml");

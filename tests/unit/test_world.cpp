@@ -75,8 +75,8 @@ TEST(World, GaugeForceFollowsStageThroughCompliantFrame) {
   double f = world.forceAt(0);
   EXPECT_NEAR(world.lastDeflectionMm(), 2.0 / 1.02, 1e-6);
   EXPECT_NEAR(f, 2.0 * 2.0 / 1.02, 1e-5);
-  world.setPosition(4.0);  // latched on contact: now it pulls
-  EXPECT_LT(world.forceAt(0), 0);
+  world.setPosition(4.0);  // behind contact the tip is free
+  EXPECT_EQ(world.forceAt(0), 0.0);
 }
 
 TEST(SimDrivers, StageRefusesOutOfTravelAndGaugeReadsSpecimen) {

@@ -1,2 +1,5 @@
 metabench_test(test_config LABEL unit SOURCES unit/test_config.cpp LIBS metabench_config)
 metabench_test(test_world LABEL unit SOURCES unit/test_world.cpp LIBS metabench_drivers)
+metabench_test(test_run_state LABEL unit SOURCES unit/test_run_state.cpp LIBS metabench_daemon)
+metabench_test(test_safety LABEL unit SOURCES unit/test_safety.cpp LIBS metabench_daemon)
+metabench_test(test_storage LABEL unit SOURCES unit/test_storage.cpp LIBS metabench_daemon)

@@ -1,0 +1,225 @@
+// HTTP routes over the bench service. Kept free of Eigen: httplib.h must not precede Eigen headers.
+#include "daemon/api.h"
+
+#include <fcntl.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <cstdio>
+#include <fstream>
+#include <random>
+
+#include <httplib.h>
+#include <spdlog/spdlog.h>
+
+namespace metabench::daemon {
+
+namespace {
+
+void sendJson(httplib::Response& res, const nlohmann::json& body, int status = 200) {
+  res.status = status;
+  res.set_content(body.dump(), "application/json");
+}
+
+void sendError(httplib::Response& res, int status, const std::string& code, const std::string& message) {
+  sendJson(res, {{"error", {{"code", code}, {"message", message}}}}, status);
+}
+
+std::int64_t pathId(const httplib::Request& req) {
+  try {
+    std::size_t used = 0;
+    std::int64_t id = std::stoll(req.matches[1].str(), &used);
+    if (used != req.matches[1].str().size() || id <= 0) throw std::invalid_argument("id");
+    return id;
+  } catch (const std::exception&) {
+    throw ApiError(400, "bad-request", "'" + req.matches[1].str() + "' is not an id");
+  }
+}
+
+std::int64_t queryInt(const httplib::Request& req, const char* key, std::int64_t fallback, std::int64_t min,
+                      std::int64_t max) {
+  if (!req.has_param(key)) return fallback;
+  std::string v = req.get_param_value(key);
+  try {
+    std::size_t used = 0;
+    std::int64_t n = std::stoll(v, &used);
+    if (used != v.size() || n < min || n > max) throw std::out_of_range(v);
+    return n;
+  } catch (const std::exception&) {
+    throw ApiError(400, "bad-request",
+                   std::string("query parameter '") + key + "' must be an integer in [" +
+                       std::to_string(min) + ", " + std::to_string(max) + "]");
+  }
+}
+
+nlohmann::json parseBody(const httplib::Request& req) {
+  if (req.body.empty()) return nlohmann::json::object();
+  try {
+    return nlohmann::json::parse(req.body);
+  } catch (const nlohmann::json::exception& e) {
+    throw ApiError(400, "bad-json", std::string("request body is not valid JSON: ") + e.what());
+  }
+}
+
+}  // namespace
+
+struct ApiServer::Impl {
+  Service& service;
+  std::string token;
+  std::string token_file;
+  httplib::Server server;
+
+  bool authorised(const httplib::Request& req) const {
+    auto it = req.headers.find("Authorization");
+    if (it == req.headers.end()) return false;
+    const std::string& v = it->second;
+    const std::string prefix = "Bearer ";
+    if (v.size() != prefix.size() + token.size() || v.compare(0, prefix.size(), prefix) != 0) return false;
+    // Constant-time compare.
+    unsigned diff = 0;
+    for (std::size_t i = 0; i < token.size(); ++i)
+      diff |= static_cast<unsigned>(v[prefix.size() + i] ^ token[i]);
+    return diff == 0;
+  }
+
+  using Handler = std::function<void(const httplib::Request&, httplib::Response&)>;
+
+  // Wraps a handler: JSON errors for ApiError and anything unexpected; the daemon is unaffected.
+  Handler wrap(Handler h, bool mutating) {
+    return [this, h, mutating](const httplib::Request& req, httplib::Response& res) {
+      if (mutating && !authorised(req)) {
+        sendError(res, 401, "unauthorised", "missing or wrong bearer token (see " + token_file + ")");
+        return;
+      }
+      try {
+        h(req, res);
+      } catch (const ApiError& e) {
+        sendError(res, e.status(), e.code(), e.what());
+      } catch (const nlohmann::json::exception& e) {
+        sendError(res, 400, "bad-request", e.what());
+      } catch (const std::exception& e) {
+        spdlog::error("api: {} {}: {}", req.method, req.path, e.what());
+        sendError(res, 500, "internal", e.what());
+      }
+    };
+  }
+
+  void routes() {
+    auto get = [this](const char* path, Handler h) { server.Get(path, wrap(std::move(h), false)); };
+    auto post = [this](const char* path, Handler h) { server.Post(path, wrap(std::move(h), true)); };
+    get("/api/v1/status", [this](const httplib::Request&, httplib::Response& res) {
+      auto s = service.status();
+      s["token_file"] = token_file;
+      sendJson(res, s);
+    });
+    get("/api/v1/devices",
+        [this](const httplib::Request&, httplib::Response& res) { sendJson(res, service.devices()); });
+    get("/api/v1/methods",
+        [this](const httplib::Request&, httplib::Response& res) { sendJson(res, service.methodsInfo()); });
+    get("/api/v1/specimens",
+        [this](const httplib::Request&, httplib::Response& res) { sendJson(res, service.listSpecimens()); });
+    post("/api/v1/specimens", [this](const httplib::Request& req, httplib::Response& res) {
+      sendJson(res, service.addSpecimen(parseBody(req)), 201);
+    });
+    get(R"(/api/v1/specimens/([^/]+))", [this](const httplib::Request& req, httplib::Response& res) {
+      sendJson(res, service.getSpecimen(pathId(req)));
+    });
+    get("/api/v1/runs", [this](const httplib::Request& req, httplib::Response& res) {
+      sendJson(res, service.listRuns(static_cast<int>(queryInt(req, "limit", 50, 1, 100000))));
+    });
+    post("/api/v1/runs", [this](const httplib::Request& req, httplib::Response& res) {
+      sendJson(res, service.submitRun(parseBody(req)), 201);
+    });
+    get(R"(/api/v1/runs/([^/]+))", [this](const httplib::Request& req, httplib::Response& res) {
+      sendJson(res, service.getRun(pathId(req)));
+    });
+    get(R"(/api/v1/runs/([^/]+)/samples)", [this](const httplib::Request& req, httplib::Response& res) {
+      std::int64_t id = pathId(req);
+      if (req.has_param("format") && req.get_param_value("format") == "csv") {
+        res.set_content(service.runSamplesCsv(id), "text/csv");
+        return;
+      }
+      sendJson(res, service.runSamples(id, queryInt(req, "after", -1, -1, INT64_MAX),
+                                       static_cast<int>(queryInt(req, "limit", 100000, 1, 10000000))));
+    });
+    get(R"(/api/v1/runs/([^/]+)/live)", [this](const httplib::Request& req, httplib::Response& res) {
+      sendJson(res, service.live(pathId(req), queryInt(req, "after", -1, -1, INT64_MAX),
+                                 static_cast<int>(queryInt(req, "wait_ms", 500, 0, 30000))));
+    });
+    get(R"(/api/v1/runs/([^/]+)/report-data)", [this](const httplib::Request& req, httplib::Response& res) {
+      sendJson(res, service.reportData(pathId(req)));
+    });
+    post(R"(/api/v1/runs/([^/]+)/abort)", [this](const httplib::Request& req, httplib::Response& res) {
+      sendJson(res, service.abortRun(pathId(req)));
+    });
+    post("/api/v1/estop", [this](const httplib::Request& req, httplib::Response& res) {
+      auto body = parseBody(req);
+      std::string reason = body.is_object() && body.contains("reason") && body["reason"].is_string()
+                               ? body["reason"].get<std::string>()
+                               : "";
+      sendJson(res, service.estop(reason));
+    });
+    post("/api/v1/estop/reset",
+         [this](const httplib::Request&, httplib::Response& res) { sendJson(res, service.resetEstop()); });
+    server.set_error_handler([](const httplib::Request& req, httplib::Response& res) {
+      if (res.body.empty()) {
+        sendError(res, res.status, res.status == 404 ? "not-found" : "error",
+                  res.status == 404 ? "no such endpoint: " + req.method + " " + req.path : "request failed");
+      }
+    });
+    server.set_payload_max_length(1 << 20);
+    server.set_read_timeout(5, 0);
+    server.set_write_timeout(5, 0);
+  }
+};
+
+ApiServer::ApiServer(Service& service, std::string token, std::string token_file)
+    : impl_(new Impl{service, std::move(token), std::move(token_file), {}}) {
+  impl_->routes();
+}
+
+ApiServer::~ApiServer() {
+  stop();
+}
+
+int ApiServer::bind(const std::string& host, int port) {
+  if (port == 0) {
+    int p = impl_->server.bind_to_any_port(host.c_str());
+    if (p < 0) throw std::runtime_error("cannot bind " + host + " to any port");
+    return p;
+  }
+  if (!impl_->server.bind_to_port(host.c_str(), port)) {
+    throw std::runtime_error("cannot listen on " + host + ":" + std::to_string(port) +
+                             " (address in use or not available)");
+  }
+  return port;
+}
+
+void ApiServer::serve() {
+  impl_->server.listen_after_bind();
+}
+void ApiServer::stop() {
+  if (impl_) impl_->server.stop();
+}
+
+std::string writeTokenFile(const std::string& path) {
+  std::random_device rd;
+  std::string token;
+  static const char* hex = "0123456789abcdef";
+  for (int i = 0; i < 32; ++i) {
+    unsigned v = rd();
+    token += hex[v & 15];
+    token += hex[(v >> 4) & 15];
+  }
+  ::unlink(path.c_str());
+  int fd = ::open(path.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_TRUNC, 0600);
+  if (fd < 0) throw std::runtime_error("cannot write token file '" + path + "'");
+  ::fchmod(fd, 0600);
+  std::string line = token + "\n";
+  bool ok = ::write(fd, line.data(), line.size()) == static_cast<ssize_t>(line.size());
+  ::close(fd);
+  if (!ok) throw std::runtime_error("cannot write token file '" + path + "'");
+  return token;
+}
+
+}  // namespace metabench::daemon

@@ -1,0 +1,33 @@
+// The local HTTP/JSON API of metabenchd (documented in README.md "API").
+//
+// Reads are open to local clients; every mutating request (POST) needs "Authorization: Bearer <token>",
+// with the token the daemon writes at start to a file only its user can read. Errors are JSON
+// {"error": {"code": "...", "message": "..."}} with a 4xx status (5xx only for internal faults).
+#pragma once
+
+#include <memory>
+#include <string>
+
+#include "daemon/service.h"
+
+namespace metabench::daemon {
+
+class ApiServer {
+ public:
+  ApiServer(Service& service, std::string token, std::string token_file);
+  ~ApiServer();
+  // Binds host:port; throws std::runtime_error when the address cannot be bound. Port 0 picks a free port.
+  int bind(const std::string& host, int port);
+  // Serves until stop(); blocks.
+  void serve();
+  void stop();
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+// Creates a fresh random token and writes it to `path` with mode 0600. Throws std::runtime_error.
+std::string writeTokenFile(const std::string& path);
+
+}  // namespace metabench::daemon

@@ -1,0 +1,63 @@
+// The bench: the clock, the simulated world (on a simulated bench), the devices built from the config, and
+// the safety supervisor that guards them. Built once at daemon start; a failure to build is a setup error.
+#pragma once
+
+#include <map>
+#include <memory>
+#include <string>
+
+#include "config/bench_config.h"
+#include "daemon/safety.h"
+#include "drivers/registry.h"
+#include "sim/clock.h"
+#include "sim/world.h"
+
+namespace metabench::daemon {
+
+// The virtual lab's hidden "as printed" deviations and placement, from [world].
+struct WorldSettings {
+  std::uint64_t seed = 42;
+  double frame_compliance_mm_per_n = 0.002;
+  double contact_mm = 5.0;              // where the mounted specimen is touched along the stage axis
+  double youngs_modulus_factor = 1.15;  // as printed / nominal
+  double thickness_factor = 1.02;
+  double hysteresis = 0.17;            // loss factor of the virtual specimen
+  double damping_n_s_per_mm = 0.0005;  // viscous term
+};
+
+class Bench {
+ public:
+  // Builds and opens the devices. Throws config::ConfigError (bad config) or drivers::DeviceSetupError.
+  // `time_override` replaces [bench] time when set.
+  Bench(config::BenchConfig config, std::string config_text,
+        std::optional<config::TimeBase> time_override = {});
+  ~Bench();
+
+  const config::BenchConfig& config() const { return config_; }
+  const std::string& configText() const { return config_text_; }
+  sim::Clock& clock() { return *clock_; }
+  bool simulatedTime() const { return clock_->simulated(); }
+  // The simulated world, or nullptr on a bench with real devices only.
+  sim::World* world() { return world_.get(); }
+  const WorldSettings& worldSettings() const { return world_settings_; }
+
+  drivers::ForceGauge& gauge() { return *gauge_; }
+  drivers::LinearStage& stage() { return *stage_; }
+  drivers::Camera* camera() { return camera_; }
+  SafetySupervisor& safety() { return *safety_; }
+  const std::map<std::string, std::unique_ptr<drivers::Device>>& devices() const { return devices_; }
+
+ private:
+  config::BenchConfig config_;
+  std::string config_text_;
+  std::unique_ptr<sim::Clock> clock_;
+  WorldSettings world_settings_;
+  std::unique_ptr<sim::World> world_;
+  std::map<std::string, std::unique_ptr<drivers::Device>> devices_;
+  drivers::ForceGauge* gauge_ = nullptr;
+  drivers::LinearStage* stage_ = nullptr;
+  drivers::Camera* camera_ = nullptr;
+  std::unique_ptr<SafetySupervisor> safety_;
+};
+
+}  // namespace metabench::daemon

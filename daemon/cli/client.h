@@ -1,0 +1,41 @@
+// A small client of metabenchd's HTTP API with timeouts and readable errors.
+#pragma once
+
+#include <stdexcept>
+#include <string>
+
+#include <nlohmann/json.hpp>
+
+#include "daemon/cli/commands.h"
+
+namespace metabench::cli {
+
+// An error to show the user; `exit_code` is what the command returns (1 by default, 3 unreachable daemon).
+class CliError : public std::runtime_error {
+ public:
+  CliError(const std::string& message, int exit_code = 1)
+      : std::runtime_error(message), exit_code_(exit_code) {}
+  int exitCode() const { return exit_code_; }
+
+ private:
+  int exit_code_;
+};
+
+class Client {
+ public:
+  explicit Client(const Context& ctx);
+  // GET / POST a JSON endpoint (path below /api/v1). Throws CliError with the daemon's message on 4xx/5xx.
+  nlohmann::json get(const std::string& path, double timeout_s = 30);
+  nlohmann::json post(const std::string& path, const nlohmann::json& body, double timeout_s = 30);
+  std::string getText(const std::string& path, double timeout_s = 300);
+
+ private:
+  std::string token();
+  std::string host_;
+  int port_ = 0;
+  std::string base_;
+  std::string token_file_;
+  std::string token_;
+};
+
+}  // namespace metabench::cli

@@ -1,0 +1,77 @@
+// A test method: its parameters, how it turns a specimen into a checked plan (with the prediction), how it
+// mounts the virtual specimen on a simulated bench, and how it computes results from the recorded samples.
+#pragma once
+
+#include <memory>
+#include <optional>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "daemon/bench.h"
+#include "daemon/plan.h"
+#include "sim/params.h"
+
+struct sqlite3;
+
+namespace metabench::daemon {
+
+// Refusal before anything moves: bad parameters, limits beyond the bench, a dry run that would trip.
+class MethodError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+struct SpecimenInfo {
+  std::int64_t id = 0;
+  std::string label;
+  std::string cell_type;
+  std::string model;
+  sim::ParamValues params;
+  std::string material;
+};
+
+struct ResultRow {
+  std::string name;
+  std::string source;  // measured, predicted, sim_truth
+  std::optional<double> value;
+  std::string unit;
+};
+
+struct Prepared {
+  Plan plan;
+  nlohmann::json params;             // resolved method parameters, frozen into the run
+  std::vector<ResultRow> predicted;  // the simulator's prediction for the nominal specimen
+  std::vector<ResultRow> truth;      // simulated bench only: the virtual specimen's hidden truth
+  nlohmann::json dry_run;            // what the dry run checked, for the run record
+};
+
+struct RunSamples {
+  std::vector<double> deflection_mm, force_n, position_mm;
+  std::vector<int> phase;
+};
+
+class Method {
+ public:
+  virtual ~Method() = default;
+  virtual std::string name() const = 0;
+  virtual std::string summary() const = 0;
+  virtual const std::vector<sim::ParamSpec>& params() const = 0;
+  // Resolves parameters, builds the plan, checks it against the bench (dry run on the simulator).
+  // Throws MethodError with the reason. Any thread; the bench is only read.
+  virtual Prepared prepare(const SpecimenInfo& specimen, const sim::ParamValues& given,
+                           Bench& bench) const = 0;
+  // On a simulated bench, before execution: mount the virtual specimen for this specimen.
+  virtual void mount(const SpecimenInfo& specimen, const Prepared& prepared, Bench& bench) const = 0;
+  // After a completed execution: measured results from the recorded samples.
+  virtual std::vector<ResultRow> analyse(const SpecimenInfo& specimen, const Prepared& prepared,
+                                         const RunSamples& samples) const = 0;
+};
+
+// The method table.
+const std::vector<std::unique_ptr<Method>>& methods();
+const Method* findMethod(const std::string& name);
+
+}  // namespace metabench::daemon

@@ -1,0 +1,192 @@
+// The spring test method.
+#include "daemon/methods/spring_method.h"
+
+#include <algorithm>
+#include <cmath>
+#include <sstream>
+
+#include "analysis/spring/spring_features.h"
+#include "sim/spring/virtual_spring.h"
+
+namespace metabench::daemon {
+
+namespace {
+
+std::string fmt(double v) {
+  std::ostringstream out;
+  out.precision(4);
+  out << v;
+  return out.str();
+}
+
+const std::vector<sim::ParamSpec> kSpringParams = {
+    {"speed_mm_s", 1.0, 0.001, 1000, "stroke speed (displacement control)"},
+    {"approach_speed_mm_s", 2.0, 0.001, 1000, "speed while seeking contact and retracting"},
+    {"max_force_n", 20.0, 1e-6, 1e12, "run force limit: |force| above it stops the stage"},
+    {"travel_mm", 0.0, 0.0, 1000, "stroke length from contact; 0 = 1.3 x the predicted second stable state"},
+    {"contact_force_n", 0.0, 0.0, 1000,
+     "force that counts as contact; 0 = the bench's [safety] contact_force_n"},
+    {"start_mm", -1e9, -1e9, 1e9,
+     "stage position the approach starts from; default: the stage's lower limit"},
+    {"search_mm", 20.0, 0.01, 1000, "longest approach before giving up on contact"},
+    {"sample_rate_hz", 0.0, 0.0, 100000, "sampling rate; 0 = the bench's sample_rate_hz"},
+};
+
+std::vector<ResultRow> rowsOf(const analysis::SpringQuantities& q, const std::string& source) {
+  auto v = [](double x) -> std::optional<double> {
+    if (!std::isfinite(x)) return std::nullopt;
+    return x;
+  };
+  return {{"charge_force_n", source, v(q.charge_force_n), "N"},
+          {"trigger_force_n", source, q.bistable ? v(q.trigger_force_n) : std::nullopt, "N"},
+          {"stroke_mm", source, q.bistable ? v(q.stroke_mm) : std::nullopt, "mm"},
+          {"charge_energy_mj", source, q.bistable ? v(q.charge_energy_mj) : std::nullopt, "mJ"},
+          {"trigger_energy_mj", source, q.bistable ? v(q.trigger_energy_mj) : std::nullopt, "mJ"},
+          {"output_energy_mj", source, q.bistable ? v(q.output_energy_mj) : std::nullopt, "mJ"},
+          {"bistable", source, q.bistable ? 1.0 : 0.0, ""}};
+}
+
+sim::SpringDeviation virtualDeviations(const WorldSettings& w) {
+  sim::SpringDeviation d;
+  d.youngs_factor = w.youngs_modulus_factor;
+  d.thickness_factor = w.thickness_factor;
+  d.hysteresis_eta = w.hysteresis;
+  d.viscous_n_s_per_mm = w.damping_n_s_per_mm;
+  return d;
+}
+
+std::shared_ptr<sim::VirtualSpring> virtualSpecimen(const SpecimenInfo& specimen, const WorldSettings& w) {
+  try {
+    return std::make_shared<sim::VirtualSpring>(specimen.model.empty() ? "bit-cell" : specimen.model,
+                                                specimen.params, virtualDeviations(w));
+  } catch (const sim::ParamError& e) {
+    throw MethodError(std::string("virtual specimen: ") + e.what());
+  }
+}
+
+}  // namespace
+
+const std::vector<SpringQuantity>& springQuantityNames() {
+  static const std::vector<SpringQuantity> names = {{"charge_force_n", "N"},
+                                                    {"trigger_force_n", "N"},
+                                                    {"stroke_mm", "mm"},
+                                                    {"charge_energy_mj", "mJ"},
+                                                    {"trigger_energy_mj", "mJ"},
+                                                    {"output_energy_mj", "mJ"},
+                                                    {"bistable", ""}};
+  return names;
+}
+
+const std::vector<sim::ParamSpec>& SpringMethod::params() const {
+  return kSpringParams;
+}
+
+std::unique_ptr<sim::SpringModel> specimenSpringModel(const SpecimenInfo& specimen) {
+  if (specimen.cell_type != "bistable_spring") {
+    throw MethodError("the spring method needs a bistable_spring specimen; " + specimen.label + " is a " +
+                      specimen.cell_type);
+  }
+  try {
+    return sim::makeSpringModel(specimen.model.empty() ? "bit-cell" : specimen.model, specimen.params);
+  } catch (const sim::ParamError& e) {
+    throw MethodError(std::string("specimen parameters: ") + e.what());
+  }
+}
+
+Prepared SpringMethod::prepare(const SpecimenInfo& specimen, const sim::ParamValues& given,
+                               Bench& bench) const {
+  sim::ParamValues p;
+  try {
+    p = sim::resolveParams(kSpringParams, given);
+  } catch (const sim::ParamError& e) {
+    throw MethodError(e.what());
+  }
+  const auto& cfg = bench.config();
+  drivers::TravelLimits travel = bench.safety().machineTravel();
+  if (p["start_mm"] == -1e9) p["start_mm"] = travel.min_mm;
+  if (p["contact_force_n"] == 0) p["contact_force_n"] = cfg.safety.contact_force_n;
+  if (p["sample_rate_hz"] == 0) p["sample_rate_hz"] = cfg.sample_rate_hz;
+  if (p["sample_rate_hz"] > bench.gauge().maxRateHz()) {
+    throw MethodError("sample_rate_hz " + fmt(p["sample_rate_hz"]) + " Hz exceeds the gauge's " +
+                      fmt(bench.gauge().maxRateHz()) + " Hz");
+  }
+
+  // The prediction for the nominal specimen doubles as the dry run.
+  auto model = specimenSpringModel(specimen);
+  double travel_mm = p["travel_mm"];
+  analysis::SpringPrediction prediction = analysis::predictSpring(*model, model->travelMm(), 400);
+  if (travel_mm == 0) {
+    double second =
+        prediction.quantities.bistable ? prediction.quantities.stroke_mm : model->travelMm() / 1.3;
+    travel_mm = std::max(1.3 * second, model->travelMm());
+    p["travel_mm"] = travel_mm;
+  }
+  if (travel_mm != model->travelMm()) prediction = analysis::predictSpring(*model, travel_mm, 400);
+  double predicted_peak = 0;
+  for (const auto* curve : {&prediction.forward, &prediction.back}) {
+    for (const auto& pt : *curve) predicted_peak = std::max(predicted_peak, std::abs(pt.f_n));
+  }
+
+  Prepared out;
+  Plan& plan = out.plan;
+  plan.sample_rate_hz = p["sample_rate_hz"];
+  plan.frame_compliance_mm_per_n = cfg.frame_compliance_mm_per_n;
+  plan.limits.max_force_n = p["max_force_n"];
+  plan.limits.min_position_mm = bench.stage().travel().min_mm;
+  plan.limits.max_position_mm = std::max(p["start_mm"] + p["search_mm"] + travel_mm, bench.stage().travel().min_mm);
+  plan.limits.max_speed_mm_s = std::max(p["speed_mm_s"], p["approach_speed_mm_s"]);
+  if (std::string why = bench.safety().validate(plan.limits); !why.empty()) throw MethodError(why);
+  if (p["start_mm"] < travel.min_mm || p["start_mm"] > travel.max_mm) {
+    throw MethodError("start_mm " + fmt(p["start_mm"]) + " mm is outside the stage travel");
+  }
+  if (predicted_peak > p["max_force_n"]) {
+    throw MethodError("dry run: the predicted peak force " + fmt(predicted_peak) + " N exceeds max_force_n " +
+                      fmt(p["max_force_n"]) + " N; raise max_force_n or check the specimen");
+  }
+  if (p["contact_force_n"] >= p["max_force_n"])
+    throw MethodError("contact_force_n must be below max_force_n");
+
+  double start = p["start_mm"];
+  plan.steps = {
+      {StepKind::kMove, Phase::kSetup, start, false, p["approach_speed_mm_s"], 0, 0, false, "go to start"},
+      {StepKind::kTare, Phase::kSetup, 0, false, 0, 0, 0, false, "tare gauge"},
+      {StepKind::kMoveUntil, Phase::kApproach, start + p["search_mm"], false, p["approach_speed_mm_s"],
+       p["contact_force_n"], 0, true, "approach to contact"},
+      {StepKind::kMove, Phase::kPush, travel_mm, true, p["speed_mm_s"], 0, 0, true, "push through the snap"},
+      {StepKind::kMove, Phase::kReturn, 0, true, p["speed_mm_s"], 0, 0, true,
+       "return to the first stable state"},
+      {StepKind::kMove, Phase::kRetract, start, false, p["approach_speed_mm_s"], 0, 0, true, "retract"},
+  };
+  out.params = p;
+  out.predicted = rowsOf(prediction.quantities, "predicted");
+  out.dry_run = {{"predicted_peak_force_n", predicted_peak},
+                 {"max_force_n", p["max_force_n"]},
+                 {"bench_force_limit_n", bench.safety().machineMaxForceN()},
+                 {"travel_window_mm", {plan.limits.min_position_mm, plan.limits.max_position_mm}},
+                 {"stage_travel_mm", {travel.min_mm, travel.max_mm}}};
+  if (bench.world()) {
+    auto virt = virtualSpecimen(specimen, bench.worldSettings());
+    out.truth = rowsOf(analysis::virtualSpringTruth(*virt, travel_mm, 4000).quantities, "sim_truth");
+  }
+  return out;
+}
+
+void SpringMethod::mount(const SpecimenInfo& specimen, const Prepared&, Bench& bench) const {
+  bench.world()->mount(virtualSpecimen(specimen, bench.worldSettings()), bench.worldSettings().contact_mm);
+}
+
+std::vector<ResultRow> SpringMethod::analyse(const SpecimenInfo&, const Prepared&,
+                                             const RunSamples& s) const {
+  std::vector<analysis::CurvePoint> forward, back;
+  for (std::size_t i = 0; i < s.force_n.size(); ++i) {
+    if (s.phase[i] == static_cast<int>(Phase::kPush)) forward.push_back({s.deflection_mm[i], s.force_n[i]});
+    if (s.phase[i] == static_cast<int>(Phase::kReturn)) back.push_back({s.deflection_mm[i], s.force_n[i]});
+  }
+  if (forward.size() < 10 || back.size() < 10) {
+    throw std::runtime_error("too few samples on the stroke (" + std::to_string(forward.size()) + " push, " +
+                             std::to_string(back.size()) + " return)");
+  }
+  return rowsOf(analysis::springQuantities(forward, back), "measured");
+}
+
+}  // namespace metabench::daemon

@@ -1,0 +1,68 @@
+// The record bus: the run engine publishes samples and events; storage, the live buffer and any other
+// subscriber receive them on the publishing (sampler) thread, so subscribers must be quick and non-blocking.
+#pragma once
+
+#include <condition_variable>
+#include <deque>
+#include <mutex>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "daemon/records.h"
+
+namespace metabench::daemon {
+
+class RecordSubscriber {
+ public:
+  virtual ~RecordSubscriber() = default;
+  virtual void onSamples(const SampleRecord* rows, std::size_t count) = 0;
+  virtual void onEvent(const EventRecord& event) = 0;
+};
+
+// Subscribe before a run starts; the list is not changed while publishing.
+class RecordBus {
+ public:
+  void subscribe(RecordSubscriber* s) { subscribers_.push_back(s); }
+  void publish(const SampleRecord* rows, std::size_t count) {
+    for (auto* s : subscribers_) s->onSamples(rows, count);
+  }
+  void publish(const EventRecord& e) {
+    for (auto* s : subscribers_) s->onEvent(e);
+  }
+
+ private:
+  std::vector<RecordSubscriber*> subscribers_;
+};
+
+// What clients see of the run in progress: the newest samples (a bounded ring) and its progress.
+// Threads: the sampler writes, API threads read and wait.
+class LiveBuffer final : public RecordSubscriber {
+ public:
+  explicit LiveBuffer(std::size_t capacity = 20000) : capacity_(capacity) {}
+
+  void onSamples(const SampleRecord* rows, std::size_t count) override;
+  void onEvent(const EventRecord& event) override;
+  void beginRun(std::int64_t run_id, std::size_t step_count);
+  void setStep(std::size_t index, double fraction);
+  void endRun(const std::string& state);
+
+  // Samples of `run_id` with seq > after (at most `limit`), waiting up to wait_ms for new ones.
+  // Returns {"run": id, "state": .., "step": .., "steps": .., "progress": 0..1, "samples": [[seq, t_s,
+  // position_mm, force_n, phase], ...], "events": [...], "last_seq": n}.
+  nlohmann::json poll(std::int64_t run_id, std::int64_t after, std::size_t limit, int wait_ms);
+
+ private:
+  std::size_t capacity_;
+  std::mutex mutex_;
+  std::condition_variable changed_;
+  std::int64_t run_id_ = 0;
+  std::string state_ = "idle";
+  std::size_t step_ = 0, steps_ = 0;
+  double fraction_ = 0;
+  std::deque<SampleRecord> ring_;
+  std::vector<EventRecord> events_;
+  std::int64_t last_seq_ = -1;
+};
+
+}  // namespace metabench::daemon

@@ -1,0 +1,41 @@
+// The records a run emits (start, sample, event, stop). The record bus carries them to subscribers:
+// storage, the live stream, CLI progress. Every reading carries its timestamps and units in its field names.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+namespace metabench::daemon {
+
+// Phases of a run, stored as integers in `samples.phase` (documented in the README schema section).
+enum class Phase : int {
+  kSetup = 0,
+  kApproach = 1,
+  kPush = 2,
+  kReturn = 3,
+  kRetract = 4,
+  kHold = 5,
+  kCycle = 6
+};
+const char* phaseName(Phase phase);
+
+struct SampleRecord {
+  std::int64_t run_id = 0;
+  std::int64_t seq = 0;      // 0, 1, 2, ... per run, no gaps
+  double t_s = 0;            // bench monotonic time since the run started
+  double position_mm = 0;    // stage position as read back
+  double force_n = 0;        // gauge force, compression positive
+  double deflection_mm = 0;  // position minus contact position minus frame compliance * force
+  std::int32_t cycle = 0;
+  Phase phase = Phase::kSetup;
+};
+
+struct EventRecord {
+  std::int64_t run_id = 0;
+  double t_s = 0;
+  std::string kind;  // contact, snap, limit, fault, estop, abort, checkpoint, info
+  std::string detail;
+};
+
+}  // namespace metabench::daemon

@@ -1,0 +1,28 @@
+// Run states and the one transition table that every state change goes through.
+//
+//            start             finish
+//   queued ─────────► running ─────────► completed
+//     │                 │  │
+//     │ abort           │  │ fail
+//     ▼                 │  └──────────► failed
+//   aborted ◄───────────┘ abort
+//
+//   queued / running ── recover (daemon restarted) ──► interrupted
+#pragma once
+
+#include <optional>
+#include <string>
+
+namespace metabench::daemon {
+
+enum class RunState { kQueued, kRunning, kCompleted, kAborted, kFailed, kInterrupted };
+enum class RunEvent { kStart, kFinish, kAbort, kFail, kRecover };
+
+const char* runStateName(RunState state);
+const char* runEventName(RunEvent event);
+std::optional<RunState> parseRunState(const std::string& name);
+// The next state, or nullopt when `event` is not allowed in `state`.
+std::optional<RunState> nextRunState(RunState state, RunEvent event);
+bool isFinal(RunState state);
+
+}  // namespace metabench::daemon

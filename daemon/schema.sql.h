@@ -1,0 +1,100 @@
+// The database schema, version 1. Documented for users in README.md ("Database schema").
+#pragma once
+
+namespace metabench::daemon {
+
+inline constexpr const char* kSchemaV1 = R"SQL(
+CREATE TABLE IF NOT EXISTS meta (
+  key   TEXT PRIMARY KEY,
+  value TEXT NOT NULL
+);
+CREATE TABLE IF NOT EXISTS specimens (
+  id          INTEGER PRIMARY KEY,
+  label       TEXT NOT NULL UNIQUE,
+  cell_type   TEXT NOT NULL,                -- bistable_spring, fold_cell, mechanism
+  model       TEXT NOT NULL,                -- simulator model, e.g. bit-cell, curved-beam
+  params      TEXT NOT NULL,                -- JSON object of nominal geometry/material parameters (units in keys)
+  material    TEXT NOT NULL DEFAULT '',
+  printer     TEXT NOT NULL DEFAULT '',
+  batch       TEXT NOT NULL DEFAULT '',
+  notes       TEXT NOT NULL DEFAULT '',
+  created_at  TEXT NOT NULL                 -- ISO 8601 UTC
+);
+CREATE TABLE IF NOT EXISTS runs (
+  id             INTEGER PRIMARY KEY,
+  specimen_id    INTEGER NOT NULL REFERENCES specimens(id),
+  method         TEXT NOT NULL,             -- spring, ...
+  method_params  TEXT NOT NULL,             -- JSON: the method's resolved parameters, frozen at submission
+  bench_config   TEXT NOT NULL,             -- the bench config file text, frozen at submission
+  plan           TEXT NOT NULL,             -- JSON: the steps the engine executed
+  state          TEXT NOT NULL,             -- queued, running, completed, aborted, failed, interrupted
+  error          TEXT NOT NULL DEFAULT '',
+  calibration_id INTEGER REFERENCES calibrations(id),
+  created_at     TEXT NOT NULL,
+  started_at     TEXT,
+  ended_at       TEXT,
+  sample_count   INTEGER NOT NULL DEFAULT 0
+);
+CREATE INDEX IF NOT EXISTS runs_by_specimen ON runs(specimen_id);
+CREATE TABLE IF NOT EXISTS samples (
+  run_id        INTEGER NOT NULL,
+  seq           INTEGER NOT NULL,           -- 0, 1, 2, ... without gaps
+  t_s           REAL NOT NULL,              -- seconds since the run started (bench monotonic clock)
+  position_mm   REAL NOT NULL,              -- stage position read back
+  force_n       REAL NOT NULL,              -- compression positive
+  deflection_mm REAL NOT NULL,              -- position - contact - frame compliance * force
+  cycle         INTEGER NOT NULL DEFAULT 0,
+  phase         INTEGER NOT NULL,           -- 0 setup, 1 approach, 2 push, 3 return, 4 retract, 5 hold, 6 cycle
+  PRIMARY KEY (run_id, seq)
+) WITHOUT ROWID;
+CREATE TABLE IF NOT EXISTS events (
+  id      INTEGER PRIMARY KEY,
+  run_id  INTEGER NOT NULL,
+  t_s     REAL NOT NULL,
+  kind    TEXT NOT NULL,                    -- contact, limit, fault, estop, abort, refused, info, ...
+  detail  TEXT NOT NULL DEFAULT ''
+);
+CREATE INDEX IF NOT EXISTS events_by_run ON events(run_id);
+CREATE TABLE IF NOT EXISTS results (
+  run_id  INTEGER NOT NULL,
+  name    TEXT NOT NULL,                    -- charge_force_n, stroke_mm, ...
+  source  TEXT NOT NULL,                    -- measured, predicted, sim_truth (simulated bench only)
+  value   REAL,                             -- NULL when it cannot be computed (e.g. not bistable)
+  unit    TEXT NOT NULL,
+  PRIMARY KEY (run_id, name, source)
+);
+CREATE TABLE IF NOT EXISTS tracks (
+  run_id    INTEGER NOT NULL,
+  frame     INTEGER NOT NULL,
+  t_s       REAL NOT NULL,
+  marker_id INTEGER NOT NULL,
+  x_px      REAL NOT NULL,
+  y_px      REAL NOT NULL,
+  x_mm      REAL,
+  y_mm      REAL,
+  PRIMARY KEY (run_id, frame, marker_id)
+) WITHOUT ROWID;
+CREATE TABLE IF NOT EXISTS cycles (
+  run_id        INTEGER NOT NULL,
+  cycle         INTEGER NOT NULL,
+  peak_force_n  REAL,
+  min_force_n   REAL,
+  energy_mj     REAL,
+  hysteresis_mj REAL,
+  stiffness_n_per_mm REAL,
+  PRIMARY KEY (run_id, cycle)
+) WITHOUT ROWID;
+CREATE TABLE IF NOT EXISTS calibrations (
+  id          INTEGER PRIMARY KEY,
+  cell_type   TEXT NOT NULL,
+  material    TEXT NOT NULL DEFAULT '',
+  printer     TEXT NOT NULL DEFAULT '',
+  params      TEXT NOT NULL,                -- JSON: {"name": {"value": v, "sigma": s, "unit": u}}
+  residual    REAL,
+  runs        TEXT NOT NULL,                -- JSON array of run ids it was fitted from
+  supersedes  INTEGER REFERENCES calibrations(id),
+  created_at  TEXT NOT NULL
+);
+)SQL";
+
+}  // namespace metabench::daemon

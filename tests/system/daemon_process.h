@@ -1,0 +1,123 @@
+// Test helper: runs metabenchd as a child process on a free loopback port, and runs the metabench CLI.
+#pragma once
+
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <stdexcept>
+#include <string>
+#include <thread>
+#include <vector>
+
+namespace metabench::testing {
+
+inline std::filesystem::path tempDir(const std::string& name) {
+  auto dir =
+      std::filesystem::temp_directory_path() / ("metabench-" + name + "-" + std::to_string(::getpid()));
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir);
+  return dir;
+}
+
+inline void writeFile(const std::filesystem::path& path, const std::string& text) {
+  std::ofstream(path) << text;
+}
+
+inline std::string readFile(const std::filesystem::path& path) {
+  std::ifstream in(path);
+  std::stringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+struct CommandResult {
+  int exit_code;
+  std::string out;
+};
+
+// Runs a shell command line, capturing stdout (stderr goes to the test log).
+inline CommandResult runCommand(const std::string& command) {
+  FILE* pipe = ::popen(command.c_str(), "r");
+  if (!pipe) throw std::runtime_error("popen failed: " + command);
+  std::string out;
+  char buf[4096];
+  std::size_t n;
+  while ((n = std::fread(buf, 1, sizeof buf, pipe)) > 0) out.append(buf, n);
+  int status = ::pclose(pipe);
+  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, out};
+}
+
+class DaemonProcess {
+ public:
+  DaemonProcess(const std::filesystem::path& dir, const std::string& config_path, const std::string& db_path,
+                std::vector<std::string> extra = {})
+      : out_(dir / "daemon.out"), err_(dir / "daemon.err") {
+    std::vector<std::string> args = {METABENCHD_PATH, "--config",    config_path,   "--db", db_path,
+                                     "--listen",      "127.0.0.1:0", "--log-level", "warn"};
+    args.insert(args.end(), extra.begin(), extra.end());
+    pid_ = ::fork();
+    if (pid_ == 0) {
+      std::freopen(out_.c_str(), "w", stdout);
+      std::freopen(err_.c_str(), "w", stderr);
+      std::vector<char*> argv;
+      for (auto& a : args) argv.push_back(a.data());
+      argv.push_back(nullptr);
+      ::execv(argv[0], argv.data());
+      ::_exit(127);
+    }
+    auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(20);
+    while (std::chrono::steady_clock::now() < deadline) {
+      std::string text = readFile(out_);
+      auto pos = text.find("listening on ");
+      if (pos != std::string::npos && text.find('\n', pos) != std::string::npos) {
+        url_ = text.substr(pos + 13, text.find('\n', pos) - pos - 13);
+        port_ = std::stoi(url_.substr(url_.rfind(':') + 1));
+        return;
+      }
+      int status;
+      if (::waitpid(pid_, &status, WNOHANG) == pid_) {
+        exit_code_ = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+        pid_ = -1;
+        return;
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    throw std::runtime_error("metabenchd did not start: " + readFile(err_));
+  }
+  ~DaemonProcess() { stop(SIGTERM); }
+
+  bool running() const { return pid_ > 0; }
+  int exitCode() const { return exit_code_; }
+  std::string stderrText() const { return readFile(err_); }
+  const std::string& url() const { return url_; }
+  int port() const { return port_; }
+
+  // Sends `sig` and reaps the process.
+  void stop(int sig) {
+    if (pid_ <= 0) return;
+    ::kill(pid_, sig);
+    int status;
+    ::waitpid(pid_, &status, 0);
+    pid_ = -1;
+  }
+
+  // Runs the CLI against this daemon.
+  CommandResult cli(const std::string& args) const {
+    return runCommand("METABENCH_SERVER=" + url_ + " " + METABENCH_CLI_PATH + " " + args);
+  }
+
+ private:
+  std::filesystem::path out_, err_;
+  pid_t pid_ = -1;
+  int exit_code_ = 0;
+  std::string url_;
+  int port_ = 0;
+};
+
+}  // namespace metabench::testing

@@ -1,0 +1,135 @@
+// Storage: schema, batched sample writes, ordering of jobs after samples, recovery of interrupted runs.
+#include <gtest/gtest.h>
+
+#include <sqlite3.h>
+
+#include <unistd.h>
+
+#include <filesystem>
+
+#include "daemon/storage.h"
+
+using namespace metabench::daemon;
+
+namespace {
+
+std::string tempDb(const char* name) {
+  auto dir = std::filesystem::temp_directory_path() / ("metabench-test-" + std::to_string(::getpid()));
+  std::filesystem::create_directories(dir);
+  auto path = dir / name;
+  std::filesystem::remove(path);
+  std::filesystem::remove(path.string() + "-wal");
+  std::filesystem::remove(path.string() + "-shm");
+  return path.string();
+}
+
+std::int64_t scalar(Storage& s, const char* sql) {
+  return s.read([sql](sqlite3* db) {
+    Statement q(db, sql);
+    q.step();
+    return q.integer(0);
+  });
+}
+
+void addRun(Storage& s, const char* state) {
+  s.execute([state](sqlite3* db) {
+     exec(db,
+          "INSERT OR IGNORE INTO specimens(id, label, cell_type, model, params, created_at) VALUES(1, 'S-1', "
+          "'bistable_spring', 'bit-cell', '{}', 'now')");
+     Statement ins(
+         db,
+         "INSERT INTO runs(specimen_id, method, method_params, bench_config, plan, state, created_at) "
+         "VALUES(1, 'spring', '{}', '', '{}', ?, 'now')");
+     ins.bind(1, std::string(state));
+     ins.step();
+     return nlohmann::json(sqlite3_last_insert_rowid(db));
+   }).get();
+}
+
+}  // namespace
+
+TEST(Storage, CreatesVersionedSchemaInWalMode) {
+  auto path = tempDb("schema.db");
+  Storage s(path);
+  EXPECT_EQ(scalar(s, "SELECT CAST(value AS INTEGER) FROM meta WHERE key='schema_version'"), kSchemaVersion);
+  auto mode = s.read([](sqlite3* db) {
+    Statement q(db, "PRAGMA journal_mode");
+    q.step();
+    return q.text(0);
+  });
+  EXPECT_EQ(mode, "wal");
+  for (const char* table :
+       {"specimens", "runs", "samples", "events", "results", "tracks", "cycles", "calibrations"}) {
+    std::string sql = std::string("SELECT count(*) FROM sqlite_master WHERE name='") + table + "'";
+    EXPECT_EQ(scalar(s, sql.c_str()), 1) << table;
+  }
+}
+
+TEST(Storage, SamplesAreBatchedAndAllArrive) {
+  auto path = tempDb("batch.db");
+  Storage s(path, {.synchronous_full = false, .flush_interval_s = 0.02, .batch_rows = 1000});
+  addRun(s, "running");
+  std::vector<SampleRecord> rows(25000);
+  for (std::size_t i = 0; i < rows.size(); ++i)
+    rows[i] = {1, static_cast<std::int64_t>(i), i * 1e-3, 0.1 * i, 1.0, 0, 0, Phase::kPush};
+  for (std::size_t i = 0; i < rows.size(); i += 100) s.submitSamples(&rows[i], 100);
+  s.flush();
+  EXPECT_EQ(scalar(s, "SELECT count(*) FROM samples"), 25000);
+  EXPECT_EQ(scalar(s, "SELECT max(seq) FROM samples"), 24999);
+  auto st = s.stats();
+  EXPECT_EQ(st.samples_written, 25000u);
+  EXPECT_LT(st.transactions, 250u);  // batched, not one transaction per submit
+}
+
+TEST(Storage, JobsSeeEverySampleSubmittedBeforeThem) {
+  auto path = tempDb("order.db");
+  Storage s(path);
+  addRun(s, "running");
+  std::vector<SampleRecord> rows(500);
+  for (std::size_t i = 0; i < rows.size(); ++i)
+    rows[i] = {1, static_cast<std::int64_t>(i), 0, 0, 0, 0, 0, Phase::kPush};
+  s.submitSamples(rows.data(), rows.size());
+  auto seen = s.execute([](sqlite3* db) {
+                 Statement q(db, "SELECT count(*) FROM samples");
+                 q.step();
+                 return nlohmann::json(q.integer(0));
+               }).get();
+  EXPECT_EQ(seen.get<int>(), 500);
+}
+
+TEST(Storage, ReopeningMarksUnfinishedRunsInterrupted) {
+  auto path = tempDb("recover.db");
+  {
+    Storage s(path);
+    addRun(s, "running");
+    addRun(s, "queued");
+    addRun(s, "completed");
+    SampleRecord r{1, 0, 0, 0, 0, 0, 0, Phase::kPush};
+    s.submitSample(r);
+    s.flush();
+  }
+  Storage again(path);
+  EXPECT_EQ(again.recoveredRuns(), (std::vector<std::int64_t>{1, 2}));
+  EXPECT_EQ(scalar(again, "SELECT count(*) FROM runs WHERE state='interrupted'"), 2);
+  EXPECT_EQ(scalar(again, "SELECT sample_count FROM runs WHERE id=1"), 1);
+  EXPECT_EQ(scalar(again, "SELECT count(*) FROM runs WHERE state='completed'"), 1);
+}
+
+TEST(Storage, RefusesANewerSchemaAndGarbageFiles) {
+  auto path = tempDb("newer.db");
+  {
+    Storage s(path);
+    s.execute([](sqlite3* db) {
+       exec(db, "UPDATE meta SET value='99' WHERE key='schema_version'");
+       return nlohmann::json();
+     }).get();
+  }
+  EXPECT_THROW(Storage{path}, StorageError);
+  auto garbage = tempDb("garbage.db");
+  {
+    FILE* f = std::fopen(garbage.c_str(), "wb");
+    std::fputs("this is not a database, just some bytes that look like nothing at all.............", f);
+    std::fclose(f);
+  }
+  EXPECT_THROW(Storage{garbage}, StorageError);
+}
