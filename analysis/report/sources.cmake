@@ -1,3 +1,7 @@
 # Plots and reports (SVG, PNG): force-displacement, parameter-grid pictures.
 target_sources(metabench_analysis PRIVATE
+  report/canvas.cpp
+  report/spring_report.cpp
+  report/sweep_report.cpp
 )
+target_link_libraries(metabench_analysis PRIVATE opencv_core opencv_imgproc opencv_imgcodecs)

@@ -1,11 +1,200 @@
-// CLI commands of this group (see commands.h). Commands are added as their libraries land.
+// `metabench sim spring` and `metabench sim spring-sweep`: offline spring predictions, reports and the thesis
+// sweep.
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "analysis/report/spring_report.h"
+#include "analysis/spring/spring_features.h"
 #include "daemon/cli/commands.h"
+#include "sim/spring/spring_model.h"
 
 namespace metabench::cli {
 
+namespace {
+
+struct SpringOptions {
+  std::string model = sim::kDefaultSpringModel;
+  std::vector<std::string> sets;
+  std::string output;
+  double travel_mm = 0;
+  int points = 400;
+  bool json = false;
+};
+
+nlohmann::json number(double v) {
+  return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr);
+}
+
+nlohmann::json quantitiesJson(const analysis::SpringQuantities& q) {
+  return {{"charge_force_n", number(q.charge_force_n)},
+          {"trigger_force_n", number(q.trigger_force_n)},
+          {"stroke_mm", number(q.stroke_mm)},
+          {"charge_energy_mj", number(q.charge_energy_mj)},
+          {"trigger_energy_mj", number(q.trigger_energy_mj)},
+          {"output_energy_mj", number(q.output_energy_mj)},
+          {"bistable", q.bistable}};
+}
+
+std::string fmt(const char* f, double v) {
+  if (!std::isfinite(v)) return "-";
+  char buf[64];
+  std::snprintf(buf, sizeof buf, f, v);
+  return buf;
+}
+
+void printHuman(const std::string& model, const sim::ParamValues& params,
+                const analysis::SpringPrediction& p) {
+  std::cout << "spring model " << model << "\n\nparameters\n";
+  for (const auto& [k, v] : params) std::printf("  %-26s %12.6g\n", k.c_str(), v);
+  const auto& q = p.quantities;
+  std::cout << "\npredicted quantities\n";
+  std::printf("  %-26s %12s\n", "bistable", q.bistable ? "yes" : "no");
+  std::printf("  %-26s %12s N\n", "charge force", fmt("%.4g", q.charge_force_n).c_str());
+  std::printf("  %-26s %12s N\n", "trigger force", fmt("%.4g", q.trigger_force_n).c_str());
+  std::printf("  %-26s %12s mm\n", "stroke", fmt("%.4g", q.stroke_mm).c_str());
+  std::printf("  %-26s %12s mJ\n", "charge energy", fmt("%.4g", q.charge_energy_mj).c_str());
+  std::printf("  %-26s %12s mJ\n", "trigger energy", fmt("%.4g", q.trigger_energy_mj).c_str());
+  std::printf("  %-26s %12s mJ\n", "output energy", fmt("%.4g", q.output_energy_mj).c_str());
+  std::printf("  %-26s %12s mm\n", "travel", fmt("%.4g", p.forward.back().d_mm).c_str());
+  if (!q.bistable) std::cout << "\n(not bistable: trigger force, stroke and trigger energy are 0)\n";
+}
+
+int runSpring(const SpringOptions& o, const Context& ctx) {
+  sim::ParamValues given;
+  std::unique_ptr<sim::SpringModel> model;
+  try {
+    for (const auto& s : o.sets) {
+      auto [k, v] = sim::parseAssignment(s);
+      given[k] = v;
+    }
+    model = sim::makeSpringModel(o.model, given);
+  } catch (const sim::ParamError& e) {
+    std::cerr << "metabench sim spring: " << e.what() << "\n";
+    return 2;
+  }
+  const auto prediction = analysis::predictSpring(*model, o.travel_mm, o.points);
+  if (!o.output.empty()) {
+    try {
+      auto report = analysis::springReport("Predicted " + o.model + " spring", "metabench sim spring",
+                                           nullptr, &prediction);
+      std::string setting;
+      for (const auto& [k, v] : model->params()) setting += k + "=" + fmt("%g", v) + "  ";
+      report.note = setting;
+      analysis::writeForceDisplacementReport(report, o.output);
+    } catch (const std::invalid_argument& e) {
+      std::cerr << "metabench sim spring: " << e.what() << "\n";
+      return 2;
+    } catch (const std::exception& e) {
+      std::cerr << "metabench sim spring: " << e.what() << "\n";
+      return 1;
+    }
+  }
+  if (ctx.json) {
+    nlohmann::json curve = nlohmann::json::array();
+    for (const auto& p : prediction.forward) curve.push_back({p.d_mm, p.f_n});
+    for (const auto& p : prediction.back) curve.push_back({p.d_mm, p.f_n});
+    nlohmann::json out = {{"model", o.model},
+                          {"parameters", model->params()},
+                          {"results", quantitiesJson(prediction.quantities)},
+                          {"curve", curve}};
+    std::cout << out.dump() << "\n";
+  } else {
+    printHuman(o.model, model->params(), prediction);
+    if (!o.output.empty()) std::cout << "\nreport written to " << o.output << "\n";
+  }
+  return 0;
+}
+
+int runSweep(const std::string& dir, const Context& ctx) {
+  std::vector<analysis::SweepResult> results;
+  for (const auto& params : sim::thesisSpringSweep()) {
+    auto model = sim::makeSpringModel("bit-cell", params);
+    analysis::SweepResult r;
+    r.params = model->params();
+    r.predicted = analysis::predictSpring(*model, 0, 400).quantities;
+    results.push_back(std::move(r));
+  }
+  std::error_code ec;
+  std::filesystem::create_directories(dir, ec);
+  auto write = [&](const std::string& name, const std::string& text) {
+    const std::string path = (std::filesystem::path(dir) / name).string();
+    std::ofstream out(path);
+    out << text;
+    if (!out) throw std::runtime_error("cannot write '" + path + "'");
+    return path;
+  };
+  std::vector<std::string> files;
+  try {
+    files.push_back(write("spring_sweep.md", analysis::sweepTableMarkdown(results)));
+    files.push_back(write("spring_sweep.csv", analysis::sweepTableCsv(results)));
+    files.push_back(
+        write("spring_sweep.svg",
+              analysis::sweepGridSvg(results, false, "Bit-cell spring sweep (thesis 5.4.3), predicted")));
+  } catch (const std::exception& e) {
+    std::cerr << "metabench sim spring-sweep: " << e.what() << "\n";
+    return 1;
+  }
+  int bistable[3] = {0, 0, 0};
+  for (std::size_t i = 0; i < results.size(); ++i) bistable[i / 25] += results[i].predicted->bistable;
+  if (ctx.json) {
+    nlohmann::json out = {{"files", files},
+                          {"bistable", {{"20", bistable[0]}, {"30", bistable[1]}, {"40", bistable[2]}}}};
+    std::cout << out.dump() << "\n";
+  } else {
+    std::printf("75 springs predicted; bistable: %d of 25 at 20 deg, %d at 30 deg, %d at 40 deg\n",
+                bistable[0], bistable[1], bistable[2]);
+    for (const auto& f : files) std::cout << "wrote " << f << "\n";
+  }
+  return 0;
+}
+
+}  // namespace
+
 void registerSimSpringCommands(CLI::App& sim, Context& ctx) {
-  (void)sim;
-  (void)ctx;
+  auto opts = std::make_shared<SpringOptions>();
+  auto* spring =
+      sim.add_subcommand("spring", "predict a bistable spring's force-displacement curve and quantities");
+  spring->add_option("--model", opts->model, "spring model: bit-cell (default) or curved-beam")
+      ->check(CLI::IsMember(sim::springModelNames()));
+  spring->add_option("--set", opts->sets, "model parameter key=value (repeatable); see --list-params");
+  spring->add_option("-o,--output", opts->output, "write a report picture (.svg or .png)");
+  spring->add_option("--travel-mm", opts->travel_mm,
+                     "push stroke in mm (default: past the second stable state)");
+  spring->add_option("--points", opts->points, "samples each way")->check(CLI::Range(3, 200000));
+  spring->add_flag("--json", opts->json, "machine-readable JSON on stdout");
+  auto list = std::make_shared<bool>(false);
+  spring->add_flag("--list-params", *list, "print the model's parameters with defaults and ranges");
+  spring->callback([opts, &ctx, list]() {
+    if (opts->json) ctx.json = true;
+    if (*list) {
+      for (const auto& s : sim::springParamSpecs(opts->model)) {
+        std::printf("  %-26s default %-10g range [%g, %g]  %s\n", s.name.c_str(), s.fallback, s.min, s.max,
+                    s.help.c_str());
+      }
+      ctx.exit_code = 0;
+      return;
+    }
+    ctx.exit_code = runSpring(*opts, ctx);
+  });
+
+  auto dir = std::make_shared<std::string>(".");
+  auto json = std::make_shared<bool>(false);
+  auto* sweep =
+      sim.add_subcommand("spring-sweep", "predict the thesis's 75-spring sweep; write table and picture");
+  sweep->add_option("-o,--output", *dir, "output folder (default: current folder)");
+  sweep->add_flag("--json", *json, "machine-readable JSON on stdout");
+  sweep->callback([dir, json, &ctx]() {
+    if (*json) ctx.json = true;
+    ctx.exit_code = runSweep(*dir, ctx);
+  });
 }
 
 }  // namespace metabench::cli

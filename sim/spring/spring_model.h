@@ -34,4 +34,16 @@ const std::vector<ParamSpec>& springParamSpecs(const std::string& model);
 // Throws ParamError for an unknown model or bad parameters.
 std::unique_ptr<SpringModel> makeSpringModel(const std::string& model, const ParamValues& params);
 
+// The model a `bistable_spring` specimen uses unless it names another one.
+inline constexpr const char* kDefaultSpringModel = "bit-cell";
+
+// The thesis's 75-spring evaluation (seed, 5.4.3) as bit-cell parameter sets: arm angle {20, 30, 40} deg ×
+// bridge length {45, 55, 65, 75, 85} % of the wall distance × bridge strength {1.05 .. 1.85} × spring
+// thickness with the buckle {8 .. 40} % of the bridge length varied with it, spring thickness 0.18 mm.
+// Ordered arm angle, then bridge length, then strength (index = 25 a + 5 l + s). Only the swept keys and
+// thickness_mm are set; the rest take the bit-cell defaults.
+std::vector<ParamValues> thesisSpringSweep();
+// The strength level (0..4) of a sweep entry's bridge_thickness_factor; -1 when it is not a sweep value.
+int thesisStrengthLevel(double bridge_thickness_factor);
+
 }  // namespace metabench::sim

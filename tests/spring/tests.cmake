@@ -1,1 +1,6 @@
 # Tests of this area: metabench_test(...) calls.
+metabench_test(test_spring_models LABEL unit SOURCES spring/test_spring_models.cpp LIBS metabench_analysis)
+metabench_test(test_spring_features LABEL unit SOURCES spring/test_spring_features.cpp LIBS metabench_analysis)
+metabench_test(test_virtual_spring LABEL unit SOURCES spring/test_virtual_spring.cpp LIBS metabench_analysis)
+metabench_test(test_spring_report LABEL unit SOURCES spring/test_spring_report.cpp
+  LIBS metabench_analysis opencv_core opencv_imgcodecs)

@@ -1,0 +1,376 @@
+// Force-displacement report pictures and spring-sweep tables and heat maps.
+#include "analysis/report/spring_report.h"
+
+#include <algorithm>
+#include <cctype>
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <limits>
+#include <map>
+#include <sstream>
+#include <stdexcept>
+
+#include "analysis/report/canvas.h"
+
+namespace metabench::analysis {
+
+namespace {
+
+using draw::Anchor;
+using draw::Canvas;
+using draw::Color;
+using draw::Point;
+using draw::Stroke;
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+constexpr double kWidth = 1100, kHeight = 660;
+// Plot frame.
+constexpr double kPlotX = 84, kPlotY = 78, kPlotW = 620, kPlotH = 470;
+
+const Color kInk{33, 37, 41}, kGrey{108, 117, 125}, kGrid{226, 230, 234}, kFrame{173, 181, 189};
+// Measured: blues (push dark, return light); predicted: oranges, dashed.
+const Color kMeasPush{13, 71, 161}, kMeasReturn{66, 165, 245};
+const Color kPredPush{216, 67, 21}, kPredReturn{255, 152, 0};
+const Color kWhite{255, 255, 255}, kRowShade{246, 248, 250};
+
+std::string fmt(const char* f, double v) {
+  char buf[64];
+  std::snprintf(buf, sizeof buf, f, v);
+  return buf;
+}
+
+// A value with 3 significant figures, "-" for NaN.
+std::string sig3(double v) {
+  if (std::isnan(v)) return "-";
+  const double a = std::abs(v);
+  if (a == 0) return "0";
+  if (a >= 100) return fmt("%.0f", v);
+  if (a >= 10) return fmt("%.1f", v);
+  if (a >= 1) return fmt("%.2f", v);
+  return fmt("%.3f", v);
+}
+
+// Tick step: 1, 2 or 5 × 10^k giving about `target` intervals.
+double niceStep(double range, int target) {
+  if (!(range > 0)) return 1;
+  const double raw = range / target;
+  const double mag = std::pow(10, std::floor(std::log10(raw)));
+  const double f = raw / mag;
+  return (f < 1.5 ? 1 : f < 3.5 ? 2 : f < 7.5 ? 5 : 10) * mag;
+}
+
+std::string tickLabel(double v, double step) {
+  if (std::abs(v) < step * 1e-6) v = 0;
+  const int decimals = std::max(0, static_cast<int>(-std::floor(std::log10(step) + 1e-9)));
+  return fmt(("%." + std::to_string(decimals) + "f").c_str(), v);
+}
+
+struct Axes {
+  double x0, x1, y0, y1;  // data ranges
+  Point map(double d, double f) const {
+    return {kPlotX + (d - x0) / (x1 - x0) * kPlotW, kPlotY + kPlotH - (f - y0) / (y1 - y0) * kPlotH};
+  }
+};
+
+std::vector<const PlotSeries*> allSeries(const ReportData& r) {
+  return {&r.measured_push, &r.measured_return, &r.predicted_push, &r.predicted_return};
+}
+
+Axes fitAxes(const ReportData& r) {
+  double x0 = 0, x1 = 0, y0 = 0, y1 = 0;
+  bool any = false;
+  for (const PlotSeries* s : allSeries(r)) {
+    for (const auto& p : s->points) {
+      if (!std::isfinite(p.d_mm) || !std::isfinite(p.f_n)) continue;
+      x0 = std::min(x0, p.d_mm);
+      x1 = std::max(x1, p.d_mm);
+      y0 = std::min(y0, p.f_n);
+      y1 = std::max(y1, p.f_n);
+      any = true;
+    }
+  }
+  if (!any || x1 <= x0) x1 = x0 + 1;
+  if (y1 <= y0) y1 = y0 + 1;
+  const double pad = 0.06 * (y1 - y0);
+  return {x0, x1, y0 - pad, y1 + pad};
+}
+
+// Limits the force axis to what the key features need when the end of the stroke climbs far above them
+// (a spring pushed hard against its second stable state), so the interesting part keeps its resolution.
+void focusAxes(Axes& a, const ReportData& r) {
+  double peak = 0, valley = 0;
+  for (const PlotSeries* s : {&r.measured_push, &r.predicted_push}) {
+    // Largest force before the curve first goes below zero, and the most negative one.
+    bool crossed = false;
+    for (const auto& p : s->points) {
+      if (p.f_n < 0) crossed = true;
+      if (!crossed) peak = std::max(peak, p.f_n);
+      valley = std::min(valley, p.f_n);
+    }
+  }
+  if (peak > 0 && a.y1 > 2.2 * peak) {
+    a.y1 = 1.6 * peak;
+    a.y0 = std::min(a.y0, valley - 0.08 * (a.y1 - valley));
+  }
+}
+
+void drawSeries(Canvas& c, const Axes& a, const PlotSeries& s, const Color& color, bool dashed,
+                double width) {
+  std::vector<Point> pts;
+  pts.reserve(s.points.size());
+  for (const auto& p : s.points) {
+    if (std::isfinite(p.d_mm) && std::isfinite(p.f_n)) pts.push_back(a.map(p.d_mm, p.f_n));
+  }
+  c.polyline(pts, {color, width, dashed});
+}
+
+// Label placement around a marker.
+enum class Place { kAboveRight, kAboveLeft, kBelowRight };
+
+void marker(Canvas& c, const Axes& a, double d, double f, const Color& color, const std::string& label,
+            Place place) {
+  if (!std::isfinite(d) || !std::isfinite(f)) return;
+  if (f < a.y0 || f > a.y1 || d < a.x0 || d > a.x1) return;
+  const Point p = a.map(d, f);
+  Stroke ring{kWhite, 1.5};
+  c.circle(p.x, p.y, 4.5, color, &ring);
+  switch (place) {
+    case Place::kAboveRight:
+      c.text(p.x + 7, p.y - 8, label, 12, color, Anchor::kStart);
+      break;
+    case Place::kAboveLeft:
+      c.text(p.x - 7, p.y - 8, label, 12, color, Anchor::kEnd);
+      break;
+    case Place::kBelowRight:
+      c.text(p.x + 7, p.y + 16, label, 12, color, Anchor::kStart);
+      break;
+  }
+}
+
+void drawPlot(Canvas& c, const ReportData& r) {
+  Axes a = fitAxes(r);
+  focusAxes(a, r);
+  const double xs = niceStep(a.x1 - a.x0, 8), ys = niceStep(a.y1 - a.y0, 8);
+  // Grid and ticks.
+  for (double x = std::ceil(a.x0 / xs) * xs; x <= a.x1 + 1e-9; x += xs) {
+    const Point p = a.map(x, a.y0);
+    c.polyline({{p.x, kPlotY}, {p.x, kPlotY + kPlotH}}, {kGrid, 1});
+    c.polyline({{p.x, kPlotY + kPlotH}, {p.x, kPlotY + kPlotH + 5}}, {kGrey, 1});
+    c.text(p.x, kPlotY + kPlotH + 20, tickLabel(x, xs), 12, kGrey, Anchor::kMiddle);
+  }
+  for (double y = std::ceil(a.y0 / ys) * ys; y <= a.y1 + 1e-9; y += ys) {
+    const Point p = a.map(a.x0, y);
+    c.polyline({{kPlotX, p.y}, {kPlotX + kPlotW, p.y}}, {kGrid, 1});
+    c.polyline({{kPlotX - 5, p.y}, {kPlotX, p.y}}, {kGrey, 1});
+    c.text(kPlotX - 9, p.y + 4, tickLabel(y, ys), 12, kGrey, Anchor::kEnd);
+  }
+  // Zero-force line.
+  if (a.y0 < 0 && a.y1 > 0) {
+    const Point z = a.map(a.x0, 0);
+    c.polyline({{kPlotX, z.y}, {kPlotX + kPlotW, z.y}}, {kFrame, 1.2});
+  }
+  Stroke frame{kFrame, 1};
+  c.rect(kPlotX, kPlotY, kPlotW, kPlotH, nullptr, &frame);
+  c.text(kPlotX + kPlotW / 2, kPlotY + kPlotH + 44, "displacement d [mm]", 14, kInk, Anchor::kMiddle);
+  c.text(kPlotX - 52, kPlotY + kPlotH / 2, "force F [N]  (push > 0)", 14, kInk, Anchor::kMiddle, false, true);
+
+  c.clip(kPlotX, kPlotY, kPlotW, kPlotH);
+  drawSeries(c, a, r.predicted_return, kPredReturn, true, 2);
+  drawSeries(c, a, r.predicted_push, kPredPush, true, 2);
+  drawSeries(c, a, r.measured_return, kMeasReturn, false, 1.8);
+  drawSeries(c, a, r.measured_push, kMeasPush, false, 1.8);
+  c.clearClip();
+
+  auto keyMarkers = [&](const std::optional<SpringKeyPoints>& k, const Color& color, const std::string& tag) {
+    if (!k) return;
+    const double peak_f = k->charge_peak_n;
+    const bool pred = tag == " (pred.)";
+    marker(c, a, k->charge_peak_mm, peak_f, color, "charge peak" + tag, Place::kAboveRight);
+    marker(c, a, k->valley_mm, k->valley_n, color, "valley" + tag, Place::kBelowRight);
+    marker(c, a, k->unstable_mm, 0, color, "unstable" + tag, pred ? Place::kBelowRight : Place::kAboveLeft);
+    marker(c, a, k->stable_mm, 0, color, "stable" + tag, Place::kAboveRight);
+    // Stroke: a dimension line under the zero line from the first to the second stable position.
+    if (std::isfinite(k->start_mm) && std::isfinite(k->stable_mm) && a.y0 < 0) {
+      const double y = a.map(0, 0).y;
+      const Point p0 = a.map(k->start_mm, 0), p1 = a.map(k->stable_mm, 0);
+      const double off = tag == " (pred.)" ? 30 : 18;
+      const double yy = std::min(y + off, kPlotY + kPlotH - 6);
+      c.polyline({{p0.x, yy}, {p1.x, yy}}, {color, 1.2});
+      c.polyline({{p0.x, yy - 5}, {p0.x, yy + 5}}, {color, 1.2});
+      c.polyline({{p1.x, yy - 5}, {p1.x, yy + 5}}, {color, 1.2});
+      c.text((p0.x + p1.x) / 2, yy - 4, "stroke" + tag, 11, color, Anchor::kMiddle);
+    }
+  };
+  keyMarkers(r.predicted_points, kPredPush, " (pred.)");
+  keyMarkers(r.measured_points, kMeasPush, "");
+
+  // Legend (top right inside the plot).
+  struct Entry {
+    const PlotSeries* s;
+    Color color;
+    bool dashed;
+  };
+  std::vector<Entry> entries;
+  for (Entry e : {Entry{&r.measured_push, kMeasPush, false}, Entry{&r.measured_return, kMeasReturn, false},
+                  Entry{&r.predicted_push, kPredPush, true}, Entry{&r.predicted_return, kPredReturn, true}}) {
+    if (!e.s->points.empty()) entries.push_back(e);
+  }
+  if (!entries.empty()) {
+    const double lw = 190, lh = 10 + 20 * entries.size();
+    const double lx = kPlotX + kPlotW - lw - 10, ly = kPlotY + 10;
+    Stroke border{kFrame, 1};
+    c.rect(lx, ly, lw, lh, &kWhite, &border);
+    for (std::size_t i = 0; i < entries.size(); ++i) {
+      const double y = ly + 18 + 20 * i;
+      c.polyline({{lx + 10, y - 4}, {lx + 42, y - 4}}, {entries[i].color, 2.2, entries[i].dashed});
+      c.text(lx + 50, y, entries[i].s->label, 12, kInk, Anchor::kStart);
+    }
+  }
+}
+
+void drawTable(Canvas& c, const ReportData& r) {
+  const double x = 736, w = 340;
+  double y = kPlotY;
+  c.text(x, y + 4, "Quantities", 15, kInk, Anchor::kStart, true);
+  y += 16;
+  const double col1 = x + 8, col2 = x + 190, col3 = x + 262, col4 = x + w - 6;
+  const double rh = 26;
+  Color head{233, 236, 239};
+  c.rect(x, y, w, rh, &head, nullptr);
+  c.text(col1, y + 17, "quantity", 12, kInk, Anchor::kStart, true);
+  c.text(col2, y + 17, "measured", 12, kMeasPush, Anchor::kEnd, true);
+  c.text(col3, y + 17, "predicted", 12, kPredPush, Anchor::kEnd, true);
+  c.text(col4, y + 17, "error", 12, kInk, Anchor::kEnd, true);
+  y += rh;
+  for (std::size_t i = 0; i < r.rows.size(); ++i) {
+    const QuantityRow& row = r.rows[i];
+    if (i % 2 == 1) c.rect(x, y, w, rh, &kRowShade, nullptr);
+    const bool flag = row.unit == "yes/no";
+    auto value = [&](double v) {
+      if (flag) return std::isnan(v) ? std::string("-") : std::string(v > 0.5 ? "yes" : "no");
+      return sig3(v);
+    };
+    const std::string unit = flag ? "" : " [" + row.unit + "]";
+    c.text(col1, y + 17, row.name + unit, 12, kInk, Anchor::kStart);
+    c.text(col2, y + 17, value(row.measured), 12, kInk, Anchor::kEnd);
+    c.text(col3, y + 17, value(row.predicted), 12, kInk, Anchor::kEnd);
+    std::string err = "-";
+    if (!flag && std::isfinite(row.measured) && std::isfinite(row.predicted) && row.measured != 0) {
+      err = fmt("%+.1f %%", 100 * (row.predicted - row.measured) / std::abs(row.measured));
+    }
+    c.text(col4, y + 17, err, 12, kGrey, Anchor::kEnd);
+    y += rh;
+  }
+  Stroke line{kFrame, 1};
+  c.rect(x, kPlotY + 16, w, y - kPlotY - 16, nullptr, &line);
+  c.text(x, y + 18, "error = (predicted - measured) / |measured|", 11, kGrey, Anchor::kStart);
+  c.text(x, y + 34, "energies in mJ = N mm; stroke between the", 11, kGrey, Anchor::kStart);
+  c.text(x, y + 48, "two stable zero-force positions", 11, kGrey, Anchor::kStart);
+}
+
+void drawReport(Canvas& c, const ReportData& r) {
+  c.text(kPlotX - 56, 34, r.title, 20, kInk, Anchor::kStart, true);
+  if (!r.subtitle.empty()) c.text(kPlotX - 56, 56, r.subtitle, 13, kGrey, Anchor::kStart);
+  drawPlot(c, r);
+  drawTable(c, r);
+  // The footer note, wrapped at word boundaries into at most two lines.
+  if (!r.note.empty()) {
+    constexpr std::size_t kLine = 165;
+    std::string first = r.note, second;
+    if (first.size() > kLine) {
+      std::size_t cut = first.rfind(' ', kLine);
+      if (cut == std::string::npos) cut = kLine;
+      second = first.substr(cut + 1);
+      first = first.substr(0, cut);
+      if (second.size() > kLine) second = second.substr(0, kLine - 3) + "...";
+    }
+    c.text(kPlotX - 56, kHeight - (second.empty() ? 16 : 30), first, 11, kGrey, Anchor::kStart);
+    if (!second.empty()) c.text(kPlotX - 56, kHeight - 14, second, 11, kGrey, Anchor::kStart);
+  }
+}
+
+std::string lower(std::string s) {
+  for (char& ch : s) ch = static_cast<char>(std::tolower(static_cast<unsigned char>(ch)));
+  return s;
+}
+
+}  // namespace
+
+std::vector<QuantityRow> springQuantityRows(const SpringQuantities* m, const SpringQuantities* p) {
+  auto get = [](const SpringQuantities* q, double SpringQuantities::*field) { return q ? q->*field : kNaN; };
+  std::vector<QuantityRow> rows = {
+      {"charge force", "N", get(m, &SpringQuantities::charge_force_n),
+       get(p, &SpringQuantities::charge_force_n)},
+      {"trigger force", "N", get(m, &SpringQuantities::trigger_force_n),
+       get(p, &SpringQuantities::trigger_force_n)},
+      {"stroke", "mm", get(m, &SpringQuantities::stroke_mm), get(p, &SpringQuantities::stroke_mm)},
+      {"charge energy", "mJ", get(m, &SpringQuantities::charge_energy_mj),
+       get(p, &SpringQuantities::charge_energy_mj)},
+      {"trigger energy", "mJ", get(m, &SpringQuantities::trigger_energy_mj),
+       get(p, &SpringQuantities::trigger_energy_mj)},
+      {"output energy", "mJ", get(m, &SpringQuantities::output_energy_mj),
+       get(p, &SpringQuantities::output_energy_mj)},
+  };
+  auto ratio = [](const SpringQuantities* q) {
+    return q && q->charge_energy_mj > 0 ? q->output_energy_mj / q->charge_energy_mj : kNaN;
+  };
+  rows.push_back({"output / charge", "-", ratio(m), ratio(p)});
+  rows.push_back(
+      {"bistable", "yes/no", m ? (m->bistable ? 1.0 : 0.0) : kNaN, p ? (p->bistable ? 1.0 : 0.0) : kNaN});
+  return rows;
+}
+
+ReportData springReport(const std::string& title, const std::string& subtitle,
+                        const SpringPrediction* measured, const SpringPrediction* predicted) {
+  ReportData r;
+  r.title = title;
+  r.subtitle = subtitle;
+  if (measured) {
+    r.measured_push = {"measured push", measured->forward};
+    r.measured_return = {"measured return", measured->back};
+    r.measured_points = measured->points;
+  }
+  if (predicted) {
+    r.predicted_push = {"predicted push", predicted->forward};
+    r.predicted_return = {"predicted return", predicted->back};
+    r.predicted_points = predicted->points;
+  }
+  r.rows = springQuantityRows(measured ? &measured->quantities : nullptr,
+                              predicted ? &predicted->quantities : nullptr);
+  return r;
+}
+
+std::string forceDisplacementSvg(const ReportData& report) {
+  auto c = draw::makeSvgCanvas(kWidth, kHeight);
+  drawReport(*c, report);
+  return draw::svgText(*c);
+}
+
+std::vector<unsigned char> forceDisplacementPng(const ReportData& report, double scale) {
+  auto c = draw::makeImageCanvas(kWidth, kHeight, scale);
+  drawReport(*c, report);
+  return draw::pngBytes(*c);
+}
+
+void writeForceDisplacementReport(const ReportData& report, const std::string& path) {
+  const std::string l = lower(path);
+  auto ends = [&](const std::string& ext) {
+    return l.size() >= ext.size() && l.substr(l.size() - ext.size()) == ext;
+  };
+  std::string bytes;
+  if (ends(".svg")) {
+    bytes = forceDisplacementSvg(report);
+  } else if (ends(".png")) {
+    auto png = forceDisplacementPng(report);
+    bytes.assign(png.begin(), png.end());
+  } else {
+    throw std::invalid_argument("report file '" + path + "' must end in .svg or .png");
+  }
+  std::ofstream out(path, std::ios::binary);
+  if (!out) throw std::runtime_error("cannot write report file '" + path + "'");
+  out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
+  if (!out) throw std::runtime_error("writing report file '" + path + "' failed");
+}
+
+}  // namespace metabench::analysis

@@ -1,0 +1,94 @@
+// The virtual bistable spring: as-printed parameters, hysteresis and damping on top of a spring model.
+#include "sim/spring/virtual_spring.h"
+
+#include <cmath>
+#include <random>
+
+namespace metabench::sim {
+
+SpringDeviation springDeviationFromSeed(std::uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  auto uniform = [&](double lo, double hi) { return std::uniform_real_distribution<double>(lo, hi)(rng); };
+  SpringDeviation d;
+  d.youngs_factor = uniform(1.10, 1.20);
+  d.thickness_factor = uniform(0.97, 1.05);
+  d.hysteresis_eta = uniform(0.16, 0.20);
+  d.hysteresis_width_mm = uniform(0.03, 0.08);
+  d.viscous_n_s_per_mm = uniform(0.001, 0.004);
+  return d;
+}
+
+VirtualSpring::VirtualSpring(const std::string& model, const ParamValues& nominal,
+                             const SpringDeviation& deviation)
+    : model_name_(model), deviation_(deviation) {
+  nominal_ = resolveParams(springParamSpecs(model), nominal);
+  if (!(deviation.youngs_factor > 0) || !(deviation.thickness_factor > 0) || deviation.hysteresis_eta < 0 ||
+      deviation.hysteresis_eta >= 1 || !(deviation.hysteresis_width_mm > 0) ||
+      deviation.viscous_n_s_per_mm < 0) {
+    throw ParamError("spring deviation out of range (factors > 0, 0 <= eta < 1, width > 0, viscous >= 0)");
+  }
+  ParamValues printed = nominal_;
+  printed["youngs_modulus_mpa"] *= deviation.youngs_factor;
+  printed["thickness_mm"] *= deviation.thickness_factor;
+  // Throws ParamError (naming the key) if a deviation pushes a value out of the model's range.
+  model_ = makeSpringModel(model, printed);
+  reset();
+}
+
+double VirtualSpring::evaluate(double d, double v, Memory& m) const {
+  const double elastic = model_->forceN(d, m.spring);
+  // The hysteretic state relaxes exponentially towards the direction of motion with travel.
+  const double step = d - m.last_mm;
+  if (step != 0) {
+    const double target = step > 0 ? 1.0 : -1.0;
+    m.hysteresis =
+        target + (m.hysteresis - target) * std::exp(-std::abs(step) / deviation_.hysteresis_width_mm);
+  }
+  m.last_mm = d;
+  return elastic + deviation_.hysteresis_eta * m.hysteresis * std::abs(elastic) +
+         deviation_.viscous_n_s_per_mm * v;
+}
+
+double VirtualSpring::force(double deflection_mm, double velocity_mm_s) {
+  return evaluate(deflection_mm, velocity_mm_s, memory_);
+}
+
+double VirtualSpring::peekForce(double deflection_mm, double velocity_mm_s) const {
+  Memory copy = memory_;
+  return evaluate(deflection_mm, velocity_mm_s, copy);
+}
+
+void VirtualSpring::reset() {
+  memory_ = Memory{};
+}
+
+std::map<std::string, double> VirtualSpring::truth() const {
+  std::map<std::string, double> out(model_->params().begin(), model_->params().end());
+  out["youngs_factor"] = deviation_.youngs_factor;
+  out["thickness_factor"] = deviation_.thickness_factor;
+  out["hysteresis_eta"] = deviation_.hysteresis_eta;
+  out["hysteresis_width_mm"] = deviation_.hysteresis_width_mm;
+  out["viscous_n_s_per_mm"] = deviation_.viscous_n_s_per_mm;
+  return out;
+}
+
+std::pair<std::vector<std::pair<double, double>>, std::vector<std::pair<double, double>>>
+VirtualSpring::quasiStaticStroke(double travel_mm, int n_points) const {
+  if (n_points < 2 || !(travel_mm > 0))
+    throw ParamError("quasi-static stroke needs travel_mm > 0 and n_points >= 2");
+  Memory m;
+  std::vector<std::pair<double, double>> forward, back;
+  forward.reserve(n_points);
+  back.reserve(n_points);
+  for (int i = 0; i < n_points; ++i) {
+    const double d = travel_mm * i / (n_points - 1);
+    forward.emplace_back(d, evaluate(d, 0, m));
+  }
+  for (int i = n_points - 1; i >= 0; --i) {
+    const double d = travel_mm * i / (n_points - 1);
+    back.emplace_back(d, evaluate(d, 0, m));
+  }
+  return {forward, back};
+}
+
+}  // namespace metabench::sim
