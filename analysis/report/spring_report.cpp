@@ -111,7 +111,7 @@ void focusAxes(Axes& a, const ReportData& r) {
   }
   if (peak > 0 && a.y1 > 2.2 * peak) {
     a.y1 = 1.6 * peak;
-    a.y0 = std::min(a.y0, valley - 0.08 * (a.y1 - valley));
+    a.y0 = valley - 0.08 * (a.y1 - valley);
   }
 }
 

@@ -64,5 +64,8 @@ std::string sweepTableCsv(const std::vector<SweepResult>& results);
 // Small-multiple heat maps: one row per quantity, one panel per arm angle, bridge length across and bridge
 // strength up; non-bistable cells hatched. `measured` picks the measured values (else predicted).
 std::string sweepGridSvg(const std::vector<SweepResult>& results, bool measured, const std::string& title);
+// The same picture as PNG bytes.
+std::vector<unsigned char> sweepGridPng(const std::vector<SweepResult>& results, bool measured,
+                                        const std::string& title, double scale = 1.5);
 
 }  // namespace metabench::analysis

@@ -127,29 +127,76 @@ std::string sweepTableCsv(const std::vector<SweepResult>& results) {
   return out.str();
 }
 
+namespace {
+
+struct GridLayout {
+  double width, height;
+};
+
+GridLayout sweepLayout(const std::vector<SweepResult>& results);
+void drawSweep(draw::Canvas& canvas, const std::vector<SweepResult>& results, bool measured,
+               const std::string& title);
+
+}  // namespace
+
 std::string sweepGridSvg(const std::vector<SweepResult>& results, bool measured, const std::string& title) {
+  const GridLayout l = sweepLayout(results);
+  auto c = draw::makeSvgCanvas(l.width, l.height);
+  drawSweep(*c, results, measured, title);
+  return draw::svgText(*c);
+}
+
+std::vector<unsigned char> sweepGridPng(const std::vector<SweepResult>& results, bool measured,
+                                        const std::string& title, double scale) {
+  const GridLayout l = sweepLayout(results);
+  auto c = draw::makeImageCanvas(l.width, l.height, scale);
+  drawSweep(*c, results, measured, title);
+  return draw::pngBytes(*c);
+}
+
+namespace {
+
+struct Axes3 {
+  std::vector<double> angles, lengths, strengths;
+};
+
+Axes3 sweepAxes(const std::vector<SweepResult>& results) {
   std::set<double> angles, lengths, strengths;
   for (const auto& r : results) {
     angles.insert(param(r, "arm_angle_deg"));
     lengths.insert(param(r, "bridge_length_ratio"));
     strengths.insert(param(r, "bridge_thickness_factor"));
   }
-  const std::vector<double> av(angles.begin(), angles.end()), lv(lengths.begin(), lengths.end()),
-      sv(strengths.begin(), strengths.end());
-  const double cell = 34, gap = 46, left = 150, top = 92, panel_w = cell * lv.size(),
+  return {
+      {angles.begin(), angles.end()}, {lengths.begin(), lengths.end()}, {strengths.begin(), strengths.end()}};
+}
+
+constexpr double kCell = 34, kGap = 46, kLeft = 196, kTop = 106;
+
+GridLayout sweepLayout(const std::vector<SweepResult>& results) {
+  const Axes3 ax = sweepAxes(results);
+  const double panel_w = kCell * ax.lengths.size(), panel_h = kCell * ax.strengths.size();
+  return {kLeft + ax.angles.size() * (panel_w + kGap) + 90, kTop + 6 * (panel_h + 64) + 40};
+}
+
+void drawSweep(draw::Canvas& canvas, const std::vector<SweepResult>& results, bool measured,
+               const std::string& title) {
+  draw::Canvas* c = &canvas;
+  const Axes3 ax = sweepAxes(results);
+  const std::vector<double>&av = ax.angles, &lv = ax.lengths, &sv = ax.strengths;
+  const double cell = kCell, gap = kGap, left = kLeft, top = kTop, panel_w = cell * lv.size(),
                panel_h = cell * sv.size();
   const double row_h = panel_h + 64;
-  const double width = left + av.size() * (panel_w + gap) + 90;
-  const double height = top + 6 * row_h + 40;
-  auto c = draw::makeSvgCanvas(width, height);
   const Color ink{33, 37, 41}, grey{108, 117, 125}, hatch{206, 212, 218}, none{248, 249, 250};
   c->text(24, 34, title, 20, ink, Anchor::kStart, true);
-  c->text(
-      24, 56,
-      std::string(measured ? "measured" : "predicted") +
-          " quantities over the bridge grid; hatched cells: not bistable. Strength levels pair the bridge "
-          "thickness (x spring thickness) with its buckle (% of bridge length).",
-      12, grey, Anchor::kStart);
+  c->text(24, 56,
+          std::string(measured ? "Measured" : "Predicted") +
+              " quantities over the bridge grid, one panel per arm angle; hatched cells: not bistable.",
+          12, grey, Anchor::kStart);
+  c->text(24, 72,
+          "Bridge strength pairs the bridge thickness (x spring thickness, shown) with its buckle: 1.05/8 %, "
+          "1.25/16 %, 1.45/24 %, 1.65/32 %, 1.85/40 %.",
+          12, grey, Anchor::kStart);
   std::map<std::pair<int, std::pair<int, int>>, const SweepResult*> at;
   auto index = [](const std::vector<double>& v, double x) {
     for (std::size_t i = 0; i < v.size(); ++i) {
@@ -220,7 +267,7 @@ std::string sweepGridSvg(const std::vector<SweepResult>& results, bool measured,
           c->text(x0 - 6, y0 + (sv.size() - 1 - si) * cell + cell / 2 + 4, fmt("%.2f", sv[si]), 10, grey,
                   Anchor::kEnd);
         }
-        c->text(x0 - 36, y0 + panel_h / 2, "bridge strength", 11, grey, Anchor::kMiddle, false, true);
+        c->text(x0 - 40, y0 + panel_h / 2, "bridge strength", 11, grey, Anchor::kMiddle, false, true);
       }
     }
     // Colour bar.
@@ -234,7 +281,8 @@ std::string sweepGridSvg(const std::vector<SweepResult>& results, bool measured,
       c->text(bx + 16, y0 + 10, fmt(hi - lo >= 10 ? "%.0f" : "%.2f", hi), 10, grey, Anchor::kStart);
     }
   }
-  return draw::svgText(*c);
 }
+
+}  // namespace
 
 }  // namespace metabench::analysis

@@ -6,6 +6,8 @@
 #include <fstream>
 #include <iostream>
 #include <memory>
+#include <optional>
+#include <random>
 #include <string>
 #include <vector>
 
@@ -15,6 +17,7 @@
 #include "analysis/spring/spring_features.h"
 #include "daemon/cli/commands.h"
 #include "sim/spring/spring_model.h"
+#include "sim/spring/virtual_spring.h"
 
 namespace metabench::cli {
 
@@ -27,6 +30,8 @@ struct SpringOptions {
   double travel_mm = 0;
   int points = 400;
   bool json = false;
+  long virtual_seed = -1;  // >= 0: also run a virtual specimen with this seed
+  double noise_n = 0.003;  // gauge noise for the virtual run
 };
 
 nlohmann::json number(double v) {
@@ -81,10 +86,32 @@ int runSpring(const SpringOptions& o, const Context& ctx) {
     return 2;
   }
   const auto prediction = analysis::predictSpring(*model, o.travel_mm, o.points);
+  std::optional<analysis::SpringPrediction> measured;
+  if (o.virtual_seed >= 0) {
+    // A virtual specimen (hidden as-printed deviation and hysteresis) read through a gauge with Gaussian
+    // noise and 0.001 N quantisation: what the simulated bench would measure.
+    sim::VirtualSpring spring(o.model, given, sim::springDeviationFromSeed(o.virtual_seed));
+    auto truth = analysis::virtualSpringTruth(spring, prediction.forward.back().d_mm, 10 * o.points);
+    std::mt19937_64 rng(o.virtual_seed);
+    std::normal_distribution<double> noise(0, o.noise_n > 0 ? o.noise_n : 1);
+    for (auto* curve : {&truth.forward, &truth.back}) {
+      for (auto& p : *curve) {
+        if (o.noise_n > 0) p.f_n += noise(rng);
+        p.f_n = 0.001 * std::round(p.f_n / 0.001);
+      }
+    }
+    auto a = analysis::analyzeSpring(truth.forward, truth.back);
+    truth.quantities = a.quantities;
+    truth.points = a.points;
+    measured = std::move(truth);
+  }
   if (!o.output.empty()) {
     try {
-      auto report = analysis::springReport("Predicted " + o.model + " spring", "metabench sim spring",
-                                           nullptr, &prediction);
+      const std::string title = measured ? "Virtual " + o.model + " spring (seed " +
+                                               std::to_string(o.virtual_seed) + ") vs prediction"
+                                         : "Predicted " + o.model + " spring";
+      auto report =
+          analysis::springReport(title, "metabench sim spring", measured ? &*measured : nullptr, &prediction);
       std::string setting;
       for (const auto& [k, v] : model->params()) setting += k + "=" + fmt("%g", v) + "  ";
       report.note = setting;
@@ -105,9 +132,21 @@ int runSpring(const SpringOptions& o, const Context& ctx) {
                           {"parameters", model->params()},
                           {"results", quantitiesJson(prediction.quantities)},
                           {"curve", curve}};
+    if (measured) out["virtual_results"] = quantitiesJson(measured->quantities);
     std::cout << out.dump() << "\n";
   } else {
     printHuman(o.model, model->params(), prediction);
+    if (measured) {
+      const auto& m = measured->quantities;
+      std::cout << "\nvirtual specimen (seed " << o.virtual_seed << ", noise " << o.noise_n << " N)\n";
+      std::printf("  %-26s %12s\n", "bistable", m.bistable ? "yes" : "no");
+      std::printf("  %-26s %12s N\n", "charge force", fmt("%.4g", m.charge_force_n).c_str());
+      std::printf("  %-26s %12s N\n", "trigger force", fmt("%.4g", m.trigger_force_n).c_str());
+      std::printf("  %-26s %12s mm\n", "stroke", fmt("%.4g", m.stroke_mm).c_str());
+      std::printf("  %-26s %12s mJ\n", "charge energy", fmt("%.4g", m.charge_energy_mj).c_str());
+      std::printf("  %-26s %12s mJ\n", "trigger energy", fmt("%.4g", m.trigger_energy_mj).c_str());
+      std::printf("  %-26s %12s mJ\n", "output energy", fmt("%.4g", m.output_energy_mj).c_str());
+    }
     if (!o.output.empty()) std::cout << "\nreport written to " << o.output << "\n";
   }
   return 0;
@@ -126,7 +165,7 @@ int runSweep(const std::string& dir, const Context& ctx) {
   std::filesystem::create_directories(dir, ec);
   auto write = [&](const std::string& name, const std::string& text) {
     const std::string path = (std::filesystem::path(dir) / name).string();
-    std::ofstream out(path);
+    std::ofstream out(path, std::ios::binary);
     out << text;
     if (!out) throw std::runtime_error("cannot write '" + path + "'");
     return path;
@@ -135,9 +174,10 @@ int runSweep(const std::string& dir, const Context& ctx) {
   try {
     files.push_back(write("spring_sweep.md", analysis::sweepTableMarkdown(results)));
     files.push_back(write("spring_sweep.csv", analysis::sweepTableCsv(results)));
-    files.push_back(
-        write("spring_sweep.svg",
-              analysis::sweepGridSvg(results, false, "Bit-cell spring sweep (thesis 5.4.3), predicted")));
+    const std::string title = "Bit-cell spring sweep (thesis 5.4.3), predicted";
+    files.push_back(write("spring_sweep.svg", analysis::sweepGridSvg(results, false, title)));
+    const auto png = analysis::sweepGridPng(results, false, title);
+    files.push_back(write("spring_sweep.png", std::string(png.begin(), png.end())));
   } catch (const std::exception& e) {
     std::cerr << "metabench sim spring-sweep: " << e.what() << "\n";
     return 1;
@@ -170,6 +210,13 @@ void registerSimSpringCommands(CLI::App& sim, Context& ctx) {
                      "push stroke in mm (default: past the second stable state)");
   spring->add_option("--points", opts->points, "samples each way")->check(CLI::Range(3, 200000));
   spring->add_flag("--json", opts->json, "machine-readable JSON on stdout");
+  spring
+      ->add_option("--virtual", opts->virtual_seed,
+                   "also measure a virtual specimen (hidden as-printed deviation from this seed, hysteresis)")
+      ->check(CLI::NonNegativeNumber);
+  spring
+      ->add_option("--noise-n", opts->noise_n, "gauge noise of the virtual measurement in N (default 0.003)")
+      ->check(CLI::NonNegativeNumber);
   auto list = std::make_shared<bool>(false);
   spring->add_flag("--list-params", *list, "print the model's parameters with defaults and ranges");
   spring->callback([opts, &ctx, list]() {
