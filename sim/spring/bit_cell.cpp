@@ -85,13 +85,30 @@ double BitCellModel::energy(double d_mm, double* force_n) const {
 double BitCellModel::forceN(double d_mm, SpringState& state) const {
   // The arm angle follows the displacement one to one and the bridge's mode is a closed-form minimum, so the
   // displacement-controlled curve is single-valued; the state records the arm angle and mode-3 amplitude.
-  const double q = armAngle(d_mm);
+  // Beyond the arms' reach (|q| near 90°, where the link model ends) the force continues linearly with the
+  // stiffness at the limit, so a stage that overshoots gets a large, finite reaction.
+  const double lo = limitMm(false), hi = limitMm(true);
+  const double d = std::clamp(d_mm, lo, hi);
+  const double q = armAngle(d);
   double s = 0;
   bridgeEnergy(chordShorteningMm(q), nullptr, &s);
   state.q = {q, std::sqrt(s)};
   double force = 0;
-  energy(d_mm, &force);
+  energy(d, &force);
+  if (d_mm != d) {
+    const double step = 1e-4 * g_.link_mm;
+    double inner = 0;
+    energy(d_mm > d ? d - step : d + step, &inner);
+    const double slope = std::max(std::abs(force - inner) / step, 0.0);
+    force += slope * (d_mm - d);
+  }
   return force;
+}
+
+double BitCellModel::limitMm(bool far_side) const {
+  // Arm angle limited to ±80° from the line between the walls.
+  constexpr double kLimit = 80 * kPi / 180;
+  return g_.link_mm * (std::sin(g_.alpha_rad) - std::sin(far_side ? -kLimit : kLimit));
 }
 
 double BitCellModel::travelMm() const {

@@ -80,6 +80,9 @@ class BitCellModel final : public SpringModel {
   double bridgeEnergy(double u_mm, double* axial_n = nullptr, double* mode3_sq = nullptr) const;
   // The bridge's second-mode buckling load 16 π² E I / Lb² (N): the plateau of its axial force.
   double bridgeBucklingLoadN() const;
+  // The displacement range the link model covers (arm angle within ±80°): the lower (far_side false) or upper
+  // end in mm. forceN() extends the curve linearly outside it.
+  double limitMm(bool far_side) const;
   // Total energy (mJ) at d, and the force dU/dd (N).
   double energy(double d_mm, double* force_n = nullptr) const;
 

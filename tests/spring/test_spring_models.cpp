@@ -122,6 +122,22 @@ TEST(BitCell, DefaultsAreABistableSpringOfAFewNewtons) {
   EXPECT_LT(p.points.stable_mm, model->travelMm());
 }
 
+// Far beyond the arms' reach the force stays finite and keeps resisting (a stage overshoot must not yield
+// NaN).
+TEST(BitCell, OvershootGivesFiniteStiffReaction) {
+  auto model = sim::makeSpringModel("bit-cell", {});
+  const auto& bc = dynamic_cast<const sim::BitCellModel&>(*model);
+  sim::SpringState state;
+  const double hi = bc.limitMm(true), lo = bc.limitMm(false);
+  const double at_hi = model->forceN(hi, state), past_hi = model->forceN(hi + 5, state);
+  EXPECT_TRUE(std::isfinite(past_hi));
+  EXPECT_GT(past_hi, at_hi);
+  const double at_lo = model->forceN(lo, state), past_lo = model->forceN(lo - 5, state);
+  EXPECT_TRUE(std::isfinite(past_lo));
+  EXPECT_LT(past_lo, at_lo);
+  EXPECT_TRUE(std::isfinite(model->forceN(1e3, state)));
+}
+
 TEST(BitCell, BridgeForcePlateausAtSecondModeBuckling) {
   auto model = sim::makeSpringModel("bit-cell", {});
   const auto& bc = dynamic_cast<const sim::BitCellModel&>(*model);
