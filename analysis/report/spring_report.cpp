@@ -126,24 +126,34 @@ void drawSeries(Canvas& c, const Axes& a, const PlotSeries& s, const Color& colo
 }
 
 // Label placement around a marker.
-enum class Place { kAboveRight, kAboveLeft, kBelowRight };
+enum class Place { kAboveRight, kAboveLeft, kBelowRight, kBelowLeft };
 
+// `lift` moves an "above" label further up (to keep two labels at one point apart).
 void marker(Canvas& c, const Axes& a, double d, double f, const Color& color, const std::string& label,
-            Place place) {
+            Place place, double lift = 0) {
   if (!std::isfinite(d) || !std::isfinite(f)) return;
   if (f < a.y0 || f > a.y1 || d < a.x0 || d > a.x1) return;
   const Point p = a.map(d, f);
   Stroke ring{kWhite, 1.5};
   c.circle(p.x, p.y, 4.5, color, &ring);
+  // Keep labels inside the plot: flip to the left near the right edge (about 6.5 px per character at 12 px).
+  const double text_w = 6.5 * static_cast<double>(label.size());
+  if (p.x + 7 + text_w > kPlotX + kPlotW) {
+    if (place == Place::kAboveRight) place = Place::kAboveLeft;
+    if (place == Place::kBelowRight) place = Place::kBelowLeft;
+  }
   switch (place) {
     case Place::kAboveRight:
-      c.text(p.x + 7, p.y - 8, label, 12, color, Anchor::kStart);
+      c.text(p.x + 7, p.y - 8 - lift, label, 12, color, Anchor::kStart);
       break;
     case Place::kAboveLeft:
-      c.text(p.x - 7, p.y - 8, label, 12, color, Anchor::kEnd);
+      c.text(p.x - 7, p.y - 8 - lift, label, 12, color, Anchor::kEnd);
       break;
     case Place::kBelowRight:
       c.text(p.x + 7, p.y + 16, label, 12, color, Anchor::kStart);
+      break;
+    case Place::kBelowLeft:
+      c.text(p.x - 7, p.y + 16, label, 12, color, Anchor::kEnd);
       break;
   }
 }
@@ -189,7 +199,7 @@ void drawPlot(Canvas& c, const ReportData& r) {
     marker(c, a, k->charge_peak_mm, peak_f, color, "charge peak" + tag, Place::kAboveRight);
     marker(c, a, k->valley_mm, k->valley_n, color, "valley" + tag, Place::kBelowRight);
     marker(c, a, k->unstable_mm, 0, color, "unstable" + tag, pred ? Place::kBelowRight : Place::kAboveLeft);
-    marker(c, a, k->stable_mm, 0, color, "stable" + tag, Place::kAboveRight);
+    marker(c, a, k->stable_mm, 0, color, "stable" + tag, Place::kAboveRight, pred ? 16 : 0);
     // Stroke: a dimension line under the zero line from the first to the second stable position.
     if (std::isfinite(k->start_mm) && std::isfinite(k->stable_mm) && a.y0 < 0) {
       const double y = a.map(0, 0).y;
