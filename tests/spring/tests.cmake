@@ -7,3 +7,4 @@ metabench_test(test_spring_report LABEL unit SOURCES spring/test_spring_report.c
 metabench_test(test_sim_spring_cli LABEL unit SOURCES spring/test_sim_spring_cli.cpp LIBS nlohmann_json::nlohmann_json)
 target_compile_definitions(test_sim_spring_cli PRIVATE METABENCH_CLI="$<TARGET_FILE:metabench>")
 add_dependencies(test_sim_spring_cli metabench)
+metabench_test(test_spring_on_world LABEL unit SOURCES spring/test_spring_on_world.cpp LIBS metabench_analysis)
