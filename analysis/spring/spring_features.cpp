@@ -83,10 +83,13 @@ std::size_t firstBeyond(const std::vector<double>& f, std::size_t from, double b
   return f.size();
 }
 
-// |∫ F dd| over the part of the recorded curve between positions a and b (either order): trapezoids of the
-// raw samples clipped to [a, b] by linear interpolation; with zero_ends the force at a and b is taken as 0
-// (they are interpolated zero crossings). Signed: a negative lobe gives a negative value.
-double integrate(const std::vector<CurvePoint>& c, double a_mm, double b_mm, bool zero_ends) {
+// Work ∫ F dd over the part of the recorded curve between positions a and b (either order): trapezoids of the
+// raw samples clipped to [a, b] by linear interpolation, each weighted with its signed step along the
+// direction of travel (`direction` +1 for a push recorded with d increasing, −1 for a return), so that
+// position jitter that steps back and forth cancels instead of adding area. With zero_ends the force at a and
+// b is taken as 0 (they are interpolated zero crossings). A negative lobe gives a negative value.
+double integrate(const std::vector<CurvePoint>& c, double a_mm, double b_mm, bool zero_ends,
+                 double direction) {
   const double lo = std::min(a_mm, b_mm), hi = std::max(a_mm, b_mm);
   double sum = 0;
   for (std::size_t i = 1; i < c.size(); ++i) {
@@ -98,7 +101,17 @@ double integrate(const std::vector<CurvePoint>& c, double a_mm, double b_mm, boo
       if (zero_ends && (d == lo || d == hi)) return 0.0;
       return f0 + (f1 - f0) * (d - d0) / (d1 - d0);
     };
-    sum += 0.5 * (at(a) + at(b)) * std::abs(b - a);
+    sum += 0.5 * (at(a) + at(b)) * (b - a) * direction;
+  }
+  return sum;
+}
+
+// Work of the positive part of the force over a whole curve, along the direction of travel.
+double positiveWork(const std::vector<CurvePoint>& c, double direction) {
+  double sum = 0;
+  for (std::size_t i = 1; i < c.size(); ++i) {
+    sum += 0.5 * (std::max(0.0, c[i].f_n) + std::max(0.0, c[i - 1].f_n)) * (c[i].d_mm - c[i - 1].d_mm) *
+           direction;
   }
   return sum;
 }
@@ -149,21 +162,15 @@ SpringAnalysis analyzeSpring(const std::vector<CurvePoint>& forward, const std::
 
   if (!q.bistable) {
     // Work of the whole push (positive part) and what comes back (positive part).
-    for (std::size_t i = 1; i < forward.size(); ++i) {
-      q.charge_energy_mj += 0.5 * (std::max(0.0, forward[i].f_n) + std::max(0.0, forward[i - 1].f_n)) *
-                            std::abs(forward[i].d_mm - forward[i - 1].d_mm);
-    }
-    for (std::size_t i = 1; i < back.size(); ++i) {
-      q.output_energy_mj += 0.5 * (std::max(0.0, back[i].f_n) + std::max(0.0, back[i - 1].f_n)) *
-                            std::abs(back[i].d_mm - back[i - 1].d_mm);
-    }
+    q.charge_energy_mj = positiveWork(forward, 1);
+    q.output_energy_mj = positiveWork(back, -1);
     return out;
   }
 
   kp.unstable_mm = crossingBetween(forward, f, arm, down);
   kp.stable_mm = crossingBetween(forward, f, down, up);
   q.stroke_mm = kp.stable_mm - kp.start_mm;
-  q.charge_energy_mj = integrate(forward, kp.start_mm, kp.unstable_mm, true);
+  q.charge_energy_mj = integrate(forward, kp.start_mm, kp.unstable_mm, true, 1);
 
   // Return: from the tense side the force goes negative (the pull valley), comes back up at the unstable
   // point and then the spring pushes the gauge home (output).
@@ -194,11 +201,11 @@ SpringAnalysis analyzeSpring(const std::vector<CurvePoint>& forward, const std::
   kp.valley_n = fb[valley_idx];
   if (pos == fb.size()) return out;  // the return stopped inside the negative lobe
   kp.return_unstable_mm = crossingBetween(back, fb, neg, pos);
-  q.trigger_energy_mj = -integrate(back, tense_mm, kp.return_unstable_mm, true);
+  q.trigger_energy_mj = -integrate(back, tense_mm, kp.return_unstable_mm, true, -1);
   // Output: the positive lobe from the unstable point to the end of the return (or to where it reaches zero).
   const std::size_t end = firstBeyond(fb, pos, pb.band, false);
   const double end_mm = end < fb.size() ? crossingBetween(back, fb, pos, end) : back.back().d_mm;
-  q.output_energy_mj = integrate(back, kp.return_unstable_mm, end_mm, true);
+  q.output_energy_mj = integrate(back, kp.return_unstable_mm, end_mm, true, -1);
   return out;
 }
 

@@ -91,6 +91,30 @@ TEST(SpringFeatures, RobustToNoiseAndQuantisation) {
   }
 }
 
+// Position readings jitter too (encoder noise, 0.002 mm): steps that go back and forth must cancel in the
+// energies.
+TEST(SpringFeatures, RobustToPositionJitter) {
+  const Cubic c{0.4, 1.2, 3.0};
+  std::mt19937 rng(11);
+  std::normal_distribution<double> jitter(0, 0.002), noise(0, 0.003);
+  std::vector<CurvePoint> fw, bk;
+  const int n = 5000;
+  for (int i = 0; i < n; ++i) {
+    const double d = 3.5 * i / (n - 1);
+    fw.push_back({d + jitter(rng), c.f(d) + noise(rng)});
+  }
+  for (int i = n - 1; i >= 0; --i) {
+    const double d = 3.5 * i / (n - 1);
+    bk.push_back({d + jitter(rng), c.f(d) + noise(rng)});
+  }
+  const auto q = springQuantities(fw, bk);
+  ASSERT_TRUE(q.bistable);
+  EXPECT_NEAR(q.stroke_mm, c.b, 0.01);
+  EXPECT_NEAR(q.charge_energy_mj, c.work(c.a), 0.01 * c.work(c.a));
+  EXPECT_NEAR(q.output_energy_mj, c.work(c.a), 0.01 * c.work(c.a));
+  EXPECT_NEAR(q.trigger_energy_mj, c.work(c.a) - c.work(c.b), 0.02 * (c.work(c.a) - c.work(c.b)));
+}
+
 // Noise that dithers around zero near the crossings must not create extra lobes.
 TEST(SpringFeatures, NoiseAtZeroDoesNotSplitLobes) {
   // A shallow cubic: the force stays within a few noise levels of zero over long stretches near its roots.

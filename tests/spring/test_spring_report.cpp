@@ -126,6 +126,14 @@ TEST(SweepReport, TablesAndGridCoverAllSprings) {
   for (const char* a : {"arm angle 20 deg", "arm angle 30 deg", "arm angle 40 deg"}) {
     EXPECT_NE(svg.find(a), std::string::npos);
   }
+  // Measured values get their own columns and CSV rows.
+  results[3].measured = analysis::SpringQuantities{1.5, 0.5, 2.0, 1.0, 0.1, 0.7, true};
+  const std::string md2 = analysis::sweepTableMarkdown(results);
+  EXPECT_NE(md2.find("charge force meas. [N]"), std::string::npos);
+  EXPECT_NE(md2.find("| 1.50 |"), std::string::npos);
+  EXPECT_EQ(count(analysis::sweepTableCsv(results), ",measured,"), 1u);
+  const std::string msvg = analysis::sweepGridSvg(results, true, "measured sweep");
+  EXPECT_NE(msvg.find(">1.5<"), std::string::npos);  // the one measured charge force, in its cell
   // Six hatch strokes per non-bistable cell and quantity.
   EXPECT_EQ(count(svg, "stroke=\"#ced4da\""), static_cast<std::size_t>(6 * 6 * non_bistable));
 }
