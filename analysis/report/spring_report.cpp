@@ -326,6 +326,12 @@ std::vector<QuantityRow> springQuantityRows(const SpringQuantities* m, const Spr
     return q && q->charge_energy_mj > 0 ? q->output_energy_mj / q->charge_energy_mj : kNaN;
   };
   rows.push_back({"output / charge", "-", ratio(m), ratio(p)});
+  // The thesis's fan-out criterion (5.4.4): a cell can trigger as many neighbours as its output energy covers
+  // trigger energies; bifurcation needs at least 2.
+  auto fan = [](const SpringQuantities* q) {
+    return q && q->trigger_energy_mj > 0 ? q->output_energy_mj / q->trigger_energy_mj : kNaN;
+  };
+  rows.push_back({"output / trigger", "-", fan(m), fan(p)});
   rows.push_back(
       {"bistable", "yes/no", m ? (m->bistable ? 1.0 : 0.0) : kNaN, p ? (p->bistable ? 1.0 : 0.0) : kNaN});
   return rows;

@@ -35,7 +35,8 @@ struct ReportData {
   std::string note;  // footer line (e.g. gauge noise, travel)
 };
 
-// The table rows for the six spring quantities and bistability; either side may be null.
+// The table rows for the six spring quantities, output/charge (losses), output/trigger (the thesis's fan-out
+// measure: 2 or more allows bifurcation) and bistability; either side may be null.
 std::vector<QuantityRow> springQuantityRows(const SpringQuantities* measured,
                                             const SpringQuantities* predicted);
 

@@ -202,8 +202,7 @@ void registerSimSpringCommands(CLI::App& sim, Context& ctx) {
   auto opts = std::make_shared<SpringOptions>();
   auto* spring =
       sim.add_subcommand("spring", "predict a bistable spring's force-displacement curve and quantities");
-  spring->add_option("--model", opts->model, "spring model: bit-cell (default) or curved-beam")
-      ->check(CLI::IsMember(sim::springModelNames()));
+  spring->add_option("--model", opts->model, "spring model: bit-cell (default) or curved-beam");
   spring->add_option("--set", opts->sets, "model parameter key=value (repeatable); see --list-params");
   spring->add_option("-o,--output", opts->output, "write a report picture (.svg or .png)");
   spring->add_option("--travel-mm", opts->travel_mm,
@@ -222,7 +221,15 @@ void registerSimSpringCommands(CLI::App& sim, Context& ctx) {
   spring->callback([opts, &ctx, list]() {
     if (opts->json) ctx.json = true;
     if (*list) {
-      for (const auto& s : sim::springParamSpecs(opts->model)) {
+      const std::vector<sim::ParamSpec>* specs = nullptr;
+      try {
+        specs = &sim::springParamSpecs(opts->model);
+      } catch (const sim::ParamError& e) {
+        std::cerr << "metabench sim spring: " << e.what() << "\n";
+        ctx.exit_code = 2;
+        return;
+      }
+      for (const auto& s : *specs) {
         std::printf("  %-26s default %-10g range [%g, %g]  %s\n", s.name.c_str(), s.fallback, s.min, s.max,
                     s.help.c_str());
       }

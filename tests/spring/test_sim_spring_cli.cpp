@@ -63,6 +63,8 @@ TEST(SimSpringCli, BadParametersExitWithTwo) {
   EXPECT_EQ(run("sim spring --set nonsense_mm=1").status, 2);
   EXPECT_EQ(run("sim spring --set thickness_mm=thin").status, 2);
   EXPECT_EQ(run("sim spring -o report.pdf").status, 2);
+  EXPECT_EQ(run("sim spring --model leaf-spring").status, 2);
+  EXPECT_EQ(run("sim spring --model leaf-spring --list-params").status, 2);
 }
 
 TEST(SimSpringCli, HumanOutputHasUnits) {

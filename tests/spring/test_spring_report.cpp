@@ -35,11 +35,13 @@ std::size_t count(const std::string& s, const std::string& what) {
 TEST(SpringReport, RowsCoverTheQuantities) {
   analysis::SpringQuantities m{2, 1, 3, 4, 0.5, 3, true}, p{2.2, 0.9, 3.3, 4.4, 0.4, 4.4, true};
   const auto rows = analysis::springQuantityRows(&m, &p);
-  ASSERT_EQ(rows.size(), 8u);
+  ASSERT_EQ(rows.size(), 9u);
   EXPECT_EQ(rows[0].name, "charge force");
   EXPECT_DOUBLE_EQ(rows[0].measured, 2);
   EXPECT_DOUBLE_EQ(rows[0].predicted, 2.2);
   EXPECT_DOUBLE_EQ(rows[6].measured, 0.75);  // output / charge
+  EXPECT_DOUBLE_EQ(rows[7].measured, 6);     // output / trigger: fan-out
+  EXPECT_EQ(rows[8].unit, "yes/no");
   const auto only_pred = analysis::springQuantityRows(nullptr, &p);
   EXPECT_TRUE(std::isnan(only_pred[2].measured));
 }
