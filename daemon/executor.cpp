@@ -121,15 +121,24 @@ struct Executor::Loop {
     double force = 0;
     drivers::StageStatus status;
     bool started = false;
+    bool armed = !step.arm_below_n.has_value();
     for (;;) {
       if (!tick(step, force, status)) return false;
       if (live && distance > 0) live->setStep(current_step, std::abs(status.position_mm - from) / distance);
-      if (step.kind == StepKind::kMoveUntil && std::abs(force) >= step.until_force_n) {
-        bench.stage().stop();
-        result.contact_found = true;
-        result.contact_mm = status.position_mm;
-        event("contact", "at " + fmt(status.position_mm) + " mm, " + fmt(force) + " N");
-        return settle(step);
+      if (step.kind == StepKind::kMoveUntil) {
+        armed = armed || force < *step.arm_below_n;
+        if (armed && force >= step.until_force_n) {
+          bench.stage().stop();
+          if (step.sets_contact) {
+            result.contact_found = true;
+            result.contact_mm = status.position_mm;
+            event("contact", "at " + fmt(status.position_mm) + " mm, " + fmt(force) + " N");
+          } else {
+            event("stop-condition",
+                  step.label + ": " + fmt(force) + " N at " + fmt(status.position_mm) + " mm");
+          }
+          return settle(step);
+        }
       }
       started = started || status.moving;
       if (!status.moving) {
@@ -137,11 +146,11 @@ struct Executor::Loop {
         // moved, or stayed still well past its latency, has stopped.
         bool settled = started || bench.clock().now_s() - sent_s > 0.2;
         bool at_target = std::abs(status.position_mm - target) <= plan.arrival_tolerance_mm;
-        if (step.kind == StepKind::kMove && at_target) return true;
-        if (settled && step.kind == StepKind::kMoveUntil) {
-          return fail(Outcome::kFailed, "no contact (|force| >= " + fmt(step.until_force_n) + " N) up to " +
-                                            fmt(status.position_mm) + " mm");
+        if (settled && step.kind == StepKind::kMoveUntil && step.must_trigger) {
+          return fail(Outcome::kFailed, step.label + ": force never reached " + fmt(step.until_force_n) +
+                                            " N up to " + fmt(status.position_mm) + " mm");
         }
+        if (at_target) return true;
         if (settled) {
           return fail(Outcome::kFailed,
                       "stage stopped at " + fmt(status.position_mm) + " mm, short of " + fmt(target) + " mm");

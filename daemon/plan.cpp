@@ -22,10 +22,54 @@ nlohmann::json Step::toJson() const {
     j["relative_to_contact"] = relative_to_contact;
     j["speed_mm_s"] = speed_mm_s;
   }
-  if (kind == StepKind::kMoveUntil) j["until_force_n"] = until_force_n;
+  if (kind == StepKind::kMoveUntil) {
+    j["until_force_n"] = until_force_n;
+    j["sets_contact"] = sets_contact;
+    j["must_trigger"] = must_trigger;
+    if (arm_below_n) j["arm_below_n"] = *arm_below_n;
+  }
   if (kind == StepKind::kHold) j["hold_s"] = hold_s;
   j["record"] = record;
   return j;
+}
+
+Step moveStep(Phase phase, double target_mm, bool relative_to_contact, double speed_mm_s, std::string label,
+              bool record) {
+  Step s;
+  s.kind = StepKind::kMove;
+  s.phase = phase;
+  s.target_mm = target_mm;
+  s.relative_to_contact = relative_to_contact;
+  s.speed_mm_s = speed_mm_s;
+  s.record = record;
+  s.label = std::move(label);
+  return s;
+}
+
+Step approachStep(double target_mm, double speed_mm_s, double contact_force_n, std::string label) {
+  Step s = moveStep(Phase::kApproach, target_mm, false, speed_mm_s, std::move(label));
+  s.kind = StepKind::kMoveUntil;
+  s.until_force_n = contact_force_n;
+  s.sets_contact = true;
+  s.must_trigger = true;
+  return s;
+}
+
+Step pushUntilStep(Phase phase, double target_mm, double speed_mm_s, double until_force_n, double arm_below_n,
+                   std::string label) {
+  Step s = moveStep(phase, target_mm, true, speed_mm_s, std::move(label));
+  s.kind = StepKind::kMoveUntil;
+  s.until_force_n = until_force_n;
+  s.arm_below_n = arm_below_n;
+  return s;
+}
+
+Step tareStep() {
+  Step s;
+  s.kind = StepKind::kTare;
+  s.record = false;
+  s.label = "tare gauge";
+  return s;
 }
 
 nlohmann::json Plan::toJson() const {
@@ -45,8 +89,7 @@ double Plan::pathLengthMm(double start_mm, double contact_mm) const {
   double x = start_mm, total = 0;
   for (const auto& s : steps) {
     if (s.kind != StepKind::kMove && s.kind != StepKind::kMoveUntil) continue;
-    double target =
-        s.kind == StepKind::kMoveUntil ? contact_mm : s.target_mm + (s.relative_to_contact ? contact_mm : 0);
+    double target = s.sets_contact ? contact_mm : s.target_mm + (s.relative_to_contact ? contact_mm : 0);
     total += std::abs(target - x);
     x = target;
   }

@@ -2,6 +2,7 @@
 // before anything moves. The run engine executes plans; methods only build them and analyse the result.
 #pragma once
 
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -14,7 +15,7 @@ namespace metabench::daemon {
 
 enum class StepKind {
   kMove,       // move to target at speed, sampling; verify arrival
-  kMoveUntil,  // move towards target until |force| >= until_force_n; stop there and record contact
+  kMoveUntil,  // move towards target until force >= until_force_n (once armed); stop there
   kTare,       // zero the gauge at the present load
   kHold,       // stay, sampling, for hold_s
 };
@@ -30,9 +31,24 @@ struct Step {
   double hold_s = 0;
   bool record = true;  // samples of this step go to storage
   std::string label;
+  // kMoveUntil only:
+  bool sets_contact = false;          // the stop position becomes the contact position (approach)
+  bool must_trigger = false;          // reaching the target without the condition fails the run
+  std::optional<double> arm_below_n;  // the condition arms only once force < arm_below_n (e.g. past a snap)
 
   nlohmann::json toJson() const;
 };
+
+// Step builders, so plans read as what they do.
+Step moveStep(Phase phase, double target_mm, bool relative_to_contact, double speed_mm_s, std::string label,
+              bool record = true);
+// Seeks contact: moves towards target_mm until force >= contact_force_n; fails without contact.
+Step approachStep(double target_mm, double speed_mm_s, double contact_force_n, std::string label);
+// Moves towards a target relative to contact, stopping early once force < arm_below_n has been seen and force
+// has risen back to until_force_n (e.g. just past a bistable spring's second stable state).
+Step pushUntilStep(Phase phase, double target_mm, double speed_mm_s, double until_force_n, double arm_below_n,
+                   std::string label);
+Step tareStep();
 
 struct Plan {
   std::vector<Step> steps;

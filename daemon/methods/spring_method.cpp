@@ -22,8 +22,13 @@ std::string fmt(double v) {
 const std::vector<sim::ParamSpec> kSpringParams = {
     {"speed_mm_s", 1.0, 0.001, 1000, "stroke speed (displacement control)"},
     {"approach_speed_mm_s", 2.0, 0.001, 1000, "speed while seeking contact and retracting"},
-    {"max_force_n", 20.0, 1e-6, 1e12, "run force limit: |force| above it stops the stage"},
-    {"travel_mm", 0.0, 0.0, 1000, "stroke length from contact; 0 = 1.3 x the predicted second stable state"},
+    {"max_force_n", 0.0, 0.0, 1e12,
+     "run force limit: |force| above it stops the stage; 0 = twice the predicted peak, at most the bench "
+     "limit"},
+    {"travel_mm", 0.0, 0.0, 1000,
+     "longest push from contact; 0 = the model's travel past its second stable state"},
+    {"stop_force_n", 0.0, 0.0, 1e6,
+     "past the snap, the push stops once the force is back up to this; 0 = half the predicted charge force"},
     {"contact_force_n", 0.0, 0.0, 1000,
      "force that counts as contact; 0 = the bench's [safety] contact_force_n"},
     {"start_mm", -1e9, -1e9, 1e9,
@@ -113,19 +118,31 @@ Prepared SpringMethod::prepare(const SpecimenInfo& specimen, const sim::ParamVal
 
   // The prediction for the nominal specimen doubles as the dry run.
   auto model = specimenSpringModel(specimen);
-  double travel_mm = p["travel_mm"];
-  analysis::SpringPrediction prediction = analysis::predictSpring(*model, model->travelMm(), 400);
-  if (travel_mm == 0) {
-    double second =
-        prediction.quantities.bistable ? prediction.quantities.stroke_mm : model->travelMm() / 1.3;
-    travel_mm = std::max(1.3 * second, model->travelMm());
-    p["travel_mm"] = travel_mm;
+  double travel_mm = p["travel_mm"] > 0 ? p["travel_mm"] : model->travelMm();
+  p["travel_mm"] = travel_mm;
+  analysis::SpringPrediction prediction = analysis::predictSpring(*model, travel_mm, 800);
+  const auto& q = prediction.quantities;
+  // Past the snap the curve climbs steeply into the second stable state's wall: push only until the force is
+  // back up to stop_force_n, once it has been clearly negative (the pull valley).
+  bool stop_early = q.bistable && q.trigger_force_n > 0;
+  if (p["stop_force_n"] == 0) p["stop_force_n"] = 0.5 * q.charge_force_n;
+  double arm_below_n = -0.25 * q.trigger_force_n;
+  double predicted_peak = 0, predicted_stop_mm = travel_mm;
+  bool armed = false;
+  for (const auto& pt : prediction.forward) {
+    predicted_peak = std::max(predicted_peak, std::abs(pt.f_n));
+    armed = armed || pt.f_n < arm_below_n;
+    if (stop_early && armed && pt.f_n >= p["stop_force_n"]) {
+      predicted_stop_mm = pt.d_mm;
+      break;
+    }
   }
-  if (travel_mm != model->travelMm()) prediction = analysis::predictSpring(*model, travel_mm, 400);
-  double predicted_peak = 0;
-  for (const auto* curve : {&prediction.forward, &prediction.back}) {
-    for (const auto& pt : *curve) predicted_peak = std::max(predicted_peak, std::abs(pt.f_n));
+  for (const auto& pt : prediction.back) {
+    if (pt.d_mm <= predicted_stop_mm) predicted_peak = std::max(predicted_peak, std::abs(pt.f_n));
   }
+
+  if (p["max_force_n"] == 0)
+    p["max_force_n"] = std::min(2.0 * predicted_peak, bench.safety().machineMaxForceN());
 
   Prepared out;
   Plan& plan = out.plan;
@@ -133,7 +150,8 @@ Prepared SpringMethod::prepare(const SpecimenInfo& specimen, const sim::ParamVal
   plan.frame_compliance_mm_per_n = cfg.frame_compliance_mm_per_n;
   plan.limits.max_force_n = p["max_force_n"];
   plan.limits.min_position_mm = bench.stage().travel().min_mm;
-  plan.limits.max_position_mm = std::max(p["start_mm"] + p["search_mm"] + travel_mm, bench.stage().travel().min_mm);
+  plan.limits.max_position_mm =
+      std::max(p["start_mm"] + p["search_mm"] + travel_mm, bench.stage().travel().min_mm);
   plan.limits.max_speed_mm_s = std::max(p["speed_mm_s"], p["approach_speed_mm_s"]);
   if (std::string why = bench.safety().validate(plan.limits); !why.empty()) throw MethodError(why);
   if (p["start_mm"] < travel.min_mm || p["start_mm"] > travel.max_mm) {
@@ -147,26 +165,42 @@ Prepared SpringMethod::prepare(const SpecimenInfo& specimen, const sim::ParamVal
     throw MethodError("contact_force_n must be below max_force_n");
 
   double start = p["start_mm"];
+  Step push = stop_early ? pushUntilStep(Phase::kPush, travel_mm, p["speed_mm_s"], p["stop_force_n"],
+                                         arm_below_n, "push through the snap into the second stable state")
+                         : moveStep(Phase::kPush, travel_mm, true, p["speed_mm_s"], "push");
   plan.steps = {
-      {StepKind::kMove, Phase::kSetup, start, false, p["approach_speed_mm_s"], 0, 0, false, "go to start"},
-      {StepKind::kTare, Phase::kSetup, 0, false, 0, 0, 0, false, "tare gauge"},
-      {StepKind::kMoveUntil, Phase::kApproach, start + p["search_mm"], false, p["approach_speed_mm_s"],
-       p["contact_force_n"], 0, true, "approach to contact"},
-      {StepKind::kMove, Phase::kPush, travel_mm, true, p["speed_mm_s"], 0, 0, true, "push through the snap"},
-      {StepKind::kMove, Phase::kReturn, 0, true, p["speed_mm_s"], 0, 0, true,
-       "return to the first stable state"},
-      {StepKind::kMove, Phase::kRetract, start, false, p["approach_speed_mm_s"], 0, 0, true, "retract"},
+      moveStep(Phase::kSetup, start, false, p["approach_speed_mm_s"], "go to start", false),
+      tareStep(),
+      approachStep(start + p["search_mm"], p["approach_speed_mm_s"], p["contact_force_n"],
+                   "approach to contact"),
+      push,
+      moveStep(Phase::kReturn, 0, true, p["speed_mm_s"], "return to the first stable state"),
+      moveStep(Phase::kRetract, start, false, p["approach_speed_mm_s"], "retract"),
   };
   out.params = p;
   out.predicted = rowsOf(prediction.quantities, "predicted");
   out.dry_run = {{"predicted_peak_force_n", predicted_peak},
+                 {"predicted_push_end_mm", predicted_stop_mm},
                  {"max_force_n", p["max_force_n"]},
                  {"bench_force_limit_n", bench.safety().machineMaxForceN()},
                  {"travel_window_mm", {plan.limits.min_position_mm, plan.limits.max_position_mm}},
                  {"stage_travel_mm", {travel.min_mm, travel.max_mm}}};
   if (bench.world()) {
+    // The hidden truth along the path this plan will take: hysteresis makes the return depend on where the
+    // push turned, so the virtual specimen's own stop point is found with the same criterion.
     auto virt = virtualSpecimen(specimen, bench.worldSettings());
-    out.truth = rowsOf(analysis::virtualSpringTruth(*virt, travel_mm, 4000).quantities, "sim_truth");
+    double turn_mm = travel_mm;
+    if (stop_early) {
+      bool virt_armed = false;
+      for (const auto& [d, f] : virt->quasiStaticStroke(travel_mm, 4000).first) {
+        virt_armed = virt_armed || f < arm_below_n;
+        if (virt_armed && f >= p["stop_force_n"]) {
+          turn_mm = d;
+          break;
+        }
+      }
+    }
+    out.truth = rowsOf(analysis::virtualSpringTruth(*virt, turn_mm, 4000).quantities, "sim_truth");
   }
   return out;
 }

@@ -61,6 +61,8 @@ class DaemonProcess {
     std::vector<std::string> args = {METABENCHD_PATH, "--config",    config_path,   "--db", db_path,
                                      "--listen",      "127.0.0.1:0", "--log-level", "warn"};
     args.insert(args.end(), extra.begin(), extra.end());
+    std::filesystem::remove(out_);  // a previous daemon's address must not be read as this one's
+    std::filesystem::remove(err_);
     pid_ = ::fork();
     if (pid_ == 0) {
       std::freopen(out_.c_str(), "w", stdout);

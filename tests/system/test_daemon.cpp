@@ -281,6 +281,7 @@ TEST(System, SigkillMidRunLeavesAnInterruptedRunWithItsSamples) {
   ASSERT_TRUE(again.running());
   auto show = again.cli("show " + rid + " --json");
   auto r = json::parse(show.out);
+  ASSERT_TRUE(r.contains("state")) << show.out << again.stderrText();
   EXPECT_EQ(r["state"], "interrupted");
   EXPECT_GE(r["sample_count"].get<std::int64_t>(), seen);
   EXPECT_EQ(scalar(db, "SELECT max(seq) + 1 FROM samples WHERE run_id=" + rid),
@@ -308,7 +309,12 @@ TEST(System, CsvImportChecksTheWholeFileAndBatchWritesTables) {
   EXPECT_EQ(b["runs"], 2);
   EXPECT_EQ(b["failed"], 0);
   std::string table = readFile(dir / "out" / "table.csv");
-  EXPECT_EQ(std::count(table.begin(), table.end(), '\n'), 3) << table;
+  // One row per specimen and source (measured, predicted) below the header.
+  EXPECT_EQ(std::count(table.begin(), table.end(), '\n'), 5) << table;
+  std::size_t measured_rows = 0;
+  for (std::size_t pos = 0; (pos = table.find(",measured,", pos)) != std::string::npos; ++pos)
+    ++measured_rows;
+  EXPECT_EQ(measured_rows, 2u) << table;
   EXPECT_NE(readFile(dir / "out" / "grid.svg").find("<svg"), std::string::npos);
   // The 40-degree spring is stronger than the 30-degree one, measured (thesis 5.4.4).
   auto r1 = json::parse(d.cli("show 1 --json").out), r2 = json::parse(d.cli("show 2 --json").out);

@@ -80,8 +80,8 @@ struct Fixture {
     daemon::Plan plan;
     plan.sample_rate_hz = 1000;
     plan.limits = {max_force_n, 0, 49, 10};
-    plan.steps = {{StepKind::kMoveUntil, Phase::kApproach, 20, false, 5, 0.05, 0, true, "approach"},
-                  {StepKind::kMove, Phase::kPush, target_mm, true, 2, 0, 0, true, "push"}};
+    plan.steps = {daemon::approachStep(20, 5, 0.05, "approach"),
+                  daemon::moveStep(Phase::kPush, target_mm, true, 2, "push")};
     return plan;
   }
   daemon::ExecutionResult run(const daemon::Plan& plan) {
