@@ -443,8 +443,9 @@ nlohmann::json Service::runRecord(std::int64_t id) {
     for (auto& [name, entry] : results.items()) {
       if (entry.contains("measured") && entry.contains("predicted") && entry["measured"].is_number() &&
           entry["predicted"].is_number() && entry["unit"] != "") {
+        // The prediction's error relative to the measurement (as the report pictures show it).
         double m = entry["measured"], p = entry["predicted"];
-        if (std::abs(p) > 1e-12) entry["error_pct"] = (m - p) / std::abs(p) * 100.0;
+        if (std::abs(m) > 1e-12) entry["error_pct"] = (p - m) / std::abs(m) * 100.0;
       }
     }
     run["results"] = results;

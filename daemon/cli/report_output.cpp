@@ -72,7 +72,7 @@ void writeRunReport(const nlohmann::json& data, const std::string& path) {
   auto predicted = analysis::predictSpring(*model, travel, 400);
   std::string title = specimen["label"].get<std::string>() + "   bistable spring   run " + run["id"].dump();
   std::string subtitle = specimen["model"].get<std::string>() + " model, " + run["state"].get<std::string>() +
-                         ", " + run.value("started_at", nlohmann::json("")).dump() + ", speed " +
+                         ", " + (run["started_at"].is_string() ? run["started_at"].get<std::string>() : std::string("not started")) + ", speed " +
                          std::to_string(run["params"].value("speed_mm_s", 0.0)).substr(0, 5) + " mm/s";
   auto report = analysis::springReport(title, subtitle, measured ? &*measured : nullptr, &predicted);
   report.note = std::to_string(data["samples"].size()) +
