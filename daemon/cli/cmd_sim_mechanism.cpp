@@ -1,11 +1,141 @@
-// CLI commands of this group (see commands.h). Commands are added as their libraries land.
+// `metabench sim mechanism FILE` (motion along the handle path) and `metabench sim mechanisms` (counts).
+#include <cstdio>
+#include <iostream>
+#include <memory>
+
+#include <nlohmann/json.hpp>
+
 #include "daemon/cli/commands.h"
+#include "sim/mechanism/enumeration.h"
+#include "sim/mechanism/mechanism.h"
+#include "sim/mechanism/motion.h"
 
 namespace metabench::cli {
 
+namespace {
+
+namespace mech = metabench::sim::mechanism;
+
+nlohmann::json vec(const Eigen::Vector2d& v) {
+  return nlohmann::json::array({v.x(), v.y()});
+}
+
+void runMechanism(const std::string& file, bool direct, Context& ctx) {
+  mech::MechanismSpec spec;
+  mech::MotionResult result;
+  try {
+    spec = mech::loadMechanism(file);
+    result = mech::simulate(spec, direct ? mech::FormulationKind::kDirect : mech::FormulationKind::kReduced);
+  } catch (const mech::MechanismError& e) {
+    std::cerr << "metabench: " << e.what() << "\n";
+    ctx.exit_code = 2;
+    return;
+  }
+  if (ctx.json) {
+    nlohmann::json out;
+    out["dof"] = result.dof;
+    out["dof_anchored"] = result.dof_anchored;
+    out["formulation"] = direct ? "direct" : "reduced";
+    out["frames"] = nlohmann::json::array();
+    for (const auto& f : result.frames) {
+      nlohmann::json jf;
+      jf["target"] = vec(f.target);
+      jf["handle"] = vec(f.handle);
+      jf["reached"] = f.reached;
+      jf["fallback"] = f.fallback;
+      jf["converged"] = f.converged;
+      jf["energy"] = f.energy;
+      jf["force"] = vec(f.force);
+      jf["mobile_directions"] = f.mobile_directions;
+      nlohmann::json verts = nlohmann::json::object();
+      for (size_t k = 0; k < result.track.size(); ++k)
+        verts[mech::vertexKey(result.track[k])] = vec(f.tracked[k]);
+      jf["vertices"] = verts;
+      out["frames"].push_back(jf);
+    }
+    std::cout << out.dump() << "\n";
+  } else {
+    std::printf("%s: %d x %d cells, %d DoF (%d after anchoring), %zu frames (%s formulation)\n",
+                spec.name.c_str(), spec.cols, spec.rows, result.dof, result.dof_anchored,
+                result.frames.size(), direct ? "direct" : "reduced");
+    std::printf("%5s  %21s  %21s  %7s  %12s  %23s\n", "frame", "target", "handle", "reached", "energy",
+                "force");
+    int missed = 0;
+    for (size_t k = 0; k < result.frames.size(); ++k) {
+      const auto& f = result.frames[k];
+      missed += f.reached ? 0 : 1;
+      std::printf("%5zu  (%9.5f,%9.5f)  (%9.5f,%9.5f)  %7s  %12.6g  (%10.5g,%10.5g)\n", k, f.target.x(),
+                  f.target.y(), f.handle.x(), f.handle.y(), f.reached ? "yes" : (f.fallback ? "no*" : "no"),
+                  f.energy, f.force.x(), f.force.y());
+    }
+    if (missed > 0)
+      std::printf(
+          "%d frame(s) not reached: the handle was held at the closest reachable point (thesis 4.5.1)\n",
+          missed);
+  }
+}
+
+void runCount(int cols, int rows, const std::string& method, Context& ctx) {
+  mech::MechanismCount count;
+  try {
+    if (method == "brute") {
+      count = mech::enumerateBruteForce(cols, rows);
+    } else {
+      count = mech::countByFormula(cols, rows);
+      if (method == "both") {
+        const mech::MechanismCount brute = mech::enumerateBruteForce(cols, rows);
+        if (brute.unique != count.unique || brute.by_dof != count.by_dof) {
+          std::cerr << "metabench: brute force and formula disagree on " << cols << " x " << rows << "\n";
+          ctx.exit_code = 3;
+          return;
+        }
+      }
+    }
+  } catch (const std::exception& e) {
+    std::cerr << "metabench: " << e.what() << "\n";
+    ctx.exit_code = 2;
+    return;
+  }
+  if (ctx.json) {
+    nlohmann::json out;
+    out["cols"] = count.cols;
+    out["rows"] = count.rows;
+    out["unique"] = count.unique;
+    nlohmann::json by = nlohmann::json::object();
+    for (const auto& [k, v] : count.by_dof) by[std::to_string(k)] = v;
+    out["by_dof"] = by;
+    out["method"] = method;
+    std::cout << out.dump() << "\n";
+  } else {
+    std::printf("%d x %d grid: %llu unique mechanisms (%s)\n", count.cols, count.rows,
+                static_cast<unsigned long long>(count.unique), method.c_str());
+    for (const auto& [k, v] : count.by_dof)
+      std::printf("  %2d DoF: %llu\n", k, static_cast<unsigned long long>(v));
+  }
+}
+
+}  // namespace
+
 void registerSimMechanismCommands(CLI::App& sim, Context& ctx) {
-  (void)sim;
-  (void)ctx;
+  auto* one = sim.add_subcommand("mechanism", "simulate a cell-grid mechanism along its handle path");
+  auto file = std::make_shared<std::string>();
+  auto direct = std::make_shared<bool>(false);
+  one->add_option("FILE", *file, "mechanism description (JSON, see sim/mechanism/README.md)")->required();
+  one->add_flag("--direct", *direct, "use the direct full-vertex formulation (reference; slower)");
+  one->add_flag("--json", ctx.json, "machine-readable JSON on stdout");
+  one->callback([file, direct, &ctx] { runMechanism(*file, *direct, ctx); });
+
+  auto* many =
+      sim.add_subcommand("mechanisms", "count the distinct mechanisms on a cols x rows grid, by DoF");
+  auto cols = std::make_shared<int>(0);
+  auto rows = std::make_shared<int>(0);
+  auto method = std::make_shared<std::string>("formula");
+  many->add_option("--cols", *cols, "grid columns")->required()->check(CLI::Range(1, 20));
+  many->add_option("--rows", *rows, "grid rows")->required()->check(CLI::Range(1, 20));
+  many->add_option("--method", *method, "formula (seed 4.10), brute (all 2^(cols*rows) typings) or both")
+      ->check(CLI::IsMember({"formula", "brute", "both"}));
+  many->add_flag("--json", ctx.json, "machine-readable JSON on stdout");
+  many->callback([cols, rows, method, &ctx] { runCount(*cols, *rows, *method, ctx); });
 }
 
 }  // namespace metabench::cli

@@ -1,0 +1,115 @@
+// Path following with the handle held along its mobile directions, and the unreachable-target fallback.
+#include "sim/mechanism/motion.h"
+
+#include <Eigen/Eigenvalues>
+
+#include "sim/mechanism/direct.h"
+#include "sim/mechanism/reduced.h"
+
+namespace metabench::sim::mechanism {
+
+namespace {
+constexpr double kViolationTol = 1e-7;
+}
+
+PathFollower::PathFollower(const MechanismSpec& spec, std::unique_ptr<Formulation> formulation,
+                           const MotionOptions& options)
+    : spec_(spec), f_(std::move(formulation)), options_(options), solver_(options.nlp) {
+  y_ = f_->restPoint();
+}
+
+Eigen::MatrixXd PathFollower::mobileDirections(const Eigen::VectorXd& y, bool with_active_area) const {
+  const Eigen::Matrix2d M = f_->handleMobility(y, with_active_area);
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> eig(M);
+  const Eigen::Vector2d mu = eig.eigenvalues();  // ascending
+  if (!(mu(1) > 1e-12)) return Eigen::MatrixXd(2, 0);
+  if (mu(0) <= 1e-8 * mu(1)) return eig.eigenvectors().col(1);
+  return Eigen::Matrix2d::Identity();
+}
+
+PathFollower::Solve PathFollower::energySolve(const Eigen::VectorXd& from, const Eigen::Vector2d& target,
+                                              bool with_active_area) {
+  Solve s;
+  s.directions = mobileDirections(from, with_active_area);
+  f_->setEnergyMode(s.directions, target);
+  const bool warm = lambdaRows_ == s.directions.cols() && lambda_.size() == f_->numConstraints();
+  s.result = solver_.solve(*f_, from, warm ? &lambda_ : nullptr);
+  if (s.result.solved) {
+    lambda_ = s.result.lambda;
+    lambdaRows_ = static_cast<int>(s.directions.cols());
+  }
+  return s;
+}
+
+Frame PathFollower::step(const Eigen::Vector2d& target) {
+  Frame frame;
+  frame.target = target;
+  auto finish = [&](const Eigen::VectorXd& y) {
+    y_ = y;
+    frame.handle = f_->handlePosition(y_);
+    frame.reached = (frame.handle - target).norm() <= options_.reach_tolerance;
+    frame.energy = f_->energy(y_);
+    frame.tracked.clear();
+    for (const GridVertex& v : spec_.track) frame.tracked.push_back(f_->vertexPosition(y_, v));
+    return frame;
+  };
+  if (f_->numVariables() == 0) {  // nothing can move
+    frame.converged = true;
+    return finish(y_);
+  }
+  // F = dE/dp_handle = -U lambda_handle (Ipopt's Lagrangian is f + lambda^T g; the handle rows come last).
+  auto forceOf = [](const Solve& s) -> Eigen::Vector2d {
+    const Eigen::Index r = s.directions.cols();
+    if (r == 0) return Eigen::Vector2d::Zero();
+    return -(s.directions * s.result.lambda.tail(r));
+  };
+
+  Solve held = energySolve(y_, target, false);
+  frame.iterations += held.result.iterations;
+  if (held.result.solved && held.result.max_violation <= kViolationTol &&
+      (f_->handlePosition(held.result.x) - target).norm() <= options_.reach_tolerance) {
+    frame.converged = true;
+    frame.force = forceOf(held);
+    frame.mobile_directions = static_cast<int>(held.directions.cols());
+    return finish(held.result.x);
+  }
+
+  // Thesis 4.5.1: bring the handle as close as it can go, then minimise the energy with it held there.
+  frame.fallback = true;
+  f_->setDistanceMode(target);
+  const NlpResult near = solver_.solve(*f_, y_, nullptr);
+  frame.iterations += near.iterations;
+  Eigen::VectorXd y1 = near.max_violation <= kViolationTol ? near.x : y_;
+  const Eigen::Vector2d reachable = f_->handlePosition(y1);
+  Solve settle = energySolve(y1, reachable, true);
+  frame.iterations += settle.result.iterations;
+  if (settle.result.solved && settle.result.max_violation <= kViolationTol) {
+    frame.converged = true;
+    frame.force = forceOf(settle);
+    frame.mobile_directions = static_cast<int>(settle.directions.cols());
+    return finish(settle.result.x);
+  }
+  frame.converged = false;
+  frame.mobile_directions = static_cast<int>(settle.directions.cols());
+  return finish(y1);
+}
+
+std::unique_ptr<Formulation> makeFormulation(const MechanismSpec& spec, FormulationKind kind) {
+  if (kind == FormulationKind::kDirect) return std::make_unique<DirectFormulation>(spec);
+  return std::make_unique<ReducedFormulation>(spec);
+}
+
+MotionResult simulate(const MechanismSpec& spec, FormulationKind kind, const MotionOptions& options) {
+  MotionResult out;
+  {
+    ReducedModel model(spec);
+    out.dof = model.components();
+    out.dof_anchored = model.freeComponents();
+  }
+  out.track = spec.track;
+  PathFollower follower(spec, makeFormulation(spec, kind), options);
+  for (const Eigen::Vector2d& target : spec.path) out.frames.push_back(follower.step(target));
+  return out;
+}
+
+}  // namespace metabench::sim::mechanism
