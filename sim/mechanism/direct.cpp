@@ -284,6 +284,11 @@ void DirectFormulation::gradient(const double* y, double* grad) const {
       if (var(handle_, k) >= 0) grad[var(handle_, k)] += d(k);
     return;
   }
+  energyGradient(y, grad);
+}
+
+void DirectFormulation::energyGradient(const double* y, double* grad) const {
+  std::fill(grad, grad + n_, 0.0);
   for (const auto& t : angles_) {
     const AngleLocal a = evalAngle(point(y, t.point[0]), point(y, t.point[1]), point(y, t.point[2]), false);
     for (int k = 0; k < 6; ++k) {
@@ -379,9 +384,9 @@ Eigen::SparseMatrix<double> DirectFormulation::equalityJacobian(const Eigen::Vec
   return J;
 }
 
-Eigen::Matrix2d DirectFormulation::handleMobility(const Eigen::VectorXd& y, bool with_active_area) const {
-  Eigen::Matrix2d M = Eigen::Matrix2d::Zero();
-  if (var(handle_, 0) < 0) return M;  // anchored handle
+HandleMobility DirectFormulation::handleMobility(const Eigen::VectorXd& y, bool with_active_area) const {
+  HandleMobility out;
+  if (var(handle_, 0) < 0) return out;  // anchored handle
   const Eigen::SparseMatrix<double> J = equalityJacobian(y, with_active_area);
   const int m = static_cast<int>(J.rows());
   // t = v - J^T (J J^T + eps I)^-1 J v from the sparse system [I J^T; J -eps I] [t; mu] = [v; 0].
@@ -398,13 +403,18 @@ Eigen::Matrix2d DirectFormulation::handleMobility(const Eigen::VectorXd& y, bool
   Eigen::SparseLU<Eigen::SparseMatrix<double>> lu;
   lu.analyzePattern(K);
   lu.factorize(K);
-  if (lu.info() != Eigen::Success) return M;
-  Eigen::MatrixXd rhs = Eigen::MatrixXd::Zero(n_ + m, 2);
+  if (lu.info() != Eigen::Success) return out;
+  Eigen::MatrixXd rhs = Eigen::MatrixXd::Zero(n_ + m, 3);
   rhs(var(handle_, 0), 0) = 1.0;
   rhs(var(handle_, 1), 1) = 1.0;
+  energyGradient(y.data(), rhs.col(2).data());
   const Eigen::MatrixXd sol = lu.solve(rhs);
-  M << sol(var(handle_, 0), 0), sol(var(handle_, 0), 1), sol(var(handle_, 1), 0), sol(var(handle_, 1), 1);
-  return 0.5 * (M + M.transpose());
+  const int hx = var(handle_, 0), hy = var(handle_, 1);
+  Eigen::Matrix2d M;
+  M << sol(hx, 0), sol(hx, 1), sol(hy, 0), sol(hy, 1);
+  out.gram = 0.5 * (M + M.transpose());
+  out.projected_gradient = Eigen::Vector2d(sol(hx, 2), sol(hy, 2));
+  return out;
 }
 
 void DirectFormulation::setEnergyMode(const Eigen::MatrixXd& directions, const Eigen::Vector2d& target) {

@@ -38,7 +38,7 @@ class DirectFormulation : public Formulation {
 
   Eigen::VectorXd restPoint() const override { return rest_; }
   Eigen::Vector2d handlePosition(const Eigen::VectorXd& y) const override;
-  Eigen::Matrix2d handleMobility(const Eigen::VectorXd& y, bool with_active_area) const override;
+  HandleMobility handleMobility(const Eigen::VectorXd& y, bool with_active_area) const override;
   double energy(const Eigen::VectorXd& y) const override;
   Eigen::Vector2d vertexPosition(const Eigen::VectorXd& y, GridVertex v) const override;
   void setEnergyMode(const Eigen::MatrixXd& directions, const Eigen::Vector2d& target) override;
@@ -68,6 +68,7 @@ class DirectFormulation : public Formulation {
     return varOf_[static_cast<size_t>(vertex)] < 0 ? -1 : varOf_[static_cast<size_t>(vertex)] + d;
   }
   void buildStructure();
+  void energyGradient(const double* y, double* grad) const;
   Eigen::SparseMatrix<double> equalityJacobian(const Eigen::VectorXd& y, bool with_active_area) const;
 
   int rows_;

@@ -18,19 +18,27 @@ PathFollower::PathFollower(const MechanismSpec& spec, std::unique_ptr<Formulatio
   y_ = f_->restPoint();
 }
 
-Eigen::MatrixXd PathFollower::mobileDirections(const Eigen::VectorXd& y, bool with_active_area) const {
-  const Eigen::Matrix2d M = f_->handleMobility(y, with_active_area);
-  Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> eig(M);
+Eigen::MatrixXd PathFollower::mobileDirections(const HandleMobility& m) const {
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> eig(m.gram);
   const Eigen::Vector2d mu = eig.eigenvalues();  // ascending
   if (!(mu(1) > 1e-12)) return Eigen::MatrixXd(2, 0);
   if (mu(0) <= 1e-8 * mu(1)) return eig.eigenvectors().col(1);
   return Eigen::Matrix2d::Identity();
 }
 
+Eigen::Vector2d PathFollower::equilibriumForce(const Eigen::VectorXd& y, bool with_active_area) const {
+  const HandleMobility m = f_->handleMobility(y, with_active_area);
+  const Eigen::MatrixXd U = mobileDirections(m);
+  if (U.cols() == 0) return Eigen::Vector2d::Zero();
+  // gram F = projected_gradient restricted to the mobile subspace
+  const Eigen::MatrixXd G = U.transpose() * m.gram * U;
+  return U * G.ldlt().solve(U.transpose() * m.projected_gradient);
+}
+
 PathFollower::Solve PathFollower::energySolve(const Eigen::VectorXd& from, const Eigen::Vector2d& target,
                                               bool with_active_area) {
   Solve s;
-  s.directions = mobileDirections(from, with_active_area);
+  s.directions = mobileDirections(f_->handleMobility(from, with_active_area));
   f_->setEnergyMode(s.directions, target);
   const bool warm = lambdaRows_ == s.directions.cols() && lambda_.size() == f_->numConstraints();
   s.result = solver_.solve(*f_, from, warm ? &lambda_ : nullptr);
@@ -58,10 +66,18 @@ Frame PathFollower::step(const Eigen::Vector2d& target) {
     return finish(y_);
   }
   // F = dE/dp_handle = -U lambda_handle (Ipopt's Lagrangian is f + lambda^T g; the handle rows come last).
-  auto forceOf = [](const Solve& s) -> Eigen::Vector2d {
+  // The rows were chosen at the warm start; where the handle has a single mobile direction t at the result,
+  // only F . t is defined by the energy (the rest is a reaction of the structure), so F is reported as (F .
+  // t) t.
+  auto forceOf = [&](const Solve& s, const Eigen::VectorXd& y) -> Eigen::Vector2d {
     const Eigen::Index r = s.directions.cols();
     if (r == 0) return Eigen::Vector2d::Zero();
-    return -(s.directions * s.result.lambda.tail(r));
+    Eigen::Vector2d force = -(s.directions * s.result.lambda.tail(r));
+    const Eigen::MatrixXd now = mobileDirections(f_->handleMobility(y, false));
+    frame.mobile_directions = static_cast<int>(now.cols());
+    if (now.cols() == 1) force = now.col(0) * now.col(0).dot(force);
+    if (now.cols() == 0) force.setZero();
+    return force;
   };
 
   Solve held = energySolve(y_, target, false);
@@ -69,8 +85,7 @@ Frame PathFollower::step(const Eigen::Vector2d& target) {
   if (held.result.solved && held.result.max_violation <= kViolationTol &&
       (f_->handlePosition(held.result.x) - target).norm() <= options_.reach_tolerance) {
     frame.converged = true;
-    frame.force = forceOf(held);
-    frame.mobile_directions = static_cast<int>(held.directions.cols());
+    frame.force = forceOf(held, held.result.x);
     return finish(held.result.x);
   }
 
@@ -79,18 +94,23 @@ Frame PathFollower::step(const Eigen::Vector2d& target) {
   f_->setDistanceMode(target);
   const NlpResult near = solver_.solve(*f_, y_, nullptr);
   frame.iterations += near.iterations;
-  Eigen::VectorXd y1 = near.max_violation <= kViolationTol ? near.x : y_;
+  const bool nearOk = near.max_violation <= kViolationTol;
+  const Eigen::VectorXd y1 = nearOk ? near.x : y_;
   const Eigen::Vector2d reachable = f_->handlePosition(y1);
   Solve settle = energySolve(y1, reachable, true);
   frame.iterations += settle.result.iterations;
-  if (settle.result.solved && settle.result.max_violation <= kViolationTol) {
+  if (settle.result.solved && settle.result.max_violation <= kViolationTol &&
+      (f_->handlePosition(settle.result.x) - reachable).norm() <= options_.reach_tolerance) {
     frame.converged = true;
-    frame.force = forceOf(settle);
-    frame.mobile_directions = static_cast<int>(settle.directions.cols());
+    frame.force = forceOf(settle, settle.result.x);
     return finish(settle.result.x);
   }
-  frame.converged = false;
-  frame.mobile_directions = static_cast<int>(settle.directions.cols());
+  // At a singular limit of reach (e.g. fully stretched) the closest configuration is locally unique: holding
+  // the handle only along its mobile directions would let it slide back, so stage 1's point is kept and the
+  // force comes from the equilibrium relation there.
+  frame.converged = near.solved;
+  frame.force = equilibriumForce(y1, true);
+  frame.mobile_directions = static_cast<int>(mobileDirections(f_->handleMobility(y1, true)).cols());
   return finish(y1);
 }
 

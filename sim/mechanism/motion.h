@@ -36,14 +36,20 @@ struct MotionOptions {
 // with the handle held along given directions) and "distance" (minimise the handle's squared distance to a
 // target). Implementations: ReducedFormulation (component vectors), DirectFormulation (all vertex
 // coordinates).
+struct HandleMobility {
+  Eigen::Matrix2d gram = Eigen::Matrix2d::Zero();                // H P H^T
+  Eigen::Vector2d projected_gradient = Eigen::Vector2d::Zero();  // H P grad(E)
+};
+
 class Formulation : public NlpProblem {
  public:
   virtual Eigen::VectorXd restPoint() const = 0;
   virtual Eigen::Vector2d handlePosition(const Eigen::VectorXd& y) const = 0;
   // H P H^T for the handle map H and the projector P onto the tangent space of the equality constraints at y
   // (plus the area constraints active within 1e-7 if `with_active_area`): its eigenvectors with non-zero
-  // eigenvalue are the directions in which the handle can move.
-  virtual Eigen::Matrix2d handleMobility(const Eigen::VectorXd& y, bool with_active_area) const = 0;
+  // eigenvalue are the directions in which the handle can move. Also H P grad(E): at an equilibrium with the
+  // handle held, P grad(E) = P H^T F, so the handle force F solves gram F = projected_gradient.
+  virtual HandleMobility handleMobility(const Eigen::VectorXd& y, bool with_active_area) const = 0;
   virtual double energy(const Eigen::VectorXd& y) const = 0;
   virtual Eigen::Vector2d vertexPosition(const Eigen::VectorXd& y, GridVertex v) const = 0;
   // Energy mode: the last `directions.cols()` constraints are directions^T p_handle = directions^T target.
@@ -71,7 +77,9 @@ class PathFollower {
     Eigen::MatrixXd directions;
   };
   Solve energySolve(const Eigen::VectorXd& from, const Eigen::Vector2d& target, bool with_active_area);
-  Eigen::MatrixXd mobileDirections(const Eigen::VectorXd& y, bool with_active_area) const;
+  Eigen::MatrixXd mobileDirections(const HandleMobility& m) const;
+  // The force along the mobile directions at y from the equilibrium relation (no multipliers needed).
+  Eigen::Vector2d equilibriumForce(const Eigen::VectorXd& y, bool with_active_area) const;
 
   const MechanismSpec& spec_;
   std::unique_ptr<Formulation> f_;

@@ -230,10 +230,13 @@ void ReducedFormulation::gradient(const double* zp, double* grad) const {
   const int n = numVariables();
   Eigen::Map<const Eigen::VectorXd> z(zp, n);
   Eigen::Map<Eigen::VectorXd> g(grad, n);
-  if (distance_) {
+  if (distance_)
     g = H_.transpose() * (handlePosition(z) - target_);
-    return;
-  }
+  else
+    g = energyGradient(z);
+}
+
+Eigen::VectorXd ReducedFormulation::energyGradient(const Eigen::VectorXd& z) const {
   const Eigen::VectorXd x = model_.state(z);
   Eigen::VectorXd gx = Eigen::VectorXd::Zero(x.size());
   for (const auto& p : model_.pairs()) {
@@ -242,7 +245,7 @@ void ReducedFormulation::gradient(const double* zp, double* grad) const {
     gx.segment<2>(2 * p.a) -= 2 * p.stiffness * phi * thetaGrad(u);
     gx.segment<2>(2 * p.b) += 2 * p.stiffness * phi * thetaGrad(v);
   }
-  g = model_.basis().transpose() * gx;
+  return model_.basis().transpose() * gx;
 }
 
 void ReducedFormulation::constraints(const double* zp, double* g) const {
@@ -339,7 +342,7 @@ void ReducedFormulation::hessianValues(const double* zp, double obj_factor, cons
     for (int c = 0; c <= r; ++c) values[k++] = Hz(r, c);
 }
 
-Eigen::Matrix2d ReducedFormulation::handleMobility(const Eigen::VectorXd& z, bool with_active_area) const {
+HandleMobility ReducedFormulation::handleMobility(const Eigen::VectorXd& z, bool with_active_area) const {
   const Eigen::MatrixXd J = equalityJacobian(model_.state(z), with_active_area);
   Eigen::MatrixXd HP = H_;
   if (J.rows() > 0) {
@@ -349,7 +352,10 @@ Eigen::Matrix2d ReducedFormulation::handleMobility(const Eigen::VectorXd& z, boo
     Eigen::MatrixXd Q = qr.householderQ() * Eigen::MatrixXd::Identity(J.cols(), rank);
     HP = H_ - (H_ * Q) * Q.transpose();
   }
-  return HP * HP.transpose();
+  HandleMobility m;
+  m.gram = HP * HP.transpose();
+  m.projected_gradient = HP * energyGradient(z);
+  return m;
 }
 
 void ReducedFormulation::setEnergyMode(const Eigen::MatrixXd& directions, const Eigen::Vector2d& target) {

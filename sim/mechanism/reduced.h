@@ -79,7 +79,7 @@ class ReducedFormulation : public Formulation {
 
   Eigen::VectorXd restPoint() const override { return Eigen::VectorXd::Zero(model_.dimension()); }
   Eigen::Vector2d handlePosition(const Eigen::VectorXd& z) const override { return h0_ + H_ * z; }
-  Eigen::Matrix2d handleMobility(const Eigen::VectorXd& z, bool with_active_area) const override;
+  HandleMobility handleMobility(const Eigen::VectorXd& z, bool with_active_area) const override;
   double energy(const Eigen::VectorXd& z) const override;
   Eigen::Vector2d vertexPosition(const Eigen::VectorXd& z, GridVertex v) const override {
     return model_.position(v, model_.state(z));
@@ -89,6 +89,7 @@ class ReducedFormulation : public Formulation {
 
  private:
   Eigen::MatrixXd equalityJacobian(const Eigen::VectorXd& x, bool with_active_area) const;
+  Eigen::VectorXd energyGradient(const Eigen::VectorXd& z) const;
 
   ReducedModel model_;
   Eigen::Vector2d h0_;

@@ -1,0 +1,81 @@
+// The `metabench sim mechanism(s)` commands: JSON shape, both --json positions, and errors for bad files.
+#include <array>
+#include <cstdio>
+#include <memory>
+#include <string>
+
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#ifndef METABENCH_CLI
+#error "METABENCH_CLI must name the metabench executable"
+#endif
+
+namespace {
+
+struct RunResult {
+  int status;
+  std::string out;
+};
+
+RunResult run(const std::string& args) {
+  const std::string cmd = std::string(METABENCH_CLI) + " " + args + " 2>&1";
+  std::unique_ptr<FILE, int (*)(FILE*)> pipe(popen(cmd.c_str(), "r"), pclose);
+  std::string out;
+  std::array<char, 4096> buf{};
+  while (size_t n = fread(buf.data(), 1, buf.size(), pipe.get())) out.append(buf.data(), n);
+  const int status = pclose(pipe.release());
+  return {WEXITSTATUS(status), out};
+}
+
+TEST(MechanismCli, MechanismJsonBothFlagPositions) {
+  for (const std::string args : {"--json sim mechanism config/mechanisms/fig4_8_2x2.json",
+                                 "sim mechanism config/mechanisms/fig4_8_2x2.json --json"}) {
+    SCOPED_TRACE(args);
+    const RunResult r = run(args);
+    ASSERT_EQ(r.status, 0) << r.out;
+    const nlohmann::json j = nlohmann::json::parse(r.out);
+    EXPECT_EQ(j["dof"], 3);
+    EXPECT_EQ(j["dof_anchored"], 2);
+    ASSERT_EQ(j["frames"].size(), 11u);
+    const auto& f = j["frames"][10];
+    EXPECT_TRUE(f["reached"].get<bool>());
+    EXPECT_NEAR(f["handle"][0].get<double>(), 1.7, 1e-9);
+    EXPECT_NEAR(f["handle"][1].get<double>(), 2.2, 1e-9);
+    EXPECT_TRUE(f["energy"].is_number());
+    EXPECT_EQ(f["force"].size(), 2u);
+    EXPECT_EQ(f["vertices"].size(), 9u);  // default track: all vertices
+    EXPECT_NEAR(f["vertices"]["2,2"][0].get<double>(), 1.7, 1e-9);
+  }
+}
+
+TEST(MechanismCli, HumanSummary) {
+  const RunResult r = run("sim mechanism config/mechanisms/door_latch.json");
+  ASSERT_EQ(r.status, 0) << r.out;
+  EXPECT_NE(r.out.find("2 DoF (1 after anchoring)"), std::string::npos) << r.out;
+}
+
+TEST(MechanismCli, InvalidFileIsReported) {
+  const std::string path = testing::TempDir() + "/bad_mechanism.json";
+  FILE* f = fopen(path.c_str(), "w");
+  ASSERT_NE(f, nullptr);
+  fputs(R"({"cells": ["SS", "S"], "anchors": [[0,0]], "handle": [1,1], "path": [[1,1]]})", f);
+  fclose(f);
+  const RunResult r = run("sim mechanism " + path + " --json");
+  EXPECT_NE(r.status, 0);
+  EXPECT_NE(r.out.find("ragged"), std::string::npos) << r.out;
+}
+
+TEST(MechanismCli, MechanismsCount) {
+  const RunResult r = run("sim mechanisms --cols 3 --rows 2 --json --method both");
+  ASSERT_EQ(r.status, 0) << r.out;
+  const nlohmann::json j = nlohmann::json::parse(r.out);
+  EXPECT_EQ(j["cols"], 3);
+  EXPECT_EQ(j["rows"], 2);
+  std::uint64_t sum = 0;
+  for (const auto& [k, v] : j["by_dof"].items()) sum += v.get<std::uint64_t>();
+  EXPECT_EQ(sum, j["unique"].get<std::uint64_t>());
+  EXPECT_EQ(j["by_dof"]["5"], 1);
+}
+
+}  // namespace

@@ -1,0 +1,125 @@
+// Mechanism file parsing: the documented format, defaults, and a clear error for each kind of invalid input.
+#include <filesystem>
+#include <string>
+
+#include <gtest/gtest.h>
+
+#include "sim/mechanism/mechanism.h"
+
+namespace metabench::sim::mechanism {
+namespace {
+
+const char* kValid = R"({"cells": ["SRS", "SS."], "anchors": [[0,0],[1,0]], "handle": [0,2],
+  "path": [[0,2],[0.1,2.0]], "track": [[3,2],[1,1]], "stiffness": {"default": 2.0, "cells": {"1,1": 5.0}}})";
+
+TEST(MechanismFile, ParsesRowsTopToBottomWithOriginBottomLeft) {
+  const MechanismSpec s = parseMechanism(kValid, "t.json");
+  EXPECT_EQ(s.cols, 3);
+  EXPECT_EQ(s.rows, 2);
+  EXPECT_EQ(s.cell(0, 1), CellType::kShear);  // top row "SRS"
+  EXPECT_EQ(s.cell(1, 1), CellType::kRigid);
+  EXPECT_EQ(s.cell(2, 0), CellType::kVoid);  // bottom row "SS."
+  EXPECT_EQ(s.handle, (GridVertex{0, 2}));
+  ASSERT_EQ(s.path.size(), 2u);
+  EXPECT_DOUBLE_EQ(s.path[1].x(), 0.1);
+  ASSERT_EQ(s.track.size(), 2u);
+  EXPECT_EQ(s.track[0], (GridVertex{3, 2}));
+  EXPECT_DOUBLE_EQ(s.stiffness[1 * 3 + 1], 5.0);
+  EXPECT_DOUBLE_EQ(s.stiffness[0], 2.0);
+  // Vertex (3, 0) touches only the void cell (2, 0): not part of the grid.
+  EXPECT_FALSE(s.hasVertex({3, 0}));
+  EXPECT_TRUE(s.hasVertex({3, 1}));
+}
+
+TEST(MechanismFile, TrackDefaultsToAllVerticesAndStiffnessToOne) {
+  const MechanismSpec s =
+      parseMechanism(R"({"cells": ["S."], "anchors": [[0,0]], "handle": [1,1], "path": [[1,1]]})", "t");
+  EXPECT_EQ(s.track.size(), 4u);
+  EXPECT_DOUBLE_EQ(s.stiffness[0], 1.0);
+}
+
+struct BadCase {
+  const char* name;
+  const char* json;
+  const char* expect;  // part of the message
+};
+
+class MechanismFileErrors : public ::testing::TestWithParam<BadCase> {};
+
+TEST_P(MechanismFileErrors, NamesTheProblem) {
+  const BadCase& c = GetParam();
+  try {
+    parseMechanism(c.json, "bad.json");
+    FAIL() << "accepted: " << c.json;
+  } catch (const MechanismError& e) {
+    const std::string msg = e.what();
+    EXPECT_NE(msg.find(c.expect), std::string::npos) << msg;
+    EXPECT_NE(msg.find("bad.json"), std::string::npos) << msg;
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    All, MechanismFileErrors,
+    ::testing::Values(
+        BadCase{"ragged", R"({"cells": ["SS","S"], "anchors": [[0,0]], "handle": [1,1], "path": [[1,1]]})",
+                "ragged"},
+        BadCase{"letter", R"({"cells": ["SX"], "anchors": [[0,0]], "handle": [1,1], "path": [[1,1]]})",
+                "unknown cell letter 'X'"},
+        BadCase{"no_anchors", R"({"cells": ["S"], "anchors": [], "handle": [1,1], "path": [[1,1]]})",
+                "no anchors"},
+        BadCase{"anchor_off", R"({"cells": ["S"], "anchors": [[2,0]], "handle": [1,1], "path": [[1,1]]})",
+                "anchor [2, 0] is not a corner"},
+        BadCase{"anchor_in_void",
+                R"({"cells": ["S.."], "anchors": [[3,0]], "handle": [1,1], "path": [[1,1]]})",
+                "anchor [3, 0]"},
+        BadCase{"handle_off", R"({"cells": ["S"], "anchors": [[0,0]], "handle": [0,5], "path": [[1,1]]})",
+                "handle [0, 5]"},
+        BadCase{"handle_missing", R"({"cells": ["S"], "anchors": [[0,0]], "path": [[1,1]]})",
+                "missing \"handle\""},
+        BadCase{"path_shape", R"({"cells": ["S"], "anchors": [[0,0]], "handle": [1,1], "path": [[1,1,1]]})",
+                "\"path\" point 0"},
+        BadCase{"path_empty", R"({"cells": ["S"], "anchors": [[0,0]], "handle": [1,1], "path": []})",
+                "\"path\""},
+        BadCase{"path_not_numbers",
+                R"({"cells": ["S"], "anchors": [[0,0]], "handle": [1,1], "path": [["a",1]]})",
+                "\"path\" point 0"},
+        BadCase{"anchor_shape", R"({"cells": ["S"], "anchors": [[0.5,0]], "handle": [1,1], "path": [[1,1]]})",
+                "anchor must be an [i, j] pair of integers"},
+        BadCase{"track_off",
+                R"({"cells": ["S"], "anchors": [[0,0]], "handle": [1,1], "path": [[1,1]], "track": [[9,9]]})",
+                "tracked vertex [9, 9]"},
+        BadCase{"unknown_key",
+                R"({"cells": ["S"], "anchors": [[0,0]], "handle": [1,1], "path": [[1,1]], "hndle": 1})",
+                "unknown key \"hndle\""},
+        BadCase{
+            "negative_k",
+            R"({"cells": ["S"], "anchors": [[0,0]], "handle": [1,1], "path": [[1,1]], "stiffness": {"default": -1}})",
+            "stiffness.default"},
+        BadCase{
+            "k_void_cell",
+            R"({"cells": ["S."], "anchors": [[0,0]], "handle": [1,1], "path": [[1,1]], "stiffness": {"cells": {"1,0": 2}}})",
+            "not a non-void cell"},
+        BadCase{"all_void", R"({"cells": [".."], "anchors": [[0,0]], "handle": [1,1], "path": [[1,1]]})",
+                "only void"},
+        BadCase{"not_json", R"({"cells": ["S"],)", "not valid JSON"}),
+    [](const ::testing::TestParamInfo<BadCase>& i) { return std::string(i.param.name); });
+
+TEST(MechanismFile, MissingFileIsAnError) {
+  EXPECT_THROW(loadMechanism("/nonexistent/mechanism.json"), MechanismError);
+}
+
+TEST(MechanismFile, ShippedExamplesLoad) {
+  int count = 0;
+  for (const auto& entry : std::filesystem::directory_iterator("config/mechanisms")) {
+    if (entry.path().extension() != ".json") continue;
+    SCOPED_TRACE(entry.path().string());
+    const MechanismSpec s = loadMechanism(entry.path());
+    EXPECT_FALSE(s.path.empty());
+    EXPECT_FALSE(s.anchors.empty());
+    ++count;
+  }
+  EXPECT_GE(count, 7);
+}
+
+}  // namespace
+}  // namespace metabench::sim::mechanism
