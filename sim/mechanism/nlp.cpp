@@ -21,9 +21,24 @@ using Ipopt::Number;
 class Adapter : public Ipopt::TNLP {
  public:
   Adapter(NlpProblem& p, const Eigen::VectorXd& x0, const Eigen::VectorXd* lambda0)
-      : p_(p), x0_(x0), lambda0_(lambda0) {
+      : p_(p), x0_(&x0), lambda0_(lambda0) {
     p_.jacobianStructure(jr_, jc_);
     p_.hessianStructure(hr_, hc_);
+    n_ = p_.numVariables();
+    m_ = p_.numConstraints();
+  }
+  // True if `p` has exactly the structure this adapter was built for (then Ipopt may re-use its algorithm).
+  bool sameStructure(const NlpProblem& p) const {
+    if (&p != &p_ || p.numVariables() != n_ || p.numConstraints() != m_) return false;
+    std::vector<int> jr, jc, hr, hc;
+    p.jacobianStructure(jr, jc);
+    p.hessianStructure(hr, hc);
+    return jr == jr_ && jc == jc_ && hr == hr_ && hc == hc_;
+  }
+  void restart(const Eigen::VectorXd& x0, const Eigen::VectorXd* lambda0) {
+    x0_ = &x0;
+    lambda0_ = lambda0;
+    x_.resize(0);
   }
 
   bool get_nlp_info(Index& n, Index& m, Index& nnz_jac, Index& nnz_h, IndexStyleEnum& style) override {
@@ -43,7 +58,7 @@ class Adapter : public Ipopt::TNLP {
   // Called with init_x only, or (warm start) with init_lambda too; both cases are served.
   bool get_starting_point(Index n, bool init_x, Number* x, bool init_z, Number* z_l, Number* z_u, Index m,
                           bool init_lambda, Number* lambda) override {
-    if (init_x) std::copy(x0_.data(), x0_.data() + n, x);
+    if (init_x) std::copy(x0_->data(), x0_->data() + n, x);
     if (init_z) {  // no variable bounds: their multipliers are irrelevant
       std::fill(z_l, z_l + n, 0.0);
       std::fill(z_u, z_u + n, 0.0);
@@ -101,8 +116,9 @@ class Adapter : public Ipopt::TNLP {
   }
 
   NlpProblem& p_;
-  const Eigen::VectorXd& x0_;
+  const Eigen::VectorXd* x0_;
   const Eigen::VectorXd* lambda0_;
+  int n_ = 0, m_ = 0;
   std::vector<int> jr_, jc_, hr_, hc_;
   Eigen::VectorXd x_, lambda_;
   double obj_ = 0;
@@ -112,6 +128,7 @@ class Adapter : public Ipopt::TNLP {
 
 struct NlpSolver::Impl {
   Ipopt::SmartPtr<Ipopt::IpoptApplication> app;
+  Ipopt::SmartPtr<Adapter> last;  // the problem of the previous solve, for ReOptimizeTNLP
   bool warm = false;
 };
 
@@ -126,8 +143,12 @@ NlpSolver::NlpSolver(const NlpOptions& o) : impl_(new Impl) {
   opts->SetIntegerValue("max_iter", o.max_iterations);
   opts->SetStringValue("hessian_approximation", "exact");
   opts->SetStringValue("linear_solver", "mumps");
-  opts->SetStringValue("mu_strategy", "adaptive");
-  if (impl_->app->Initialize() != Ipopt::Solve_Succeeded) {
+  // These problems are tiny (a few to a few hundred unknowns): MUMPS's default 1000 % workspace head-room and
+  // the adaptive mu oracle cost more than the iterations themselves. Monotone mu suits the warm-started path.
+  opts->SetStringValue("mu_strategy", "monotone");
+  opts->SetIntegerValue("mumps_mem_percent", 50);
+  // No options file: a stray ipopt.opt in the working directory must not change the results.
+  if (impl_->app->Initialize(std::string()) != Ipopt::Solve_Succeeded) {
     delete impl_;
     throw std::runtime_error("Ipopt failed to initialise");
   }
@@ -141,7 +162,8 @@ NlpSolver::~NlpSolver() {
 NlpResult NlpSolver::solve(NlpProblem& problem, const Eigen::VectorXd& x0, const Eigen::VectorXd* lambda0) {
   IpoptGuard guard;
   const bool warm = lambda0 != nullptr && lambda0->size() == problem.numConstraints();
-  if (warm != impl_->warm) {
+  const bool optionsChanged = warm != impl_->warm;
+  if (optionsChanged) {
     auto opts = impl_->app->Options();
     if (warm) {
       // Ipopt advice verified on this package (sim-models.md, section 2): warm start with tiny pushes, small
@@ -156,9 +178,19 @@ NlpResult NlpSolver::solve(NlpProblem& problem, const Eigen::VectorXd& x0, const
     }
     impl_->warm = warm;
   }
-  Ipopt::SmartPtr<Adapter> adapter = new Adapter(problem, x0, lambda0);
-  const Ipopt::ApplicationReturnStatus status =
-      impl_->app->OptimizeTNLP(Ipopt::SmartPtr<Ipopt::TNLP>(adapter));
+  // Re-using Ipopt's algorithm objects (ReOptimizeTNLP) saves most of the per-solve set-up cost; it needs the
+  // same TNLP object with the same structure and unchanged options.
+  Ipopt::SmartPtr<Adapter> adapter;
+  Ipopt::ApplicationReturnStatus status;
+  if (!optionsChanged && IsValid(impl_->last) && impl_->last->sameStructure(problem)) {
+    adapter = impl_->last;
+    adapter->restart(x0, lambda0);
+    status = impl_->app->ReOptimizeTNLP(Ipopt::SmartPtr<Ipopt::TNLP>(adapter));
+  } else {
+    adapter = new Adapter(problem, x0, lambda0);
+    status = impl_->app->OptimizeTNLP(Ipopt::SmartPtr<Ipopt::TNLP>(adapter));
+  }
+  impl_->last = adapter;
   NlpResult r;
   r.status = static_cast<int>(status);
   r.solved = status == Ipopt::Solve_Succeeded;

@@ -57,7 +57,9 @@ TEST(MechanismMotion, SingleShearCellFollowsItsCircleWithExactAngleEnergy) {
     expectNear(f.tracked[0], {-std::sin(phi), std::cos(phi)}, kTol, "top-left corner");
     // dE/ds along the unit tangent (-cos, -sin) is 2 k phi; no component across the circle.
     expectNear(f.force, -2 * k * phi * Eigen::Vector2d(std::cos(phi), std::sin(phi)), 1e-6, "force");
-    if (s > 0) EXPECT_EQ(f.mobile_directions, 1);
+    if (s > 0) {
+      EXPECT_EQ(f.mobile_directions, 1);
+    }
   }
 }
 
