@@ -49,6 +49,14 @@ TEST(MechanismCli, MechanismJsonBothFlagPositions) {
   }
 }
 
+TEST(MechanismCli, DirectFormulationFlag) {
+  const RunResult r = run("sim mechanism config/mechanisms/single_shear_cell.json --direct --json");
+  ASSERT_EQ(r.status, 0) << r.out;
+  const nlohmann::json j = nlohmann::json::parse(r.out);
+  EXPECT_EQ(j["formulation"], "direct");
+  EXPECT_NEAR(j["frames"][12]["energy"].get<double>(), 0.36, 1e-9);
+}
+
 TEST(MechanismCli, HumanSummary) {
   const RunResult r = run("sim mechanism config/mechanisms/door_latch.json");
   ASSERT_EQ(r.status, 0) << r.out;

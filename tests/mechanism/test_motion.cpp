@@ -8,6 +8,7 @@
 #include <gtest/gtest.h>
 #include <Eigen/LU>
 
+#include "sim/ipopt_lock.h"
 #include "sim/mechanism/motion.h"
 #include "sim/mechanism/reduced.h"
 
@@ -85,6 +86,47 @@ TEST(MechanismMotion, DoorLatchPullsTheLatchInClosedForm) {
     expectNear(f.force, 10 * theta * Eigen::Vector2d(-std::cos(theta), -std::sin(theta)), 1e-6, "force");
   }
 }
+
+struct OneDofCase {
+  const char* file;
+  Eigen::Vector2d centre;  // the handle turns about this point
+  Eigen::Vector2d rest;    // handle rest position
+  int shear_cells;         // cells that shear by the turning angle (energy n theta^2 at k = 1)
+};
+
+class OneDofExamples : public ::testing::TestWithParam<OneDofCase> {};
+
+// Every 1-DoF example moves its handle on a circle; its exactly reachable path must be followed exactly (the
+// degenerate-handle case), with the energy n theta^2 and the force along the circle 2 n theta / r.
+TEST_P(OneDofExamples, FollowTheirCircleExactly) {
+  const OneDofCase& c = GetParam();
+  const MechanismSpec s = loadMechanism(c.file);
+  const MotionResult r = simulate(s);
+  EXPECT_EQ(r.dof_anchored, 1);
+  const Eigen::Vector2d u0 = c.rest - c.centre;
+  const double radius = u0.norm();
+  for (size_t n = 0; n < r.frames.size(); ++n) {
+    const Frame& f = r.frames[n];
+    SCOPED_TRACE(n);
+    ASSERT_TRUE(f.reached);
+    EXPECT_FALSE(f.fallback);
+    const Eigen::Vector2d u = f.handle - c.centre;
+    EXPECT_NEAR(u.norm(), radius, 1e-9);
+    const double theta = std::atan2(u0.x() * u.y() - u0.y() * u.x(), u0.dot(u));
+    EXPECT_NEAR(f.energy, c.shear_cells * theta * theta, 1e-9);
+    const Eigen::Vector2d tangent = Eigen::Vector2d(-u.y(), u.x()) / radius;  // direction of increasing theta
+    EXPECT_NEAR(f.force.dot(tangent), 2 * c.shear_cells * theta / radius, 1e-6);
+    EXPECT_NEAR(f.force.dot(u / radius), 0.0, 1e-9);
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    Examples, OneDofExamples,
+    ::testing::Values(OneDofCase{"config/mechanisms/single_shear_cell.json", {1, 0}, {1, 1}, 1},
+                      OneDofCase{"config/mechanisms/four_bar.json", {4, 2}, {4, 3}, 4},
+                      OneDofCase{"config/mechanisms/pliers.json", {4, 0}, {5, 0}, 2},
+                      OneDofCase{"config/mechanisms/checkerboard_3x3.json", {2, 2}, {3, 3}, 4},
+                      OneDofCase{"config/mechanisms/door_latch.json", {1, 1}, {1, 4}, 15}));
 
 TEST(MechanismMotion, Figure48TwoDofHandleDeterminesTheShape) {
   // Free: column 1 (angle a) and row 0 (angle b). Handle (2,2) = (1 + cos a - sin b, 1 + sin a + cos b).
@@ -265,6 +307,20 @@ TEST(MechanismMotion, NonUniformStiffnessShiftsTheShear) {
   const double b = std::atan2(-r0.x(), r0.y()), a1 = std::atan2(c1.y(), c1.x()),
                a2 = std::atan2(c2.y(), c2.x());
   EXPECT_LT(std::abs(b - a1), std::abs(b - a2));  // the stiff cell (1,0) is sheared less
+}
+
+TEST(MechanismMotion, IpoptLockIsProcessWideAndRecursive) {
+  const MechanismSpec s = loadMechanism("config/mechanisms/single_shear_cell.json");
+  IpoptGuard guard;  // e.g. a calibration holding the lock around its own solves
+  bool otherThreadGotIt = true;
+  std::thread probe([&] {
+    otherThreadGotIt = ipoptMutex().try_lock();
+    if (otherThreadGotIt) ipoptMutex().unlock();
+  });
+  probe.join();
+  EXPECT_FALSE(otherThreadGotIt);
+  // The same thread may still simulate (recursive lock), without deadlock.
+  EXPECT_TRUE(simulate(s).frames.back().reached);
 }
 
 TEST(MechanismMotion, ConcurrentSimulationsAreSerialisedAndIdentical) {
