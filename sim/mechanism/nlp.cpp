@@ -130,11 +130,13 @@ struct NlpSolver::Impl {
   Ipopt::SmartPtr<Ipopt::IpoptApplication> app;
   Ipopt::SmartPtr<Adapter> last;  // the problem of the previous solve, for ReOptimizeTNLP
   bool warm = false;
+  double warmMu = 1e-6;
 };
 
 NlpSolver::NlpSolver(const NlpOptions& o) : impl_(new Impl) {
   IpoptGuard guard;
   impl_->app = IpoptApplicationFactory();
+  impl_->warmMu = o.warm_mu_init;
   auto opts = impl_->app->Options();
   opts->SetIntegerValue("print_level", o.print_level);
   opts->SetStringValue("sb", "yes");
@@ -171,7 +173,7 @@ NlpResult NlpSolver::solve(NlpProblem& problem, const Eigen::VectorXd& x0, const
       opts->SetStringValue("warm_start_init_point", "yes");
       opts->SetNumericValue("warm_start_bound_push", 1e-9);
       opts->SetNumericValue("warm_start_mult_bound_push", 1e-9);
-      opts->SetNumericValue("mu_init", 1e-6);
+      opts->SetNumericValue("mu_init", impl_->warmMu);
     } else {
       opts->SetStringValue("warm_start_init_point", "no");
       opts->SetNumericValue("mu_init", 0.1);

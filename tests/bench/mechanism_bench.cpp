@@ -85,6 +85,20 @@ void BM_ReducedVsDirectDeviation16(benchmark::State& state) {
 }
 BENCHMARK(BM_ReducedVsDirectDeviation16)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->Iterations(1);
 
+// Whole simulations (set-up included: constraint graph and elimination, or the direct constraint selection).
+void simulateWhole(benchmark::State& state, mech::FormulationKind kind) {
+  const mech::MechanismSpec spec = benchGrid(16, static_cast<int>(state.range(0)));
+  for (auto _ : state) benchmark::DoNotOptimize(mech::simulate(spec, kind));
+}
+void BM_SimulateReduced16(benchmark::State& state) {
+  simulateWhole(state, mech::FormulationKind::kReduced);
+}
+void BM_SimulateDirect16(benchmark::State& state) {
+  simulateWhole(state, mech::FormulationKind::kDirect);
+}
+BENCHMARK(BM_SimulateReduced16)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->MinTime(0.5);
+BENCHMARK(BM_SimulateDirect16)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->Iterations(2);
+
 void BM_Enumerate4x4(benchmark::State& state) {
   std::uint64_t unique = 0;
   for (auto _ : state) unique = mech::enumerateBruteForce(4, 4).unique;
