@@ -3,6 +3,19 @@
 
 #include "drivers/sim/sim_gauge.h"
 #include "drivers/sim/sim_stage.h"
+#if defined(METABENCH_WITH_SERIAL)
+#include "drivers/grbl/grbl_stage.h"
+#include "drivers/imada/imada_gauge.h"
+#include "drivers/mark10/mark10_gauge.h"
+#include "drivers/zaber/zaber_stage.h"
+#endif
+#if defined(METABENCH_WITH_MODBUS)
+#include "drivers/modbus_indicator/indicator_gauge.h"
+#include "drivers/oriental_az/az_stage.h"
+#endif
+#if defined(METABENCH_WITH_HID)
+#include "drivers/phidget_bridge/phidget_gauge.h"
+#endif
 
 namespace metabench::drivers {
 
@@ -20,6 +33,23 @@ const std::vector<DriverEntry>& driverTable() {
       {"sim-gauge", DeviceKind::kForceGauge, "simulated force gauge reading the virtual specimen", &createSimGauge},
       {"sim-stage", DeviceKind::kLinearStage, "simulated linear stage with acceleration limits and latency",
        &createSimStage},
+#if defined(METABENCH_WITH_SERIAL)
+      {"mark10", DeviceKind::kForceGauge, "Mark-10 Series 5/7 force gauge (serial, polled or AOUT streaming)",
+       &createMark10},
+      {"imada", DeviceKind::kForceGauge, "Imada DST/DSV force gauge (serial)", &createImada},
+      {"zaber", DeviceKind::kLinearStage, "Zaber stage, ASCII protocol (serial)", &createZaber},
+      {"grbl", DeviceKind::kLinearStage, "GRBL 1.1 lead-screw rig (serial)", &createGrbl},
+#endif
+#if defined(METABENCH_WITH_MODBUS)
+      {"modbus-indicator", DeviceKind::kForceGauge, "Modbus RTU/TCP weighing indicator or load-cell transmitter",
+       &createModbusIndicator},
+      {"oriental-az", DeviceKind::kLinearStage, "Oriental Motor AZ stepper, direct data over Modbus RTU/TCP",
+       &createOrientalAz},
+#endif
+#if defined(METABENCH_WITH_HID)
+      {"phidget-bridge", DeviceKind::kForceGauge, "PhidgetBridge 1046 load-cell interface (USB HID)",
+       &createPhidgetBridge},
+#endif
   };
   return table;
 }
