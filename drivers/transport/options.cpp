@@ -34,7 +34,7 @@ ModbusOptions readModbusOptions(config::Section& o, int default_baud, Parity def
     m.serial = readSerialOptions(o, default_baud, default_parity);
     m.rs485 = o.boolean("rs485", false);
   }
-  m.unit = static_cast<int>(o.integer("unit", 1, 0, 247));
+  m.unit = static_cast<int>(o.integer("unit", 1, 1, 247));
   m.response_timeout_ms = static_cast<int>(o.integer("response_timeout_ms", 500, 1, 60000));
   m.byte_timeout_ms = static_cast<int>(o.integer("byte_timeout_ms", 100, 1, 60000));
   return m;

@@ -23,9 +23,10 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
+// Milliseconds left, rounded up so that a wait never ends before its deadline.
 int remainingMs(Clock::time_point deadline) {
-  auto left = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - Clock::now()).count();
-  return left < 0 ? 0 : static_cast<int>(left);
+  auto left = std::chrono::duration_cast<std::chrono::microseconds>(deadline - Clock::now()).count();
+  return left <= 0 ? 0 : static_cast<int>((left + 999) / 1000);
 }
 
 std::string errnoText(int err) { return std::strerror(err); }
@@ -47,7 +48,10 @@ Result<bool> waitReadable(int fd, int timeout_ms, const std::string& name) {
       if (errno == EINTR) continue;
       return DeviceError{Errc::kIo, name + ": poll failed: " + errnoText(errno)};
     }
-    if (rc == 0) return false;
+    if (rc == 0) {
+      if (Clock::now() < deadline) continue;
+      return false;
+    }
     if (p.revents & POLLIN) return true;
     if (p.revents & (POLLHUP | POLLERR | POLLNVAL)) {
       return DeviceError{Errc::kIo, name + ": port hung up (device unplugged or peer closed)"};

@@ -1,1 +1,41 @@
-# Tests of this area: metabench_test(...) calls.
+# Driver tests: protocol modules byte for byte, every driver against an emulator of its wire protocol
+# (ptys and loopback TCP only), fault injection, and the conformance suites over every implementation.
+add_library(metabench_driver_emulators STATIC
+  drivers/emulators/pty_emulator.cpp
+  drivers/emulators/mark10_emulator.cpp
+  drivers/emulators/imada_emulator.cpp
+  drivers/emulators/zaber_emulator.cpp
+  drivers/emulators/grbl_emulator.cpp
+  drivers/emulators/modbus_emulator.cpp
+  drivers/emulators/az_emulator.cpp
+  drivers/emulators/indicator_emulator.cpp
+  drivers/emulators/fake_phidget.cpp
+)
+target_include_directories(metabench_driver_emulators PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(metabench_driver_emulators PUBLIC metabench_drivers Threads::Threads)
+
+metabench_test(test_driver_protocols LABEL driver SOURCES drivers/test_protocols.cpp LIBS metabench_drivers)
+metabench_test(test_driver_transport LABEL driver SOURCES drivers/test_transport.cpp LIBS metabench_driver_emulators)
+metabench_test(test_driver_gauges LABEL driver SOURCES drivers/test_gauges.cpp LIBS metabench_driver_emulators)
+metabench_test(test_driver_stages LABEL driver SOURCES drivers/test_stages.cpp LIBS metabench_driver_emulators)
+metabench_test(test_driver_conformance LABEL conformance SOURCES drivers/test_conformance.cpp
+  LIBS metabench_driver_emulators)
+
+# Manual hardware harnesses: built, never run by ctest.
+add_executable(hil_gauge hil/hil_gauge.cpp)
+target_link_libraries(hil_gauge PRIVATE metabench_drivers)
+add_executable(hil_stage hil/hil_stage.cpp)
+target_link_libraries(hil_stage PRIVATE metabench_drivers)
+
+# libFuzzer targets for the protocol parsers (clang only): cmake -DCMAKE_CXX_COMPILER=clang++
+# -DCMAKE_C_COMPILER=clang -DMETABENCH_FUZZ=ON; run e.g. build/fuzz_mark10 tests/drivers/fuzz/corpus/mark10
+option(METABENCH_FUZZ "Build libFuzzer targets for the driver protocol parsers (needs clang)" OFF)
+if(METABENCH_FUZZ)
+  foreach(target mark10 imada zaber grbl phidget)
+    add_executable(fuzz_${target} drivers/fuzz/fuzz_${target}.cpp)
+    target_include_directories(fuzz_${target} PRIVATE ${PROJECT_SOURCE_DIR})
+    target_compile_options(fuzz_${target} PRIVATE -fsanitize=fuzzer,address,undefined)
+    target_link_options(fuzz_${target} PRIVATE -fsanitize=fuzzer,address,undefined)
+    target_link_libraries(fuzz_${target} PRIVATE metabench_drivers)
+  endforeach()
+endif()

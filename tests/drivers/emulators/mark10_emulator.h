@@ -1,0 +1,53 @@
+// Emulated Mark-10 Series 5 gauge on a pty: ?/?C readings in the current unit, unit commands, Z, AOUTn,
+// FULL/NUM; faults: ignored unit commands, unknown units, plus the ReplyFaults of PtyEmulator.
+#pragma once
+
+#include <functional>
+#include <string>
+
+#include "tests/drivers/emulators/pty_emulator.h"
+#include "drivers/mark10/mark10_protocol.h"
+
+namespace metabench::testing {
+
+class Mark10Emulator final : public PtyEmulator {
+ public:
+  // `start_unit`: the gauge may start in any unit.
+  explicit Mark10Emulator(drivers::mark10::Unit start_unit = drivers::mark10::Unit::kLbf);
+  ~Mark10Emulator() override;
+
+  // The true force in newtons (compression positive) at emulator time t_s.
+  void setForce(std::function<double(double t_s)> force_n);
+  void setForceN(double force_n);
+  drivers::mark10::Unit unit();
+  // The gauge ignores unit commands and stays in its unit (the driver must convert).
+  void ignoreUnitCommands(bool on);
+  // Replies carry this unit text instead of the real one (e.g. "kip"): the driver must refuse them.
+  void sendUnitText(const std::string& text);
+  // Streaming test mode: every streamed line carries a running sequence number as its value (in N),
+  // so a reader can count lost lines. `lines_per_tick` lines are sent every tick (1 ms).
+  void streamSequence(int lines_per_tick);
+  long streamedLines() const { return streamed_; }
+  int aoutRate();
+  double tareN();
+
+ private:
+  void onLine(const std::string& line) override;
+  void onTick() override;
+  std::string formatReading();
+  double elapsed() const;
+
+  drivers::mark10::Unit unit_;
+  std::function<double(double)> force_;
+  bool ignore_units_ = false;
+  bool full_ = true;
+  std::string unit_text_;
+  double tare_n_ = 0;
+  int aout_ = 0;
+  double next_stream_s_ = 0;
+  int sequence_per_tick_ = 0;
+  std::atomic<long> streamed_{0};
+  std::chrono::steady_clock::time_point t0_;
+};
+
+}  // namespace metabench::testing
