@@ -82,7 +82,16 @@ Status AzStage::resetAlarm() {
   az::splitHighFirst(1, one);
   az::splitHighFirst(0, zero);
   if (auto s = client_->writeRegisters(az::kAlarmReset, one, 2); !s) return s;
-  return client_->writeRegisters(az::kAlarmReset, zero, 2);
+  if (auto s = client_->writeRegisters(az::kAlarmReset, zero, 2); !s) return s;
+  // Verify: the drive clears ALM-A once the cause is gone; an alarm that persists is reported.
+  double deadline = clock_.now_s() + 0.5;
+  for (;;) {
+    auto st = status();
+    if (!st) return st.error();
+    if (!st.value().alarm) return okStatus();
+    if (clock_.now_s() >= deadline) return DeviceError{Errc::kFault, "alarm persists after reset: " + st.value().alarm_text};
+    clock_.sleepFor(0.002);
+  }
 }
 
 Result<StageStatus> AzStage::status() {

@@ -38,7 +38,7 @@ class AzStage final : public LinearStage {
   Result<StageStatus> status() override;
   TravelLimits travel() const override;
 
-  // Alarm reset (0x0180: 1 then 0). The cause must be gone, or the alarm comes back.
+  // Alarm reset (0x0180: 1 then 0), verified: kFault if the alarm is still present after 0.5 s.
   Status resetAlarm();
   // IN-POS of the last status(): the drive reports positioning complete.
   bool lastInPosition() const { return last_in_position_.load(); }

@@ -3,7 +3,9 @@
 
 #include <gtest/gtest.h>
 
+#include <chrono>
 #include <memory>
+#include <thread>
 #include <string>
 
 #include "config/section.h"
@@ -26,6 +28,17 @@ std::unique_ptr<T> makeDevice(const std::string& driver, const std::string& toml
   if (!typed) throw std::runtime_error(driver + " is not of the expected kind");
   device.release();
   return std::unique_ptr<T>(typed);
+}
+
+// Polls `pred` until it holds or `timeout_ms` passes (for effects of commands a device does not acknowledge).
+template <class Pred>
+bool eventually(Pred pred, int timeout_ms = 500) {
+  auto deadline = std::chrono::steady_clock::now() + std::chrono::milliseconds(timeout_ms);
+  while (std::chrono::steady_clock::now() < deadline) {
+    if (pred()) return true;
+    std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  }
+  return pred();
 }
 
 inline std::string quoted(const std::string& s) { return "\"" + s + "\""; }
