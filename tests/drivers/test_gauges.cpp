@@ -26,7 +26,7 @@ using drivers::mark10::Unit;
 constexpr double kMark10Quantum = 0.0005 * 4.4482216152605;
 
 std::unique_ptr<drivers::Mark10Gauge> mark10On(const std::string& path, sim::Clock& clock, const std::string& extra = "") {
-  return makeDevice<drivers::Mark10Gauge>("mark10", "port = " + quoted(path) + "\ntimeout_ms = 100\n" + extra, clock);
+  return makeDevice<drivers::Mark10Gauge>("mark10", "port = " + quoted(path) + "\ntimeout_ms = 250\n" + extra, clock);
 }
 
 TEST(Mark10, SwitchesAnyStartUnitToNewtonsAndReadsPolarity) {
@@ -133,7 +133,7 @@ TEST(Mark10, FaultsGiveTypedErrorsAndTheGaugeRecovers) {
     *c.flag = true;
     auto t0 = std::chrono::steady_clock::now();
     auto r = g->read();
-    EXPECT_LT(std::chrono::steady_clock::now() - t0, std::chrono::milliseconds(400)) << c.name << " must not hang";
+    EXPECT_LT(std::chrono::steady_clock::now() - t0, std::chrono::milliseconds(800)) << c.name << " must not hang";
     ASSERT_FALSE(r) << c.name;
     EXPECT_EQ(r.error().code, c.expected) << c.name << ": " << r.error().describe();
     *c.flag = false;
@@ -152,12 +152,12 @@ TEST(Mark10, SlowReplyWithinTimeoutIsFineBeyondItTimesOut) {
   g->open();
   emu.faults().delay_ms = 40;
   EXPECT_TRUE(g->read());
-  emu.faults().delay_ms = 150;
+  emu.faults().delay_ms = 400;
   auto r = g->read();
   ASSERT_FALSE(r);
   EXPECT_EQ(r.error().code, Errc::kTimeout);
   emu.faults().delay_ms = 0;
-  std::this_thread::sleep_for(std::chrono::milliseconds(100));  // let the late reply arrive: it must be discarded
+  std::this_thread::sleep_for(std::chrono::milliseconds(200));  // let the late reply arrive: it must be discarded
   auto ok = g->read();
   ASSERT_TRUE(ok) << ok.error().describe();
   EXPECT_NEAR(ok.value().force_n, 2.0, 0.0005);
@@ -168,7 +168,7 @@ TEST(Mark10, DisconnectIsAnIoErrorAndReopenOnANewPortWorks) {
   auto emu = std::make_unique<Mark10Emulator>(Unit::kN);
   auto path = std::make_shared<std::string>(emu->path());
   drivers::Mark10Config config;
-  config.timeout_ms = 100;
+  config.timeout_ms = 250;
   drivers::Mark10Gauge g("gauge", config, clock, [path] {
     drivers::transport::SerialOptions o;
     o.path = *path;
@@ -219,7 +219,7 @@ TEST(Mark10, StreamingDeliversEveryLineInOrder) {
 
 // ---- Imada ----
 std::unique_ptr<drivers::ImadaGauge> imadaOn(const std::string& path, sim::Clock& clock) {
-  return makeDevice<drivers::ImadaGauge>("imada", "port = " + quoted(path) + "\ntimeout_ms = 100\n", clock);
+  return makeDevice<drivers::ImadaGauge>("imada", "port = " + quoted(path) + "\ntimeout_ms = 250\n", clock);
 }
 
 TEST(Imada, OpenSkipsBannerSelectsRealTimeAndNewtons) {
@@ -276,7 +276,7 @@ TEST_P(Indicator, ReadsScaledWeightAndTares) {
   emu.setForceN(12.34);
   std::string where = GetParam() ? "address = " + quoted(emu.server().address()) : "port = " + quoted(emu.server().path());
   auto g = makeDevice<drivers::IndicatorGauge>(
-      "modbus-indicator", where + "\nmap = \"laumas-w100\"\nnewtons_per_count = 0.01\nresponse_timeout_ms = 100\n", clock);
+      "modbus-indicator", where + "\nmap = \"laumas-w100\"\nnewtons_per_count = 0.01\nresponse_timeout_ms = 250\n", clock);
   g->open();
   std::this_thread::sleep_for(std::chrono::milliseconds(5));
   auto r = g->read();

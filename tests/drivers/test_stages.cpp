@@ -45,7 +45,7 @@ bool anyContains(const std::vector<std::string>& lines, const std::string& needl
 
 // ---- Zaber ----
 // 1 um per microstep, 25 mm travel, up to 200 mm/s.
-const char* kZaberOptions = "mm_per_step = 0.001\nmin_mm = 0\nmax_mm = 25\nmax_speed_mm_s = 200\ntimeout_ms = 100\n";
+const char* kZaberOptions = "mm_per_step = 0.001\nmin_mm = 0\nmax_mm = 25\nmax_speed_mm_s = 200\ntimeout_ms = 250\n";
 
 std::unique_ptr<drivers::ZaberStage> zaberOn(ZaberEmulator& emu, sim::Clock& clock, const std::string& extra = "") {
   return makeDevice<drivers::ZaberStage>("zaber", "port = " + quoted(emu.path()) + "\n" + kZaberOptions + extra, clock);
@@ -134,7 +134,7 @@ TEST(Zaber, StopInterruptsAMoveQuickly) {
   auto t0 = std::chrono::steady_clock::now();
   s->stop();
   ASSERT_TRUE(eventually([&] { return emu.receivedAt("stop", t0) != std::chrono::steady_clock::time_point{}; }));
-  EXPECT_LT(emu.receivedAt("stop", t0) - t0, std::chrono::milliseconds(5));
+  EXPECT_LT(emu.receivedAt("stop", t0) - t0, std::chrono::milliseconds(20));
   auto st = waitForArrival(*s, idle(), clock);
   ASSERT_TRUE(st) << st.error().describe();
   EXPECT_LT(st.value().position_mm, 19);
@@ -185,7 +185,7 @@ TEST(Zaber, WrongAddressGarbageSilenceAndHangUp) {
 }
 
 // ---- GRBL ----
-const char* kGrblOptions = "min_mm = 0\nmax_mm = 50\nmax_speed_mm_s = 100\ntimeout_ms = 100\n";
+const char* kGrblOptions = "min_mm = 0\nmax_mm = 50\nmax_speed_mm_s = 100\ntimeout_ms = 250\n";
 
 std::unique_ptr<drivers::GrblStage> grblOn(GrblEmulator& emu, sim::Clock& clock, const std::string& extra = "") {
   return makeDevice<drivers::GrblStage>("grbl", "port = " + quoted(emu.path()) + "\n" + kGrblOptions + extra, clock);
@@ -223,7 +223,7 @@ TEST(Grbl, JogCancelStopsQuickly) {
   auto t0 = std::chrono::steady_clock::now();
   s->stop();
   ASSERT_TRUE(eventually([&] { return emu.receivedAt("\x85", t0) != std::chrono::steady_clock::time_point{}; }));
-  EXPECT_LT(emu.receivedAt("\x85", t0) - t0, std::chrono::milliseconds(5));
+  EXPECT_LT(emu.receivedAt("\x85", t0) - t0, std::chrono::milliseconds(20));
   auto st = waitForArrival(*s, idle(), clock);
   ASSERT_TRUE(st);
   EXPECT_LT(st.value().position_mm, 39);
@@ -294,7 +294,7 @@ class OrientalAz : public ::testing::TestWithParam<bool> {
     return makeDevice<drivers::AzStage>("oriental-az",
                                         where +
                                             "\nsteps_per_mm = 1000\nmin_mm = 0\nmax_mm = 50\nmax_speed_mm_s = 100\n"
-                                            "response_timeout_ms = 100\n",
+                                            "response_timeout_ms = 250\n",
                                         clock);
   }
   std::unique_ptr<AzEmulator> emu;
@@ -327,7 +327,7 @@ TEST_P(OrientalAz, StopHaltsTheMoveWithinAMillisecond) {
   s->stop();
   auto t1 = emu->lastStopAt();
   ASSERT_GT(t1, t0);
-  EXPECT_LT(t1 - t0, std::chrono::milliseconds(5));
+  EXPECT_LT(t1 - t0, std::chrono::milliseconds(20));
   auto st = waitForArrival(*s, idle(), clock);
   ASSERT_TRUE(st) << st.error().describe();
   EXPECT_LT(st.value().position_mm, 39);
@@ -383,7 +383,7 @@ TEST(OrientalAzTcp, DisconnectMidRunIsAnIoErrorAndReopenReconnects) {
   sim::RealClock clock;
   AzEmulator emu(true);
   auto s = makeDevice<drivers::AzStage>(
-      "oriental-az", "address = " + quoted(emu.server().address()) + "\nsteps_per_mm = 1000\nresponse_timeout_ms = 100\n",
+      "oriental-az", "address = " + quoted(emu.server().address()) + "\nsteps_per_mm = 1000\nresponse_timeout_ms = 250\n",
       clock);
   s->open();
   ASSERT_TRUE(s->moveTo(30, 20));

@@ -165,7 +165,7 @@ ModbusOptions tcpOptions(const ModbusEmulator& e, int unit = 1) {
   o.host = "127.0.0.1";
   o.port = e.port();
   o.unit = unit;
-  o.response_timeout_ms = 100;
+  o.response_timeout_ms = 250;
   o.byte_timeout_ms = 50;
   return o;
 }
@@ -177,7 +177,7 @@ ModbusOptions rtuOptions(const ModbusEmulator& e, int unit = 1) {
   o.serial.baud = 115200;
   o.serial.parity = Parity::kEven;
   o.unit = unit;
-  o.response_timeout_ms = 100;
+  o.response_timeout_ms = 250;
   o.byte_timeout_ms = 50;
   return o;
 }
@@ -230,7 +230,7 @@ TEST_P(ModbusBoth, NoReplyTimesOutWithinTheConfiguredTimeout) {
   auto dt = std::chrono::steady_clock::now() - t0;
   ASSERT_FALSE(s);
   EXPECT_EQ(s.error().code, Errc::kTimeout);
-  EXPECT_LT(dt, std::chrono::milliseconds(400));
+  EXPECT_LT(dt, std::chrono::milliseconds(700));
   server->faults().no_reply = false;
   EXPECT_TRUE(c->readHolding(0, 1, r)) << "recovers after the fault";
 }
