@@ -21,34 +21,38 @@ namespace metabench::drivers {
 
 const char* deviceKindName(DeviceKind kind) {
   switch (kind) {
-    case DeviceKind::kForceGauge: return "force-gauge";
-    case DeviceKind::kLinearStage: return "linear-stage";
-    case DeviceKind::kCamera: return "camera";
+    case DeviceKind::kForceGauge:
+      return "force-gauge";
+    case DeviceKind::kLinearStage:
+      return "linear-stage";
+    case DeviceKind::kCamera:
+      return "camera";
   }
   return "unknown";
 }
 
 const std::vector<DriverEntry>& driverTable() {
   static const std::vector<DriverEntry> table = {
-      {"sim-gauge", DeviceKind::kForceGauge, "simulated force gauge reading the virtual specimen", &createSimGauge},
-      {"sim-stage", DeviceKind::kLinearStage, "simulated linear stage with acceleration limits and latency",
-       &createSimStage},
+    {"sim-gauge", DeviceKind::kForceGauge, "simulated force gauge reading the virtual specimen",
+     &createSimGauge},
+    {"sim-stage", DeviceKind::kLinearStage, "simulated linear stage with acceleration limits and latency",
+     &createSimStage},
 #if defined(METABENCH_WITH_SERIAL)
-      {"mark10", DeviceKind::kForceGauge, "Mark-10 Series 5/7 force gauge (serial, polled or AOUT streaming)",
-       &createMark10},
-      {"imada", DeviceKind::kForceGauge, "Imada DST/DSV force gauge (serial)", &createImada},
-      {"zaber", DeviceKind::kLinearStage, "Zaber stage, ASCII protocol (serial)", &createZaber},
-      {"grbl", DeviceKind::kLinearStage, "GRBL 1.1 lead-screw rig (serial)", &createGrbl},
+    {"mark10", DeviceKind::kForceGauge, "Mark-10 Series 5/7 force gauge (serial, polled or AOUT streaming)",
+     &createMark10},
+    {"imada", DeviceKind::kForceGauge, "Imada DST/DSV force gauge (serial)", &createImada},
+    {"zaber", DeviceKind::kLinearStage, "Zaber stage, ASCII protocol (serial)", &createZaber},
+    {"grbl", DeviceKind::kLinearStage, "GRBL 1.1 lead-screw rig (serial)", &createGrbl},
 #endif
 #if defined(METABENCH_WITH_MODBUS)
-      {"modbus-indicator", DeviceKind::kForceGauge, "Modbus RTU/TCP weighing indicator or load-cell transmitter",
-       &createModbusIndicator},
-      {"oriental-az", DeviceKind::kLinearStage, "Oriental Motor AZ stepper, direct data over Modbus RTU/TCP",
-       &createOrientalAz},
+    {"modbus-indicator", DeviceKind::kForceGauge,
+     "Modbus RTU/TCP weighing indicator or load-cell transmitter", &createModbusIndicator},
+    {"oriental-az", DeviceKind::kLinearStage, "Oriental Motor AZ stepper, direct data over Modbus RTU/TCP",
+     &createOrientalAz},
 #endif
 #if defined(METABENCH_WITH_HID)
-      {"phidget-bridge", DeviceKind::kForceGauge, "PhidgetBridge 1046 load-cell interface (USB HID)",
-       &createPhidgetBridge},
+    {"phidget-bridge", DeviceKind::kForceGauge, "PhidgetBridge 1046 load-cell interface (USB HID)",
+     &createPhidgetBridge},
 #endif
   };
   return table;

@@ -19,7 +19,8 @@ bool parseTriple(std::string_view s, std::array<double, 3>& out) {
   std::size_t start = 0;
   for (int i = 0; i < 3; ++i) {
     std::size_t comma = s.find(',', start);
-    std::string_view part = s.substr(start, comma == std::string_view::npos ? std::string_view::npos : comma - start);
+    std::string_view part =
+        s.substr(start, comma == std::string_view::npos ? std::string_view::npos : comma - start);
     if (part.empty()) return false;
     auto [p, ec] = std::from_chars(part.data(), part.data() + part.size(), out[i]);
     if (ec != std::errc() || p != part.data() + part.size() || !std::isfinite(out[i])) return false;
@@ -40,10 +41,14 @@ Line invalid(std::string why) {
 
 int axisIndex(char axis) {
   switch (axis) {
-    case 'X': return 0;
-    case 'Y': return 1;
-    case 'Z': return 2;
-    default: return -1;
+    case 'X':
+      return 0;
+    case 'Y':
+      return 1;
+    case 'Z':
+      return 2;
+    default:
+      return -1;
   }
 }
 
@@ -81,14 +86,16 @@ Line parseLine(std::string_view s) {
   std::size_t start = 0;
   for (int field = 0;; ++field) {
     std::size_t bar = body.find('|', start);
-    std::string_view f = body.substr(start, bar == std::string_view::npos ? std::string_view::npos : bar - start);
+    std::string_view f =
+        body.substr(start, bar == std::string_view::npos ? std::string_view::npos : bar - start);
     if (field == 0) {
       std::size_t colon = f.find(':');
       st.state = std::string(f.substr(0, colon));
       if (colon != std::string_view::npos && !parseCode(f.substr(colon + 1), st.substate)) {
         return invalid("bad substate");
       }
-      static const char* kStates[] = {"Idle", "Run", "Hold", "Jog", "Alarm", "Door", "Check", "Home", "Sleep"};
+      static const char* kStates[] = {"Idle", "Run",   "Hold", "Jog",  "Alarm",
+                                      "Door", "Check", "Home", "Sleep"};
       bool known = false;
       for (const char* k : kStates) known = known || st.state == k;
       if (!known) return invalid("unknown machine state '" + st.state + "'");
@@ -124,28 +131,45 @@ std::string encodeLinearMove(char axis, double position_mm, double feed_mm_min) 
 
 std::string describeError(int code) {
   switch (code) {
-    case 1: return "error:1 G-code word without a letter";
-    case 2: return "error:2 bad number format";
-    case 3: return "error:3 unsupported $ statement";
-    case 5: return "error:5 homing cycle not enabled";
-    case 8: return "error:8 command needs the Idle state";
-    case 9: return "error:9 G-code locked out during alarm or jog";
-    case 15: return "error:15 jog target exceeds machine travel";
-    case 16: return "error:16 invalid jog command";
-    case 20: return "error:20 unsupported G-code";
-    default: return "error:" + std::to_string(code);
+    case 1:
+      return "error:1 G-code word without a letter";
+    case 2:
+      return "error:2 bad number format";
+    case 3:
+      return "error:3 unsupported $ statement";
+    case 5:
+      return "error:5 homing cycle not enabled";
+    case 8:
+      return "error:8 command needs the Idle state";
+    case 9:
+      return "error:9 G-code locked out during alarm or jog";
+    case 15:
+      return "error:15 jog target exceeds machine travel";
+    case 16:
+      return "error:16 invalid jog command";
+    case 20:
+      return "error:20 unsupported G-code";
+    default:
+      return "error:" + std::to_string(code);
   }
 }
 
 std::string describeAlarm(int code) {
   switch (code) {
-    case 1: return "ALARM:1 hard limit triggered";
-    case 2: return "ALARM:2 soft limit: target exceeds travel";
-    case 3: return "ALARM:3 reset while in motion (position lost)";
-    case 6: return "ALARM:6 homing failed: reset during cycle";
-    case 8: return "ALARM:8 homing failed: could not clear limit switch";
-    case 9: return "ALARM:9 homing failed: limit switch not found";
-    default: return "ALARM:" + std::to_string(code);
+    case 1:
+      return "ALARM:1 hard limit triggered";
+    case 2:
+      return "ALARM:2 soft limit: target exceeds travel";
+    case 3:
+      return "ALARM:3 reset while in motion (position lost)";
+    case 6:
+      return "ALARM:6 homing failed: reset during cycle";
+    case 8:
+      return "ALARM:8 homing failed: could not clear limit switch";
+    case 9:
+      return "ALARM:9 homing failed: limit switch not found";
+    default:
+      return "ALARM:" + std::to_string(code);
   }
 }
 

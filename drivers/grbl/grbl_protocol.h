@@ -1,4 +1,5 @@
-// GRBL 1.1 serial protocol: line replies (ok, error:N, ALARM:N, status reports), real-time bytes, jogs. No I/O.
+// GRBL 1.1 serial protocol: line replies (ok, error:N, ALARM:N, status reports), real-time bytes, jogs. No
+// I/O.
 #pragma once
 
 #include <array>
@@ -17,9 +18,9 @@ inline constexpr char kSoftReset = 0x18;
 inline constexpr unsigned char kJogCancel = 0x85;
 
 struct StatusReport {
-  std::string state;        // Idle, Run, Hold, Jog, Alarm, Door, Check, Home, Sleep
-  int substate = -1;        // Hold:0 / Hold:1 / Door:n; -1 when absent
-  bool machine_position = true;  // MPos (true) or WPos (false)
+  std::string state;                    // Idle, Run, Hold, Jog, Alarm, Door, Check, Home, Sleep
+  int substate = -1;                    // Hold:0 / Hold:1 / Door:n; -1 when absent
+  bool machine_position = true;         // MPos (true) or WPos (false)
   std::array<double, 3> position_mm{};  // X, Y, Z
   std::optional<std::array<double, 3>> work_offset_mm;  // WCO, when reported
 };
@@ -27,9 +28,9 @@ struct StatusReport {
 struct Line {
   enum class Kind { kOk, kError, kAlarm, kStatus, kWelcome, kMessage, kInvalid };
   Kind kind = Kind::kInvalid;
-  int code = 0;              // error:N, ALARM:N
-  StatusReport status;       // kStatus
-  std::string text;          // kWelcome (version line), kMessage ([MSG:...]), kInvalid: the problem
+  int code = 0;         // error:N, ALARM:N
+  StatusReport status;  // kStatus
+  std::string text;     // kWelcome (version line), kMessage ([MSG:...]), kInvalid: the problem
 };
 
 Line parseLine(std::string_view line);

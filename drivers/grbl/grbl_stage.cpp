@@ -9,9 +9,14 @@
 namespace metabench::drivers {
 
 GrblStage::GrblStage(std::string role, GrblConfig config, sim::Clock& clock, Opener opener)
-    : LinearStage(std::move(role), "grbl"), config_(std::move(config)), clock_(clock), opener_(std::move(opener)) {}
+    : LinearStage(std::move(role), "grbl"),
+      config_(std::move(config)),
+      clock_(clock),
+      opener_(std::move(opener)) {}
 
-TravelLimits GrblStage::travel() const { return {config_.min_mm, config_.max_mm, config_.max_speed_mm_s}; }
+TravelLimits GrblStage::travel() const {
+  return {config_.min_mm, config_.max_mm, config_.max_speed_mm_s};
+}
 
 Status GrblStage::writeBytes(std::string_view bytes) {
   std::lock_guard lock(write_mutex_);
@@ -38,19 +43,24 @@ Status GrblStage::command(const std::string& line) {
     auto text = lines_->readLine(config_.timeout_ms);
     if (!text) {
       if (text.error().code == Errc::kProtocol) continue;
-      return DeviceError{text.error().code, "'" + line.substr(0, line.size() - 1) + "': " + text.error().detail};
+      return DeviceError{text.error().code,
+                         "'" + line.substr(0, line.size() - 1) + "': " + text.error().detail};
     }
     grbl::Line l = grbl::parseLine(text.value());
     switch (l.kind) {
-      case grbl::Line::Kind::kOk: return okStatus();
+      case grbl::Line::Kind::kOk:
+        return okStatus();
       case grbl::Line::Kind::kError: {
         Errc code = l.code == 15 ? Errc::kOutOfRange : (l.code == 9 ? Errc::kFault : Errc::kProtocol);
-        return DeviceError{code, "'" + line.substr(0, line.size() - 1) + "' refused: " + grbl::describeError(l.code)};
+        return DeviceError{
+            code, "'" + line.substr(0, line.size() - 1) + "' refused: " + grbl::describeError(l.code)};
       }
       case grbl::Line::Kind::kAlarm:
         noteAsync(l);
         return DeviceError{Errc::kFault, last_alarm_};
-      default: noteAsync(l); break;  // status reports, messages, the welcome banner
+      default:
+        noteAsync(l);
+        break;  // status reports, messages, the welcome banner
     }
   }
 }
@@ -90,7 +100,8 @@ void GrblStage::doOpen() {
     std::string why = st.error().describe();
     lines_.reset();
     stream_.reset();
-    throw DeviceSetupError("GRBL: no status report in reply to '?' (" + why + "); check port and 115200 baud");
+    throw DeviceSetupError("GRBL: no status report in reply to '?' (" + why +
+                           "); check port and 115200 baud");
   }
 }
 
@@ -156,7 +167,8 @@ Result<StageStatus> GrblStage::status() {
   }
   st.homed = homed_;
   st.alarm = s == "Alarm" || s == "Door";
-  if (st.alarm) st.alarm_text = s == "Door" ? "safety door open" : (last_alarm_.empty() ? "Alarm state" : last_alarm_);
+  if (st.alarm)
+    st.alarm_text = s == "Door" ? "safety door open" : (last_alarm_.empty() ? "Alarm state" : last_alarm_);
   st.t = {clock_.now_s(), clock_.wall_ms()};
   return st;
 }

@@ -58,6 +58,7 @@ class GrblStage final : public LinearStage {
   std::string last_state_;
 };
 
-std::unique_ptr<Device> createGrbl(const std::string& role, config::Section& options, const DriverContext& ctx);
+std::unique_ptr<Device> createGrbl(const std::string& role, config::Section& options,
+                                   const DriverContext& ctx);
 
 }  // namespace metabench::drivers

@@ -1,6 +1,7 @@
 // Imada gauge glue.
 #include "drivers/imada/imada_gauge.h"
 
+#include <chrono>
 #include <cmath>
 
 #include "drivers/transport/options.h"
@@ -8,18 +9,37 @@
 namespace metabench::drivers {
 
 ImadaGauge::ImadaGauge(std::string role, ImadaConfig config, sim::Clock& clock, Opener opener)
-    : ForceGauge(std::move(role), "imada"), config_(std::move(config)), clock_(clock), opener_(std::move(opener)) {}
+    : ForceGauge(std::move(role), "imada"),
+      config_(std::move(config)),
+      clock_(clock),
+      opener_(std::move(opener)) {}
 
 Result<imada::Reply> ImadaGauge::transact(std::string_view command) {
   lines_->clear();
   if (auto s = stream_->writeText(command, config_.timeout_ms); !s) return s.error();
-  auto line = lines_->readLine(config_.timeout_ms);
-  if (!line) return line.error();
-  imada::Reply reply = imada::parseReply(line.value());
-  if (reply.kind == imada::Reply::Kind::kInvalid) {
-    return DeviceError{Errc::kProtocol, "unparseable reply '" + line.value() + "': " + reply.problem};
+  // Unparseable lines (the power-up banner, noise) are skipped until a reply or the deadline.
+  using Steady = std::chrono::steady_clock;
+  auto deadline = Steady::now() + std::chrono::milliseconds(config_.timeout_ms);
+  std::string problem;
+  for (;;) {
+    auto left = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - Steady::now()).count();
+    if (left <= 0) break;
+    auto line = lines_->readLine(static_cast<int>(left));
+    if (!line) {
+      if (line.error().code == Errc::kProtocol) {
+        problem = line.error().detail;
+        continue;
+      }
+      if (line.error().code == Errc::kTimeout) break;
+      return line.error();
+    }
+    imada::Reply reply = imada::parseReply(line.value());
+    if (reply.kind != imada::Reply::Kind::kInvalid) return reply;
+    problem = "unparseable reply '" + line.value() + "': " + reply.problem;
   }
-  return reply;
+  if (!problem.empty()) return DeviceError{Errc::kProtocol, problem};
+  return DeviceError{Errc::kTimeout, "no reply to " + std::string(command.substr(0, command.size() - 1)) +
+                                         " within " + std::to_string(config_.timeout_ms) + " ms"};
 }
 
 void ImadaGauge::doOpen() {
@@ -61,7 +81,8 @@ Result<ForceSample> ImadaGauge::read() {
   ForceSample sample;
   sample.force_n = reading.value * imada::newtonsPer(reading.unit, config_.o_is_ozf) *
                    (config_.compression_positive ? 1.0 : -1.0);
-  sample.overload = reading.judgement == imada::Judgement::kOverload || std::abs(sample.force_n) > config_.capacity_n;
+  sample.overload =
+      reading.judgement == imada::Judgement::kOverload || std::abs(sample.force_n) > config_.capacity_n;
   sample.t = {clock_.now_s(), clock_.wall_ms()};
   return sample;
 }

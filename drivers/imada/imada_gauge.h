@@ -16,7 +16,7 @@ struct ImadaConfig {
   transport::SerialOptions serial;
   double capacity_n = 500;
   int timeout_ms = 300;
-  bool o_is_ozf = false;        // what the "O" unit letter means on this capacity
+  bool o_is_ozf = false;             // what the "O" unit letter means on this capacity
   bool compression_positive = true;  // false: invert the sign the gauge sends
   double max_rate_hz = 10;
 };
@@ -47,6 +47,7 @@ class ImadaGauge final : public ForceGauge {
   std::unique_ptr<transport::LineReader> lines_;
 };
 
-std::unique_ptr<Device> createImada(const std::string& role, config::Section& options, const DriverContext& ctx);
+std::unique_ptr<Device> createImada(const std::string& role, config::Section& options,
+                                    const DriverContext& ctx);
 
 }  // namespace metabench::drivers

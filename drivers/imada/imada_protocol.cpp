@@ -9,16 +9,20 @@ namespace metabench::drivers::imada {
 
 double newtonsPer(Unit unit, bool o_is_ozf) {
   switch (unit) {
-    case Unit::kNewton: return 1.0;
-    case Unit::kKgf: return 9.80665;
-    case Unit::kLbfOrOzf: return o_is_ozf ? 4.4482216152605 / 16.0 : 4.4482216152605;
+    case Unit::kNewton:
+      return 1.0;
+    case Unit::kKgf:
+      return 9.80665;
+    case Unit::kLbfOrOzf:
+      return o_is_ozf ? 4.4482216152605 / 16.0 : 4.4482216152605;
   }
   return 1.0;
 }
 
 Reply parseReply(std::string_view line) {
   Reply r;
-  while (!line.empty() && (line.back() == '\r' || line.back() == '\n' || line.back() == ' ')) line.remove_suffix(1);
+  while (!line.empty() && (line.back() == '\r' || line.back() == '\n' || line.back() == ' '))
+    line.remove_suffix(1);
   if (line == "R") {
     r.kind = Reply::Kind::kAck;
     return r;
@@ -52,22 +56,46 @@ Reply parseReply(std::string_view line) {
   Reading reading;
   reading.value = line[0] == '-' ? -magnitude : magnitude;
   switch (line[i]) {
-    case 'N': reading.unit = Unit::kNewton; break;
-    case 'K': reading.unit = Unit::kKgf; break;
-    case 'O': reading.unit = Unit::kLbfOrOzf; break;
-    default: r.problem = std::string("unknown unit letter '") + line[i] + "'"; return r;
+    case 'N':
+      reading.unit = Unit::kNewton;
+      break;
+    case 'K':
+      reading.unit = Unit::kKgf;
+      break;
+    case 'O':
+      reading.unit = Unit::kLbfOrOzf;
+      break;
+    default:
+      r.problem = std::string("unknown unit letter '") + line[i] + "'";
+      return r;
   }
   switch (line[i + 1]) {
-    case 'T': reading.mode = Mode::kRealTime; break;
-    case 'P': reading.mode = Mode::kPeak; break;
-    default: r.problem = std::string("unknown mode letter '") + line[i + 1] + "'"; return r;
+    case 'T':
+      reading.mode = Mode::kRealTime;
+      break;
+    case 'P':
+      reading.mode = Mode::kPeak;
+      break;
+    default:
+      r.problem = std::string("unknown mode letter '") + line[i + 1] + "'";
+      return r;
   }
   switch (line[i + 2]) {
-    case 'L': reading.judgement = Judgement::kLow; break;
-    case 'O': reading.judgement = Judgement::kOk; break;
-    case 'H': reading.judgement = Judgement::kHigh; break;
-    case 'E': reading.judgement = Judgement::kOverload; break;
-    default: r.problem = std::string("unknown judgement letter '") + line[i + 2] + "'"; return r;
+    case 'L':
+      reading.judgement = Judgement::kLow;
+      break;
+    case 'O':
+      reading.judgement = Judgement::kOk;
+      break;
+    case 'H':
+      reading.judgement = Judgement::kHigh;
+      break;
+    case 'E':
+      reading.judgement = Judgement::kOverload;
+      break;
+    default:
+      r.problem = std::string("unknown judgement letter '") + line[i + 2] + "'";
+      return r;
   }
   r.kind = Reply::Kind::kReading;
   r.reading = reading;

@@ -12,8 +12,8 @@ inline constexpr std::string_view kZero = "Z\r";
 inline constexpr std::string_view kUnitNewton = "N\r";
 inline constexpr std::string_view kRealTimeMode = "T\r";
 
-enum class Unit { kNewton, kKgf, kLbfOrOzf };  // reply letters N, K, O
-enum class Mode { kRealTime, kPeak };          // T, P
+enum class Unit { kNewton, kKgf, kLbfOrOzf };          // reply letters N, K, O
+enum class Mode { kRealTime, kPeak };                  // T, P
 enum class Judgement { kLow, kOk, kHigh, kOverload };  // L, O, H, E (against the set points; E = overload)
 
 struct Reading {

@@ -1,6 +1,7 @@
 // Mark-10 gauge glue: open/verify, polled and streamed readings, tare, config.
 #include "drivers/mark10/mark10_gauge.h"
 
+#include <chrono>
 #include <cmath>
 
 #include "drivers/transport/options.h"
@@ -8,7 +9,10 @@
 namespace metabench::drivers {
 
 Mark10Gauge::Mark10Gauge(std::string role, Mark10Config config, sim::Clock& clock, Opener opener)
-    : ForceGauge(std::move(role), "mark10"), config_(std::move(config)), clock_(clock), opener_(std::move(opener)) {}
+    : ForceGauge(std::move(role), "mark10"),
+      config_(std::move(config)),
+      clock_(clock),
+      opener_(std::move(opener)) {}
 
 double Mark10Gauge::maxRateHz() const {
   return config_.stream_per_s > 0 ? config_.stream_per_s : config_.max_rate_hz;
@@ -36,7 +40,8 @@ void Mark10Gauge::doOpen() {
   check(send(mark10::kCurrentReading), "cannot send ?C");
   auto r = nextReading(config_.timeout_ms);
   if (!r) {
-    throw DeviceSetupError(stream_->describe() + ": no valid reading in reply to ?C (" + r.error().describe() +
+    throw DeviceSetupError(stream_->describe() + ": no valid reading in reply to ?C (" +
+                           r.error().describe() +
                            "); check port, baud rate and that the gauge is a Mark-10 Series 4/5/7");
   }
   if (config_.stream_per_s > 0) {
@@ -53,30 +58,51 @@ void Mark10Gauge::doClose() noexcept {
 }
 
 Result<ForceSample> Mark10Gauge::nextReading(int timeout_ms) {
-  auto line = lines_->readLine(timeout_ms);
-  if (!line) {
-    if (line.error().code == Errc::kProtocol) ++rejected_;
-    return line.error();
-  }
-  double now = clock_.now_s();
-  mark10::Reply reply = mark10::parseReply(line.value());
-  switch (reply.kind) {
-    case mark10::Reply::Kind::kError:
+  // Lines that do not parse (noise, a truncated line, an unknown unit) are skipped and counted until a
+  // reading arrives or the time is up: a valid reply right behind noise is taken, and a late tail of
+  // noise cannot be mistaken for the answer to the next query.
+  using Steady = std::chrono::steady_clock;
+  auto deadline = Steady::now() + std::chrono::milliseconds(timeout_ms);
+  std::string problem;
+  for (;;) {
+    auto left = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - Steady::now()).count();
+    if (left <= 0) {
+      if (!problem.empty()) return DeviceError{Errc::kProtocol, problem};
+      return DeviceError{Errc::kTimeout, "no reading within " + std::to_string(timeout_ms) + " ms"};
+    }
+    auto line = lines_->readLine(static_cast<int>(left));
+    if (!line) {
+      if (line.error().code == Errc::kProtocol) {
+        ++rejected_;
+        problem = line.error().detail;
+        continue;
+      }
+      if (line.error().code == Errc::kTimeout && !problem.empty()) {
+        return DeviceError{Errc::kProtocol,
+                           problem + " (and no valid reading within " + std::to_string(timeout_ms) + " ms)"};
+      }
+      return line.error();
+    }
+    double now = clock_.now_s();
+    mark10::Reply reply = mark10::parseReply(line.value());
+    if (reply.kind == mark10::Reply::Kind::kError) {
       return DeviceError{Errc::kProtocol, "gauge answered " + mark10::describeError(reply.error_code)};
-    case mark10::Reply::Kind::kInvalid:
+    }
+    if (reply.kind == mark10::Reply::Kind::kInvalid) {
       ++rejected_;
-      return DeviceError{Errc::kProtocol, "unparseable reply '" + line.value() + "': " + reply.problem};
-    case mark10::Reply::Kind::kReading: break;
+      problem = "unparseable reply '" + line.value() + "': " + reply.problem;
+      continue;
+    }
+    if (!reply.unit) {
+      ++rejected_;
+      return DeviceError{Errc::kProtocol, "reading '" + line.value() + "' has no unit (gauge in NUM format)"};
+    }
+    ForceSample sample;
+    sample.force_n = reply.value * mark10::newtonsPer(*reply.unit);
+    sample.overload = std::abs(sample.force_n) > config_.capacity_n;
+    sample.t = {now, clock_.wall_ms()};
+    return sample;
   }
-  if (!reply.unit) {
-    ++rejected_;
-    return DeviceError{Errc::kProtocol, "reading '" + line.value() + "' has no unit (gauge in NUM format)"};
-  }
-  ForceSample sample;
-  sample.force_n = reply.value * mark10::newtonsPer(*reply.unit);
-  sample.overload = std::abs(sample.force_n) > config_.capacity_n;
-  sample.t = {now, clock_.wall_ms()};
-  return sample;
 }
 
 Result<ForceSample> Mark10Gauge::read() {
@@ -94,7 +120,8 @@ Status Mark10Gauge::tare() {
 
 Status Mark10Gauge::startStreaming(int per_s) {
   if (!stream_) return DeviceError{Errc::kNotReady, "gauge is not open"};
-  if (per_s <= 0 || per_s > 1000) return DeviceError{Errc::kOutOfRange, "AOUT rate must be 1..1000 per second"};
+  if (per_s <= 0 || per_s > 1000)
+    return DeviceError{Errc::kOutOfRange, "AOUT rate must be 1..1000 per second"};
   if (auto s = send(mark10::autoOutputCommand(per_s)); !s) return s;
   streaming_ = true;
   return okStatus();
@@ -119,7 +146,8 @@ std::unique_ptr<Device> createMark10(const std::string& role, config::Section& o
   c.stream_per_s = static_cast<int>(o.integer("stream_per_s", 0, 0, 1000));
   c.max_rate_hz = o.number("max_rate_hz", c.max_rate_hz, 0.1, 1000);
   auto serial = c.serial;
-  return std::make_unique<Mark10Gauge>(role, c, ctx.clock, [serial] { return transport::openSerial(serial); });
+  return std::make_unique<Mark10Gauge>(role, c, ctx.clock,
+                                       [serial] { return transport::openSerial(serial); });
 }
 
 }  // namespace metabench::drivers

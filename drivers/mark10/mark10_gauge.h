@@ -13,12 +13,12 @@
 namespace metabench::drivers {
 
 struct Mark10Config {
-  transport::SerialOptions serial;   // default 115200 8N1
+  transport::SerialOptions serial;  // default 115200 8N1
   double capacity_n = 500;
   mark10::Unit unit = mark10::Unit::kN;  // unit the gauge is switched to at open; readings convert anyway
-  int timeout_ms = 300;              // per reading
-  int stream_per_s = 0;              // 0: poll with ?C; n: AOUTn streaming, read() returns every line in order
-  double max_rate_hz = 50;           // polled rate the gauge sustains
+  int timeout_ms = 300;                  // per reading
+  int stream_per_s = 0;     // 0: poll with ?C; n: AOUTn streaming, read() returns every line in order
+  double max_rate_hz = 50;  // polled rate the gauge sustains
 };
 
 // Threads: one caller (see ForceGauge). The gauge acknowledges no setting command, so open() verifies the
@@ -57,6 +57,7 @@ class Mark10Gauge final : public ForceGauge {
   long rejected_ = 0;
 };
 
-std::unique_ptr<Device> createMark10(const std::string& role, config::Section& options, const DriverContext& ctx);
+std::unique_ptr<Device> createMark10(const std::string& role, config::Section& options,
+                                     const DriverContext& ctx);
 
 }  // namespace metabench::drivers

@@ -63,19 +63,32 @@ std::optional<Unit> parseUnit(std::string_view text) {
   return std::nullopt;
 }
 
-const char* unitName(Unit unit) { return kUnits[static_cast<int>(unit)].name; }
-double newtonsPer(Unit unit) { return kUnits[static_cast<int>(unit)].newtons; }
-std::string unitCommand(Unit unit) { return std::string(kUnits[static_cast<int>(unit)].command) + "\r"; }
+const char* unitName(Unit unit) {
+  return kUnits[static_cast<int>(unit)].name;
+}
+double newtonsPer(Unit unit) {
+  return kUnits[static_cast<int>(unit)].newtons;
+}
+std::string unitCommand(Unit unit) {
+  return std::string(kUnits[static_cast<int>(unit)].command) + "\r";
+}
 
-std::string autoOutputCommand(int per_s) { return "AOUT" + std::to_string(per_s) + "\r"; }
+std::string autoOutputCommand(int per_s) {
+  return "AOUT" + std::to_string(per_s) + "\r";
+}
 
 std::string describeError(int code) {
   switch (code) {
-    case 10: return "*10 illegal command";
-    case 11: return "*11 command not applicable";
-    case 12: return "*12 invalid specifier";
-    case 22: return "*22 value too large";
-    default: return "*" + std::to_string(code) + " gauge error";
+    case 10:
+      return "*10 illegal command";
+    case 11:
+      return "*11 command not applicable";
+    case 12:
+      return "*12 invalid specifier";
+    case 22:
+      return "*22 value too large";
+    default:
+      return "*" + std::to_string(code) + " gauge error";
   }
 }
 

@@ -11,8 +11,8 @@ enum class Unit { kLbf, kOzf, kKgf, kGf, kN, kMn, kKn };
 
 // "lbF", "ozF", "kgF", "gF", "N", "mN", "kN" (case-insensitive; "MN" is millinewton, there is no meganewton).
 std::optional<Unit> parseUnit(std::string_view text);
-const char* unitName(Unit unit);     // as the gauge prints it
-double newtonsPer(Unit unit);        // 1 lbF = 4.4482216152605 N (exact by definition), 1 kgF = 9.80665 N
+const char* unitName(Unit unit);  // as the gauge prints it
+double newtonsPer(Unit unit);     // 1 lbF = 4.4482216152605 N (exact by definition), 1 kgF = 9.80665 N
 // The command that switches the gauge to `unit` ("N", "LB", ...). The gauge does not acknowledge it.
 std::string unitCommand(Unit unit);
 
@@ -32,10 +32,10 @@ struct Reply {
     kInvalid,  // anything else: garbage, a truncated line, an unknown unit
   };
   Kind kind = Kind::kInvalid;
-  double value = 0;               // in `unit`; tension negative, compression positive
-  std::optional<Unit> unit;       // absent when the gauge is in NUM format
-  int error_code = 0;             // for kError
-  std::string problem;            // for kInvalid: why
+  double value = 0;          // in `unit`; tension negative, compression positive
+  std::optional<Unit> unit;  // absent when the gauge is in NUM format
+  int error_code = 0;        // for kError
+  std::string problem;       // for kInvalid: why
 };
 
 Reply parseReply(std::string_view line);

@@ -24,13 +24,16 @@ void IndicatorGauge::doOpen() {
   }
 }
 
-void IndicatorGauge::doClose() noexcept { client_.reset(); }
+void IndicatorGauge::doClose() noexcept {
+  client_.reset();
+}
 
 Result<double> IndicatorGauge::readNewtons() {
   std::uint16_t regs[2] = {0, 0};
   int n = indicator::registerCount(config_.map.format);
-  Status s = config_.map.table == indicator::Table::kHolding ? client_->readHolding(config_.map.weight_address, n, regs)
-                                                             : client_->readInput(config_.map.weight_address, n, regs);
+  Status s = config_.map.table == indicator::Table::kHolding
+                 ? client_->readHolding(config_.map.weight_address, n, regs)
+                 : client_->readInput(config_.map.weight_address, n, regs);
   if (!s) return s.error();
   double raw = indicator::decode(regs, config_.map.format, config_.map.word_order);
   if (!std::isfinite(raw)) return DeviceError{Errc::kProtocol, "weight register holds a non-finite value"};
@@ -59,7 +62,8 @@ Status IndicatorGauge::tare() {
   return client_->writeRegister(config_.map.command_address, config_.map.tare_command);
 }
 
-std::unique_ptr<Device> createModbusIndicator(const std::string& role, config::Section& o, const DriverContext& ctx) {
+std::unique_ptr<Device> createModbusIndicator(const std::string& role, config::Section& o,
+                                              const DriverContext& ctx) {
   IndicatorConfig c;
   c.modbus = transport::readModbusOptions(o, 9600, transport::Parity::kNone);
   std::string preset = o.choice("map", "custom", {"custom", "laumas-w100", "hardy-hi6200"});
@@ -70,9 +74,11 @@ std::unique_ptr<Device> createModbusIndicator(const std::string& role, config::S
   c.map.weight_address = static_cast<int>(o.integer("weight_register", c.map.weight_address, 0, 65534));
   std::string fmt = o.choice("format", "", {"", "int16", "uint16", "int32", "uint32", "float32"});
   if (!fmt.empty()) c.map.format = *indicator::parseFormat(fmt);
-  std::string order = o.choice("word_order", c.map.word_order == transport::WordOrder::kHighFirst ? "high-first" : "low-first",
-                               {"high-first", "low-first"});
-  c.map.word_order = order == "high-first" ? transport::WordOrder::kHighFirst : transport::WordOrder::kLowFirst;
+  std::string order = o.choice(
+      "word_order", c.map.word_order == transport::WordOrder::kHighFirst ? "high-first" : "low-first",
+      {"high-first", "low-first"});
+  c.map.word_order =
+      order == "high-first" ? transport::WordOrder::kHighFirst : transport::WordOrder::kLowFirst;
   c.map.command_address = static_cast<int>(o.integer("tare_register", c.map.command_address, -1, 65535));
   c.map.tare_command = static_cast<std::uint16_t>(o.integer("tare_value", c.map.tare_command, 0, 65535));
   c.newtons_per_count = o.number("newtons_per_count", 1.0, -1e6, 1e6);

@@ -15,7 +15,7 @@ namespace metabench::drivers {
 struct IndicatorConfig {
   transport::ModbusOptions modbus;
   indicator::RegisterMap map;
-  double newtons_per_count = 1;   // raw value x this = newtons (e.g. 0.00980665 for a 1 g display step)
+  double newtons_per_count = 1;  // raw value x this = newtons (e.g. 0.00980665 for a 1 g display step)
   bool compression_positive = true;
   double capacity_n = 1000;
   double max_rate_hz = 50;

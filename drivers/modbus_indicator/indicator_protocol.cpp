@@ -23,15 +23,22 @@ std::optional<RegisterMap> preset(const std::string& name) {
   return std::nullopt;
 }
 
-int registerCount(Format format) { return format == Format::kInt16 || format == Format::kUint16 ? 1 : 2; }
+int registerCount(Format format) {
+  return format == Format::kInt16 || format == Format::kUint16 ? 1 : 2;
+}
 
 double decode(const std::uint16_t* regs, Format format, transport::WordOrder order) {
   switch (format) {
-    case Format::kInt16: return static_cast<std::int16_t>(regs[0]);
-    case Format::kUint16: return regs[0];
-    case Format::kInt32: return transport::joinInt32(regs, order);
-    case Format::kUint32: return transport::joinWords(regs, order);
-    case Format::kFloat32: return transport::joinFloat(regs, order);
+    case Format::kInt16:
+      return static_cast<std::int16_t>(regs[0]);
+    case Format::kUint16:
+      return regs[0];
+    case Format::kInt32:
+      return transport::joinInt32(regs, order);
+    case Format::kUint32:
+      return transport::joinWords(regs, order);
+    case Format::kFloat32:
+      return transport::joinFloat(regs, order);
   }
   return 0;
 }

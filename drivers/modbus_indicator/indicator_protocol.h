@@ -15,11 +15,11 @@ enum class Table { kHolding, kInput };
 
 struct RegisterMap {
   Table table = Table::kHolding;
-  int weight_address = 0;           // 0-based PDU address (manual 40008 -> 7)
+  int weight_address = 0;  // 0-based PDU address (manual 40008 -> 7)
   Format format = Format::kInt32;
   transport::WordOrder word_order = transport::WordOrder::kHighFirst;
-  int command_address = -1;         // -1: no tare command
-  std::uint16_t tare_command = 0;   // value written to command_address to tare
+  int command_address = -1;        // -1: no tare command
+  std::uint16_t tare_command = 0;  // value written to command_address to tare
 };
 
 // "laumas-w100": weight 40008-40009 int32 high word first, command register 40006, 130 = tare.

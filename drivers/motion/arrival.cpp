@@ -17,7 +17,8 @@ std::string mm(double v) {
 Status checkMove(const TravelLimits& limits, double position_mm, double speed_mm_s) {
   if (!std::isfinite(position_mm) || !limits.contains(position_mm)) {
     return DeviceError{Errc::kOutOfRange, "target " + mm(position_mm) + " mm is outside travel [" +
-                                              mm(limits.min_mm) + ", " + mm(limits.max_mm) + "] mm; nothing sent"};
+                                              mm(limits.min_mm) + ", " + mm(limits.max_mm) +
+                                              "] mm; nothing sent"};
   }
   if (!std::isfinite(speed_mm_s) || speed_mm_s <= 0 || speed_mm_s > limits.max_speed_mm_s) {
     return DeviceError{Errc::kOutOfRange, "speed " + mm(speed_mm_s) + " mm/s is outside (0, " +
@@ -65,7 +66,8 @@ Result<StageStatus> waitForArrival(LinearStage& stage, const ArrivalOptions& o, 
         return DeviceError{Errc::kFault, "stage stopped " + where + ", target " + mm(*o.target_mm) +
                                              " mm (stalled or interrupted)"};
       }
-      return DeviceError{Errc::kTimeout, "stage did not arrive within " + mm(o.timeout_s) + " s (" + where + ")"};
+      return DeviceError{Errc::kTimeout,
+                         "stage did not arrive within " + mm(o.timeout_s) + " s (" + where + ")"};
     }
     clock.sleepFor(o.poll_s);
   }

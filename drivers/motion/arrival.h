@@ -13,7 +13,7 @@ namespace metabench::drivers::motion {
 Status checkMove(const TravelLimits& limits, double position_mm, double speed_mm_s);
 
 struct ArrivalOptions {
-  std::optional<double> target_mm;     // absent: only wait until the stage is idle (homing)
+  std::optional<double> target_mm;  // absent: only wait until the stage is idle (homing)
   double tolerance_mm = 0.01;
   double timeout_s = 60;
   double poll_s = 0.005;

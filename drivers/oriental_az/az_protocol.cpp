@@ -50,17 +50,38 @@ std::string describeAlarm(int code) {
   // A few common codes of the AZ alarm list (function manual, "Alarm list"); others are shown in hex.
   const char* text = nullptr;
   switch (code) {
-    case 0x10: text = "excessive position deviation (stall or overload)"; break;
-    case 0x20: text = "overcurrent"; break;
-    case 0x21: text = "main circuit overheat"; break;
-    case 0x22: text = "overvoltage"; break;
-    case 0x25: text = "undervoltage"; break;
-    case 0x30: text = "overload"; break;
-    case 0x42: text = "absolute position error"; break;
-    case 0x60: text = "+/- limit switch (LS) detected"; break;
-    case 0x66: text = "hardware overtravel"; break;
-    case 0x67: text = "software overtravel"; break;
-    default: break;
+    case 0x10:
+      text = "excessive position deviation (stall or overload)";
+      break;
+    case 0x20:
+      text = "overcurrent";
+      break;
+    case 0x21:
+      text = "main circuit overheat";
+      break;
+    case 0x22:
+      text = "overvoltage";
+      break;
+    case 0x25:
+      text = "undervoltage";
+      break;
+    case 0x30:
+      text = "overload";
+      break;
+    case 0x42:
+      text = "absolute position error";
+      break;
+    case 0x60:
+      text = "+/- limit switch (LS) detected";
+      break;
+    case 0x66:
+      text = "hardware overtravel";
+      break;
+    case 0x67:
+      text = "software overtravel";
+      break;
+    default:
+      break;
   }
   char buf[80];
   std::snprintf(buf, sizeof buf, "alarm 0x%02X%s%s", code, text ? " " : "", text ? text : "");

@@ -10,12 +10,12 @@
 namespace metabench::drivers::az {
 
 // 32-bit values occupy two registers, upper word at the lower (even) address.
-inline constexpr int kDirectDataStart = 0x0058;    // 16 registers 0x0058..0x0067, trigger last
+inline constexpr int kDirectDataStart = 0x0058;  // 16 registers 0x0058..0x0067, trigger last
 inline constexpr int kDirectDataCount = 16;
-inline constexpr int kInputCommandLow = 0x007D;    // lower word of driver input command 0x007C/0x007D
-inline constexpr int kOutputStatus = 0x007E;       // driver output status 0x007E/0x007F
-inline constexpr int kPresentAlarm = 0x0080;       // 0x0080/0x0081
-inline constexpr int kAlarmReset = 0x0180;         // write 1 then 0 (32-bit)
+inline constexpr int kInputCommandLow = 0x007D;          // lower word of driver input command 0x007C/0x007D
+inline constexpr int kOutputStatus = 0x007E;             // driver output status 0x007E/0x007F
+inline constexpr int kPresentAlarm = 0x0080;             // 0x0080/0x0081
+inline constexpr int kAlarmReset = 0x0180;               // write 1 then 0 (32-bit)
 inline constexpr int kDefaultFeedbackPosition = 0x00CC;  // 0x00CC/0x00CD (oml_mrtu); 0x0120 in other sources
 
 // Driver input command bits (lower word).
@@ -39,10 +39,10 @@ struct DirectData {
   std::int32_t type = kAbsolute;
   std::int32_t position_steps = 0;
   std::int32_t speed_hz = 0;
-  std::int32_t accel = 1000;        // acceleration rate (initial unit 0.001 kHz/s = 1 Hz/s)
+  std::int32_t accel = 1000;  // acceleration rate (initial unit 0.001 kHz/s = 1 Hz/s)
   std::int32_t decel = 1000;
   std::int32_t current_permille = 1000;  // operating current, 1000 = 100 %
-  std::int32_t trigger = 1;         // 1: update all fields and start
+  std::int32_t trigger = 1;              // 1: update all fields and start
 };
 
 // The 16 registers written with FC 16 from kDirectDataStart, upper words first, trigger last.

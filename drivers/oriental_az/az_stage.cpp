@@ -10,9 +10,14 @@
 namespace metabench::drivers {
 
 AzStage::AzStage(std::string role, AzConfig config, sim::Clock& clock, Opener opener)
-    : LinearStage(std::move(role), "oriental-az"), config_(std::move(config)), clock_(clock), opener_(std::move(opener)) {}
+    : LinearStage(std::move(role), "oriental-az"),
+      config_(std::move(config)),
+      clock_(clock),
+      opener_(std::move(opener)) {}
 
-TravelLimits AzStage::travel() const { return {config_.min_mm, config_.max_mm, config_.max_speed_mm_s}; }
+TravelLimits AzStage::travel() const {
+  return {config_.min_mm, config_.max_mm, config_.max_speed_mm_s};
+}
 
 void AzStage::doOpen() {
   client_ = opener_();
@@ -20,7 +25,8 @@ void AzStage::doOpen() {
   if (auto s = client_->readHolding(az::kOutputStatus, 2, regs); !s) {
     std::string why = s.error().describe();
     client_.reset();
-    throw DeviceSetupError("AZ driver: cannot read output status (" + why + "); check address, unit id, 8E1/baud");
+    throw DeviceSetupError("AZ driver: cannot read output status (" + why +
+                           "); check address, unit id, 8E1/baud");
   }
   (void)releaseInputs();
 }
@@ -54,7 +60,8 @@ Status AzStage::moveTo(double position_mm, double speed_mm_s) {
   }
   auto st = status();
   if (!st) return st.error();
-  if (st.value().alarm) return DeviceError{Errc::kFault, "drive in " + st.value().alarm_text + "; reset the alarm first"};
+  if (st.value().alarm)
+    return DeviceError{Errc::kFault, "drive in " + st.value().alarm_text + "; reset the alarm first"};
   if (stop_latched_) {
     if (auto s = releaseInputs(); !s) return s;
   }
@@ -89,7 +96,8 @@ Status AzStage::resetAlarm() {
     auto st = status();
     if (!st) return st.error();
     if (!st.value().alarm) return okStatus();
-    if (clock_.now_s() >= deadline) return DeviceError{Errc::kFault, "alarm persists after reset: " + st.value().alarm_text};
+    if (clock_.now_s() >= deadline)
+      return DeviceError{Errc::kFault, "alarm persists after reset: " + st.value().alarm_text};
     clock_.sleepFor(0.002);
   }
 }
@@ -113,7 +121,8 @@ Result<StageStatus> AzStage::status() {
   return st;
 }
 
-std::unique_ptr<Device> createOrientalAz(const std::string& role, config::Section& o, const DriverContext& ctx) {
+std::unique_ptr<Device> createOrientalAz(const std::string& role, config::Section& o,
+                                         const DriverContext& ctx) {
   AzConfig c;
   c.modbus = transport::readModbusOptions(o, 115200, transport::Parity::kEven);
   c.steps_per_mm = o.requireNumber("steps_per_mm", 1e-3, 1e7);

@@ -15,8 +15,8 @@
 namespace metabench::drivers {
 
 struct AzConfig {
-  transport::ModbusOptions modbus;   // RTU default 115200 8E1
-  double steps_per_mm = 0;           // required: motor steps per mm of stage travel
+  transport::ModbusOptions modbus;  // RTU default 115200 8E1
+  double steps_per_mm = 0;          // required: motor steps per mm of stage travel
   double min_mm = 0;
   double max_mm = 100;
   double max_speed_mm_s = 20;
@@ -59,6 +59,7 @@ class AzStage final : public LinearStage {
   std::atomic<bool> last_in_position_{false};
 };
 
-std::unique_ptr<Device> createOrientalAz(const std::string& role, config::Section& options, const DriverContext& ctx);
+std::unique_ptr<Device> createOrientalAz(const std::string& role, config::Section& options,
+                                         const DriverContext& ctx);
 
 }  // namespace metabench::drivers

@@ -6,7 +6,8 @@
 
 namespace metabench::drivers {
 
-PhidgetBridgeGauge::PhidgetBridgeGauge(std::string role, PhidgetBridgeConfig config, sim::Clock& clock, Opener opener)
+PhidgetBridgeGauge::PhidgetBridgeGauge(std::string role, PhidgetBridgeConfig config, sim::Clock& clock,
+                                       Opener opener)
     : ForceGauge(std::move(role), "phidget-bridge"),
       config_(std::move(config)),
       clock_(clock),
@@ -20,7 +21,8 @@ void PhidgetBridgeGauge::doOpen() {
   channel_ = opener_();
   std::array<int, phidget::kChannels> gains{1, 1, 1, 1};
   gains[config_.channel] = config_.gain;
-  auto payload = phidget::encodeOutput(static_cast<std::uint8_t>(1u << config_.channel), gains, config_.data_interval_ms);
+  auto payload = phidget::encodeOutput(static_cast<std::uint8_t>(1u << config_.channel), gains,
+                                       config_.data_interval_ms);
   if (!payload) throw DeviceSetupError("phidget-bridge: invalid gain or data interval");
   std::uint8_t report[1 + phidget::kOutputReportSize] = {0x00};  // unnumbered report: id byte 0
   std::copy(payload->begin(), payload->end(), report + 1);
@@ -35,14 +37,15 @@ void PhidgetBridgeGauge::doOpen() {
   if (!v && v.error().code != Errc::kFault) {
     std::string why = v.error().describe();
     channel_.reset();
-    throw DeviceSetupError("phidget-bridge: no sample after enabling channel " + std::to_string(config_.channel) +
-                           " (" + why + ")");
+    throw DeviceSetupError("phidget-bridge: no sample after enabling channel " +
+                           std::to_string(config_.channel) + " (" + why + ")");
   }
 }
 
 void PhidgetBridgeGauge::doClose() noexcept {
   if (channel_) {
-    std::uint8_t report[1 + phidget::kOutputReportSize] = {0x00, 0x00, 0x00, 0x00, 125, 0};  // all channels off
+    std::uint8_t report[1 + phidget::kOutputReportSize] = {0x00, 0x00, 0x00,
+                                                           0x00, 125,  0};  // all channels off
     (void)channel_->writeReport(report, sizeof report);
   }
   channel_.reset();
@@ -53,21 +56,23 @@ Result<double> PhidgetBridgeGauge::nextVoltsPerVolt() {
   auto deadline = Steady::now() + std::chrono::milliseconds(timeoutMs());
   std::uint8_t buf[64];
   for (;;) {
-    int left = static_cast<int>(std::chrono::duration_cast<std::chrono::milliseconds>(deadline - Steady::now()).count());
+    int left = static_cast<int>(
+        std::chrono::duration_cast<std::chrono::milliseconds>(deadline - Steady::now()).count());
     if (left <= 0) {
-      return DeviceError{Errc::kTimeout, "no new sample on channel " + std::to_string(config_.channel) + " within " +
-                                             std::to_string(timeoutMs()) + " ms"};
+      return DeviceError{Errc::kTimeout, "no new sample on channel " + std::to_string(config_.channel) +
+                                             " within " + std::to_string(timeoutMs()) + " ms"};
     }
     auto n = channel_->readReport(buf, sizeof buf, left);
     if (!n) return n.error();
     auto rep = phidget::decodeInput(buf, n.value());
-    if (!rep) return DeviceError{Errc::kProtocol, "malformed input report (" + std::to_string(n.value()) + " bytes)"};
+    if (!rep)
+      return DeviceError{Errc::kProtocol, "malformed input report (" + std::to_string(n.value()) + " bytes)"};
     int ch = config_.channel;
     if (!(rep->new_data & (1u << ch))) continue;  // a report without data for our channel
     if (!(rep->enabled & (1u << ch))) return DeviceError{Errc::kProtocol, "channel reports itself disabled"};
     if (rep->gain[ch] != config_.gain) {
-      return DeviceError{Errc::kProtocol, "channel gain is " + std::to_string(rep->gain[ch]) + ", configured " +
-                                              std::to_string(config_.gain)};
+      return DeviceError{Errc::kProtocol, "channel gain is " + std::to_string(rep->gain[ch]) +
+                                              ", configured " + std::to_string(config_.gain)};
     }
     if (first_sample_) {  // the first sample after enabling a channel is invalid (libphidget quirk)
       first_sample_ = false;
@@ -108,7 +113,8 @@ Status PhidgetBridgeGauge::tare() {
   return okStatus();
 }
 
-std::unique_ptr<Device> createPhidgetBridge(const std::string& role, config::Section& o, const DriverContext& ctx) {
+std::unique_ptr<Device> createPhidgetBridge(const std::string& role, config::Section& o,
+                                            const DriverContext& ctx) {
   PhidgetBridgeConfig c;
   c.hid.path = o.string("hid_path", "");
   c.hid.vendor_id = static_cast<std::uint16_t>(o.integer("vendor_id", phidget::kVendorId, 0, 0xFFFF));

@@ -20,7 +20,7 @@ struct PhidgetBridgeConfig {
   double newtons_per_v_per_v = 0;  // required: load-cell sensitivity (rated load / rated output in V/V)
   double zero_v_per_v = 0;         // bridge output at no load
   double capacity_n = 100;
-  int timeout_ms = 0;              // 0: 4 data intervals + 50 ms
+  int timeout_ms = 0;  // 0: 4 data intervals + 50 ms
 };
 
 // Threads: one caller. read() returns the next new sample of the channel (at the data interval).

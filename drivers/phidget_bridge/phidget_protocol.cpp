@@ -7,25 +7,39 @@ namespace metabench::drivers::phidget {
 
 std::optional<int> gainCode(int gain) {
   switch (gain) {
-    case 1: return 0x0;
-    case 8: return 0x3;
-    case 16: return 0x4;
-    case 32: return 0x5;
-    case 64: return 0x6;
-    case 128: return 0x7;
-    default: return std::nullopt;
+    case 1:
+      return 0x0;
+    case 8:
+      return 0x3;
+    case 16:
+      return 0x4;
+    case 32:
+      return 0x5;
+    case 64:
+      return 0x6;
+    case 128:
+      return 0x7;
+    default:
+      return std::nullopt;
   }
 }
 
 std::optional<int> gainFromCode(int code) {
   switch (code) {
-    case 0x0: return 1;
-    case 0x3: return 8;
-    case 0x4: return 16;
-    case 0x5: return 32;
-    case 0x6: return 64;
-    case 0x7: return 128;
-    default: return std::nullopt;
+    case 0x0:
+      return 1;
+    case 0x3:
+      return 8;
+    case 0x4:
+      return 16;
+    case 0x5:
+      return 32;
+    case 0x6:
+      return 64;
+    case 0x7:
+      return 128;
+    default:
+      return std::nullopt;
   }
 }
 
@@ -56,9 +70,8 @@ bool saturated(std::int32_t raw, int gain) {
   return std::abs(v) >= limit || raw <= 0 || raw >= 0xFFFFFF;
 }
 
-std::optional<std::array<std::uint8_t, kOutputReportSize>> encodeOutput(std::uint8_t enable_mask,
-                                                                       const std::array<int, kChannels>& gains,
-                                                                       int interval_ms) {
+std::optional<std::array<std::uint8_t, kOutputReportSize>> encodeOutput(
+    std::uint8_t enable_mask, const std::array<int, kChannels>& gains, int interval_ms) {
   if (interval_ms < 8 || interval_ms > 1000) return std::nullopt;
   int codes[kChannels];
   for (int i = 0; i < kChannels; ++i) {

@@ -16,10 +16,10 @@ inline constexpr std::size_t kInputReportSize = 18;
 inline constexpr std::size_t kOutputReportSize = 5;  // payload, without the report-id byte
 
 struct InputReport {
-  std::uint8_t enabled = 0;    // bit i: channel i enabled
-  std::uint8_t new_data = 0;   // bit i: channel i carries a new sample
-  std::uint8_t error = 0;      // bit i: channel i saturated / error
-  std::array<int, kChannels> gain{};        // gain factor 1, 8, 16, 32, 64, 128
+  std::uint8_t enabled = 0;                   // bit i: channel i enabled
+  std::uint8_t new_data = 0;                  // bit i: channel i carries a new sample
+  std::uint8_t error = 0;                     // bit i: channel i saturated / error
+  std::array<int, kChannels> gain{};          // gain factor 1, 8, 16, 32, 64, 128
   std::array<std::int32_t, kChannels> raw{};  // 24-bit offset binary as read (0..0xFFFFFF)
 };
 
@@ -36,8 +36,7 @@ bool saturated(std::int32_t raw, int gain);
 
 // Output report payload: enable mask, gain nibbles, data interval in 8 ms units (low byte, high 2 bits).
 // nullopt for an invalid gain or an interval outside 8..1000 ms.
-std::optional<std::array<std::uint8_t, kOutputReportSize>> encodeOutput(std::uint8_t enable_mask,
-                                                                       const std::array<int, kChannels>& gains,
-                                                                       int interval_ms);
+std::optional<std::array<std::uint8_t, kOutputReportSize>> encodeOutput(
+    std::uint8_t enable_mask, const std::array<int, kChannels>& gains, int interval_ms);
 
 }  // namespace metabench::drivers::phidget

@@ -38,13 +38,13 @@ enum class Parity { kNone, kEven, kOdd };
 
 // Options of a serial port. Pseudo-terminals (device servers, socat bridges) ignore baud and framing.
 struct SerialOptions {
-  std::string path;        // /dev/ttyUSB0, /dev/serial/by-id/..., /dev/pts/3
+  std::string path;  // /dev/ttyUSB0, /dev/serial/by-id/..., /dev/pts/3
   int baud = 115200;
   int data_bits = 8;
   Parity parity = Parity::kNone;
   int stop_bits = 1;
-  bool rts_cts = false;    // hardware flow control
-  bool exclusive = true;   // TIOCEXCL so a second process cannot open the same port
+  bool rts_cts = false;   // hardware flow control
+  bool exclusive = true;  // TIOCEXCL so a second process cannot open the same port
 };
 
 // Opens a serial port: libserialport for real ttys, a termios path for ptys (libserialport 0.1.1 refuses

@@ -31,7 +31,8 @@ class HidapiChannel final : public HidChannel {
   Result<std::size_t> readReport(std::uint8_t* buffer, std::size_t max, int timeout_ms) override {
     int rc = hid_read_timeout(dev_, buffer, max, timeout_ms < 1 ? 1 : timeout_ms);
     if (rc < 0) return DeviceError{Errc::kIo, name_ + ": " + narrow(hid_error(dev_))};
-    if (rc == 0) return DeviceError{Errc::kTimeout, name_ + ": no report within " + std::to_string(timeout_ms) + " ms"};
+    if (rc == 0)
+      return DeviceError{Errc::kTimeout, name_ + ": no report within " + std::to_string(timeout_ms) + " ms"};
     return static_cast<std::size_t>(rc);
   }
   std::string describe() const override { return name_; }

@@ -23,10 +23,10 @@ class HidChannel {
 };
 
 struct HidOptions {
-  std::string path;              // /dev/hidrawN; empty = find by vendor/product id
+  std::string path;  // /dev/hidrawN; empty = find by vendor/product id
   std::uint16_t vendor_id = 0;
   std::uint16_t product_id = 0;
-  std::string serial;            // optional serial-number match
+  std::string serial;  // optional serial-number match
 };
 
 // Opens the device (hidapi, hidraw backend). Throws DeviceSetupError (not found, no permission: see the

@@ -6,7 +6,10 @@
 namespace metabench::drivers::transport {
 
 LineReader::LineReader(ByteStream& stream, std::string terminators, std::string ignore, std::size_t max_line)
-    : stream_(stream), terminators_(std::move(terminators)), ignore_(std::move(ignore)), max_line_(max_line) {}
+    : stream_(stream),
+      terminators_(std::move(terminators)),
+      ignore_(std::move(ignore)),
+      max_line_(max_line) {}
 
 void LineReader::clear() noexcept {
   buffer_.clear();

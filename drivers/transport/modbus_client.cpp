@@ -4,8 +4,8 @@
 #include <algorithm>
 #include <cerrno>
 #include <cstdio>
-#include <vector>
 #include <mutex>
+#include <vector>
 
 #include "drivers/device.h"
 #include "drivers/transport/register_client.h"
@@ -33,8 +33,12 @@ class LibmodbusClient final : public RegisterClient {
     modbus_free(ctx_);
   }
 
-  Status readHolding(int address, int count, std::uint16_t* out) override { return read(0x03, address, count, out); }
-  Status readInput(int address, int count, std::uint16_t* out) override { return read(0x04, address, count, out); }
+  Status readHolding(int address, int count, std::uint16_t* out) override {
+    return read(0x03, address, count, out);
+  }
+  Status readInput(int address, int count, std::uint16_t* out) override {
+    return read(0x04, address, count, out);
+  }
 
   Status writeRegister(int address, std::uint16_t value) override {
     std::vector<std::uint8_t> pdu = {0x06, hi(address), lo(address), hi(value), lo(value)};
@@ -45,9 +49,10 @@ class LibmodbusClient final : public RegisterClient {
   }
 
   Status writeRegisters(int address, const std::uint16_t* values, int count) override {
-    if (count < 1 || count > 123) return DeviceError{Errc::kOutOfRange, "write of " + std::to_string(count) + " registers"};
-    std::vector<std::uint8_t> pdu = {0x10, hi(address), lo(address), hi(count), lo(count),
-                                     static_cast<std::uint8_t>(2 * count)};
+    if (count < 1 || count > 123)
+      return DeviceError{Errc::kOutOfRange, "write of " + std::to_string(count) + " registers"};
+    std::vector<std::uint8_t> pdu = {0x10,      hi(address), lo(address),
+                                     hi(count), lo(count),   static_cast<std::uint8_t>(2 * count)};
     for (int i = 0; i < count; ++i) {
       pdu.push_back(hi(values[i]));
       pdu.push_back(lo(values[i]));
@@ -83,8 +88,8 @@ class LibmodbusClient final : public RegisterClient {
     if (!r) return r.error();
     const auto& p = r.value();
     if (p.size() != static_cast<std::size_t>(2 + 2 * count) || p[1] != 2 * count) {
-      return mismatch(what, "reply carries " + std::to_string(p.size() < 2 ? 0 : p[1]) + " data bytes, expected " +
-                                std::to_string(2 * count));
+      return mismatch(what, "reply carries " + std::to_string(p.size() < 2 ? 0 : p[1]) +
+                                " data bytes, expected " + std::to_string(2 * count));
     }
     for (int i = 0; i < count; ++i) out[i] = static_cast<std::uint16_t>((p[2 + 2 * i] << 8) | p[3 + 2 * i]);
     return okStatus();
@@ -106,7 +111,8 @@ class LibmodbusClient final : public RegisterClient {
     int trailer = tcp_ ? 0 : 2;
     if (rc < header + 2 + trailer) return mismatch(what, "reply too short");
     if (rsp[header] != unit_) {
-      return mismatch(what, "reply from unit " + std::to_string(rsp[header]) + ", expected " + std::to_string(unit_));
+      return mismatch(
+          what, "reply from unit " + std::to_string(rsp[header]) + ", expected " + std::to_string(unit_));
     }
     std::vector<std::uint8_t> reply(rsp + header + 1, rsp + rc - trailer);
     if (reply[0] == (pdu[0] | 0x80)) {
@@ -156,7 +162,8 @@ std::unique_ptr<RegisterClient> openModbus(const ModbusOptions& o) {
     name = "modbus-tcp " + o.host + ":" + std::to_string(o.port) + " unit " + std::to_string(o.unit);
   } else {
     char parity = o.serial.parity == Parity::kNone ? 'N' : o.serial.parity == Parity::kEven ? 'E' : 'O';
-    ctx = modbus_new_rtu(o.serial.path.c_str(), o.serial.baud, parity, o.serial.data_bits, o.serial.stop_bits);
+    ctx =
+        modbus_new_rtu(o.serial.path.c_str(), o.serial.baud, parity, o.serial.data_bits, o.serial.stop_bits);
     name = "modbus-rtu " + o.serial.path + " unit " + std::to_string(o.unit);
   }
   if (!ctx) throw DeviceSetupError(name + ": cannot create context: " + modbus_strerror(errno));
@@ -173,7 +180,8 @@ std::unique_ptr<RegisterClient> openModbus(const ModbusOptions& o) {
   if (modbus_set_byte_timeout(ctx, bs, bus) != 0) fail("bad byte timeout");
   if (modbus_connect(ctx) != 0) fail("cannot connect");
   if (!o.tcp && o.rs485 && modbus_rtu_set_serial_mode(ctx, MODBUS_RTU_RS485) != 0) {
-    std::string text = name + ": cannot enable RS-485 mode (not supported by this port): " + modbus_strerror(errno);
+    std::string text =
+        name + ": cannot enable RS-485 mode (not supported by this port): " + modbus_strerror(errno);
     modbus_close(ctx);
     modbus_free(ctx);
     throw DeviceSetupError(text);

@@ -8,9 +8,10 @@ SerialOptions readSerialOptions(config::Section& o, int default_baud, Parity def
   s.path = o.requireString("port");
   s.baud = static_cast<int>(o.integer("baud", default_baud, 300, 4000000));
   s.data_bits = static_cast<int>(o.integer("data_bits", 8, 5, 8));
-  std::string parity = o.choice("parity", default_parity == Parity::kNone   ? "none"
-                                          : default_parity == Parity::kEven ? "even"
-                                                                            : "odd",
+  std::string parity = o.choice("parity",
+                                default_parity == Parity::kNone   ? "none"
+                                : default_parity == Parity::kEven ? "even"
+                                                                  : "odd",
                                 {"none", "even", "odd"});
   s.parity = parity == "none" ? Parity::kNone : parity == "even" ? Parity::kEven : Parity::kOdd;
   s.stop_bits = static_cast<int>(o.integer("stop_bits", 1, 1, 2));
@@ -23,13 +24,15 @@ ModbusOptions readModbusOptions(config::Section& o, int default_baud, Parity def
   bool has_address = o.has("address");
   bool has_port = o.has("port");
   if (has_address == has_port) {
-    throw o.error(has_address ? "address" : "port",
-                  "give exactly one of address = \"HOST:PORT\" (Modbus TCP) or port = \"/dev/...\" (Modbus RTU)");
+    throw o.error(
+        has_address ? "address" : "port",
+        "give exactly one of address = \"HOST:PORT\" (Modbus TCP) or port = \"/dev/...\" (Modbus RTU)");
   }
   if (has_address) {
     m.tcp = true;
     std::string text = o.requireString("address");
-    if (!parseHostPort(text, m.host, m.port, 502)) throw o.error("address", "expected HOST:PORT, got '" + text + "'");
+    if (!parseHostPort(text, m.host, m.port, 502))
+      throw o.error("address", "expected HOST:PORT, got '" + text + "'");
   } else {
     m.serial = readSerialOptions(o, default_baud, default_parity);
     m.rs485 = o.boolean("rs485", false);

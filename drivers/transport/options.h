@@ -8,7 +8,8 @@
 namespace metabench::drivers::transport {
 
 // Keys: port (required), baud, data_bits, parity ("none"|"even"|"odd"), stop_bits, rts_cts.
-SerialOptions readSerialOptions(config::Section& options, int default_baud, Parity default_parity = Parity::kNone);
+SerialOptions readSerialOptions(config::Section& options, int default_baud,
+                                Parity default_parity = Parity::kNone);
 
 // Keys: address = "HOST:PORT" (TCP) or port = "/dev/..." (RTU, with the serial keys above), unit,
 // response_timeout_ms, byte_timeout_ms, rs485. Exactly one of address/port.

@@ -22,7 +22,7 @@ class RegisterClient {
   virtual ~RegisterClient() = default;
   virtual Status readHolding(int address, int count, std::uint16_t* out) = 0;
   virtual Status readInput(int address, int count, std::uint16_t* out) = 0;
-  virtual Status writeRegister(int address, std::uint16_t value) = 0;   // FC 06
+  virtual Status writeRegister(int address, std::uint16_t value) = 0;                      // FC 06
   virtual Status writeRegisters(int address, const std::uint16_t* values, int count) = 0;  // FC 16
   virtual std::string describe() const = 0;
 };
@@ -62,7 +62,7 @@ struct ModbusOptions {
   int unit = 1;                    // slave id
   int response_timeout_ms = 500;
   int byte_timeout_ms = 100;
-  bool rs485 = false;              // MODBUS_RTU_RS485 mode (fails on ptys and plain RS-232 adapters)
+  bool rs485 = false;  // MODBUS_RTU_RS485 mode (fails on ptys and plain RS-232 adapters)
 };
 
 // Connects (TCP) or opens the port (RTU). Throws DeviceSetupError naming the endpoint and the reason.

@@ -29,7 +29,9 @@ int remainingMs(Clock::time_point deadline) {
   return left <= 0 ? 0 : static_cast<int>((left + 999) / 1000);
 }
 
-std::string errnoText(int err) { return std::strerror(err); }
+std::string errnoText(int err) {
+  return std::strerror(err);
+}
 
 std::string canonical(const std::string& path) {
   // libserialport 0.1.1 does not resolve /dev/serial/by-id symlinks itself.
@@ -62,7 +64,8 @@ Result<bool> waitReadable(int fd, int timeout_ms, const std::string& name) {
 // A serial link over a plain file descriptor; used for ptys and as the read side of libserialport ports.
 class FdStream : public ByteStream {
  public:
-  FdStream(int fd, std::string name, std::string how) : fd_(fd), name_(std::move(name)), how_(std::move(how)) {}
+  FdStream(int fd, std::string name, std::string how)
+      : fd_(fd), name_(std::move(name)), how_(std::move(how)) {}
   ~FdStream() override {
     if (fd_ >= 0) ::close(fd_);
   }
@@ -82,8 +85,9 @@ class FdStream : public ByteStream {
       }
       pollfd p{fd_, POLLOUT, 0};
       int rc = ::poll(&p, 1, remainingMs(deadline));
-      if (rc == 0) return DeviceError{Errc::kTimeout, name_ + ": write timed out after " +
-                                                         std::to_string(timeout_ms) + " ms"};
+      if (rc == 0)
+        return DeviceError{Errc::kTimeout,
+                           name_ + ": write timed out after " + std::to_string(timeout_ms) + " ms"};
       if (rc > 0 && (p.revents & (POLLHUP | POLLERR | POLLNVAL)) && !(p.revents & POLLOUT)) {
         return DeviceError{Errc::kIo, name_ + ": port hung up"};
       }
@@ -125,18 +129,30 @@ class FdStream : public ByteStream {
 
 speed_t termiosSpeed(int baud) {
   switch (baud) {
-    case 1200: return B1200;
-    case 2400: return B2400;
-    case 4800: return B4800;
-    case 9600: return B9600;
-    case 19200: return B19200;
-    case 38400: return B38400;
-    case 57600: return B57600;
-    case 115200: return B115200;
-    case 230400: return B230400;
-    case 460800: return B460800;
-    case 921600: return B921600;
-    default: return 0;
+    case 1200:
+      return B1200;
+    case 2400:
+      return B2400;
+    case 4800:
+      return B4800;
+    case 9600:
+      return B9600;
+    case 19200:
+      return B19200;
+    case 38400:
+      return B38400;
+    case 57600:
+      return B57600;
+    case 115200:
+      return B115200;
+    case 230400:
+      return B230400;
+    case 460800:
+      return B460800;
+    case 921600:
+      return B921600;
+    default:
+      return 0;
   }
 }
 
@@ -232,8 +248,9 @@ std::unique_ptr<ByteStream> openLibserialport(const SerialOptions& o, const std:
   // sp_open keeps the previous baud: set everything explicitly.
   if (sp_set_baudrate(port, o.baud) != SP_OK) fail("cannot set baud " + std::to_string(o.baud));
   if (sp_set_bits(port, o.data_bits) != SP_OK) fail("cannot set data bits");
-  sp_parity parity = o.parity == Parity::kNone ? SP_PARITY_NONE : o.parity == Parity::kEven ? SP_PARITY_EVEN
-                                                                                          : SP_PARITY_ODD;
+  sp_parity parity = o.parity == Parity::kNone   ? SP_PARITY_NONE
+                     : o.parity == Parity::kEven ? SP_PARITY_EVEN
+                                                 : SP_PARITY_ODD;
   if (sp_set_parity(port, parity) != SP_OK) fail("cannot set parity");
   if (sp_set_stopbits(port, o.stop_bits) != SP_OK) fail("cannot set stop bits");
   if (sp_set_flowcontrol(port, o.rts_cts ? SP_FLOWCONTROL_RTSCTS : SP_FLOWCONTROL_NONE) != SP_OK) {

@@ -34,7 +34,9 @@ int hexValue(char c) {
   return -1;
 }
 
-ParseResult fail(std::string problem) { return {std::nullopt, std::move(problem)}; }
+ParseResult fail(std::string problem) {
+  return {std::nullopt, std::move(problem)};
+}
 
 }  // namespace
 
@@ -44,7 +46,8 @@ std::uint8_t checksum(std::string_view body) {
   return static_cast<std::uint8_t>((0x100 - (sum & 0xFF)) & 0xFF);
 }
 
-std::string encodeCommand(int device, int axis, std::optional<int> id, std::string_view command, bool with_checksum) {
+std::string encodeCommand(int device, int axis, std::optional<int> id, std::string_view command,
+                          bool with_checksum) {
   std::string body = std::to_string(device) + " " + std::to_string(axis);
   if (id) body += " " + std::to_string(*id);
   if (!command.empty()) body += " " + std::string(command);
@@ -138,23 +141,40 @@ std::string describeFlag(std::string_view flag) {
     const char* text;
   };
   static const Entry kFlags[] = {
-      {"FF", "critical system error"},      {"FN", "peripheral not supported"},
-      {"FZ", "peripheral inactive"},        {"FH", "hardware emergency stop"},
-      {"FV", "over- or undervoltage"},      {"FO", "driver disabled"},
-      {"FD", "driver disabled"},            {"FC", "current inrush"},
-      {"FM", "motor temperature"},          {"FQ", "encoder error"},
-      {"FI", "index error"},                {"FA", "analog encoder sync"},
-      {"FR", "overdrive limit"},            {"FS", "stalled and stopped"},
-      {"FB", "stream bounds"},              {"FP", "interpolated path deviation"},
-      {"FE", "limit error"},                {"FT", "excessive twist"},
-      {"WL", "unexpected limit trigger"},   {"WV", "voltage out of range"},
-      {"WT", "controller temperature high"}, {"WS", "stalled with recovery"},
-      {"WM", "displaced when stationary"},  {"WP", "invalid calibration type"},
-      {"WR", "no reference position (not homed)"}, {"WH", "device not homed"},
-      {"NC", "manual control"},             {"NI", "movement interrupted"},
-      {"ND", "stream discontinuity"},       {"NR", "value rounded"},
-      {"NT", "value truncated"},            {"NU", "setting update pending"},
-      {"NJ", "joystick calibrating"},       {"NB", "firmware update mode"},
+      {"FF", "critical system error"},
+      {"FN", "peripheral not supported"},
+      {"FZ", "peripheral inactive"},
+      {"FH", "hardware emergency stop"},
+      {"FV", "over- or undervoltage"},
+      {"FO", "driver disabled"},
+      {"FD", "driver disabled"},
+      {"FC", "current inrush"},
+      {"FM", "motor temperature"},
+      {"FQ", "encoder error"},
+      {"FI", "index error"},
+      {"FA", "analog encoder sync"},
+      {"FR", "overdrive limit"},
+      {"FS", "stalled and stopped"},
+      {"FB", "stream bounds"},
+      {"FP", "interpolated path deviation"},
+      {"FE", "limit error"},
+      {"FT", "excessive twist"},
+      {"WL", "unexpected limit trigger"},
+      {"WV", "voltage out of range"},
+      {"WT", "controller temperature high"},
+      {"WS", "stalled with recovery"},
+      {"WM", "displaced when stationary"},
+      {"WP", "invalid calibration type"},
+      {"WR", "no reference position (not homed)"},
+      {"WH", "device not homed"},
+      {"NC", "manual control"},
+      {"NI", "movement interrupted"},
+      {"ND", "stream discontinuity"},
+      {"NR", "value rounded"},
+      {"NT", "value truncated"},
+      {"NU", "setting update pending"},
+      {"NJ", "joystick calibrating"},
+      {"NB", "firmware update mode"},
   };
   for (const auto& e : kFlags) {
     if (flag == e.flag) return std::string(e.flag) + " " + e.text;
@@ -165,7 +185,8 @@ std::string describeFlag(std::string_view flag) {
 std::vector<std::string> parseWarningList(std::string_view data) {
   auto f = splitSpaces(data);
   int count = 0;
-  if (f.empty() || !parseInt(f[0], count) || count < 0 || static_cast<std::size_t>(count) != f.size() - 1) return {};
+  if (f.empty() || !parseInt(f[0], count) || count < 0 || static_cast<std::size_t>(count) != f.size() - 1)
+    return {};
   std::vector<std::string> flags;
   for (std::size_t i = 1; i < f.size(); ++i) {
     if (f[i].size() != 2) return {};

@@ -10,9 +10,14 @@
 namespace metabench::drivers {
 
 ZaberStage::ZaberStage(std::string role, ZaberConfig config, sim::Clock& clock, Opener opener)
-    : LinearStage(std::move(role), "zaber"), config_(std::move(config)), clock_(clock), opener_(std::move(opener)) {}
+    : LinearStage(std::move(role), "zaber"),
+      config_(std::move(config)),
+      clock_(clock),
+      opener_(std::move(opener)) {}
 
-TravelLimits ZaberStage::travel() const { return {config_.min_mm, config_.max_mm, config_.max_speed_mm_s}; }
+TravelLimits ZaberStage::travel() const {
+  return {config_.min_mm, config_.max_mm, config_.max_speed_mm_s};
+}
 
 Status ZaberStage::writeLine(const std::string& line) {
   std::lock_guard lock(write_mutex_);
@@ -24,12 +29,14 @@ DeviceError ZaberStage::rejection(const std::string& command, const zaber::Messa
   Errc code = Errc::kFault;
   if (m.data == "BADDATA") code = Errc::kOutOfRange;
   if (m.data == "BADCOMMAND" || m.data == "BADAXIS" || m.data == "BADMESSAGEID") code = Errc::kProtocol;
-  return {code, "'" + command + "' rejected: " + m.data + (m.warning != "--" ? " (" + zaber::describeFlag(m.warning) + ")" : "")};
+  return {code, "'" + command + "' rejected: " + m.data +
+                    (m.warning != "--" ? " (" + zaber::describeFlag(m.warning) + ")" : "")};
 }
 
 Result<zaber::Message> ZaberStage::transact(const std::string& command) {
   int id = next_id_.fetch_add(1) % 100;
-  if (auto s = writeLine(zaber::encodeCommand(config_.device, config_.axis, id, command, config_.checksum)); !s) {
+  if (auto s = writeLine(zaber::encodeCommand(config_.device, config_.axis, id, command, config_.checksum));
+      !s) {
     return s.error();
   }
   auto deadline = clock_.now_s() + config_.timeout_ms * 1e-3;
@@ -40,7 +47,8 @@ Result<zaber::Message> ZaberStage::transact(const std::string& command) {
     auto line = lines_->readLine(left_ms);
     if (!line) {
       if (line.error().code == Errc::kTimeout) {
-        if (!foreign.empty()) return DeviceError{Errc::kProtocol, "'" + command + "': only foreign replies: " + foreign};
+        if (!foreign.empty())
+          return DeviceError{Errc::kProtocol, "'" + command + "': only foreign replies: " + foreign};
         return DeviceError{Errc::kTimeout, "'" + command + "': no reply from device " +
                                                std::to_string(config_.device) + " within " +
                                                std::to_string(config_.timeout_ms) + " ms"};
@@ -73,8 +81,9 @@ void ZaberStage::doOpen() {
     std::string why = r.error().describe();
     lines_.reset();
     stream_.reset();
-    throw DeviceSetupError("zaber device " + std::to_string(config_.device) + " axis " + std::to_string(config_.axis) +
-                           ": no valid reply to 'get pos' (" + why + "); check port, 115200 baud, address");
+    throw DeviceSetupError("zaber device " + std::to_string(config_.device) + " axis " +
+                           std::to_string(config_.axis) + ": no valid reply to 'get pos' (" + why +
+                           "); check port, 115200 baud, address");
   }
 }
 

@@ -16,13 +16,13 @@ namespace metabench::drivers {
 
 struct ZaberConfig {
   transport::SerialOptions serial;
-  int device = 1;                      // daisy-chain address 1..99
+  int device = 1;  // daisy-chain address 1..99
   int axis = 1;
-  double mm_per_step = 0.047625e-3;    // one microstep (LSM series: 0.047625 um)
+  double mm_per_step = 0.047625e-3;  // one microstep (LSM series: 0.047625 um)
   double min_mm = 0;
   double max_mm = 25;
   double max_speed_mm_s = 10;
-  bool checksum = false;               // send checksums and require them on replies (comm.checksum = 1)
+  bool checksum = false;  // send checksums and require them on replies (comm.checksum = 1)
   int timeout_ms = 250;
 };
 
@@ -63,6 +63,7 @@ class ZaberStage final : public LinearStage {
   double last_position_mm_ = 0;
 };
 
-std::unique_ptr<Device> createZaber(const std::string& role, config::Section& options, const DriverContext& ctx);
+std::unique_ptr<Device> createZaber(const std::string& role, config::Section& options,
+                                    const DriverContext& ctx);
 
 }  // namespace metabench::drivers

@@ -5,8 +5,8 @@
 
 #include <chrono>
 #include <memory>
-#include <thread>
 #include <string>
+#include <thread>
 
 #include "config/section.h"
 #include "drivers/registry.h"
@@ -41,6 +41,8 @@ bool eventually(Pred pred, int timeout_ms = 500) {
   return pred();
 }
 
-inline std::string quoted(const std::string& s) { return "\"" + s + "\""; }
+inline std::string quoted(const std::string& s) {
+  return "\"" + s + "\"";
+}
 
 }  // namespace metabench::testing

@@ -71,93 +71,99 @@ const char* hilConfig() {
 std::vector<GaugeCase> gaugeCases() {
   std::vector<GaugeCase> cases;
   cases.push_back({"sim", [] {
-    struct Rig : GaugeRig {
-      sim::SimClock clock;
-      sim::World world{clock, {.frame_compliance_mm_per_n = 0, .seed = 3}};
-    };
-    auto rig = std::make_unique<Rig>();
-    drivers::SimGaugeConfig c;
-    c.noise_n = 0;
-    c.capacity_n = 100;
-    rig->gauge = std::make_unique<drivers::SimGauge>("gauge", c, rig->world);
-    auto* w = &rig->world;
-    rig->set_load_n = [w](double f) { w->mount(std::make_shared<ConstantForceSpecimen>(f), -1.0); };
-    rig->set_load_n(0);
-    rig->tolerance_n = 0.001;
-    return std::unique_ptr<GaugeRig>(std::move(rig));
-  }});
+                     struct Rig : GaugeRig {
+                       sim::SimClock clock;
+                       sim::World world{clock, {.frame_compliance_mm_per_n = 0, .seed = 3}};
+                     };
+                     auto rig = std::make_unique<Rig>();
+                     drivers::SimGaugeConfig c;
+                     c.noise_n = 0;
+                     c.capacity_n = 100;
+                     rig->gauge = std::make_unique<drivers::SimGauge>("gauge", c, rig->world);
+                     auto* w = &rig->world;
+                     rig->set_load_n = [w](double f) {
+                       w->mount(std::make_shared<ConstantForceSpecimen>(f), -1.0);
+                     };
+                     rig->set_load_n(0);
+                     rig->tolerance_n = 0.001;
+                     return std::unique_ptr<GaugeRig>(std::move(rig));
+                   }});
   cases.push_back({"mark10", [] {
-    auto rig = std::make_unique<EmulatedGaugeRig<Mark10Emulator>>();
-    rig->emu = std::make_unique<Mark10Emulator>(drivers::mark10::Unit::kLbf);
-    rig->gauge = makeDevice<drivers::ForceGauge>("mark10", "port = " + quoted(rig->emu->path()), rig->clock);
-    auto* e = rig->emu.get();
-    rig->set_load_n = [e](double f) { e->setForceN(f); };
-    rig->tolerance_n = 0.001;
-    return std::unique_ptr<GaugeRig>(std::move(rig));
-  }});
+                     auto rig = std::make_unique<EmulatedGaugeRig<Mark10Emulator>>();
+                     rig->emu = std::make_unique<Mark10Emulator>(drivers::mark10::Unit::kLbf);
+                     rig->gauge = makeDevice<drivers::ForceGauge>(
+                         "mark10", "port = " + quoted(rig->emu->path()), rig->clock);
+                     auto* e = rig->emu.get();
+                     rig->set_load_n = [e](double f) { e->setForceN(f); };
+                     rig->tolerance_n = 0.001;
+                     return std::unique_ptr<GaugeRig>(std::move(rig));
+                   }});
   cases.push_back({"imada", [] {
-    auto rig = std::make_unique<EmulatedGaugeRig<ImadaEmulator>>();
-    rig->emu = std::make_unique<ImadaEmulator>();
-    rig->gauge = makeDevice<drivers::ForceGauge>("imada", "port = " + quoted(rig->emu->path()), rig->clock);
-    auto* e = rig->emu.get();
-    rig->set_load_n = [e](double f) { e->setForceN(f); };
-    rig->tolerance_n = 0.006;
-    return std::unique_ptr<GaugeRig>(std::move(rig));
-  }});
+                     auto rig = std::make_unique<EmulatedGaugeRig<ImadaEmulator>>();
+                     rig->emu = std::make_unique<ImadaEmulator>();
+                     rig->gauge = makeDevice<drivers::ForceGauge>(
+                         "imada", "port = " + quoted(rig->emu->path()), rig->clock);
+                     auto* e = rig->emu.get();
+                     rig->set_load_n = [e](double f) { e->setForceN(f); };
+                     rig->tolerance_n = 0.006;
+                     return std::unique_ptr<GaugeRig>(std::move(rig));
+                   }});
 #if defined(METABENCH_WITH_MODBUS)
   cases.push_back({"modbus-indicator", [] {
-    auto rig = std::make_unique<EmulatedGaugeRig<IndicatorEmulator>>();
-    rig->emu = std::make_unique<IndicatorEmulator>(true, 1000.0);
-    rig->gauge = makeDevice<drivers::ForceGauge>(
-        "modbus-indicator",
-        "address = " + quoted(rig->emu->server().address()) + "\nmap = \"laumas-w100\"\nnewtons_per_count = 0.001\n",
-        rig->clock);
-    auto* e = rig->emu.get();
-    // The transmitter refreshes its weight every millisecond; give it two before the next read.
-    rig->set_load_n = [e](double f) {
-      e->setForceN(f);
-      std::this_thread::sleep_for(std::chrono::milliseconds(3));
-    };
-    rig->tolerance_n = 0.0011;
-    return std::unique_ptr<GaugeRig>(std::move(rig));
-  }});
+                     auto rig = std::make_unique<EmulatedGaugeRig<IndicatorEmulator>>();
+                     rig->emu = std::make_unique<IndicatorEmulator>(true, 1000.0);
+                     rig->gauge = makeDevice<drivers::ForceGauge>(
+                         "modbus-indicator",
+                         "address = " + quoted(rig->emu->server().address()) +
+                             "\nmap = \"laumas-w100\"\nnewtons_per_count = 0.001\n",
+                         rig->clock);
+                     auto* e = rig->emu.get();
+                     // The transmitter refreshes its weight every millisecond; give it two before the next
+                     // read.
+                     rig->set_load_n = [e](double f) {
+                       e->setForceN(f);
+                       std::this_thread::sleep_for(std::chrono::milliseconds(3));
+                     };
+                     rig->tolerance_n = 0.0011;
+                     return std::unique_ptr<GaugeRig>(std::move(rig));
+                   }});
 #endif
   cases.push_back({"phidget-bridge", [] {
-    struct Rig : GaugeRig {
-      sim::RealClock clock;
-      std::shared_ptr<PhidgetDeviceState> state = std::make_shared<PhidgetDeviceState>();
-    };
-    auto rig = std::make_unique<Rig>();
-    drivers::PhidgetBridgeConfig c;
-    c.gain = 128;
-    c.newtons_per_v_per_v = 50.0 / 0.002;
-    c.capacity_n = 50;
-    auto s = rig->state;
-    rig->gauge = std::make_unique<drivers::PhidgetBridgeGauge>("gauge", c, rig->clock,
-                                                               [s] { return std::make_unique<FakePhidgetChannel>(s); });
-    rig->set_load_n = [s](double f) {
-      std::lock_guard lock(s->mutex);
-      s->v_per_v = f / (50.0 / 0.002);
-    };
-    rig->tolerance_n = 0.001;
-    return std::unique_ptr<GaugeRig>(std::move(rig));
-  }});
+                     struct Rig : GaugeRig {
+                       sim::RealClock clock;
+                       std::shared_ptr<PhidgetDeviceState> state = std::make_shared<PhidgetDeviceState>();
+                     };
+                     auto rig = std::make_unique<Rig>();
+                     drivers::PhidgetBridgeConfig c;
+                     c.gain = 128;
+                     c.newtons_per_v_per_v = 50.0 / 0.002;
+                     c.capacity_n = 50;
+                     auto s = rig->state;
+                     rig->gauge = std::make_unique<drivers::PhidgetBridgeGauge>(
+                         "gauge", c, rig->clock, [s] { return std::make_unique<FakePhidgetChannel>(s); });
+                     rig->set_load_n = [s](double f) {
+                       std::lock_guard lock(s->mutex);
+                       s->v_per_v = f / (50.0 / 0.002);
+                     };
+                     rig->tolerance_n = 0.001;
+                     return std::unique_ptr<GaugeRig>(std::move(rig));
+                   }});
   cases.push_back({"hardware", []() -> std::unique_ptr<GaugeRig> {
-    const char* path = hilConfig();
-    if (!path) return nullptr;
-    struct Rig : GaugeRig {
-      sim::RealClock clock;
-      std::unique_ptr<drivers::Device> device;
-    };
-    auto rig = std::make_unique<Rig>();
-    auto bench = config::loadBenchConfig(path);
-    auto it = bench.devices.find("gauge");
-    if (it == bench.devices.end()) return nullptr;
-    auto device = drivers::createDevice(it->second, {rig->clock, nullptr});
-    rig->gauge.reset(dynamic_cast<drivers::ForceGauge*>(device.release()));
-    rig->tolerance_n = 0;
-    return std::unique_ptr<GaugeRig>(std::move(rig));
-  }});
+                     const char* path = hilConfig();
+                     if (!path) return nullptr;
+                     struct Rig : GaugeRig {
+                       sim::RealClock clock;
+                       std::unique_ptr<drivers::Device> device;
+                     };
+                     auto rig = std::make_unique<Rig>();
+                     auto bench = config::loadBenchConfig(path);
+                     auto it = bench.devices.find("gauge");
+                     if (it == bench.devices.end()) return nullptr;
+                     auto device = drivers::createDevice(it->second, {rig->clock, nullptr});
+                     rig->gauge.reset(dynamic_cast<drivers::ForceGauge*>(device.release()));
+                     rig->tolerance_n = 0;
+                     return std::unique_ptr<GaugeRig>(std::move(rig));
+                   }});
   return cases;
 }
 
@@ -239,11 +245,12 @@ TEST_P(GaugeConformance, LifecycleCloseReopenAndFaulted) {
   EXPECT_TRUE(g().read());
 }
 
-INSTANTIATE_TEST_SUITE_P(AllGauges, GaugeConformance, ::testing::ValuesIn(gaugeCases()), [](const auto& info) {
-  std::string n = info.param.name;
-  for (auto& c : n) c = std::isalnum(static_cast<unsigned char>(c)) ? c : '_';
-  return n;
-});
+INSTANTIATE_TEST_SUITE_P(AllGauges, GaugeConformance, ::testing::ValuesIn(gaugeCases()),
+                         [](const auto& info) {
+                           std::string n = info.param.name;
+                           for (auto& c : n) c = std::isalnum(static_cast<unsigned char>(c)) ? c : '_';
+                           return n;
+                         });
 
 // ---- Stages ----
 struct StageRig {
@@ -268,65 +275,70 @@ struct EmulatedStageRig : StageRig {
 std::vector<StageCase> stageCases() {
   std::vector<StageCase> cases;
   cases.push_back({"sim", [] {
-    struct Rig : StageRig {
-      sim::Clock& clock() override { return sim_clock; }
-      sim::SimClock sim_clock;
-      sim::World world{sim_clock, {}};
-    };
-    auto rig = std::make_unique<Rig>();
-    drivers::SimStageConfig c;
-    c.max_mm = 25;
-    c.max_speed_mm_s = 200;
-    c.homed_at_start = false;
-    rig->stage = std::make_unique<drivers::SimStage>("stage", c, rig->world);
-    rig->tolerance_mm = 0.0002;
-    return std::unique_ptr<StageRig>(std::move(rig));
-  }});
+                     struct Rig : StageRig {
+                       sim::Clock& clock() override { return sim_clock; }
+                       sim::SimClock sim_clock;
+                       sim::World world{sim_clock, {}};
+                     };
+                     auto rig = std::make_unique<Rig>();
+                     drivers::SimStageConfig c;
+                     c.max_mm = 25;
+                     c.max_speed_mm_s = 200;
+                     c.homed_at_start = false;
+                     rig->stage = std::make_unique<drivers::SimStage>("stage", c, rig->world);
+                     rig->tolerance_mm = 0.0002;
+                     return std::unique_ptr<StageRig>(std::move(rig));
+                   }});
   cases.push_back({"zaber", [] {
-    auto rig = std::make_unique<EmulatedStageRig<ZaberEmulator>>();
-    rig->emu = std::make_unique<ZaberEmulator>(1, 25000);
-    rig->stage = makeDevice<drivers::LinearStage>(
-        "zaber", "port = " + quoted(rig->emu->path()) + "\nmm_per_step = 0.001\nmax_mm = 25\nmax_speed_mm_s = 200\n",
-        rig->real);
-    return std::unique_ptr<StageRig>(std::move(rig));
-  }});
+                     auto rig = std::make_unique<EmulatedStageRig<ZaberEmulator>>();
+                     rig->emu = std::make_unique<ZaberEmulator>(1, 25000);
+                     rig->stage = makeDevice<drivers::LinearStage>(
+                         "zaber",
+                         "port = " + quoted(rig->emu->path()) +
+                             "\nmm_per_step = 0.001\nmax_mm = 25\nmax_speed_mm_s = 200\n",
+                         rig->real);
+                     return std::unique_ptr<StageRig>(std::move(rig));
+                   }});
   cases.push_back({"grbl", [] {
-    auto rig = std::make_unique<EmulatedStageRig<GrblEmulator>>();
-    rig->emu = std::make_unique<GrblEmulator>(25, true);
-    rig->stage = makeDevice<drivers::LinearStage>(
-        "grbl", "port = " + quoted(rig->emu->path()) + "\nmax_mm = 25\nmax_speed_mm_s = 200\n", rig->real);
-    rig->tolerance_mm = 0.001;
-    return std::unique_ptr<StageRig>(std::move(rig));
-  }});
+                     auto rig = std::make_unique<EmulatedStageRig<GrblEmulator>>();
+                     rig->emu = std::make_unique<GrblEmulator>(25, true);
+                     rig->stage = makeDevice<drivers::LinearStage>(
+                         "grbl",
+                         "port = " + quoted(rig->emu->path()) + "\nmax_mm = 25\nmax_speed_mm_s = 200\n",
+                         rig->real);
+                     rig->tolerance_mm = 0.001;
+                     return std::unique_ptr<StageRig>(std::move(rig));
+                   }});
 #if defined(METABENCH_WITH_MODBUS)
   for (bool tcp : {true, false}) {
     cases.push_back({tcp ? "oriental-az-tcp" : "oriental-az-rtu", [tcp] {
-      auto rig = std::make_unique<EmulatedStageRig<AzEmulator>>();
-      rig->emu = std::make_unique<AzEmulator>(tcp);
-      std::string where =
-          tcp ? "address = " + quoted(rig->emu->server().address()) : "port = " + quoted(rig->emu->server().path());
-      rig->stage = makeDevice<drivers::LinearStage>(
-          "oriental-az", where + "\nsteps_per_mm = 1000\nmax_mm = 25\nmax_speed_mm_s = 200\n", rig->real);
-      return std::unique_ptr<StageRig>(std::move(rig));
-    }});
+                       auto rig = std::make_unique<EmulatedStageRig<AzEmulator>>();
+                       rig->emu = std::make_unique<AzEmulator>(tcp);
+                       std::string where = tcp ? "address = " + quoted(rig->emu->server().address())
+                                               : "port = " + quoted(rig->emu->server().path());
+                       rig->stage = makeDevice<drivers::LinearStage>(
+                           "oriental-az",
+                           where + "\nsteps_per_mm = 1000\nmax_mm = 25\nmax_speed_mm_s = 200\n", rig->real);
+                       return std::unique_ptr<StageRig>(std::move(rig));
+                     }});
   }
 #endif
   cases.push_back({"hardware", []() -> std::unique_ptr<StageRig> {
-    const char* path = hilConfig();
-    if (!path) return nullptr;
-    struct Rig : StageRig {
-      sim::Clock& clock() override { return real; }
-      sim::RealClock real;
-    };
-    auto rig = std::make_unique<Rig>();
-    auto bench = config::loadBenchConfig(path);
-    auto it = bench.devices.find("stage");
-    if (it == bench.devices.end()) return nullptr;
-    auto device = drivers::createDevice(it->second, {rig->real, nullptr});
-    rig->stage.reset(dynamic_cast<drivers::LinearStage*>(device.release()));
-    rig->tolerance_mm = 0.01;
-    return std::unique_ptr<StageRig>(std::move(rig));
-  }});
+                     const char* path = hilConfig();
+                     if (!path) return nullptr;
+                     struct Rig : StageRig {
+                       sim::Clock& clock() override { return real; }
+                       sim::RealClock real;
+                     };
+                     auto rig = std::make_unique<Rig>();
+                     auto bench = config::loadBenchConfig(path);
+                     auto it = bench.devices.find("stage");
+                     if (it == bench.devices.end()) return nullptr;
+                     auto device = drivers::createDevice(it->second, {rig->real, nullptr});
+                     rig->stage.reset(dynamic_cast<drivers::LinearStage*>(device.release()));
+                     rig->tolerance_mm = 0.01;
+                     return std::unique_ptr<StageRig>(std::move(rig));
+                   }});
   return cases;
 }
 
@@ -434,11 +446,12 @@ TEST_P(StageConformance, LifecycleCloseReopen) {
   EXPECT_TRUE(s().status());
 }
 
-INSTANTIATE_TEST_SUITE_P(AllStages, StageConformance, ::testing::ValuesIn(stageCases()), [](const auto& info) {
-  std::string n = info.param.name;
-  for (auto& c : n) c = std::isalnum(static_cast<unsigned char>(c)) ? c : '_';
-  return n;
-});
+INSTANTIATE_TEST_SUITE_P(AllStages, StageConformance, ::testing::ValuesIn(stageCases()),
+                         [](const auto& info) {
+                           std::string n = info.param.name;
+                           for (auto& c : n) c = std::isalnum(static_cast<unsigned char>(c)) ? c : '_';
+                           return n;
+                         });
 
 }  // namespace
 }  // namespace metabench::testing

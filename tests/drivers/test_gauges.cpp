@@ -25,8 +25,10 @@ using drivers::mark10::Unit;
 // Readings are quantised by the emulated display (3 decimals in the gauge's unit).
 constexpr double kMark10Quantum = 0.0005 * 4.4482216152605;
 
-std::unique_ptr<drivers::Mark10Gauge> mark10On(const std::string& path, sim::Clock& clock, const std::string& extra = "") {
-  return makeDevice<drivers::Mark10Gauge>("mark10", "port = " + quoted(path) + "\ntimeout_ms = 250\n" + extra, clock);
+std::unique_ptr<drivers::Mark10Gauge> mark10On(const std::string& path, sim::Clock& clock,
+                                               const std::string& extra = "") {
+  return makeDevice<drivers::Mark10Gauge>("mark10", "port = " + quoted(path) + "\ntimeout_ms = 250\n" + extra,
+                                          clock);
 }
 
 TEST(Mark10, SwitchesAnyStartUnitToNewtonsAndReadsPolarity) {
@@ -126,14 +128,15 @@ TEST(Mark10, FaultsGiveTypedErrorsAndTheGaugeRecovers) {
     Errc expected;
   };
   Case cases[] = {{"no reply", &emu.faults().no_reply, Errc::kTimeout},
-                  {"garbage", &emu.faults().garbage, Errc::kProtocol},
+                  {"garbage instead of the reply", &emu.faults().garbage_only, Errc::kProtocol},
                   {"partial line", &emu.faults().partial, Errc::kTimeout},
                   {"overlong line", &emu.faults().overlong, Errc::kProtocol}};
   for (auto& c : cases) {
     *c.flag = true;
     auto t0 = std::chrono::steady_clock::now();
     auto r = g->read();
-    EXPECT_LT(std::chrono::steady_clock::now() - t0, std::chrono::milliseconds(800)) << c.name << " must not hang";
+    EXPECT_LT(std::chrono::steady_clock::now() - t0, std::chrono::milliseconds(800))
+        << c.name << " must not hang";
     ASSERT_FALSE(r) << c.name;
     EXPECT_EQ(r.error().code, c.expected) << c.name << ": " << r.error().describe();
     *c.flag = false;
@@ -141,7 +144,14 @@ TEST(Mark10, FaultsGiveTypedErrorsAndTheGaugeRecovers) {
     ASSERT_TRUE(ok) << "after " << c.name << ": " << ok.error().describe();
     EXPECT_NEAR(ok.value().force_n, 1.0, 0.0005);
   }
-  EXPECT_GE(g->rejectedLines(), 1);
+  EXPECT_GE(g->rejectedLines(), 2);
+  // Noise right before a valid reply is skipped (and counted), the reading is taken.
+  long rejected = g->rejectedLines();
+  emu.faults().garbage = true;
+  auto r = g->read();
+  ASSERT_TRUE(r) << r.error().describe();
+  EXPECT_NEAR(r.value().force_n, 1.0, 0.0005);
+  EXPECT_EQ(g->rejectedLines(), rejected + 1);
 }
 
 TEST(Mark10, SlowReplyWithinTimeoutIsFineBeyondItTimesOut) {
@@ -157,7 +167,8 @@ TEST(Mark10, SlowReplyWithinTimeoutIsFineBeyondItTimesOut) {
   ASSERT_FALSE(r);
   EXPECT_EQ(r.error().code, Errc::kTimeout);
   emu.faults().delay_ms = 0;
-  std::this_thread::sleep_for(std::chrono::milliseconds(200));  // let the late reply arrive: it must be discarded
+  std::this_thread::sleep_for(
+      std::chrono::milliseconds(200));  // let the late reply arrive: it must be discarded
   auto ok = g->read();
   ASSERT_TRUE(ok) << ok.error().describe();
   EXPECT_NEAR(ok.value().force_n, 2.0, 0.0005);
@@ -250,10 +261,13 @@ TEST(Imada, FaultsGiveTypedErrors) {
   auto g = imadaOn(emu.path(), clock);
   g->open();
   emu.faults().garbage = true;
+  EXPECT_TRUE(g->read()) << "noise before the reply is skipped";
+  emu.faults().garbage = false;
+  emu.faults().garbage_only = true;
   auto r = g->read();
   ASSERT_FALSE(r);
   EXPECT_EQ(r.error().code, Errc::kProtocol);
-  emu.faults().garbage = false;
+  emu.faults().garbage_only = false;
   emu.faults().no_reply = true;
   r = g->read();
   ASSERT_FALSE(r);
@@ -274,9 +288,11 @@ TEST_P(Indicator, ReadsScaledWeightAndTares) {
   sim::RealClock clock;
   IndicatorEmulator emu(GetParam(), 100.0);  // 100 counts per N (0.01 N display step)
   emu.setForceN(12.34);
-  std::string where = GetParam() ? "address = " + quoted(emu.server().address()) : "port = " + quoted(emu.server().path());
+  std::string where =
+      GetParam() ? "address = " + quoted(emu.server().address()) : "port = " + quoted(emu.server().path());
   auto g = makeDevice<drivers::IndicatorGauge>(
-      "modbus-indicator", where + "\nmap = \"laumas-w100\"\nnewtons_per_count = 0.01\nresponse_timeout_ms = 250\n", clock);
+      "modbus-indicator",
+      where + "\nmap = \"laumas-w100\"\nnewtons_per_count = 0.01\nresponse_timeout_ms = 250\n", clock);
   g->open();
   std::this_thread::sleep_for(std::chrono::milliseconds(5));
   auto r = g->read();
@@ -312,11 +328,13 @@ TEST_P(Indicator, WordOrderAndFormatComeFromConfig) {
   emu.server().on_tick = nullptr;
   emu.server().set(12, bits & 0xFFFF);
   emu.server().set(13, bits >> 16);
-  std::string where = GetParam() ? "address = " + quoted(emu.server().address()) : "port = " + quoted(emu.server().path());
-  auto g = makeDevice<drivers::IndicatorGauge>(
-      "modbus-indicator",
-      where + "\nweight_register = 12\nformat = \"float32\"\nword_order = \"low-first\"\nnewtons_per_count = 9.80665\n",
-      clock);
+  std::string where =
+      GetParam() ? "address = " + quoted(emu.server().address()) : "port = " + quoted(emu.server().path());
+  auto g = makeDevice<drivers::IndicatorGauge>("modbus-indicator",
+                                               where +
+                                                   "\nweight_register = 12\nformat = \"float32\"\nword_order "
+                                                   "= \"low-first\"\nnewtons_per_count = 9.80665\n",
+                                               clock);
   g->open();
   auto r = g->read();
   ASSERT_TRUE(r) << r.error().describe();
@@ -343,9 +361,8 @@ struct PhidgetRig {
     c.zero_v_per_v = 0.00001;
     c.capacity_n = 50;
     auto s = state;
-    gauge = std::make_unique<drivers::PhidgetBridgeGauge>("gauge", c, clock, [s] {
-      return std::make_unique<FakePhidgetChannel>(s);
-    });
+    gauge = std::make_unique<drivers::PhidgetBridgeGauge>(
+        "gauge", c, clock, [s] { return std::make_unique<FakePhidgetChannel>(s); });
   }
   sim::RealClock clock;
   std::shared_ptr<PhidgetDeviceState> state;

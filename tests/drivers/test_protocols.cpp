@@ -1,4 +1,5 @@
-// Protocol modules byte for byte: Mark-10, Imada, Zaber, GRBL, Oriental AZ, weighing indicators, PhidgetBridge.
+// Protocol modules byte for byte: Mark-10, Imada, Zaber, GRBL, Oriental AZ, weighing indicators,
+// PhidgetBridge.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -38,20 +39,20 @@ using K = mark10::Reply::Kind;
 using U = mark10::Unit;
 INSTANTIATE_TEST_SUITE_P(
     Lines, Mark10Parse,
-    ::testing::Values(Mark10Case{"-18.78 lbF", K::kReading, -18.78, U::kLbf},  // manual example: tension
-                      Mark10Case{"4.285 N", K::kReading, 4.285, U::kN},         // compression
-                      Mark10Case{"4.285 N\r", K::kReading, 4.285, U::kN},
-                      Mark10Case{"12.5 mN", K::kReading, 12.5, U::kMn}, Mark10Case{"0.5 kN", K::kReading, 0.5, U::kKn},
-                      Mark10Case{"100 gF", K::kReading, 100, U::kGf}, Mark10Case{"3.2 kgF", K::kReading, 3.2, U::kKgf},
-                      Mark10Case{"7.0 ozF", K::kReading, 7.0, U::kOzf},
-                      Mark10Case{"12.34", K::kReading, 12.34, std::nullopt},  // NUM format
-                      Mark10Case{"*10", K::kError, 0, std::nullopt}, Mark10Case{"", K::kInvalid, 0, std::nullopt},
-                      Mark10Case{"12.3 kip", K::kInvalid, 0, std::nullopt},  // unknown unit
-                      Mark10Case{"1.2.3 N", K::kInvalid, 0, std::nullopt}, Mark10Case{"-", K::kInvalid, 0, std::nullopt},
-                      Mark10Case{"+4.0 N", K::kInvalid, 0, std::nullopt},  // the gauge never sends '+'
-                      Mark10Case{"4.0N", K::kInvalid, 0, std::nullopt}, Mark10Case{"4e3 N", K::kInvalid, 0, std::nullopt},
-                      Mark10Case{"\x01\xfe#~", K::kInvalid, 0, std::nullopt},
-                      Mark10Case{"*1x", K::kInvalid, 0, std::nullopt}));
+    ::testing::Values(
+        Mark10Case{"-18.78 lbF", K::kReading, -18.78, U::kLbf},  // manual example: tension
+        Mark10Case{"4.285 N", K::kReading, 4.285, U::kN},        // compression
+        Mark10Case{"4.285 N\r", K::kReading, 4.285, U::kN}, Mark10Case{"12.5 mN", K::kReading, 12.5, U::kMn},
+        Mark10Case{"0.5 kN", K::kReading, 0.5, U::kKn}, Mark10Case{"100 gF", K::kReading, 100, U::kGf},
+        Mark10Case{"3.2 kgF", K::kReading, 3.2, U::kKgf}, Mark10Case{"7.0 ozF", K::kReading, 7.0, U::kOzf},
+        Mark10Case{"12.34", K::kReading, 12.34, std::nullopt},  // NUM format
+        Mark10Case{"*10", K::kError, 0, std::nullopt}, Mark10Case{"", K::kInvalid, 0, std::nullopt},
+        Mark10Case{"12.3 kip", K::kInvalid, 0, std::nullopt},  // unknown unit
+        Mark10Case{"1.2.3 N", K::kInvalid, 0, std::nullopt}, Mark10Case{"-", K::kInvalid, 0, std::nullopt},
+        Mark10Case{"+4.0 N", K::kInvalid, 0, std::nullopt},  // the gauge never sends '+'
+        Mark10Case{"4.0N", K::kInvalid, 0, std::nullopt}, Mark10Case{"4e3 N", K::kInvalid, 0, std::nullopt},
+        Mark10Case{"\x01\xfe#~", K::kInvalid, 0, std::nullopt},
+        Mark10Case{"*1x", K::kInvalid, 0, std::nullopt}));
 
 TEST(Mark10, UnitsConvertToNewtons) {
   EXPECT_DOUBLE_EQ(mark10::newtonsPer(U::kLbf), 4.4482216152605);
@@ -146,9 +147,10 @@ TEST(Zaber, ParsesReplies) {
 }
 
 TEST(Zaber, RejectsMalformedReplies) {
-  for (const char* bad : {"@1 1 OK IDLE -- 0", "@01 x OK IDLE -- 0", "@01 1 07 OK IDLE --", "@01 1 07 MAYBE IDLE -- 0",
-                          "@01 1 07 OK SLEEPY -- 0", "@01 1 07 OK IDLE w 0", "@01 1 777 OK IDLE -- 0", "x", "",
-                          "$01 1 OK IDLE -- 0", "@01 1 07 OK IDLE -- 0:ZZ"}) {
+  for (const char* bad :
+       {"@1 1 OK IDLE -- 0", "@01 x OK IDLE -- 0", "@01 1 07 OK IDLE --", "@01 1 07 MAYBE IDLE -- 0",
+        "@01 1 07 OK SLEEPY -- 0", "@01 1 07 OK IDLE w 0", "@01 1 777 OK IDLE -- 0", "x", "",
+        "$01 1 OK IDLE -- 0", "@01 1 07 OK IDLE -- 0:ZZ"}) {
     EXPECT_FALSE(zaber::parseMessage(bad, true, false).message) << bad;
   }
 }
@@ -194,8 +196,8 @@ TEST(Grbl, ParsesOtherLines) {
   EXPECT_EQ(a.code, 1);
   EXPECT_EQ(grbl::parseLine("Grbl 1.1h ['$' for help]").kind, grbl::Line::Kind::kWelcome);
   EXPECT_EQ(grbl::parseLine("[MSG:Caution: Unlocked]").kind, grbl::Line::Kind::kMessage);
-  for (const char* bad : {"<Idle>", "<Flying|MPos:0,0,0>", "<Idle|MPos:0,0>", "<Idle|MPos:a,0,0>", "error:", "error:x",
-                          "oops", "<Idle|MPos:0,0,0", "", "<Hold:x|MPos:0,0,0>"}) {
+  for (const char* bad : {"<Idle>", "<Flying|MPos:0,0,0>", "<Idle|MPos:0,0>", "<Idle|MPos:a,0,0>",
+                          "error:", "error:x", "oops", "<Idle|MPos:0,0,0", "", "<Hold:x|MPos:0,0,0>"}) {
     EXPECT_EQ(grbl::parseLine(bad).kind, grbl::Line::Kind::kInvalid) << bad;
   }
 }
@@ -218,8 +220,8 @@ TEST(OrientalAz, DirectDataBlockIsUpperWordFirstWithTriggerLast) {
   d.current_permille = 1000;
   d.trigger = 1;
   auto r = az::encodeDirectData(d);
-  const std::array<std::uint16_t, 16> expected = {0, 0, 0, 1, 0xFFFF, 0xFFFE, 0x0001, 0x1170,
-                                                  0, 1000, 0, 2000, 0, 1000, 0, 1};
+  const std::array<std::uint16_t, 16> expected = {0, 0,    0, 1,    0xFFFF, 0xFFFE, 0x0001, 0x1170,
+                                                  0, 1000, 0, 2000, 0,      1000,   0,      1};
   EXPECT_EQ(r, expected);
   az::DirectData back = az::decodeDirectData(r.data());
   EXPECT_EQ(back.position_steps, -2);
@@ -254,7 +256,7 @@ TEST(Indicator, DecodesFormatsAndWordOrders) {
   EXPECT_DOUBLE_EQ(indicator::decode(i16, indicator::Format::kUint16, WordOrder::kHighFirst), 65534);
   auto laumas = indicator::preset("laumas-w100");
   ASSERT_TRUE(laumas);
-  EXPECT_EQ(laumas->weight_address, 7);  // 40008
+  EXPECT_EQ(laumas->weight_address, 7);   // 40008
   EXPECT_EQ(laumas->command_address, 5);  // 40006
   EXPECT_EQ(laumas->tare_command, 130);
   EXPECT_FALSE(indicator::preset("acme"));
@@ -263,10 +265,10 @@ TEST(Indicator, DecodesFormatsAndWordOrders) {
 // ---- PhidgetBridge ----
 TEST(Phidget, DecodesInputReport) {
   std::uint8_t r[18] = {};
-  r[0] = 0x11;        // ch0 enabled, new data on ch0
-  r[2] = 0x70;        // ch0 gain 128, ch1 gain 1
-  r[3] = 0x34;        // ch2 gain 8, ch3 gain 16
-  r[6] = 0xC0;        // ch0 raw 0xC00000: +0.5 / gain
+  r[0] = 0x11;  // ch0 enabled, new data on ch0
+  r[2] = 0x70;  // ch0 gain 128, ch1 gain 1
+  r[3] = 0x34;  // ch2 gain 8, ch3 gain 16
+  r[6] = 0xC0;  // ch0 raw 0xC00000: +0.5 / gain
   auto rep = phidget::decodeInput(r, sizeof r);
   ASSERT_TRUE(rep);
   EXPECT_EQ(rep->enabled, 0x1);

@@ -45,10 +45,13 @@ bool anyContains(const std::vector<std::string>& lines, const std::string& needl
 
 // ---- Zaber ----
 // 1 um per microstep, 25 mm travel, up to 200 mm/s.
-const char* kZaberOptions = "mm_per_step = 0.001\nmin_mm = 0\nmax_mm = 25\nmax_speed_mm_s = 200\ntimeout_ms = 250\n";
+const char* kZaberOptions =
+    "mm_per_step = 0.001\nmin_mm = 0\nmax_mm = 25\nmax_speed_mm_s = 200\ntimeout_ms = 250\n";
 
-std::unique_ptr<drivers::ZaberStage> zaberOn(ZaberEmulator& emu, sim::Clock& clock, const std::string& extra = "") {
-  return makeDevice<drivers::ZaberStage>("zaber", "port = " + quoted(emu.path()) + "\n" + kZaberOptions + extra, clock);
+std::unique_ptr<drivers::ZaberStage> zaberOn(ZaberEmulator& emu, sim::Clock& clock,
+                                             const std::string& extra = "") {
+  return makeDevice<drivers::ZaberStage>(
+      "zaber", "port = " + quoted(emu.path()) + "\n" + kZaberOptions + extra, clock);
 }
 
 TEST(Zaber, RefusesToMoveBeforeHoming) {
@@ -133,7 +136,8 @@ TEST(Zaber, StopInterruptsAMoveQuickly) {
   ASSERT_TRUE(eventually([&] { return emu.positionSteps() > 1000; }));
   auto t0 = std::chrono::steady_clock::now();
   s->stop();
-  ASSERT_TRUE(eventually([&] { return emu.receivedAt("stop", t0) != std::chrono::steady_clock::time_point{}; }));
+  ASSERT_TRUE(
+      eventually([&] { return emu.receivedAt("stop", t0) != std::chrono::steady_clock::time_point{}; }));
   EXPECT_LT(emu.receivedAt("stop", t0) - t0, std::chrono::milliseconds(20));
   auto st = waitForArrival(*s, idle(), clock);
   ASSERT_TRUE(st) << st.error().describe();
@@ -187,8 +191,10 @@ TEST(Zaber, WrongAddressGarbageSilenceAndHangUp) {
 // ---- GRBL ----
 const char* kGrblOptions = "min_mm = 0\nmax_mm = 50\nmax_speed_mm_s = 100\ntimeout_ms = 250\n";
 
-std::unique_ptr<drivers::GrblStage> grblOn(GrblEmulator& emu, sim::Clock& clock, const std::string& extra = "") {
-  return makeDevice<drivers::GrblStage>("grbl", "port = " + quoted(emu.path()) + "\n" + kGrblOptions + extra, clock);
+std::unique_ptr<drivers::GrblStage> grblOn(GrblEmulator& emu, sim::Clock& clock,
+                                           const std::string& extra = "") {
+  return makeDevice<drivers::GrblStage>("grbl", "port = " + quoted(emu.path()) + "\n" + kGrblOptions + extra,
+                                        clock);
 }
 
 TEST(Grbl, StartsInAlarmHomesThenJogsToTarget) {
@@ -222,7 +228,8 @@ TEST(Grbl, JogCancelStopsQuickly) {
   ASSERT_TRUE(eventually([&] { return emu.positionMm() > 1; }));
   auto t0 = std::chrono::steady_clock::now();
   s->stop();
-  ASSERT_TRUE(eventually([&] { return emu.receivedAt("\x85", t0) != std::chrono::steady_clock::time_point{}; }));
+  ASSERT_TRUE(
+      eventually([&] { return emu.receivedAt("\x85", t0) != std::chrono::steady_clock::time_point{}; }));
   EXPECT_LT(emu.receivedAt("\x85", t0) - t0, std::chrono::milliseconds(20));
   auto st = waitForArrival(*s, idle(), clock);
   ASSERT_TRUE(st);
@@ -290,12 +297,14 @@ class OrientalAz : public ::testing::TestWithParam<bool> {
  protected:
   void SetUp() override { emu = std::make_unique<AzEmulator>(GetParam()); }
   std::unique_ptr<drivers::AzStage> stage(sim::Clock& clock) {
-    std::string where = GetParam() ? "address = " + quoted(emu->server().address()) : "port = " + quoted(emu->server().path());
-    return makeDevice<drivers::AzStage>("oriental-az",
-                                        where +
-                                            "\nsteps_per_mm = 1000\nmin_mm = 0\nmax_mm = 50\nmax_speed_mm_s = 100\n"
-                                            "response_timeout_ms = 250\n",
-                                        clock);
+    std::string where = GetParam() ? "address = " + quoted(emu->server().address())
+                                   : "port = " + quoted(emu->server().path());
+    return makeDevice<drivers::AzStage>(
+        "oriental-az",
+        where +
+            "\nsteps_per_mm = 1000\nmin_mm = 0\nmax_mm = 50\nmax_speed_mm_s = 100\n"
+            "response_timeout_ms = 250\n",
+        clock);
   }
   std::unique_ptr<AzEmulator> emu;
 };
@@ -383,7 +392,8 @@ TEST(OrientalAzTcp, DisconnectMidRunIsAnIoErrorAndReopenReconnects) {
   sim::RealClock clock;
   AzEmulator emu(true);
   auto s = makeDevice<drivers::AzStage>(
-      "oriental-az", "address = " + quoted(emu.server().address()) + "\nsteps_per_mm = 1000\nresponse_timeout_ms = 250\n",
+      "oriental-az",
+      "address = " + quoted(emu.server().address()) + "\nsteps_per_mm = 1000\nresponse_timeout_ms = 250\n",
       clock);
   s->open();
   ASSERT_TRUE(s->moveTo(30, 20));

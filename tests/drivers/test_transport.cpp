@@ -28,7 +28,9 @@ struct Pty {
   ~Pty() {
     if (master >= 0) ::close(master);
   }
-  void write(const std::string& s) { ASSERT_EQ(::write(master, s.data(), s.size()), static_cast<ssize_t>(s.size())); }
+  void write(const std::string& s) {
+    ASSERT_EQ(::write(master, s.data(), s.size()), static_cast<ssize_t>(s.size()));
+  }
   std::string readAll() {
     std::string out;
     char buf[256];
@@ -114,7 +116,8 @@ TEST(Serial, HangUpIsAnIoErrorNotATimeout) {
   auto r = s->readSome(buf, sizeof buf, 500);
   ASSERT_FALSE(r);
   EXPECT_EQ(r.error().code, Errc::kIo) << r.error().describe();
-  EXPECT_LT(std::chrono::steady_clock::now() - t0, std::chrono::milliseconds(200));  // detected, not timed out
+  EXPECT_LT(std::chrono::steady_clock::now() - t0,
+            std::chrono::milliseconds(200));  // detected, not timed out
   auto w = s->writeText("?\r", 100);
   ASSERT_FALSE(w);
   EXPECT_EQ(w.error().code, Errc::kIo);
@@ -188,7 +191,9 @@ class ModbusBoth : public ::testing::TestWithParam<bool> {
     server = GetParam() ? ModbusEmulator::tcp(1) : ModbusEmulator::rtu(1);
     server->allow(0, 32);
   }
-  ModbusOptions options(int unit = 1) { return GetParam() ? tcpOptions(*server, unit) : rtuOptions(*server, unit); }
+  ModbusOptions options(int unit = 1) {
+    return GetParam() ? tcpOptions(*server, unit) : rtuOptions(*server, unit);
+  }
   std::unique_ptr<ModbusEmulator> server;
 };
 

@@ -39,3 +39,9 @@ if(METABENCH_FUZZ)
     target_link_libraries(fuzz_${target} PRIVATE metabench_drivers)
   endforeach()
 endif()
+
+# The bring-up CLI as a child process against the emulators.
+metabench_test(test_driver_cli LABEL driver SOURCES drivers/test_cli.cpp
+  LIBS metabench_driver_emulators nlohmann_json::nlohmann_json)
+target_compile_definitions(test_driver_cli PRIVATE METABENCH_CLI="$<TARGET_FILE:metabench>")
+add_dependencies(test_driver_cli metabench)

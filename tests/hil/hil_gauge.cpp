@@ -20,13 +20,15 @@ int main(int argc, char** argv) {
   try {
     auto bench = config::loadBenchConfig(argv[1]);
     auto it = bench.devices.find(role);
-    if (it == bench.devices.end()) throw std::runtime_error("no device '" + role + "' in " + std::string(argv[1]));
+    if (it == bench.devices.end())
+      throw std::runtime_error("no device '" + role + "' in " + std::string(argv[1]));
     sim::RealClock clock;
     auto device = drivers::createDevice(it->second, {clock, nullptr});
     auto* gauge = dynamic_cast<drivers::ForceGauge*>(device.get());
     if (!gauge) throw std::runtime_error(role + " is not a force gauge");
     gauge->open();
-    std::printf("opened %s (%s), capacity %.3f N\n", role.c_str(), gauge->driver().c_str(), gauge->capacityN());
+    std::printf("opened %s (%s), capacity %.3f N\n", role.c_str(), gauge->driver().c_str(),
+                gauge->capacityN());
     if (auto s = gauge->tare(); !s) std::printf("tare failed: %s\n", s.error().describe().c_str());
     int ok = 0, failed = 0;
     double t0 = clock.now_s();
@@ -34,7 +36,8 @@ int main(int argc, char** argv) {
       auto r = gauge->read();
       if (r) {
         ++ok;
-        std::printf("%8.4f s  %10.4f N%s\n", r.value().t.mono_s - t0, r.value().force_n, r.value().overload ? "  OVERLOAD" : "");
+        std::printf("%8.4f s  %10.4f N%s\n", r.value().t.mono_s - t0, r.value().force_n,
+                    r.value().overload ? "  OVERLOAD" : "");
       } else {
         ++failed;
         std::printf("error: %s\n", r.error().describe().c_str());

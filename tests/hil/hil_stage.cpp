@@ -1,6 +1,6 @@
 // Hardware harness: homes the stage of a bench config, moves to three points inside its travel, verifies
-// arrival, and measures how fast a stop takes effect. Usage: hil_stage BENCH.toml [ROLE=stage]. Not run by ctest.
-// Keep the specimen space clear: the stage moves.
+// arrival, and measures how fast a stop takes effect. Usage: hil_stage BENCH.toml [ROLE=stage]. Not run by
+// ctest. Keep the specimen space clear: the stage moves.
 #include <cstdio>
 #include <string>
 
@@ -27,8 +27,8 @@ int main(int argc, char** argv) {
     if (!stage) throw std::runtime_error(role + " is not a linear stage");
     stage->open();
     auto limits = stage->travel();
-    std::printf("opened %s (%s), travel [%.3f, %.3f] mm, max %.3f mm/s\n", role.c_str(), stage->driver().c_str(),
-                limits.min_mm, limits.max_mm, limits.max_speed_mm_s);
+    std::printf("opened %s (%s), travel [%.3f, %.3f] mm, max %.3f mm/s\n", role.c_str(),
+                stage->driver().c_str(), limits.min_mm, limits.max_mm, limits.max_speed_mm_s);
     if (auto s = stage->home(); !s) throw std::runtime_error("home: " + s.error().describe());
     drivers::motion::ArrivalOptions home_wait;
     home_wait.timeout_s = 120;
@@ -39,7 +39,8 @@ int main(int argc, char** argv) {
     double speed = limits.max_speed_mm_s * 0.5;
     for (double f : {0.25, 0.5, 0.1}) {
       double target = limits.min_mm + f * span;
-      if (auto s = stage->moveTo(target, speed); !s) throw std::runtime_error("move: " + s.error().describe());
+      if (auto s = stage->moveTo(target, speed); !s)
+        throw std::runtime_error("move: " + s.error().describe());
       drivers::motion::ArrivalOptions w;
       w.target_mm = target;
       w.timeout_s = span / speed * 2 + 5;
@@ -57,7 +58,8 @@ int main(int argc, char** argv) {
     drivers::motion::ArrivalOptions idle;
     idle.timeout_s = 10;
     auto r = drivers::motion::waitForArrival(*stage, idle, clock);
-    std::printf("stop sent in %.3f ms; at rest at %.4f mm\n", (t1 - t0) * 1e3, r ? r.value().position_mm : -1.0);
+    std::printf("stop sent in %.3f ms; at rest at %.4f mm\n", (t1 - t0) * 1e3,
+                r ? r.value().position_mm : -1.0);
     stage->close();
     return 0;
   } catch (const std::exception& e) {

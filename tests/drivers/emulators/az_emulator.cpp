@@ -7,9 +7,10 @@ namespace metabench::testing {
 
 namespace az = drivers::az;
 
-AzEmulator::AzEmulator(bool tcp, int unit) : server_(tcp ? ModbusEmulator::tcp(unit) : ModbusEmulator::rtu(unit)) {
+AzEmulator::AzEmulator(bool tcp, int unit)
+    : server_(tcp ? ModbusEmulator::tcp(unit) : ModbusEmulator::rtu(unit)) {
   server_->allow(az::kDirectDataStart, az::kDirectDataCount + 2);  // up to the forwarding destination
-  server_->allow(0x007C, 6);                                      // input command, output status, alarm
+  server_->allow(0x007C, 6);                                       // input command, output status, alarm
   server_->allow(az::kDefaultFeedbackPosition, 4);
   server_->allow(az::kAlarmReset, 2);
   server_->on_write = [this](int a, int n) { onWrite(a, n); };
@@ -61,7 +62,8 @@ void AzEmulator::onWrite(int a, int n) {
       last_ = d;
       ++writes_;
       if (d.type == az::kAbsolute) target_ = d.position_steps;
-      if (d.type == az::kIncrementalCommand || d.type == az::kIncrementalFeedback) target_ = pos_ + d.position_steps;
+      if (d.type == az::kIncrementalCommand || d.type == az::kIncrementalFeedback)
+        target_ = pos_ + d.position_steps;
       speed_hz_ = d.speed_hz;
       moving_ = std::abs(target_ - pos_) >= 0.5;
     }
@@ -93,7 +95,8 @@ void AzEmulator::onTick(double dt) {
   if (moving_) {
     double step = speed_hz_ * dt;
     double next = std::abs(target_ - pos_) <= step ? target_ : pos_ + (target_ > pos_ ? step : -step);
-    if (stall_at_ && ((pos_ <= *stall_at_ && next >= *stall_at_) || (pos_ >= *stall_at_ && next <= *stall_at_))) {
+    if (stall_at_ &&
+        ((pos_ <= *stall_at_ && next >= *stall_at_) || (pos_ >= *stall_at_ && next <= *stall_at_))) {
       next = *stall_at_;
       alarm_ = 0x10;
       moving_ = false;

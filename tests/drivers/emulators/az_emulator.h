@@ -6,8 +6,8 @@
 #include <memory>
 #include <optional>
 
-#include "tests/drivers/emulators/modbus_emulator.h"
 #include "drivers/oriental_az/az_protocol.h"
+#include "tests/drivers/emulators/modbus_emulator.h"
 
 namespace metabench::testing {
 

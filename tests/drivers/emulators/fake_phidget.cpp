@@ -32,7 +32,8 @@ drivers::Status FakePhidgetChannel::writeReport(const std::uint8_t* r, std::size
   return drivers::okStatus();
 }
 
-drivers::Result<std::size_t> FakePhidgetChannel::readReport(std::uint8_t* buf, std::size_t max, int timeout_ms) {
+drivers::Result<std::size_t> FakePhidgetChannel::readReport(std::uint8_t* buf, std::size_t max,
+                                                            int timeout_ms) {
   auto deadline = std::chrono::steady_clock::now() + std::chrono::milliseconds(timeout_ms);
   if (s_->unplugged) return DeviceError{Errc::kIo, "device disconnected"};
   if (s_->silent) {

@@ -16,10 +16,10 @@ namespace metabench::testing {
 // State shared between the test and the channel objects it hands out (one per open()).
 struct PhidgetDeviceState {
   std::mutex mutex;
-  double v_per_v = 0;                 // bridge output of the emulated load cell
+  double v_per_v = 0;  // bridge output of the emulated load cell
   std::atomic<bool> unplugged{false};
-  std::atomic<bool> silent{false};    // no reports (a firmware hang)
-  std::atomic<bool> malformed{false}; // short reports
+  std::atomic<bool> silent{false};                // no reports (a firmware hang)
+  std::atomic<bool> malformed{false};             // short reports
   std::vector<std::vector<std::uint8_t>> writes;  // output reports received, including the id byte
   int enabled = 0;
   std::array<int, drivers::phidget::kChannels> gain{1, 1, 1, 1};

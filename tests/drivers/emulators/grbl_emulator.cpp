@@ -13,7 +13,9 @@ GrblEmulator::GrblEmulator(double max_travel_mm, bool start_in_alarm)
   start(1);
 }
 
-GrblEmulator::~GrblEmulator() { stopThread(); }
+GrblEmulator::~GrblEmulator() {
+  stopThread();
+}
 
 double GrblEmulator::positionMm() {
   std::lock_guard lock(state_mutex_);
@@ -36,7 +38,8 @@ void GrblEmulator::statusReport() {
   char buf[96];
   std::string st = state_;
   if (substate_ >= 0) st += ":" + std::to_string(substate_);
-  std::snprintf(buf, sizeof buf, "<%s|MPos:%.3f,0.000,0.000|FS:%.0f,0>\r\n", st.c_str(), pos_, speed_mm_s_ * 60);
+  std::snprintf(buf, sizeof buf, "<%s|MPos:%.3f,0.000,0.000|FS:%.0f,0>\r\n", st.c_str(), pos_,
+                speed_mm_s_ * 60);
   reply(buf);
 }
 
@@ -49,7 +52,9 @@ void GrblEmulator::startMotion(double target, double feed, const std::string& st
 
 bool GrblEmulator::onByte(std::uint8_t b) {
   switch (b) {
-    case '?': statusReport(); return true;
+    case '?':
+      statusReport();
+      return true;
     case '!':
       if (state_ == "Run" || state_ == "Jog") {
         if (state_ == "Jog") {  // a hold during a jog cancels the jog
@@ -83,7 +88,8 @@ bool GrblEmulator::onByte(std::uint8_t b) {
       if (moving) reply("ALARM:3\r\n");
       return true;
     }
-    default: return false;
+    default:
+      return false;
   }
 }
 
@@ -126,7 +132,8 @@ void GrblEmulator::onTick() {
   if (state_ != "Run" && state_ != "Jog" && state_ != "Home") return;
   double step = speed_mm_s_ * dt;
   double next = std::abs(target_ - pos_) <= step ? target_ : pos_ + (target_ > pos_ ? step : -step);
-  if (alarm_at_ >= 0 && ((pos_ <= alarm_at_ && next >= alarm_at_) || (pos_ >= alarm_at_ && next <= alarm_at_))) {
+  if (alarm_at_ >= 0 &&
+      ((pos_ <= alarm_at_ && next >= alarm_at_) || (pos_ >= alarm_at_ && next <= alarm_at_))) {
     pos_ = alarm_at_;
     state_ = "Alarm";
     speed_mm_s_ = 0;

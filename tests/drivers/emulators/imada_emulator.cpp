@@ -10,7 +10,9 @@ ImadaEmulator::ImadaEmulator() : PtyEmulator("\r") {
   reply("Gauge Started.\r");  // printed at power-up, waiting in the buffer for the driver
   start(5);
 }
-ImadaEmulator::~ImadaEmulator() { stopThread(); }
+ImadaEmulator::~ImadaEmulator() {
+  stopThread();
+}
 
 void ImadaEmulator::setForceN(double f) {
   std::lock_guard lock(state_mutex_);

@@ -1,4 +1,5 @@
-// Emulated Imada DST/DSV gauge on a pty: D (display data "+123.4NTO"), Z, T/P modes, N/K/O units; CR-terminated.
+// Emulated Imada DST/DSV gauge on a pty: D (display data "+123.4NTO"), Z, T/P modes, N/K/O units;
+// CR-terminated.
 #pragma once
 
 #include <string>
@@ -11,7 +12,7 @@ class ImadaEmulator final : public PtyEmulator {
  public:
   ImadaEmulator();
   ~ImadaEmulator() override;
-  void setForceN(double force_n);   // compression positive
+  void setForceN(double force_n);  // compression positive
   void setCapacityN(double capacity_n);
   char unitLetter();
   char modeLetter();

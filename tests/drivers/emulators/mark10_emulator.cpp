@@ -8,12 +8,15 @@ namespace metabench::testing {
 
 using drivers::mark10::Unit;
 
-Mark10Emulator::Mark10Emulator(Unit start_unit) : PtyEmulator("\r\n"), unit_(start_unit), force_([](double) { return 0.0; }) {
+Mark10Emulator::Mark10Emulator(Unit start_unit)
+    : PtyEmulator("\r\n"), unit_(start_unit), force_([](double) { return 0.0; }) {
   t0_ = std::chrono::steady_clock::now();
   start(1);
 }
 
-Mark10Emulator::~Mark10Emulator() { stopThread(); }
+Mark10Emulator::~Mark10Emulator() {
+  stopThread();
+}
 
 double Mark10Emulator::elapsed() const {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0_).count();
@@ -87,9 +90,9 @@ void Mark10Emulator::onLine(const std::string& raw) {
     next_stream_s_ = elapsed();
     return;
   }
-  static const std::pair<const char*, Unit> kUnits[] = {{"LB", Unit::kLbf}, {"OZ", Unit::kOzf}, {"KG", Unit::kKgf},
-                                                         {"G", Unit::kGf},   {"N", Unit::kN},   {"MN", Unit::kMn},
-                                                         {"KN", Unit::kKn}};
+  static const std::pair<const char*, Unit> kUnits[] = {
+      {"LB", Unit::kLbf}, {"OZ", Unit::kOzf}, {"KG", Unit::kKgf}, {"G", Unit::kGf},
+      {"N", Unit::kN},    {"MN", Unit::kMn},  {"KN", Unit::kKn}};
   for (auto& [cmd, u] : kUnits) {
     if (line == cmd) {
       if (!ignore_units_) unit_ = u;

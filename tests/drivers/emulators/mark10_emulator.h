@@ -5,8 +5,8 @@
 #include <functional>
 #include <string>
 
-#include "tests/drivers/emulators/pty_emulator.h"
 #include "drivers/mark10/mark10_protocol.h"
+#include "tests/drivers/emulators/pty_emulator.h"
 
 namespace metabench::testing {
 

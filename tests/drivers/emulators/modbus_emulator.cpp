@@ -35,7 +35,8 @@ std::unique_ptr<ModbusEmulator> ModbusEmulator::tcp(int unit) {
   a.sin_family = AF_INET;
   a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
   a.sin_port = 0;
-  if (::bind(e->listen_fd_, reinterpret_cast<sockaddr*>(&a), sizeof a) != 0 || ::listen(e->listen_fd_, 4) != 0) {
+  if (::bind(e->listen_fd_, reinterpret_cast<sockaddr*>(&a), sizeof a) != 0 ||
+      ::listen(e->listen_fd_, 4) != 0) {
     throw std::runtime_error("cannot listen on 127.0.0.1");
   }
   socklen_t len = sizeof a;
@@ -97,7 +98,9 @@ std::uint16_t ModbusEmulator::getLocked(int a) const {
   auto it = bank_.find(a);
   return it == bank_.end() ? 0 : it->second;
 }
-void ModbusEmulator::setLocked(int a, std::uint16_t v) { bank_[a] = v; }
+void ModbusEmulator::setLocked(int a, std::uint16_t v) {
+  bank_[a] = v;
+}
 std::int32_t ModbusEmulator::get32Locked(int a) const {
   return static_cast<std::int32_t>((static_cast<std::uint32_t>(getLocked(a)) << 16) | getLocked(a + 1));
 }
@@ -111,9 +114,8 @@ void ModbusEmulator::disconnect() {
   std::lock_guard lock(fd_mutex_);
   if (tcp_) {
     if (client_fd_ >= 0) ::shutdown(client_fd_, SHUT_RDWR);
-  } else if (master_ >= 0) {
-    ::close(master_);
-    master_ = -1;
+  } else {
+    disconnect_requested_ = true;  // closed by the server thread, outside poll() (see PtyEmulator)
   }
 }
 
@@ -128,7 +130,9 @@ bool ModbusEmulator::valid(int address, int count) const {
 std::vector<std::uint8_t> ModbusEmulator::handle(const std::vector<std::uint8_t>& pdu) {
   auto be16 = [&](std::size_t i) { return static_cast<int>((pdu[i] << 8) | pdu[i + 1]); };
   std::uint8_t fc = pdu[0];
-  auto exception = [&](std::uint8_t code) { return std::vector<std::uint8_t>{static_cast<std::uint8_t>(fc | 0x80), code}; };
+  auto exception = [&](std::uint8_t code) {
+    return std::vector<std::uint8_t>{static_cast<std::uint8_t>(fc | 0x80), code};
+  };
   if (int e = faults_.exception.load(); e != 0) return exception(static_cast<std::uint8_t>(e));
   std::lock_guard lock(bank_mutex_);
   if ((fc == 3 || fc == 4) && pdu.size() >= 5) {
@@ -152,7 +156,8 @@ std::vector<std::uint8_t> ModbusEmulator::handle(const std::vector<std::uint8_t>
   }
   if (fc == 16 && pdu.size() >= 6) {
     int a = be16(1), n = be16(3);
-    if (n < 1 || n > 123 || pdu[5] != 2 * n || pdu.size() < static_cast<std::size_t>(6 + 2 * n)) return exception(3);
+    if (n < 1 || n > 123 || pdu[5] != 2 * n || pdu.size() < static_cast<std::size_t>(6 + 2 * n))
+      return exception(3);
     if (!valid(a, n)) return exception(2);
     for (int i = 0; i < n; ++i) setLocked(a + i, static_cast<std::uint16_t>(be16(6 + 2 * i)));
     if (on_write) on_write(a, n);
@@ -196,7 +201,11 @@ void ModbusEmulator::serveTcp(std::vector<std::uint8_t>& in, int fd) {
     if (int d = faults_.delay_ms.load(); d > 0) std::this_thread::sleep_for(std::chrono::milliseconds(d));
     std::vector<std::uint8_t> pdu(frame.begin() + 7, frame.end());
     auto reply = handle(pdu);
-    std::vector<std::uint8_t> out{frame[0], frame[1], 0, 0, static_cast<std::uint8_t>((reply.size() + 1) >> 8),
+    std::vector<std::uint8_t> out{frame[0],
+                                  frame[1],
+                                  0,
+                                  0,
+                                  static_cast<std::uint8_t>((reply.size() + 1) >> 8),
                                   static_cast<std::uint8_t>((reply.size() + 1) & 0xFF),
                                   static_cast<std::uint8_t>(faults_.wrong_unit ? unit_ + 1 : frame[6])};
     out.insert(out.end(), reply.begin(), reply.end());
@@ -247,6 +256,10 @@ void ModbusEmulator::run() {
     int nfds = 0;
     {
       std::lock_guard lock(fd_mutex_);
+      if (disconnect_requested_.exchange(false) && master_ >= 0) {
+        ::close(master_);
+        master_ = -1;
+      }
       if (tcp_) {
         fds[nfds++] = {listen_fd_, POLLIN, 0};
         if (client_fd_ >= 0) fds[nfds++] = {client_fd_, POLLIN, 0};

@@ -15,7 +15,7 @@
 namespace metabench::testing {
 
 struct ModbusFaults {
-  std::atomic<int> exception{0};        // answer every request with this exception code (2 = illegal address)
+  std::atomic<int> exception{0};  // answer every request with this exception code (2 = illegal address)
   std::atomic<bool> no_reply{false};
   std::atomic<int> delay_ms{0};
   std::atomic<bool> bad_crc{false};     // RTU: corrupt the CRC of replies
@@ -43,7 +43,7 @@ class ModbusEmulator {
   void allow(int start, int count);
   void set(int address, std::uint16_t value);
   std::uint16_t get(int address);
-  void set32(int address, std::int32_t value);   // upper word at the lower address
+  void set32(int address, std::int32_t value);  // upper word at the lower address
   std::int32_t get32(int address);
 
   // Device logic, called on the server thread with the bank locked: after each write, and every 1 ms.
@@ -79,6 +79,7 @@ class ModbusEmulator {
   std::string pty_path_;
   std::thread thread_;
   std::atomic<bool> running_{false};
+  std::atomic<bool> disconnect_requested_{false};
   ModbusFaults faults_;
   mutable std::mutex bank_mutex_;
   std::map<int, std::uint16_t> bank_;

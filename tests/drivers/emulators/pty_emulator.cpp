@@ -13,7 +13,8 @@ namespace metabench::testing {
 
 PtyEmulator::PtyEmulator(std::string terminators) : terminators_(std::move(terminators)) {
   master_ = ::posix_openpt(O_RDWR | O_NOCTTY | O_NONBLOCK);
-  if (master_ < 0 || ::grantpt(master_) != 0 || ::unlockpt(master_) != 0) throw std::runtime_error("posix_openpt failed");
+  if (master_ < 0 || ::grantpt(master_) != 0 || ::unlockpt(master_) != 0)
+    throw std::runtime_error("posix_openpt failed");
   slave_path_ = ::ptsname(master_);
   keep_slave_ = ::open(slave_path_.c_str(), O_RDWR | O_NOCTTY | O_NONBLOCK);
   if (keep_slave_ < 0) throw std::runtime_error("cannot open pty slave");
@@ -40,12 +41,22 @@ void PtyEmulator::stopThread() {
 }
 
 void PtyEmulator::disconnect() {
-  std::lock_guard lock(write_mutex_);
-  if (master_ >= 0) {
-    ::close(master_);
+  // The emulator thread may be inside poll() on the master, which keeps the file alive after a close()
+  // here and delays the hang-up. So the thread closes it itself; wait until it has.
+  if (!running_) {
+    std::lock_guard lock(write_mutex_);
+    if (master_ >= 0) ::close(master_);
     master_ = -1;
+    return;
   }
-  // Closing the master hangs up every slave descriptor, the driver's included.
+  disconnect_requested_ = true;
+  while (true) {
+    {
+      std::lock_guard lock(write_mutex_);
+      if (master_ < 0) return;
+    }
+    std::this_thread::sleep_for(std::chrono::microseconds(200));
+  }
 }
 
 void PtyEmulator::record(const std::string& text) {
@@ -96,7 +107,8 @@ void PtyEmulator::reply(const std::string& text) {
   if (faults_.no_reply) return;
   if (int d = faults_.delay_ms.load(); d > 0) std::this_thread::sleep_for(std::chrono::milliseconds(d));
   if (faults_.overlong) sendRaw(std::string(1000, 'x'));
-  if (faults_.garbage) sendRaw("\x01\xfe#~garbage!\r\n");
+  if (faults_.garbage || faults_.garbage_only) sendRaw("\x01\xfe#~garbage!\r\n");
+  if (faults_.garbage_only) return;
   if (faults_.partial) {
     sendRaw(text.substr(0, text.size() / 2));
     return;
@@ -110,6 +122,10 @@ void PtyEmulator::run(int tick_ms) {
     int fd;
     {
       std::lock_guard lock(write_mutex_);
+      if (disconnect_requested_.exchange(false) && master_ >= 0) {
+        ::close(master_);  // no poll() is running on it now: the slaves hang up at once
+        master_ = -1;
+      }
       fd = master_;
     }
     if (fd < 0) {
@@ -117,7 +133,8 @@ void PtyEmulator::run(int tick_ms) {
       continue;
     }
     auto now = std::chrono::steady_clock::now();
-    int wait = static_cast<int>(std::chrono::duration_cast<std::chrono::milliseconds>(next_tick - now).count());
+    int wait =
+        static_cast<int>(std::chrono::duration_cast<std::chrono::milliseconds>(next_tick - now).count());
     pollfd p{fd, POLLIN, 0};
     int rc = ::poll(&p, 1, wait < 0 ? 0 : (wait > 10 ? 10 : wait));
     if (rc > 0 && (p.revents & POLLIN)) {

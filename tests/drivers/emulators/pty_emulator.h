@@ -17,6 +17,7 @@ struct ReplyFaults {
   std::atomic<bool> no_reply{false};      // swallow replies (a dead or wrong-baud device)
   std::atomic<int> delay_ms{0};           // answer late
   std::atomic<bool> garbage{false};       // send a line of noise before each reply
+  std::atomic<bool> garbage_only{false};  // send a line of noise instead of each reply
   std::atomic<bool> partial{false};       // send only the first half of each reply, no terminator
   std::atomic<bool> overlong{false};      // send 1000 bytes without a terminator before each reply
 };
@@ -70,6 +71,7 @@ class PtyEmulator {
   std::string slave_path_;
   std::thread thread_;
   std::atomic<bool> running_{false};
+  std::atomic<bool> disconnect_requested_{false};
   ReplyFaults faults_;
   std::string pending_;
   std::mutex log_mutex_;

@@ -16,7 +16,9 @@ ZaberEmulator::ZaberEmulator(int device, double max_steps)
   start(1);
 }
 
-ZaberEmulator::~ZaberEmulator() { stopThread(); }
+ZaberEmulator::~ZaberEmulator() {
+  stopThread();
+}
 
 void ZaberEmulator::setChecksums(bool on) {
   std::lock_guard lock(state_mutex_);
@@ -164,7 +166,8 @@ void ZaberEmulator::onTick() {
   double step = speed_ * dt;
   double dir = target_ > pos_ ? 1 : -1;
   double next = std::abs(target_ - pos_) <= step ? target_ : pos_ + dir * step;
-  if (stall_at_ && ((pos_ <= *stall_at_ && next >= *stall_at_) || (pos_ >= *stall_at_ && next <= *stall_at_))) {
+  if (stall_at_ &&
+      ((pos_ <= *stall_at_ && next >= *stall_at_) || (pos_ >= *stall_at_ && next <= *stall_at_))) {
     pos_ = *stall_at_;
     moving_ = false;
     flags_.insert("FS");

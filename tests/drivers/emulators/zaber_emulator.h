@@ -15,10 +15,10 @@ class ZaberEmulator final : public PtyEmulator {
   ZaberEmulator(int device = 1, double max_steps = 1e6);
   ~ZaberEmulator() override;
 
-  void setChecksums(bool on);             // comm.checksum = 1
+  void setChecksums(bool on);  // comm.checksum = 1
   void setHomed(bool homed);
   void stallAt(std::optional<double> steps);  // motion stops there with FS
-  void answerAsDevice(int device);        // replies carry a wrong address
+  void answerAsDevice(int device);            // replies carry a wrong address
   double positionSteps();
   bool busy();
   std::set<std::string> flags();
@@ -36,8 +36,8 @@ class ZaberEmulator final : public PtyEmulator {
   bool checksums_ = false;
   double pos_ = 0;
   double target_ = 0;
-  double speed_ = 0;              // steps/s of the current move
-  double maxspeed_ = 153600;      // data units (1.6384 per step/s)
+  double speed_ = 0;          // steps/s of the current move
+  double maxspeed_ = 153600;  // data units (1.6384 per step/s)
   bool moving_ = false;
   bool homing_ = false;
   std::set<std::string> flags_{"WR"};
