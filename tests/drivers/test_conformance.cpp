@@ -118,12 +118,7 @@ std::vector<GaugeCase> gaugeCases() {
                              "\nmap = \"laumas-w100\"\nnewtons_per_count = 0.001\n",
                          rig->clock);
                      auto* e = rig->emu.get();
-                     // The transmitter refreshes its weight every millisecond; give it two before the next
-                     // read.
-                     rig->set_load_n = [e](double f) {
-                       e->setForceN(f);
-                       std::this_thread::sleep_for(std::chrono::milliseconds(3));
-                     };
+                     rig->set_load_n = [e](double f) { e->setForceN(f); };
                      rig->tolerance_n = 0.0011;
                      return std::unique_ptr<GaugeRig>(std::move(rig));
                    }});

@@ -294,14 +294,12 @@ TEST_P(Indicator, ReadsScaledWeightAndTares) {
       "modbus-indicator",
       where + "\nmap = \"laumas-w100\"\nnewtons_per_count = 0.01\nresponse_timeout_ms = 250\n", clock);
   g->open();
-  std::this_thread::sleep_for(std::chrono::milliseconds(5));
   auto r = g->read();
   ASSERT_TRUE(r) << r.error().describe();
   EXPECT_NEAR(r.value().force_n, 12.34, 0.005);
   ASSERT_TRUE(g->tare());
   EXPECT_EQ(emu.tareCommands(), 1);
   emu.setForceN(13.34);
-  std::this_thread::sleep_for(std::chrono::milliseconds(5));
   r = g->read();
   ASSERT_TRUE(r);
   EXPECT_NEAR(r.value().force_n, 1.0, 0.005);

@@ -24,8 +24,13 @@ IndicatorEmulator::IndicatorEmulator(bool tcp, double counts_per_n, int unit)
 }
 
 void IndicatorEmulator::setForceN(double f) {
-  std::lock_guard lock(mutex_);
-  force_n_ = f;
+  std::int32_t counts;
+  {
+    std::lock_guard lock(mutex_);
+    force_n_ = f;
+    counts = static_cast<std::int32_t>(std::lround((force_n_ - tare_n_) * counts_per_n_));
+  }
+  server_->set32(7, counts);  // visible to the next request at once (the tick keeps it fresh)
 }
 
 int IndicatorEmulator::tareCommands() {
