@@ -27,16 +27,22 @@ target_link_libraries(hil_gauge PRIVATE metabench_drivers)
 add_executable(hil_stage hil/hil_stage.cpp)
 target_link_libraries(hil_stage PRIVATE metabench_drivers)
 
-# libFuzzer targets for the protocol parsers (clang only): cmake -DCMAKE_CXX_COMPILER=clang++
-# -DCMAKE_C_COMPILER=clang -DMETABENCH_FUZZ=ON; run e.g. build/fuzz_mark10 tests/drivers/fuzz/corpus/mark10
+# libFuzzer targets for the protocol parsers (clang only). Each links its parser source compiled with
+# coverage, nothing else. Build and run:
+#   CC=clang CXX=clang++ cmake -S . -B build-fuzz -DMETABENCH_FUZZ=ON && cmake --build build-fuzz --target fuzz_mark10
+#   build-fuzz/tests/fuzz_mark10 -max_total_time=60 tests/drivers/fuzz/corpus/mark10
 option(METABENCH_FUZZ "Build libFuzzer targets for the driver protocol parsers (needs clang)" OFF)
 if(METABENCH_FUZZ)
+  set(fuzz_sources_mark10 ${PROJECT_SOURCE_DIR}/drivers/mark10/mark10_protocol.cpp)
+  set(fuzz_sources_imada ${PROJECT_SOURCE_DIR}/drivers/imada/imada_protocol.cpp)
+  set(fuzz_sources_zaber ${PROJECT_SOURCE_DIR}/drivers/zaber/zaber_protocol.cpp)
+  set(fuzz_sources_grbl ${PROJECT_SOURCE_DIR}/drivers/grbl/grbl_protocol.cpp)
+  set(fuzz_sources_phidget ${PROJECT_SOURCE_DIR}/drivers/phidget_bridge/phidget_protocol.cpp)
   foreach(target mark10 imada zaber grbl phidget)
-    add_executable(fuzz_${target} drivers/fuzz/fuzz_${target}.cpp)
+    add_executable(fuzz_${target} drivers/fuzz/fuzz_${target}.cpp ${fuzz_sources_${target}})
     target_include_directories(fuzz_${target} PRIVATE ${PROJECT_SOURCE_DIR})
     target_compile_options(fuzz_${target} PRIVATE -fsanitize=fuzzer,address,undefined)
     target_link_options(fuzz_${target} PRIVATE -fsanitize=fuzzer,address,undefined)
-    target_link_libraries(fuzz_${target} PRIVATE metabench_drivers)
   endforeach()
 endif()
 

@@ -41,9 +41,11 @@ void Mark10Emulator::sendUnitText(const std::string& text) {
   std::lock_guard lock(state_mutex_);
   unit_text_ = text;
 }
-void Mark10Emulator::streamSequence(int n) {
+void Mark10Emulator::streamSequence(double lines_per_s) {
   std::lock_guard lock(state_mutex_);
-  sequence_per_tick_ = n;
+  sequence_per_s_ = lines_per_s;
+  sequence_start_s_ = elapsed();
+  streamed_ = 0;
 }
 int Mark10Emulator::aoutRate() {
   std::lock_guard lock(state_mutex_);
@@ -104,15 +106,15 @@ void Mark10Emulator::onLine(const std::string& raw) {
 
 void Mark10Emulator::onTick() {
   if (aout_ <= 0) return;
-  if (sequence_per_tick_ > 0) {
+  if (sequence_per_s_ > 0) {
+    long due = static_cast<long>((elapsed() - sequence_start_s_) * sequence_per_s_);
     std::string batch;
-    for (int i = 0; i < sequence_per_tick_; ++i) {
-      long seq = streamed_.fetch_add(1);
+    for (long seq = streamed_.load(); seq < due; ++seq) {
       char buf[48];
       std::snprintf(buf, sizeof buf, "%ld.000 N\r\n", seq % 1000000);
       batch += buf;
     }
-    sendRaw(batch);
+    if (!batch.empty() && sendRaw(batch)) streamed_ = due;
     return;
   }
   double now = elapsed();

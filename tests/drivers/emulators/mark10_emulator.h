@@ -24,9 +24,9 @@ class Mark10Emulator final : public PtyEmulator {
   void ignoreUnitCommands(bool on);
   // Replies carry this unit text instead of the real one (e.g. "kip"): the driver must refuse them.
   void sendUnitText(const std::string& text);
-  // Streaming test mode: every streamed line carries a running sequence number as its value (in N),
-  // so a reader can count lost lines. `lines_per_tick` lines are sent every tick (1 ms).
-  void streamSequence(int lines_per_tick);
+  // Streaming test mode: while AOUT is on, lines carry a running sequence number as their value (in N)
+  // at `lines_per_s`, so a reader can count lost lines. 0 returns to normal readings at the AOUT rate.
+  void streamSequence(double lines_per_s);
   long streamedLines() const { return streamed_; }
   int aoutRate();
   double tareN();
@@ -45,7 +45,8 @@ class Mark10Emulator final : public PtyEmulator {
   double tare_n_ = 0;
   int aout_ = 0;
   double next_stream_s_ = 0;
-  int sequence_per_tick_ = 0;
+  double sequence_per_s_ = 0;
+  double sequence_start_s_ = 0;
   std::atomic<long> streamed_{0};
   std::chrono::steady_clock::time_point t0_;
 };
