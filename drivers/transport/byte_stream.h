@@ -45,6 +45,8 @@ struct SerialOptions {
   int stop_bits = 1;
   bool rts_cts = false;   // hardware flow control
   bool exclusive = true;  // TIOCEXCL so a second process cannot open the same port
+  // kAuto: libserialport for real ttys, termios for ptys. The others force one path (tests, odd adapters).
+  enum class Backend { kAuto, kLibserialport, kTermios } backend = Backend::kAuto;
 };
 
 // Opens a serial port: libserialport for real ttys, a termios path for ptys (libserialport 0.1.1 refuses

@@ -16,6 +16,10 @@ SerialOptions readSerialOptions(config::Section& o, int default_baud, Parity def
   s.parity = parity == "none" ? Parity::kNone : parity == "even" ? Parity::kEven : Parity::kOdd;
   s.stop_bits = static_cast<int>(o.integer("stop_bits", 1, 1, 2));
   s.rts_cts = o.boolean("rts_cts", false);
+  std::string backend = o.choice("serial_backend", "auto", {"auto", "libserialport", "termios"});
+  s.backend = backend == "auto"            ? SerialOptions::Backend::kAuto
+              : backend == "libserialport" ? SerialOptions::Backend::kLibserialport
+                                           : SerialOptions::Backend::kTermios;
   return s;
 }
 

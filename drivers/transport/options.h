@@ -7,7 +7,8 @@
 
 namespace metabench::drivers::transport {
 
-// Keys: port (required), baud, data_bits, parity ("none"|"even"|"odd"), stop_bits, rts_cts.
+// Keys: port (required), baud, data_bits, parity ("none"|"even"|"odd"), stop_bits, rts_cts,
+// serial_backend ("auto": libserialport for real ttys, termios for ptys; or force one).
 SerialOptions readSerialOptions(config::Section& options, int default_baud,
                                 Parity default_parity = Parity::kNone);
 

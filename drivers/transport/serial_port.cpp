@@ -274,8 +274,16 @@ bool isPseudoTerminal(const std::string& path) {
 std::unique_ptr<ByteStream> openSerial(const SerialOptions& options) {
   if (options.path.empty()) throw DeviceSetupError("serial port path is empty");
   std::string path = canonical(options.path);
+  using Backend = SerialOptions::Backend;
 #if defined(METABENCH_WITH_SERIAL)
-  if (!isPseudoTerminal(path)) return openLibserialport(options, path);
+  if (options.backend == Backend::kLibserialport ||
+      (options.backend == Backend::kAuto && !isPseudoTerminal(path))) {
+    return openLibserialport(options, path);
+  }
+#else
+  if (options.backend == Backend::kLibserialport) {
+    throw DeviceSetupError(options.path + ": built without libserialport (METABENCH_WITH_SERIAL)");
+  }
 #endif
   return openTermios(options, path);
 }

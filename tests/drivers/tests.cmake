@@ -16,6 +16,11 @@ target_link_libraries(metabench_driver_emulators PUBLIC metabench_drivers Thread
 
 metabench_test(test_driver_protocols LABEL driver SOURCES drivers/test_protocols.cpp LIBS metabench_drivers)
 metabench_test(test_driver_transport LABEL driver SOURCES drivers/test_transport.cpp LIBS metabench_driver_emulators)
+if(METABENCH_WITH_SERIAL)
+  # Interposes libc symbols for libserialport: keep it in its own executable.
+  metabench_test(test_driver_libserialport LABEL driver SOURCES drivers/test_libserialport.cpp
+    LIBS metabench_driver_emulators ${CMAKE_DL_LIBS})
+endif()
 metabench_test(test_driver_gauges LABEL driver SOURCES drivers/test_gauges.cpp LIBS metabench_driver_emulators)
 metabench_test(test_driver_stages LABEL driver SOURCES drivers/test_stages.cpp LIBS metabench_driver_emulators)
 metabench_test(test_driver_conformance LABEL conformance SOURCES drivers/test_conformance.cpp
