@@ -1,6 +1,8 @@
 // The driver table. Adding a driver: a folder, one line here, one CMake line, its tests.
 #include "drivers/registry.h"
 
+#include "drivers/camera/sim_camera.h"
+#include "drivers/camera/video_camera.h"
 #include "drivers/sim/sim_gauge.h"
 #include "drivers/sim/sim_stage.h"
 
@@ -20,6 +22,10 @@ const std::vector<DriverEntry>& driverTable() {
       {"sim-gauge", DeviceKind::kForceGauge, "simulated force gauge reading the virtual specimen", &createSimGauge},
       {"sim-stage", DeviceKind::kLinearStage, "simulated linear stage with acceleration limits and latency",
        &createSimStage},
+      {"video", DeviceKind::kCamera, "OpenCV VideoCapture camera: V4L2 device, video file, image sequence or stream URL",
+       &createVideoCamera},
+      {"sim-camera", DeviceKind::kCamera, "simulated camera rendering ArUco markers that ride on the sim stage",
+       &createSimCamera},
   };
   return table;
 }

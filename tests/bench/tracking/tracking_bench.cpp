@@ -62,8 +62,7 @@ std::vector<cv::Mat> makeFrames(const Scenario& sc, const at::MarkerDictionary& 
   std::string path = dir + "/" + sc.name + ".avi";
   cv::VideoWriter writer;
   if (sc.mjpg) {
-    writer.open(path, cv::CAP_OPENCV_MJPEG, cv::VideoWriter::fourcc('M', 'J', 'P', 'G'), 30, sc.spec.size,
-                false);
+    writer.open(path, cv::CAP_FFMPEG, cv::VideoWriter::fourcc('M', 'J', 'P', 'G'), 30, sc.spec.size, false);
     if (!writer.isOpened()) throw std::runtime_error("cannot write " + path);
   }
   for (int i = 0; i < sc.spec.frames; ++i) {

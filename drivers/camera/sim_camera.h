@@ -1,0 +1,98 @@
+// A simulated camera on the simulated bench: a pinhole camera looking down at the bench plane, rendering
+// printed ArUco markers (with their white margin) that ride on the sim stage carriage, so they move with the
+// stage, plus optional fixed markers and patterns (e.g. a calibration board) on the frame. Reports the exact
+// ground truth of every frame (pixel convention: OpenCV's, centre of the top-left pixel at (0, 0)).
+//
+// Plane coordinates (mm): x along the stage axis, y across it; a marker's plane position is its offset plus
+// the carriage position (carried markers) or fixed. The camera sits `distance_mm` above the point (view_x_mm,
+// view_y_mm), tilted by tilt_deg about the x axis, and looks at it; image x follows plane x, image y plane y.
+#pragma once
+
+#include <array>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <vector>
+
+#include "drivers/camera.h"
+#include "drivers/registry.h"
+#include "sim/camera/marker_renderer.h"
+
+namespace metabench::drivers {
+
+struct SimMarker {
+  int id = 0;
+  double x_mm = 0, y_mm = 0;  // centre on the plane (carried: relative to the carriage position)
+  bool carried = true;
+};
+
+struct SimCameraConfig {
+  int width = 1280, height = 720;
+  double fps = 30;
+  std::string dictionary = "4x4_50";
+  double marker_size_mm = 12;  // black square side
+  std::vector<SimMarker> markers;
+  double focal_px = 1400;
+  double distance_mm = 400;
+  double tilt_deg = 0;
+  double view_x_mm = 0, view_y_mm = 0;
+  sim::RenderOptions render;    // blur, noise, background, illumination, seed
+  double drop_probability = 0;  // fault injection: a grab fails with kTimeout this often
+};
+
+struct SimCameraTruth {
+  long long index = 0;
+  double t_s = 0;
+  double carriage_mm = 0;
+  std::vector<sim::MarkerTruth> markers;  // pixel truth, same order as the config's markers in view
+  std::vector<cv::Point2d> plane_mm;      // plane position of each marker in `markers`
+};
+
+class SimCamera final : public Camera {
+ public:
+  SimCamera(std::string role, SimCameraConfig config, sim::World& world);
+
+  // Waits (on the world's clock) for the next frame time, renders the scene at that time. Errors: kNotReady,
+  // kTimeout (injected drop).
+  Result<Frame> grab() override;
+  cv::Size resolution() const override { return {config_.width, config_.height}; }
+  double frameRateHz() const override { return config_.fps; }
+
+  // The ground truth of the last frame grab() returned.
+  SimCameraTruth lastTruth() const;
+  // Plane point (mm, z = 0) to pixel, exactly as the renderer maps it.
+  cv::Point2d project(cv::Point2d plane_mm) const;
+  // A fixed planar pattern (cells as in sim::PlanarPattern; corners on the plane in mm, TL TR BR BL). id < 0
+  // for anonymous patterns such as a calibration board. Any thread, before or between grabs.
+  void addFixedPattern(cv::Mat cells, std::array<cv::Point2d, 4> corners_mm, int id = -1,
+                       double quiet_zone = 0);
+  const SimCameraConfig& config() const { return config_; }
+
+ protected:
+  void doOpen() override;
+  void doClose() noexcept override {}
+
+ private:
+  struct Fixed {
+    cv::Mat cells;
+    std::array<cv::Point2d, 4> corners_mm;
+    int id;
+    double quiet_zone;
+  };
+  SimCameraConfig config_;
+  sim::World& world_;
+  std::vector<cv::Mat> patterns_;
+  cv::Matx33d rotation_;
+  cv::Vec3d centre_;
+  mutable std::mutex mutex_;
+  SimCameraTruth truth_;
+  std::vector<Fixed> fixed_;
+  long long index_ = 0;
+  double next_t_s_ = 0;
+  std::uint64_t drop_state_ = 0;
+};
+
+std::unique_ptr<Device> createSimCamera(const std::string& role, config::Section& options,
+                                        const DriverContext& ctx);
+
+}  // namespace metabench::drivers
