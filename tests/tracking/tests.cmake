@@ -1,1 +1,7 @@
 # Tests of this area: metabench_test(...) calls.
+metabench_test(test_marker_renderer LABEL unit SOURCES tracking/test_marker_renderer.cpp
+  LIBS metabench_sim metabench_analysis)
+metabench_test(test_edge_refine LABEL unit SOURCES tracking/test_edge_refine.cpp
+  LIBS metabench_sim metabench_analysis)
+metabench_test(test_tracker LABEL unit SOURCES tracking/test_tracker.cpp
+  LIBS metabench_sim metabench_analysis)
