@@ -42,7 +42,11 @@ CameraCalibration calibrateCharuco(const std::vector<cv::Mat>& images, const Cha
   std::vector<cv::Mat> rvecs, tvecs;
   // Corners are in detectMarkers' convention already; calibrateCamera is convention-neutral (the principal
   // point simply comes out in the same convention).
-  cal.reprojection_rms_px = cv::calibrateCamera(object, image, size, k, dist, rvecs, tvecs);
+  // k1 k2 p1 p2 (k3 fixed at 0): higher orders are rarely determined by a bench-sized set of board views.
+  cv::Mat std_intr, std_extr, per_view;
+  cal.reprojection_rms_px = cv::calibrateCamera(object, image, size, k, dist, rvecs, tvecs, std_intr,
+                                                std_extr, per_view, cv::CALIB_FIX_K3);
+  for (int i = 0; i < 4 && i < std_intr.rows; ++i) cal.intrinsics_std_px[i] = std_intr.at<double>(i);
   cal.camera_matrix = cv::Matx33d(k);
   dist = dist.reshape(1, 1);
   cal.distortion.assign(dist.begin<double>(), dist.end<double>());

@@ -18,6 +18,7 @@ struct CameraCalibration {
   std::vector<double> distortion;  // OpenCV order k1 k2 p1 p2 [k3 ...]; empty = none
   double reprojection_rms_px = 0;  // of the calibration fit
   int views = 0;
+  cv::Vec4d intrinsics_std_px;  // standard deviations of fx, fy, cx, cy from the fit (0 when not estimated)
   // Specimen plane: homography from undistorted pixels to plane millimetres, when known.
   std::optional<cv::Matx33d> plane_px_to_mm;
 };

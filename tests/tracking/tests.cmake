@@ -5,3 +5,5 @@ metabench_test(test_edge_refine LABEL unit SOURCES tracking/test_edge_refine.cpp
   LIBS metabench_sim metabench_analysis)
 metabench_test(test_tracker LABEL unit SOURCES tracking/test_tracker.cpp
   LIBS metabench_sim metabench_analysis)
+metabench_test(test_calibration LABEL unit SOURCES tracking/test_calibration.cpp
+  LIBS metabench_sim metabench_analysis)
