@@ -1,0 +1,293 @@
+// Camera drivers: the Camera contract over every implementation (video file, image sequence, sim camera), the
+// registry entries and their options, end of stream and unreadable sources, and the sim camera on the sim
+// bench: markers that ride on the stage carriage, tracked in millimetres against known stage steps.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <functional>
+
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <opencv2/videoio.hpp>
+
+#include "analysis/tracking/calibration.h"
+#include "analysis/tracking/tracker.h"
+#include "config/section.h"
+#include "drivers/camera/sim_camera.h"
+#include "drivers/camera/video_camera.h"
+#include "drivers/linear_stage.h"
+#include "drivers/registry.h"
+#include "sim/camera/marker_sequence.h"
+#include "sim/world.h"
+
+using namespace metabench;
+namespace at = analysis::tracking;
+namespace fs = std::filesystem;
+
+namespace {
+
+fs::path tempDir() {
+  static fs::path dir = [] {
+    fs::path d = fs::temp_directory_path() / ("metabench_cameras_" + std::to_string(::getpid()));
+    fs::create_directories(d);
+    return d;
+  }();
+  return dir;
+}
+
+// A short MJPG AVI and a PNG sequence of a synthetic marker sequence, written once.
+const std::vector<cv::Mat>& sourceFrames() {
+  static std::vector<cv::Mat> frames = [] {
+    auto dict = at::MarkerDictionary::byName("4x4_50");
+    sim::MarkerSequenceSpec spec;
+    spec.size = {640, 360};
+    spec.ids = {0, 1, 2};
+    spec.sides_px = {40};
+    spec.frames = 12;
+    spec.motion_px = 20;
+    std::vector<cv::Mat> out;
+    cv::VideoWriter w((tempDir() / "clip.avi").string(), cv::CAP_FFMPEG,
+                      cv::VideoWriter::fourcc('M', 'J', 'P', 'G'), 25, spec.size, true);
+    for (int i = 0; i < spec.frames; ++i) {
+      cv::Mat img = sim::renderSequenceFrame(
+                        spec, [&](int id) { return dict.pattern(id); }, i)
+                        .image;
+      cv::Mat bgr;
+      cv::cvtColor(img, bgr, cv::COLOR_GRAY2BGR);
+      w.write(bgr);
+      char name[32];
+      std::snprintf(name, sizeof name, "frame_%04d.png", i);
+      cv::imwrite((tempDir() / name).string(), img);
+      out.push_back(img);
+    }
+    return out;
+  }();
+  return frames;
+}
+
+struct CameraCase {
+  std::string name;
+  std::function<std::unique_ptr<drivers::Camera>(sim::Clock&, sim::World&)> make;
+};
+
+class CameraContract : public ::testing::TestWithParam<CameraCase> {};
+
+}  // namespace
+
+TEST_P(CameraContract, LifecycleFramesAndTimestamps) {
+  sourceFrames();
+  sim::SimClock clock;
+  sim::World world(clock, {});
+  auto cam = GetParam().make(clock, world);
+  EXPECT_EQ(cam->grab().error().code, drivers::Errc::kNotReady);
+  cam->open();
+  double last_t = -1;
+  for (int i = 0; i < 5; ++i) {
+    auto f = cam->grab();
+    ASSERT_TRUE(f.ok()) << f.error().describe();
+    EXPECT_EQ(f.value().index, i);
+    EXPECT_GT(f.value().t.mono_s, last_t);
+    last_t = f.value().t.mono_s;
+    EXPECT_EQ(f.value().image.size(), cam->resolution());
+    EXPECT_TRUE(f.value().image.type() == CV_8UC1 || f.value().image.type() == CV_8UC3);
+  }
+  EXPECT_GT(cam->frameRateHz(), 0);
+  cam->close();
+  EXPECT_EQ(cam->grab().error().code, drivers::Errc::kNotReady);
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    Cameras, CameraContract,
+    ::testing::Values(
+        CameraCase{"video_file",
+                   [](sim::Clock& c, sim::World&) -> std::unique_ptr<drivers::Camera> {
+                     return std::make_unique<drivers::VideoCamera>(
+                         "cam", drivers::VideoCameraConfig{.source = (tempDir() / "clip.avi").string()}, c);
+                   }},
+        CameraCase{"image_sequence",
+                   [](sim::Clock& c, sim::World&) -> std::unique_ptr<drivers::Camera> {
+                     return std::make_unique<drivers::VideoCamera>(
+                         "cam",
+                         drivers::VideoCameraConfig{
+                             .source = (tempDir() / "frame_%04d.png").string(), .fps = 10, .grey = true},
+                         c);
+                   }},
+        CameraCase{"sim_camera",
+                   [](sim::Clock&, sim::World& w) -> std::unique_ptr<drivers::Camera> {
+                     drivers::SimCameraConfig cfg;
+                     cfg.width = 320, cfg.height = 240;
+                     cfg.markers = {{0, 0, 0, true}};
+                     return std::make_unique<drivers::SimCamera>("cam", cfg, w);
+                   }}),
+    [](const auto& info) { return info.param.name; });
+
+TEST(VideoCamera, EndOfStreamAndUnreadableSources) {
+  const auto& frames = sourceFrames();
+  sim::RealClock clock;
+  drivers::VideoCamera cam("cam", {.source = (tempDir() / "clip.avi").string(), .grey = true}, clock);
+  cam.open();
+  EXPECT_EQ(cam.frameCount(), static_cast<long long>(frames.size()));
+  for (size_t i = 0; i < frames.size(); ++i) {
+    auto f = cam.grab();
+    ASSERT_TRUE(f.ok()) << i;
+    EXPECT_NEAR(f.value().t.mono_s, i / 25.0, 1e-3);  // media time from the container
+    EXPECT_LT(cv::norm(f.value().image, frames[i], cv::NORM_L1) / frames[i].total(),
+              3.0);  // MJPG, same picture
+  }
+  auto end = cam.grab();
+  ASSERT_FALSE(end.ok());
+  EXPECT_EQ(end.error().code, drivers::Errc::kIo);
+  EXPECT_EQ(end.error().detail, "end of stream");
+
+  drivers::VideoCamera missing("cam", {.source = (tempDir() / "nope.avi").string()}, clock);
+  EXPECT_THROW(missing.open(), drivers::DeviceSetupError);
+  std::ofstream(tempDir() / "junk.avi") << "this is not a video";
+  drivers::VideoCamera junk("cam", {.source = (tempDir() / "junk.avi").string()}, clock);
+  EXPECT_THROW(junk.open(), drivers::DeviceSetupError);
+  EXPECT_EQ(drivers::classifyVideoSource("0"), drivers::VideoSourceKind::kDevice);
+  EXPECT_EQ(drivers::classifyVideoSource("/dev/video2"), drivers::VideoSourceKind::kDevice);
+  EXPECT_EQ(drivers::classifyVideoSource("rtsp://cam/stream"), drivers::VideoSourceKind::kStream);
+  EXPECT_EQ(drivers::classifyVideoSource("run/frame_%04d.png"), drivers::VideoSourceKind::kImageSequence);
+  EXPECT_EQ(drivers::classifyVideoSource("run.avi"), drivers::VideoSourceKind::kFile);
+}
+
+TEST(CameraRegistry, EntriesReadTheirOptionsAndRejectUnknownOnes) {
+  sim::SimClock clock;
+  sim::World world(clock, {});
+  drivers::DriverContext ctx{clock, &world};
+  auto vopts = config::Section::parse("driver = 'video'\nsource = '/tmp/x.avi'\nwidth = 1280\nheight = 720\n",
+                                      "b.toml");
+  auto v = drivers::createDevice({"camera", "video", vopts}, ctx);
+  EXPECT_EQ(v->driver(), "video");
+  auto sopts = config::Section::parse(
+      "driver = 'sim-camera'\nmarker_ids = [3, 4]\nmarker_x_mm = [-5, 5]\nmarker_y_mm = [0, 0]\nnoise_sigma "
+      "= 1.0\n",
+      "b.toml");
+  auto s = drivers::createDevice({"camera", "sim-camera", sopts}, ctx);
+  EXPECT_EQ(s->driver(), "sim-camera");
+  sopts->markUsed("driver");
+  EXPECT_NO_THROW(sopts->finish());
+  auto bad =
+      config::Section::parse("driver = 'sim-camera'\nmarker_ids = [3, 4]\nmarker_x_mm = [1]\n", "b.toml");
+  EXPECT_THROW(drivers::createDevice({"camera", "sim-camera", bad}, ctx), config::ConfigError);
+  auto badid = config::Section::parse(
+      "driver = 'sim-camera'\nmarker_ids = [60]\nmarker_x_mm = [1]\nmarker_y_mm = [0]\n", "b.toml");
+  EXPECT_THROW(drivers::createDevice({"camera", "sim-camera", badid}, ctx), config::ConfigError);
+  auto nosrc = config::Section::parse("driver = 'video'\n", "b.toml");
+  EXPECT_THROW(drivers::createDevice({"camera", "video", nosrc}, ctx), config::ConfigError);
+  drivers::DriverContext noworld{clock, nullptr};
+  auto s2 = config::Section::parse("driver = 'sim-camera'\n", "b.toml");
+  EXPECT_THROW(drivers::createDevice({"camera", "sim-camera", s2}, noworld), config::ConfigError);
+}
+
+// The physical test of the spec: markers on the carriage, the stage moved in known 1 mm steps, positions in
+// mm through a plane homography from an image of a ChArUco board lying on the plane.
+TEST(SimCamera, MarkersOnTheStageAreTrackedInMillimetres) {
+  sim::SimClock clock;
+  sim::World world(clock, {.frame_compliance_mm_per_n = 0, .seed = 3});
+  drivers::DriverContext ctx{clock, &world};
+  auto sopts =
+      config::Section::parse("driver='sim-stage'\nmin_mm = 0\nmax_mm = 20\nmax_speed_mm_s = 20\n", "b.toml");
+  auto stage_dev = drivers::createDevice({"stage", "sim-stage", sopts}, ctx);
+  auto& stage = dynamic_cast<drivers::LinearStage&>(*stage_dev);
+  stage.open();
+
+  drivers::SimCameraConfig cfg;
+  cfg.marker_size_mm = 12;
+  cfg.markers = {{0, -30, -12, true}, {1, -10, 12, true}, {2, 10, -12, true}, {3, 30, 12, true}};
+  cfg.tilt_deg = 8;
+  cfg.view_x_mm = 5;
+  cfg.render.noise_sigma = 2.5;
+  drivers::SimCamera camera("camera", cfg, world);
+  camera.open();
+
+  // Calibration image: the same camera, a board on the plane (and no markers).
+  drivers::SimCameraConfig bcfg = cfg;
+  bcfg.markers.clear();
+  drivers::SimCamera board_cam("board", bcfg, world);
+  at::CharucoBoardSpec board{
+      .squares_x = 7, .squares_y = 5, .square_mm = 20, .marker_mm = 15, .dictionary = "5x5_50"};
+  const double bw = 7 * 20, bh = 5 * 20, bx = -bw / 2 + 5, by = -bh / 2;
+  board_cam.addFixedPattern(at::drawCharucoBoard(board, 40),
+                            {cv::Point2d(bx, by), cv::Point2d(bx + bw, by), cv::Point2d(bx + bw, by + bh),
+                             cv::Point2d(bx, by + bh)});
+  board_cam.open();
+  auto bf = board_cam.grab();
+  ASSERT_TRUE(bf.ok());
+  at::CameraCalibration cal;
+  cal.image_size = camera.resolution();
+  cal.camera_matrix = cv::Matx33d(cfg.focal_px, 0, 639.5, 0, cfg.focal_px, 359.5, 0, 0, 1);
+  cv::Matx33d plane = at::planeFromCharuco(bf.value().image, board, cal);
+
+  at::TrackerSettings ts;
+  ts.expected_ids = {0, 1, 2, 3};
+  at::MarkerTracker tracker(ts);
+  std::map<int, std::vector<cv::Point2d>> static_mm;
+  auto settleAndMeasure = [&](int frames) {
+    std::map<int, cv::Point2d> mean;
+    std::map<int, int> n;
+    for (int i = 0; i < frames; ++i) {
+      auto f = camera.grab();
+      EXPECT_TRUE(f.ok());
+      auto obs = tracker.process(f.value().image, f.value().index, f.value().t.mono_s);
+      if (i < frames / 2) continue;  // the stage settles during the first half
+      for (auto& o : obs.markers) {
+        cv::Point2d mm = at::applyHomography(plane, o.centre_px);
+        mean[o.id] += mm, ++n[o.id];
+        if (frames > 20) static_mm[o.id].push_back(mm);
+      }
+    }
+    for (auto& [id, m] : mean) m *= 1.0 / n[id];
+    return mean;
+  };
+  auto base = settleAndMeasure(40);  // also the static-jitter record
+  ASSERT_EQ(base.size(), 4u);
+  double ss = 0, worst = 0;
+  int count = 0;
+  for (int step = 1; step <= 8; ++step) {
+    ASSERT_TRUE(stage.moveTo(step * 1.0, 10).ok());
+    auto now = settleAndMeasure(16);
+    ASSERT_EQ(now.size(), 4u) << "step " << step;
+    for (auto& [id, p] : now) {
+      cv::Point2d d = p - base[id];
+      double e = cv::norm(d - cv::Point2d(step * 1.0, 0));  // in-plane error of the displacement
+      ss += e * e, worst = std::max(worst, e), ++count;
+    }
+  }
+  double rms = std::sqrt(ss / count);
+  double jitter = 0;
+  for (auto& [id, v] : static_mm) {
+    cv::Point2d m(0, 0);
+    for (auto& p : v) m += p * (1.0 / v.size());
+    double s = 0;
+    for (auto& p : v) s += (p - m).dot(p - m) / v.size();
+    jitter = std::max(jitter, std::sqrt(s));
+  }
+  std::printf(
+      "sim bench: displacement RMS %.4f mm, max %.4f mm over %d marker-steps; static jitter %.4f mm\n", rms,
+      worst, count, jitter);
+  EXPECT_LT(rms, 0.10);
+  EXPECT_LT(worst, 0.25);
+  EXPECT_LT(jitter, 0.02);
+}
+
+TEST(SimCamera, InjectedDropsAreTimeouts) {
+  sim::SimClock clock;
+  sim::World world(clock, {});
+  drivers::SimCameraConfig cfg;
+  cfg.width = 160, cfg.height = 120;
+  cfg.drop_probability = 0.5;
+  drivers::SimCamera cam("cam", cfg, world);
+  cam.open();
+  int drops = 0;
+  for (int i = 0; i < 40; ++i) {
+    auto f = cam.grab();
+    if (!f.ok()) {
+      EXPECT_EQ(f.error().code, drivers::Errc::kTimeout);
+      ++drops;
+    }
+  }
+  EXPECT_GT(drops, 5);
+  EXPECT_LT(drops, 35);
+}
