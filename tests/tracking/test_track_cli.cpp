@@ -1,0 +1,220 @@
+// `metabench track` end to end: the CSV interface (header, frame numbers from 0, OpenCV pixel convention) on
+// an MJPG AVI the test writes itself, millimetres, JSON, overlay, and every kind of bad input with its exit
+// code.
+#include <gtest/gtest.h>
+
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <sstream>
+
+#include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <opencv2/videoio.hpp>
+
+#include "analysis/tracking/aruco_backend.h"
+#include "sim/camera/marker_sequence.h"
+#include "tests/tracking/marker_fixtures.h"
+
+using namespace metabench;
+namespace at = analysis::tracking;
+namespace fs = std::filesystem;
+
+namespace {
+
+fs::path dir() {
+  static fs::path d = [] {
+    fs::path p = fs::temp_directory_path() / ("metabench_track_cli_" + std::to_string(::getpid()));
+    fs::create_directories(p);
+    return p;
+  }();
+  return d;
+}
+
+struct CliRun {
+  int rc;
+  std::string out, err;
+};
+
+CliRun run(const std::string& args) {
+  std::string err_file = (dir() / "stderr.txt").string();
+  std::string cmd = std::string(METABENCH_CLI) + " " + args + " 2>" + err_file;
+  CliRun r;
+  FILE* p = popen(cmd.c_str(), "r");
+  char buf[4096];
+  while (size_t n = fread(buf, 1, sizeof buf, p)) r.out.append(buf, n);
+  int status = pclose(p);
+  r.rc = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  std::ifstream e(err_file);
+  r.err.assign(std::istreambuf_iterator<char>(e), {});
+  return r;
+}
+
+void writeAvi(const fs::path& path, const std::vector<cv::Mat>& frames) {
+  cv::VideoWriter w(path.string(), cv::CAP_FFMPEG, cv::VideoWriter::fourcc('M', 'J', 'P', 'G'), 25,
+                    frames.front().size(), true);
+  ASSERT_TRUE(w.isOpened());
+  for (const auto& f : frames) {
+    cv::Mat bgr;
+    cv::cvtColor(f, bgr, cv::COLOR_GRAY2BGR);
+    w.write(bgr);
+  }
+}
+
+struct Clip {
+  fs::path path;
+  std::vector<std::vector<sim::MarkerTruth>> truth;
+};
+
+const Clip& clip() {
+  static Clip c = [] {
+    Clip c;
+    c.path = dir() / "clip.avi";
+    auto dict = at::MarkerDictionary::byName("4x4_50");
+    sim::MarkerSequenceSpec spec;
+    spec.size = {640, 360};
+    spec.ids = {0, 1, 2, 3};
+    spec.sides_px = {44};
+    spec.frames = 20;
+    spec.motion_px = 20;
+    spec.occlusion = false;
+    std::vector<cv::Mat> frames;
+    for (int i = 0; i < spec.frames; ++i) {
+      auto f = sim::renderSequenceFrame(
+          spec, [&](int id) { return dict.pattern(id); }, i);
+      frames.push_back(f.image);
+      c.truth.push_back(f.truth);
+    }
+    writeAvi(c.path, frames);
+    return c;
+  }();
+  return c;
+}
+
+std::vector<std::map<std::string, std::string>> readCsv(const fs::path& p, std::vector<std::string>* header) {
+  std::ifstream in(p);
+  std::string line;
+  std::getline(in, line);
+  std::vector<std::string> cols;
+  std::stringstream hs(line);
+  for (std::string c; std::getline(hs, c, ',');) cols.push_back(c);
+  if (header) *header = cols;
+  std::vector<std::map<std::string, std::string>> rows;
+  while (std::getline(in, line)) {
+    std::map<std::string, std::string> row;
+    std::stringstream ls(line);
+    std::string v;
+    for (size_t i = 0; i < cols.size(); ++i) {
+      if (!std::getline(ls, v, ',')) v.clear();
+      row[cols[i]] = v;
+    }
+    rows.push_back(row);
+  }
+  return rows;
+}
+
+}  // namespace
+
+TEST(TrackCli, WritesTheCsvInterfaceWithOpenCvPixelConvention) {
+  const Clip& c = clip();
+  fs::path out = dir() / "tracks.csv";
+  CliRun r = run("track " + c.path.string() + " --dictionary 4x4_50 -o " + out.string());
+  ASSERT_EQ(r.rc, 0) << r.err;
+  std::vector<std::string> header;
+  auto rows = readCsv(out, &header);
+  ASSERT_GE(header.size(), 4u);
+  EXPECT_EQ(header[0], "frame");
+  EXPECT_NE(std::find(header.begin(), header.end(), "marker_id"), header.end());
+  EXPECT_NE(std::find(header.begin(), header.end(), "x_px"), header.end());
+  EXPECT_NE(std::find(header.begin(), header.end(), "y_px"), header.end());
+  ASSERT_EQ(rows.size(), 20u * 4u);  // every marker in every frame
+  double worst = 0;
+  long min_frame = 1 << 30, max_frame = -1;
+  for (const auto& row : rows) {
+    long frame = std::stol(row.at("frame"));
+    int id = std::stoi(row.at("marker_id"));
+    min_frame = std::min(min_frame, frame), max_frame = std::max(max_frame, frame);
+    for (const auto& t : c.truth[frame]) {
+      if (t.id != id) continue;
+      cv::Point2d p(std::stod(row.at("x_px")), std::stod(row.at("y_px")));
+      worst = std::max(worst, cv::norm(p - t.centre_px));
+    }
+    EXPECT_TRUE(row.at("x_mm").empty());  // no scale given
+  }
+  EXPECT_EQ(min_frame, 0);
+  EXPECT_EQ(max_frame, 19);
+  EXPECT_LT(worst, 0.15);  // a half-pixel convention slip would be ~0.7 px here
+}
+
+TEST(TrackCli, MillimetresJsonAndOverlay) {
+  const Clip& c = clip();
+  fs::path out = dir() / "mm.csv", png = dir() / "overlay.png";
+  CliRun r = run("--json track " + c.path.string() + " --marker-size-mm 11 --overlay " + png.string() +
+                 " -o " + out.string());
+  ASSERT_EQ(r.rc, 0) << r.err;
+  auto j = nlohmann::json::parse(r.out);
+  EXPECT_EQ(j["frames"], 20);
+  EXPECT_EQ(j["scale"], "marker-size");
+  EXPECT_TRUE(j["complete"].get<bool>());
+  double mm_per_px = j["mm_per_px"];
+  EXPECT_NEAR(mm_per_px, 11.0 / 44, 0.02 * 11.0 / 44);  // sides vary a little with the perspective
+  for (const auto& row : readCsv(out, nullptr))
+    EXPECT_NEAR(std::stod(row.at("x_mm")), std::stod(row.at("x_px")) * mm_per_px, 1e-3);
+  cv::Mat img = cv::imread(png.string());
+  ASSERT_FALSE(img.empty());
+  EXPECT_EQ(img.size(), cv::Size(640, 360));
+}
+
+TEST(TrackCli, BadInputIsNamedAndNothingIsPassedOffAsComplete) {
+  const Clip& c = clip();
+  fs::path out = dir() / "bad.csv";
+  CliRun missing = run("track " + (dir() / "nope.avi").string() + " -o " + out.string());
+  EXPECT_EQ(missing.rc, 2);
+  EXPECT_NE(missing.err.find("nope.avi"), std::string::npos) << missing.err;
+
+  CliRun dict = run("track " + c.path.string() + " --dictionary 3x3_9 -o " + out.string());
+  EXPECT_EQ(dict.rc, 2);
+  EXPECT_NE(dict.err.find("unknown marker dictionary '3x3_9'"), std::string::npos) << dict.err;
+
+  std::ofstream(dir() / "corrupt.yml")
+      << "%YAML:1.0\n---\nformat: metabench-camera-calibration-1\ncamera_matrix: 7\n";
+  CliRun cal = run("track " + c.path.string() + " --calibration " + (dir() / "corrupt.yml").string() +
+                   " -o " + out.string());
+  EXPECT_EQ(cal.rc, 2);
+  EXPECT_NE(cal.err.find("corrupt.yml"), std::string::npos) << cal.err;
+  CliRun nocal = run("track " + c.path.string() + " --calibration " + (dir() / "absent.yml").string() +
+                     " -o " + out.string());
+  EXPECT_EQ(nocal.rc, 2);
+
+  std::ofstream(dir() / "junk.avi") << "not a video at all";
+  CliRun junk = run("track " + (dir() / "junk.avi").string() + " -o " + out.string());
+  EXPECT_EQ(junk.rc, 2);
+  EXPECT_NE(junk.err.find("junk.avi"), std::string::npos) << junk.err;
+
+  // A video without markers: an error, and no CSV that looks like a result.
+  writeAvi(dir() / "blank.avi", std::vector<cv::Mat>(5, cv::Mat(240, 320, CV_8UC1, cv::Scalar(128))));
+  CliRun blank = run("track " + (dir() / "blank.avi").string() + " -o " + out.string());
+  EXPECT_EQ(blank.rc, 3);
+  EXPECT_NE(blank.err.find("no markers"), std::string::npos) << blank.err;
+  EXPECT_FALSE(fs::exists(out));
+  EXPECT_EQ(run("track " + c.path.string() + " --dictionary 5x5_50 -o " + out.string()).rc, 3);
+  EXPECT_FALSE(fs::exists(out));
+}
+
+TEST(TrackCli, DuplicateIdsAreWarnedAbout) {
+  auto dict = at::MarkerDictionary::byName("4x4_50");
+  cv::Mat img = sim::renderPatterns({480, 320},
+                                    {trackingtest::arucoAt(dict, 2, {120, 150}, 48, 0),
+                                     trackingtest::arucoAt(dict, 2, {360, 150}, 48, 0.2),
+                                     trackingtest::arucoAt(dict, 5, {240, 250}, 40, 0)},
+                                    {})
+                    .image;
+  writeAvi(dir() / "dup.avi", std::vector<cv::Mat>(3, img));
+  fs::path out = dir() / "dup.csv";
+  CliRun r = run("track " + (dir() / "dup.avi").string() + " -o " + out.string());
+  EXPECT_EQ(r.rc, 0) << r.err;
+  EXPECT_NE(r.err.find("duplicate marker id 2"), std::string::npos) << r.err;
+  for (const auto& row : readCsv(out, nullptr)) EXPECT_EQ(row.at("marker_id"), "5");
+}
