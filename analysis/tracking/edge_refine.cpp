@@ -42,6 +42,7 @@ struct EdgeSample {
   bool valid = false;
   double offset = 0;  // step location along the outward normal (px), relative to the current line
   double lo = 0, hi = 0;
+  double trapezoid = 0;  // trapezoid sum of the profile over the integration window
 };
 
 // y = alpha + beta * t through the samples, robust to a minority of outliers: the best of a few two-point
@@ -168,16 +169,22 @@ RefinedMarker refineMarkerEdges(const cv::Mat& grey, const std::array<cv::Point2
       cv::Point2d n(-d.y, d.x);
       if (n.dot((a + b) * 0.5 - centroid) < 0) n = -n;
       const double margin = level_s + 2.0;
-      const int count = static_cast<int>(std::floor(len - 2 * margin)) + 1;
+      // One sample per pixel of edge, at most kMaxSamples (beyond that the line is noise-limited by the
+      // profile, not by the count, and time grows with the marker).
+      constexpr int kMaxSamples = 48;
+      const double usable = len - 2 * margin;
+      const int count = std::min(kMaxSamples, static_cast<int>(std::floor(usable)) + 1);
       if (count < 5) {
         out.reject_reason = "marker too small for edge sampling";
         return out;
       }
-      const double t0 = 0.5 * (len - (count - 1));
+      const double stride = count > 1 ? std::max(1.0, usable / (count - 1)) : 1.0;
+      const double t0 = 0.5 * (len - (count - 1) * stride);
       std::vector<EdgeSample> samples(count);
+      const int j0 = half - static_cast<int>(std::round(level_s / h)), j1 = 2 * half - j0;
       for (int k = 0; k < count; ++k) {
         EdgeSample& s = samples[k];
-        s.t = t0 + k;
+        s.t = t0 + k * stride;
         cv::Point2d base = a + s.t * d;
         if (coarse) {
           // Strongest dark-to-light step along the outward normal.
@@ -208,6 +215,8 @@ RefinedMarker refineMarkerEdges(const cv::Mat& grey, const std::array<cv::Point2
             cv::Point2d p = base + ((j - half) * h) * n;
             prof[j] = sampleBilinear(grey, p.x, p.y);
           }
+          s.trapezoid = 0;
+          for (int j = j0; j <= j1; ++j) s.trapezoid += (j == j0 || j == j1) ? 0.5 * prof[j] : prof[j];
           s.lo = (prof[0] + prof[1] + prof[2]) / 3;
           s.hi = (prof[nprof - 1] + prof[nprof - 2] + prof[nprof - 3]) / 3;
           s.valid = s.hi - s.lo >= cfg.min_contrast;
@@ -243,20 +252,9 @@ RefinedMarker refineMarkerEdges(const cv::Mat& grey, const std::array<cv::Point2
         all_lo.push_back(lo_med), all_hi.push_back(hi_med);
         for (auto& s : samples) {
           if (!s.valid) continue;
-          // Re-read the profile (kept short: recomputing is cheaper than storing every profile).
-          cv::Point2d base = a + s.t * d;
-          for (int j = 0; j < nprof; ++j) {
-            cv::Point2d p = base + ((j - half) * h) * n;
-            prof[j] = sampleBilinear(grey, p.x, p.y);
-          }
           double lo = la + lb * s.t, hi = ha + hb * s.t, dl = hi - lo;
           // Integrate the normalised profile over [-level_s, +level_s]: for a step at e it is level_s - e.
-          const int j0 = half - static_cast<int>(std::round(level_s / h)), j1 = 2 * half - j0;
-          double area = 0;
-          for (int j = j0; j <= j1; ++j) {
-            double f = (prof[j] - lo) / dl;
-            area += (j == j0 || j == j1) ? 0.5 * f : f;
-          }
+          double area = (s.trapezoid - lo * (j1 - j0)) / dl;
           area *= h;
           double extent = (j1 - half) * h;
           s.offset = extent - area;

@@ -150,8 +150,18 @@ FrameObservations MarkerTracker::process(const cv::Mat& image, long long frame, 
     last_full_search_ = frame;
     out.full_search = true;
     std::map<int, std::vector<DetectedMarker>> by_id;
-    for (const auto& det : full_detector_.detect(grey))
-      if (wanted(det.id)) by_id[det.id].push_back(det);
+    for (const auto& det : full_detector_.detect(grey)) {
+      if (!wanted(det.id)) continue;
+      // detectMarkers can report one small marker twice (from two threshold windows): keep one of a pair that
+      // overlaps; only instances at different places are duplicates.
+      auto& list = by_id[det.id];
+      cv::Point2d c = quadCentre(toDouble(det.corners));
+      double side = cv::norm(det.corners[1] - det.corners[0]);
+      bool same = std::any_of(list.begin(), list.end(), [&](const DetectedMarker& o) {
+        return cv::norm(quadCentre(toDouble(o.corners)) - c) < 0.5 * side;
+      });
+      if (!same) list.push_back(det);
+    }
     for (auto& [id, dets] : by_id) {
       if (dets.size() > 1) {
         out.warnings.push_back("duplicate marker id " + std::to_string(id) + ": " +

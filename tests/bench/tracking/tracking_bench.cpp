@@ -215,8 +215,13 @@ void runScenario(const Scenario& sc, const std::string& dir) {
       std::printf("\n");
     }
   }
-  double sub = pct(st[1].ms, 0.5), ours = pct(st.back().ms, 0.5);
-  std::printf("speed-up over opencv-subpix (median): %.2fx; rms ratio: %.2f\n", sub / ours,
+  auto mean = [](const std::vector<double>& v) {
+    double s = 0;
+    for (double x : v) s += x / v.size();
+    return s;
+  };
+  std::printf("speed-up over opencv-subpix: %.2fx (mean ms/frame), %.2fx (median); rms ratio: %.2f\n",
+              mean(st[1].ms) / mean(st.back().ms), pct(st[1].ms, 0.5) / pct(st.back().ms, 0.5),
               rms(st.back().err) / std::max(1e-12, rms(st[1].err)));
 }
 
