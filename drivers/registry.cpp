@@ -22,9 +22,9 @@ const std::vector<DriverEntry>& driverTable() {
       {"sim-gauge", DeviceKind::kForceGauge, "simulated force gauge reading the virtual specimen", &createSimGauge},
       {"sim-stage", DeviceKind::kLinearStage, "simulated linear stage with acceleration limits and latency",
        &createSimStage},
-      {"video", DeviceKind::kCamera, "OpenCV VideoCapture camera: V4L2 device, video file, image sequence or stream URL",
+      {"video", DeviceKind::kCamera, "OpenCV VideoCapture: V4L2 device, file, image sequence, stream URL",
        &createVideoCamera},
-      {"sim-camera", DeviceKind::kCamera, "simulated camera rendering ArUco markers that ride on the sim stage",
+      {"sim-camera", DeviceKind::kCamera, "simulated camera rendering ArUco markers riding on the sim stage",
        &createSimCamera},
   };
   return table;

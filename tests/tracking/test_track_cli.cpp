@@ -218,3 +218,22 @@ TEST(TrackCli, DuplicateIdsAreWarnedAbout) {
   EXPECT_NE(r.err.find("duplicate marker id 2"), std::string::npos) << r.err;
   for (const auto& row : readCsv(out, nullptr)) EXPECT_EQ(row.at("marker_id"), "5");
 }
+
+// A recording cut off mid-file: the rows read so far go to "<output>.partial" with exit code 4, never to the
+// requested name.
+TEST(TrackCli, TruncatedVideoGivesPartialOutputOnly) {
+  const Clip& c = clip();
+  std::ifstream in(c.path, std::ios::binary);
+  std::string bytes((std::istreambuf_iterator<char>(in)), {});
+  fs::path cut = dir() / "cut.avi";
+  std::ofstream(cut, std::ios::binary) << bytes.substr(0, bytes.size() / 2);
+  fs::path out = dir() / "cut.csv";
+  CliRun r = run("track " + cut.string() + " -o " + out.string());
+  EXPECT_EQ(r.rc, 4) << r.err;
+  EXPECT_FALSE(fs::exists(out));
+  EXPECT_TRUE(fs::exists(out.string() + ".partial"));
+  EXPECT_NE(r.err.find("partial"), std::string::npos) << r.err;
+  auto rows = readCsv(out.string() + ".partial", nullptr);
+  EXPECT_GT(rows.size(), 0u);
+  EXPECT_LT(rows.size(), 20u * 4u);
+}

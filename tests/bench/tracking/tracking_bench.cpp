@@ -2,7 +2,7 @@
 // sequences (rendered, optionally MJPG-compressed through cv::VideoWriter). Single thread, all methods timed
 // interleaved frame by frame in the same process, so machine drift hits them alike.
 //
-//   tracking_bench [--frames N] [--scenario baseline|sizes|noisy|lossless|all] [--keep DIR]
+//   tracking_bench [--frames N] [--scenario baseline|sizes|noisy|lossless|bench-mm|all] [--keep DIR]
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -17,9 +17,15 @@
 #include <opencv2/videoio.hpp>
 
 #include "analysis/tracking/aruco_backend.h"
+#include "analysis/tracking/calibration.h"
 #include "analysis/tracking/edge_refine.h"
 #include "analysis/tracking/tracker.h"
+#include "config/section.h"
+#include "drivers/camera/sim_camera.h"
+#include "drivers/linear_stage.h"
+#include "drivers/registry.h"
 #include "sim/camera/marker_sequence.h"
+#include "sim/world.h"
 
 using namespace metabench;
 namespace at = metabench::analysis::tracking;
@@ -225,6 +231,93 @@ void runScenario(const Scenario& sc, const std::string& dir) {
               rms(st.back().err) / std::max(1e-12, rms(st[1].err)));
 }
 
+// The simulated bench: markers on the stage carriage, the stage moved in known steps, positions in mm through
+// a plane homography from a rendered ChArUco board on the plane. Reports displacement error and static
+// jitter.
+void runBenchMm(int steps) {
+  sim::SimClock clock;
+  sim::World world(clock, {.frame_compliance_mm_per_n = 0, .seed = 3});
+  drivers::DriverContext ctx{clock, &world};
+  auto sopts =
+      config::Section::parse("driver='sim-stage'\nmin_mm = 0\nmax_mm = 50\nmax_speed_mm_s = 20\n", "bench");
+  auto stage_dev = drivers::createDevice({"stage", "sim-stage", sopts}, ctx);
+  auto& stage = dynamic_cast<drivers::LinearStage&>(*stage_dev);
+  stage.open();
+  drivers::SimCameraConfig cfg;
+  cfg.marker_size_mm = 12;  // 42 px at 3.5 px/mm
+  cfg.markers = {{0, -45, -25, true}, {1, -15, 25, true}, {2, 15, -25, true}, {3, 45, 25, true},
+                 {4, -30, 0, true},   {5, 30, 0, true},   {6, 0, 40, true}};
+  cfg.tilt_deg = 8;
+  cfg.view_x_mm = 10;
+  cfg.render.noise_sigma = 2.5;
+  drivers::SimCamera camera("camera", cfg, world);
+  camera.open();
+  drivers::SimCameraConfig bcfg = cfg;
+  bcfg.markers.clear();
+  drivers::SimCamera board_cam("board", bcfg, world);
+  at::CharucoBoardSpec board{
+      .squares_x = 9, .squares_y = 7, .square_mm = 20, .marker_mm = 15, .dictionary = "5x5_100"};
+  const double bw = 9 * 20, bh = 7 * 20, bx = -bw / 2 + 10, by = -bh / 2;
+  board_cam.addFixedPattern(at::drawCharucoBoard(board, 40),
+                            {cv::Point2d(bx, by), cv::Point2d(bx + bw, by), cv::Point2d(bx + bw, by + bh),
+                             cv::Point2d(bx, by + bh)});
+  board_cam.open();
+  at::CameraCalibration cal;
+  cal.image_size = camera.resolution();
+  cal.camera_matrix = cv::Matx33d(cfg.focal_px, 0, 639.5, 0, cfg.focal_px, 359.5, 0, 0, 1);
+  cv::Matx33d plane = at::planeFromCharuco(board_cam.grab().value().image, board, cal);
+  at::TrackerSettings ts;
+  for (auto& m : cfg.markers) ts.expected_ids.insert(m.id);
+  at::MarkerTracker tracker(ts);
+  std::map<int, std::vector<cv::Point2d>> jitter_mm;
+  auto measure = [&](int frames, bool record) {
+    std::map<int, cv::Point2d> sum;
+    std::map<int, int> n;
+    for (int i = 0; i < frames; ++i) {
+      auto f = camera.grab();
+      auto obs = tracker.process(f.value().image, f.value().index, f.value().t.mono_s);
+      if (i < frames / 2) continue;
+      for (auto& o : obs.markers) {
+        cv::Point2d mm = at::applyHomography(plane, o.centre_px);
+        sum[o.id] += mm, ++n[o.id];
+        if (record) jitter_mm[o.id].push_back(mm);
+      }
+    }
+    for (auto& [id, v] : sum) v *= 1.0 / n[id];
+    return sum;
+  };
+  auto base = measure(60, true);
+  double ss = 0, worst = 0;
+  int count = 0, missing = 0;
+  const double step_mm = 1.5;
+  for (int k = 1; k <= steps; ++k) {
+    if (!stage.moveTo(k * step_mm, 10).ok()) break;
+    auto now = measure(16, false);
+    missing += static_cast<int>(cfg.markers.size() - now.size());
+    for (auto& [id, p] : now) {
+      double e = cv::norm(p - base[id] - cv::Point2d(k * step_mm, 0));
+      ss += e * e, worst = std::max(worst, e), ++count;
+    }
+  }
+  double jitter = 0;
+  for (auto& [id, v] : jitter_mm) {
+    cv::Point2d m(0, 0);
+    for (auto& p : v) m += p * (1.0 / v.size());
+    double s2 = 0;
+    for (auto& p : v) s2 += (p - m).dot(p - m) / v.size();
+    jitter = std::max(jitter, std::sqrt(s2));
+  }
+  std::printf(
+      "\n== bench-mm: sim stage, %zu markers of %.0f mm (%.0f px), %.2f px/mm, tilt %.0f deg, noise %.1f "
+      "==\n",
+      cfg.markers.size(), cfg.marker_size_mm, cfg.marker_size_mm * cfg.focal_px / cfg.distance_mm,
+      cfg.focal_px / cfg.distance_mm, cfg.tilt_deg, cfg.render.noise_sigma);
+  std::printf(
+      "%d steps of %.1f mm: displacement error RMS %.4f mm, max %.4f mm over %d marker-steps (%d missing); "
+      "static jitter (worst marker, 30 frames) %.4f mm\n",
+      steps, step_mm, std::sqrt(ss / std::max(1, count)), worst, count, missing, jitter);
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -242,9 +335,10 @@ int main(int argc, char** argv) {
     else if (a == "--verbose")
       g_verbose = true;
     else {
-      std::fprintf(stderr,
-                   "usage: tracking_bench [--frames N] [--scenario baseline|sizes|noisy|lossless|all] "
-                   "[--keep DIR]\n");
+      std::fprintf(
+          stderr,
+          "usage: tracking_bench [--frames N] [--scenario baseline|sizes|noisy|lossless|bench-mm|all] "
+          "[--keep DIR]\n");
       return 2;
     }
   }
@@ -284,6 +378,7 @@ int main(int argc, char** argv) {
   }
   for (auto& s : all)
     if (which == "all" || which == s.name) runScenario(s, dir);
+  if (which == "all" || which == "bench-mm") runBenchMm(20);
   if (keep.empty()) std::filesystem::remove_all(dir);
   return 0;
 }
