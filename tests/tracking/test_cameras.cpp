@@ -291,3 +291,29 @@ TEST(SimCamera, InjectedDropsAreTimeouts) {
   EXPECT_GT(drops, 5);
   EXPECT_LT(drops, 35);
 }
+
+// A stream source runs the reader thread that keeps only the newest frame: indices increase (gaps are dropped
+// frames), and the end of the stream is an I/O error, not a hang.
+TEST(VideoCamera, StreamSourceKeepsNewestFrameAndReportsTheEnd) {
+  sourceFrames();
+  sim::RealClock clock;
+  std::string url = "file://" + (tempDir() / "clip.avi").string();
+  ASSERT_EQ(drivers::classifyVideoSource(url), drivers::VideoSourceKind::kStream);
+  drivers::VideoCamera cam("cam", {.source = url, .timeout_s = 2.0}, clock);
+  cam.open();
+  long long last = -1;
+  int got = 0;
+  for (int i = 0; i < 40; ++i) {
+    auto f = cam.grab();
+    if (!f.ok()) {
+      EXPECT_EQ(f.error().code, drivers::Errc::kIo) << f.error().describe();
+      break;
+    }
+    EXPECT_GT(f.value().index, last);
+    last = f.value().index;
+    ++got;
+  }
+  EXPECT_GE(got, 1);
+  EXPECT_LE(last, 11);
+  cam.close();
+}

@@ -165,6 +165,16 @@ TEST(TrackCli, MillimetresJsonAndOverlay) {
   cv::Mat img = cv::imread(png.string());
   ASSERT_FALSE(img.empty());
   EXPECT_EQ(img.size(), cv::Size(640, 360));
+
+  fs::path avi = dir() / "overlay.avi";
+  CliRun v =
+      run("track " + c.path.string() + " --overlay " + avi.string() + " -o " + (dir() / "v.csv").string());
+  ASSERT_EQ(v.rc, 0) << v.err;
+  cv::VideoCapture cap(avi.string());
+  ASSERT_TRUE(cap.isOpened());
+  int frames = 0;
+  for (cv::Mat f; cap.read(f);) ++frames;
+  EXPECT_EQ(frames, 20);
 }
 
 TEST(TrackCli, BadInputIsNamedAndNothingIsPassedOffAsComplete) {
