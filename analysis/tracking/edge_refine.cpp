@@ -43,6 +43,8 @@ struct EdgeSample {
   double offset = 0;  // step location along the outward normal (px), relative to the current line
   double lo = 0, hi = 0;
   double trapezoid = 0;  // trapezoid sum of the profile over the integration window
+  // Extremes of the profile away from the step (|s| >= 2 px): what lies there must be plain ink or paper.
+  double in_min = 0, in_max = 0, out_min = 0, out_max = 0;
 };
 
 // y = alpha + beta * t through the samples, robust to a minority of outliers: the best of a few two-point
@@ -51,9 +53,10 @@ struct LineFit {
   double alpha = 0, beta = 0;
   int inliers = 0;
   double rms = 0;
+  double t_first = 0, t_last = 0;  // extent of the inliers along the edge
 };
 
-LineFit robustLine(const std::vector<EdgeSample>& s, double tol) {
+LineFit robustLine(const std::vector<EdgeSample>& s, double tol) {  // tol: starting inlier band (px)
   std::vector<int> idx;
   for (int i = 0; i < static_cast<int>(s.size()); ++i)
     if (s[i].valid) idx.push_back(i);
@@ -84,9 +87,19 @@ LineFit robustLine(const std::vector<EdgeSample>& s, double tol) {
       if (c > bestCount) bestCount = c, bestA = a, bestB = b;
     }
   }
-  // Least squares on the inliers, twice (the inlier set can grow once the line settles).
+  // Least squares on the inliers, twice (the inlier set can grow once the line settles); then twice more with
+  // the tolerance narrowed to the samples' own scatter, so that a run of samples biased by something next to
+  // the edge (an occluder's corner) cannot tilt the line while staying inside the wide starting tolerance.
   double a = bestA, b = bestB;
-  for (int round = 0; round < 2; ++round) {
+  for (int round = 0; round < 4; ++round) {
+    if (round == 2) {
+      std::vector<double> res;
+      for (int i : idx) {
+        double r = std::abs(s[i].offset - (a + b * s[i].t));
+        if (r <= tol) res.push_back(r);
+      }
+      if (res.size() >= 5) tol = std::clamp(3.5 * 1.4826 * median(res), 0.4 * tol, tol);
+    }
     double sw = 0, st = 0, sy = 0, stt = 0, sty = 0;
     for (int i : idx) {
       double r = s[i].offset - (a + b * s[i].t);
@@ -105,6 +118,11 @@ LineFit robustLine(const std::vector<EdgeSample>& s, double tol) {
     if (std::abs(r) <= tol) ++best.inliers, ss += r * r;
   }
   best.rms = best.inliers > 0 ? std::sqrt(ss / best.inliers) : 0;
+  best.t_first = 1e300, best.t_last = -1e300;
+  for (int i : idx) {
+    if (std::abs(s[i].offset - (a + b * s[i].t)) > tol) continue;
+    best.t_first = std::min(best.t_first, s[i].t), best.t_last = std::max(best.t_last, s[i].t);
+  }
   return best;
 }
 
@@ -217,6 +235,12 @@ RefinedMarker refineMarkerEdges(const cv::Mat& grey, const std::array<cv::Point2
           }
           s.trapezoid = 0;
           for (int j = j0; j <= j1; ++j) s.trapezoid += (j == j0 || j == j1) ? 0.5 * prof[j] : prof[j];
+          s.in_min = s.out_min = 1e9, s.in_max = s.out_max = -1e9;
+          const int flat = static_cast<int>(std::ceil(2.0 / h));
+          for (int j = 0; j <= half - flat; ++j)
+            s.in_min = std::min(s.in_min, prof[j]), s.in_max = std::max(s.in_max, prof[j]);
+          for (int j = half + flat; j < nprof; ++j)
+            s.out_min = std::min(s.out_min, prof[j]), s.out_max = std::max(s.out_max, prof[j]);
           s.lo = (prof[0] + prof[1] + prof[2]) / 3;
           s.hi = (prof[nprof - 1] + prof[nprof - 2] + prof[nprof - 3]) / 3;
           s.valid = s.hi - s.lo >= cfg.min_contrast;
@@ -253,6 +277,14 @@ RefinedMarker refineMarkerEdges(const cv::Mat& grey, const std::array<cv::Point2
         for (auto& s : samples) {
           if (!s.valid) continue;
           double lo = la + lb * s.t, hi = ha + hb * s.t, dl = hi - lo;
+          // Something that is neither ink nor paper within the window (an occluder's edge next to the
+          // marker's) would bias the integral: such samples are left out.
+          const double flat_tol = 0.15 * dl;
+          if (s.in_max > lo + flat_tol || s.in_min < lo - flat_tol || s.out_min < hi - flat_tol ||
+              s.out_max > hi + flat_tol) {
+            s.valid = false;
+            continue;
+          }
           // Integrate the normalised profile over [-level_s, +level_s]: for a step at e it is level_s - e.
           double area = (s.trapezoid - lo * (j1 - j0)) / dl;
           area *= h;
@@ -268,6 +300,13 @@ RefinedMarker refineMarkerEdges(const cv::Mat& grey, const std::array<cv::Point2
       if (!coarse) {
         worst_support = std::min(worst_support, support);
         worst_rms = std::max(worst_rms, fit.rms);
+      }
+      // Both ends of every edge must be seen: a corner under an occluder would only be extrapolated.
+      const double span = samples.back().t - samples.front().t;
+      if (!coarse && fit.inliers > 0 &&
+          (fit.t_first - samples.front().t > 0.12 * span || samples.back().t - fit.t_last > 0.12 * span)) {
+        out.reject_reason = "edge " + std::to_string(e) + ": one end is not seen (corner covered?)";
+        return out;
       }
       if (support < cfg.min_edge_support) {
         out.reject_reason = "edge " + std::to_string(e) + ": only " +
@@ -355,6 +394,69 @@ RefinedMarker refineMarkerEdges(const cv::Mat& grey, const std::array<cv::Point2
                             " px off one cell wide (covered by something light?)";
         return out;
       }
+    }
+  }
+  // Every boundary between two cells of different colour must lie where the outline's homography puts it. An
+  // outline with one edge pulled onto an occluder's margin maps the inner grid up to a cell off on that side.
+  if (pattern_ != nullptr) {
+    const int g = grid_cells;
+    std::vector<double> lo_v = all_lo, hi_v = all_hi;
+    const double ink = median(lo_v), paper = median(hi_v);
+    std::array<cv::Point2f, 4> src = {cv::Point2f(0, 0), cv::Point2f(1, 0), cv::Point2f(1, 1),
+                                      cv::Point2f(0, 1)};
+    std::array<cv::Point2f, 4> dst;
+    for (int i = 0; i < 4; ++i) dst[i] = cv::Point2f(static_cast<float>(c[i].x), static_cast<float>(c[i].y));
+    const cv::Matx33d hm = cv::getPerspectiveTransform(src.data(), dst.data());
+    auto map = [&](double u, double v) {
+      double w = hm(2, 0) * u + hm(2, 1) * v + hm(2, 2);
+      return cv::Point2d((hm(0, 0) * u + hm(0, 1) * v + hm(0, 2)) / w,
+                         (hm(1, 0) * u + hm(1, 1) * v + hm(1, 2)) / w);
+    };
+    double side_now = 0;
+    for (int i = 0; i < 4; ++i) side_now += cv::norm(c[(i + 1) % 4] - c[i]) / 4;
+    const double cell_now = side_now / g;
+    const double ext = std::clamp(0.4 * cell_now, 1.0, 4.0);
+    const int hs = static_cast<int>(std::round(ext / h));
+    const double tol = std::max(0.3, 0.08 * cell_now);
+    int checked = 0, agree = 0;
+    auto check = [&](cv::Point2d base,
+                     cv::Point2d dir) {  // dir: unit, pointing from the dark cell to the light one
+      cv::Point2d p0 = base - ((hs + 1) * h) * dir, p1 = base + ((hs + 1) * h) * dir;
+      if (!insideForSampling(grey, p0) || !insideForSampling(grey, p1)) return;
+      double area = 0;
+      for (int j = -hs; j <= hs; ++j) {
+        cv::Point2d p = base + (j * h) * dir;
+        double v = (sampleBilinear(grey, p.x, p.y) - ink) / (paper - ink);
+        area += (j == -hs || j == hs) ? 0.5 * v : v;
+      }
+      double dev = hs * h - area * h;
+      ++checked;
+      agree += std::abs(dev) <= tol;
+    };
+    for (int r = 0; r < g; ++r) {
+      for (int q = 0; q + 1 < g; ++q) {
+        // Vertical boundary between (r, q) and (r, q + 1); horizontal one between (q, r) and (q + 1, r).
+        for (int orient = 0; orient < 2; ++orient) {
+          bool a_white = (orient == 0 ? pattern_->at<uchar>(r, q) : pattern_->at<uchar>(q, r)) >= 128;
+          bool b_white = (orient == 0 ? pattern_->at<uchar>(r, q + 1) : pattern_->at<uchar>(q + 1, r)) >= 128;
+          if (a_white == b_white) continue;
+          for (double f = 0.3; f <= 0.71; f += 0.2) {
+            double bu = orient == 0 ? (q + 1.0) / g : (r + f) / g;
+            double bv = orient == 0 ? (r + f) / g : (q + 1.0) / g;
+            cv::Point2d base = map(bu, bv);
+            double eps = 0.25 / g;
+            cv::Point2d step =
+                orient == 0 ? map(bu + eps, bv) - map(bu - eps, bv) : map(bu, bv + eps) - map(bu, bv - eps);
+            step *= 1.0 / cv::norm(step);
+            check(base, a_white ? -step : step);
+          }
+        }
+      }
+    }
+    if (checked >= 6 && agree < 0.8 * checked) {
+      out.reject_reason = "inner cell boundaries off the outline's grid (" + std::to_string(checked - agree) +
+                          " of " + std::to_string(checked) + "): partly covered?";
+      return out;
     }
   }
   if (worst_rms > cfg.max_line_rms_px) {

@@ -79,7 +79,9 @@ TEST(MarkerTracker, ReacquiresAMarkerThatLeftAndCameBackElsewhere) {
     auto f = sim::renderPatterns({640, 400}, scene, o);
     auto got = byId(tracker.process(f.image, i, 0));
     EXPECT_EQ(got.count(1), 1u) << "frame " << i;
-    if (!present) EXPECT_EQ(got.count(2), 0u) << "frame " << i;
+    if (!present) {
+      EXPECT_EQ(got.count(2), 0u) << "frame " << i;
+    }
     if (present && i >= 15 && got.count(2) && first_back < 0) {
       first_back = i;
       EXPECT_LT(cv::norm(got[2].centre_px - f.truth[1].centre_px), 0.1);
@@ -136,3 +138,63 @@ TEST(MarkerTracker, BadSettingsAndFramesAreRefused) {
   EXPECT_THROW(tracker.process(cv::Mat(120, 100, CV_8UC1, cv::Scalar(90)), 1, 0), std::invalid_argument);
   EXPECT_THROW(tracker.process(cv::Mat(100, 100, CV_16UC1), 2, 0), std::invalid_argument);
 }
+
+namespace {
+
+struct OccluderCase {
+  const char* name;
+  int grey;          // the occluder's grey level (paper-like or ink-like)
+  double angle_rad;  // the occluder's rotation against the marker
+};
+
+class OccludedMarker : public ::testing::TestWithParam<OccluderCase> {};
+
+}  // namespace
+
+// A patch sweeps across a marker from the right, edge by edge, in sub-pixel steps: in every position the
+// marker is either reported within 0.2 px of the truth or not at all.
+TEST_P(OccludedMarker, IsMissingOrRightNeverWrong) {
+  const OccluderCase oc = GetParam();
+  auto dict = at::MarkerDictionary::byName("4x4_50");
+  int reported = 0, wrong = 0, positions = 0;
+  double worst = 0;
+  for (double reach = 0; reach <= 40; reach += 1.37) {
+    at::MarkerTracker tracker({});  // fresh: every position is a first detection
+    sim::PlanarPattern marker = trackingtest::arucoAt(dict, 8, {150.3, 120.6}, 56, 0.15);
+    sim::PlanarPattern patch;
+    patch.cells = cv::Mat(1, 1, CV_8UC1, cv::Scalar(oc.grey >= 128 ? 255 : 0));
+    patch.paper = oc.grey, patch.ink = oc.grey;
+    patch.quiet_zone_cells = 0;
+    const double left =
+        150.3 + 28 + 12 - reach;  // the patch's left edge, from clear of the margin to deep inside
+    const double c = std::cos(oc.angle_rad), s = std::sin(oc.angle_rad);
+    const cv::Point2d o(left, 120.6);
+    const double w = 80, h = 120;
+    const double ux[4] = {0, w, w, 0}, uy[4] = {-h / 2, -h / 2, h / 2, h / 2};
+    for (int i = 0; i < 4; ++i)
+      patch.corners_px[i] = o + cv::Point2d(c * ux[i] - s * uy[i], s * ux[i] + c * uy[i]);
+    sim::RenderOptions ro;
+    ro.seed = 40 + positions;
+    auto f = sim::renderPatterns({320, 240}, {marker, patch}, ro);
+    auto got = byId(tracker.process(f.image, 0, 0));
+    ++positions;
+    if (!got.count(8)) continue;
+    ++reported;
+    double e = cv::norm(got[8].centre_px - f.truth[0].centre_px);
+    worst = std::max(worst, e);
+    if (e > 0.2) ++wrong;
+  }
+  std::printf("%s occluder: %d of %d positions reported, worst error %.3f px\n", oc.name, reported, positions,
+              worst);
+  EXPECT_EQ(wrong, 0);
+  EXPECT_GT(reported, 0);          // clear of the marker it is found ...
+  EXPECT_LT(reported, positions);  // ... and deep inside it is not
+}
+
+INSTANTIATE_TEST_SUITE_P(Occluders, OccludedMarker,
+                         ::testing::Values(OccluderCase{"light", 235, 0.0},
+                                           OccluderCase{"light_tilted", 235, 0.25},
+                                           OccluderCase{"dark", 20, 0.0},
+                                           OccluderCase{"dark_tilted", 20, -0.2},
+                                           OccluderCase{"grey", 128, 0.1}),
+                         [](const auto& info) { return std::string(info.param.name); });
