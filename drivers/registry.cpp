@@ -1,6 +1,8 @@
 // The driver table. Adding a driver: a folder, one line here, one CMake line, its tests.
 #include "drivers/registry.h"
 
+#include "drivers/camera/sim_camera.h"
+#include "drivers/camera/video_camera.h"
 #include "drivers/sim/sim_gauge.h"
 #include "drivers/sim/sim_stage.h"
 #if defined(METABENCH_WITH_SERIAL)
@@ -21,12 +23,9 @@ namespace metabench::drivers {
 
 const char* deviceKindName(DeviceKind kind) {
   switch (kind) {
-    case DeviceKind::kForceGauge:
-      return "force-gauge";
-    case DeviceKind::kLinearStage:
-      return "linear-stage";
-    case DeviceKind::kCamera:
-      return "camera";
+    case DeviceKind::kForceGauge: return "force-gauge";
+    case DeviceKind::kLinearStage: return "linear-stage";
+    case DeviceKind::kCamera: return "camera";
   }
   return "unknown";
 }
@@ -37,6 +36,10 @@ const std::vector<DriverEntry>& driverTable() {
      &createSimGauge},
     {"sim-stage", DeviceKind::kLinearStage, "simulated linear stage with acceleration limits and latency",
      &createSimStage},
+    {"video", DeviceKind::kCamera, "OpenCV VideoCapture: V4L2 device, file, image sequence, stream URL",
+     &createVideoCamera},
+    {"sim-camera", DeviceKind::kCamera, "simulated camera rendering ArUco markers riding on the sim stage",
+     &createSimCamera},
 #if defined(METABENCH_WITH_SERIAL)
     {"mark10", DeviceKind::kForceGauge, "Mark-10 Series 5/7 force gauge (serial, polled or AOUT streaming)",
      &createMark10},
