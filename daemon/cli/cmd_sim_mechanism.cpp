@@ -6,6 +6,7 @@
 #include <nlohmann/json.hpp>
 
 #include "daemon/cli/commands.h"
+#include "sim/mechanism/constraint_graph.h"
 #include "sim/mechanism/enumeration.h"
 #include "sim/mechanism/mechanism.h"
 #include "sim/mechanism/motion.h"
@@ -31,10 +32,13 @@ void runMechanism(const std::string& file, bool direct, Context& ctx) {
     ctx.exit_code = 2;
     return;
   }
+  const std::vector<mech::GridVertex> locked = mech::ConstraintGraph(spec).lockedShearCells();
   if (ctx.json) {
     nlohmann::json out;
     out["dof"] = result.dof;
     out["dof_anchored"] = result.dof_anchored;
+    out["locked_shear_cells"] = nlohmann::json::array();  // S cells that cannot shear (thesis 4.4)
+    for (const auto& c : locked) out["locked_shear_cells"].push_back({c.i, c.j});
     out["formulation"] = direct ? "direct" : "reduced";
     out["frames"] = nlohmann::json::array();
     for (const auto& f : result.frames) {
@@ -58,6 +62,11 @@ void runMechanism(const std::string& file, bool direct, Context& ctx) {
     std::printf("%s: %d x %d cells, %d DoF (%d after anchoring), %zu frames (%s formulation)\n",
                 spec.name.c_str(), spec.cols, spec.rows, result.dof, result.dof_anchored,
                 result.frames.size(), direct ? "direct" : "reduced");
+    if (!locked.empty()) {
+      std::printf("shear cells that cannot shear:");
+      for (const auto& c : locked) std::printf(" (%d,%d)", c.i, c.j);
+      std::printf("\n");
+    }
     std::printf("%5s  %21s  %21s  %7s  %12s  %23s\n", "frame", "target", "handle", "reached", "energy",
                 "force");
     int missed = 0;

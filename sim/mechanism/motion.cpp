@@ -36,13 +36,23 @@ Eigen::Vector2d PathFollower::equilibriumForce(const Eigen::VectorXd& y, bool wi
 }
 
 PathFollower::Solve PathFollower::energySolve(const Eigen::VectorXd& from, const Eigen::Vector2d& target,
-                                              bool with_active_area) {
+                                              bool with_active_area, int predict) {
   Solve s;
   s.directions = mobileDirections(f_->handleMobility(from, with_active_area));
   f_->setEnergyMode(s.directions, target);
   const bool warm = lambdaRows_ == s.directions.cols() && lambda_.size() == f_->numConstraints();
-  s.result = solver_.solve(*f_, from, warm ? &lambda_ : nullptr);
+  Eigen::VectorXd lambda0;
+  if (warm) {
+    lambda0 = lambda_;
+    if (predict == 2 && lambdaPrev2_.size() == lambda_.size())
+      lambda0 = 3 * lambda_ - 3 * lambdaPrev_ + lambdaPrev2_;
+    else if (predict >= 1 && lambdaPrev_.size() == lambda_.size())
+      lambda0 = 2 * lambda_ - lambdaPrev_;
+  }
+  s.result = solver_.solve(*f_, from, warm ? &lambda0 : nullptr);
   if (s.result.solved) {
+    lambdaPrev2_ = warm ? lambdaPrev_ : Eigen::VectorXd();
+    lambdaPrev_ = warm ? lambda_ : Eigen::VectorXd();
     lambda_ = s.result.lambda;
     lambdaRows_ = static_cast<int>(s.directions.cols());
   }
@@ -53,12 +63,17 @@ Frame PathFollower::step(const Eigen::Vector2d& target) {
   Frame frame;
   frame.target = target;
   auto finish = [&](const Eigen::VectorXd& y) {
+    yPrev2_ = yPrev_;
+    yPrev_ = y_;
     y_ = y;
     frame.handle = f_->handlePosition(y_);
     frame.reached = (frame.handle - target).norm() <= options_.reach_tolerance;
     frame.energy = f_->energy(y_);
     frame.tracked.clear();
     for (const GridVertex& v : spec_.track) frame.tracked.push_back(f_->vertexPosition(y_, v));
+    smoothFrames_ = frame.reached && !frame.fallback ? smoothFrames_ + 1 : 0;
+    targetPrev_ = targetLast_;
+    targetLast_ = target;
     return frame;
   };
   if (f_->numVariables() == 0) {  // nothing can move
@@ -80,7 +95,20 @@ Frame PathFollower::step(const Eigen::Vector2d& target) {
     return force;
   };
 
-  Solve held = energySolve(y_, target, false);
+  // Start from the previous frame, extrapolated along the path where it is sampled evenly and the last frames
+  // were reached without fallback (polynomial predictor through the last two or three states). Ipopt then
+  // needs fewer iterations; the fallback below always restarts from the previous frame itself.
+  Eigen::VectorXd start = y_;
+  int predict = 0;
+  if (smoothFrames_ >= 2) {
+    const Eigen::Vector2d stepNew = target - targetLast_, stepOld = targetLast_ - targetPrev_;
+    if (stepOld.norm() > 0 && (stepNew - stepOld).norm() <= 0.05 * stepOld.norm()) {
+      predict = smoothFrames_ >= 3 && yPrev2_.size() == y_.size() ? 2 : 1;
+      start =
+          predict == 2 ? Eigen::VectorXd(3 * y_ - 3 * yPrev_ + yPrev2_) : Eigen::VectorXd(2 * y_ - yPrev_);
+    }
+  }
+  Solve held = energySolve(start, target, false, predict);
   frame.iterations += held.result.iterations;
   if (held.result.solved && held.result.max_violation <= kViolationTol &&
       (f_->handlePosition(held.result.x) - target).norm() <= options_.reach_tolerance) {

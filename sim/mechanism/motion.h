@@ -76,7 +76,9 @@ class PathFollower {
     NlpResult result;
     Eigen::MatrixXd directions;
   };
-  Solve energySolve(const Eigen::VectorXd& from, const Eigen::Vector2d& target, bool with_active_area);
+  // `predict` 1: extrapolate the warm-start multipliers linearly, 2: quadratically (as the state).
+  Solve energySolve(const Eigen::VectorXd& from, const Eigen::Vector2d& target, bool with_active_area,
+                    int predict = 0);
   Eigen::MatrixXd mobileDirections(const HandleMobility& m) const;
   // The force along the mobile directions at y from the equilibrium relation (no multipliers needed).
   Eigen::Vector2d equilibriumForce(const Eigen::VectorXd& y, bool with_active_area) const;
@@ -86,6 +88,12 @@ class PathFollower {
   MotionOptions options_;
   NlpSolver solver_;
   Eigen::VectorXd y_;
+  // Secant predictor: the state and target of the frame before, valid while the last two frames were reached
+  // without fallback.
+  Eigen::VectorXd yPrev_, yPrev2_;
+  Eigen::Vector2d targetPrev_ = Eigen::Vector2d::Zero(), targetLast_ = Eigen::Vector2d::Zero();
+  int smoothFrames_ = 0;
+  Eigen::VectorXd lambdaPrev_, lambdaPrev2_;  // multipliers of the energy solves before the last one
   Eigen::VectorXd lambda_;  // multipliers of the last energy solve (for warm starts with the same structure)
   int lambdaRows_ = -1;     // handle rows of that solve
 };

@@ -33,7 +33,7 @@ struct NlpOptions {
   int max_iterations = 300;
   // Barrier parameter of warm-started solves: the previous frame is close to optimal, so a small value saves
   // the iterations that would otherwise only drive the complementarity of the area constraints down to tol.
-  double warm_mu_init = 1e-9;
+  double warm_mu_init = 1e-11;
   int print_level = 0;
 };
 

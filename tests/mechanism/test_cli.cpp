@@ -37,6 +37,7 @@ TEST(MechanismCli, MechanismJsonBothFlagPositions) {
     const nlohmann::json j = nlohmann::json::parse(r.out);
     EXPECT_EQ(j["dof"], 3);
     EXPECT_EQ(j["dof_anchored"], 2);
+    EXPECT_TRUE(j["locked_shear_cells"].empty());
     ASSERT_EQ(j["frames"].size(), 11u);
     const auto& f = j["frames"][10];
     EXPECT_TRUE(f["reached"].get<bool>());
