@@ -57,7 +57,8 @@ class Formulation : public NlpProblem {
   virtual void setDistanceMode(const Eigen::Vector2d& target) = 0;
 };
 
-// Follows the path sample by sample, warm-starting each solve from the previous frame.
+// Follows the path sample by sample, warm-starting each solve from the previous frame (extrapolated through the
+// last frames where the path is sampled evenly and was followed without fallback).
 // Per frame: the handle is held only along its mobile directions (eigen-analysis of handleMobility at the
 // warm start), which keeps the solve well-posed for 1-DoF mechanisms whose reachable handle set is a curve;
 // if that solve fails or misses the target, the two-stage fallback of thesis 4.5.1 runs (minimise the
