@@ -64,6 +64,22 @@ TEST(MechanismMotion, SingleShearCellFollowsItsCircleWithExactAngleEnergy) {
   }
 }
 
+TEST(MechanismMotion, UnevenAndReversingPathsStayExact) {
+  // Steps of changing length and a reversal: the path predictor must not carry the motion past the turn.
+  const std::vector<double> phis{0, 0.05, 0.1, 0.15, 0.2, 0.3, 0.32, 0.34, 0.36, 0.3, 0.2, 0.1, -0.1, -0.4};
+  std::vector<Eigen::Vector2d> path;
+  for (double phi : phis) path.emplace_back(1 - std::sin(phi), std::cos(phi));
+  for (FormulationKind kind : {FormulationKind::kReduced, FormulationKind::kDirect}) {
+    const MotionResult r = simulate(spec({"S"}, {{0, 0}, {1, 0}}, {1, 1}, path, {{0, 1}}), kind);
+    for (size_t s = 0; s < phis.size(); ++s) {
+      SCOPED_TRACE(s);
+      EXPECT_TRUE(r.frames[s].reached);
+      EXPECT_NEAR(r.frames[s].energy, phis[s] * phis[s], 1e-9);
+      expectNear(r.frames[s].tracked[0], {-std::sin(phis[s]), std::cos(phis[s])}, kTol, "top-left");
+    }
+  }
+}
+
 TEST(MechanismMotion, DoorLatchPullsTheLatchInClosedForm) {
   const MechanismSpec s = loadMechanism("config/mechanisms/door_latch.json");
   const MotionResult r = simulate(s);
