@@ -17,8 +17,8 @@ namespace {
 
 namespace mech = metabench::sim::mechanism;
 
-nlohmann::json vec(const Eigen::Vector2d& v) {
-  return nlohmann::json::array({v.x(), v.y()});
+nlohmann::ordered_json vec(const Eigen::Vector2d& v) {
+  return nlohmann::ordered_json::array({v.x(), v.y()});
 }
 
 void runMechanism(const std::string& file, bool direct, Context& ctx) {
@@ -34,15 +34,15 @@ void runMechanism(const std::string& file, bool direct, Context& ctx) {
   }
   const std::vector<mech::GridVertex> locked = mech::ConstraintGraph(spec).lockedShearCells();
   if (ctx.json) {
-    nlohmann::json out;
+    nlohmann::ordered_json out;
     out["dof"] = result.dof;
     out["dof_anchored"] = result.dof_anchored;
-    out["locked_shear_cells"] = nlohmann::json::array();  // S cells that cannot shear (thesis 4.4)
+    out["locked_shear_cells"] = nlohmann::ordered_json::array();  // S cells that cannot shear (thesis 4.4)
     for (const auto& c : locked) out["locked_shear_cells"].push_back({c.i, c.j});
     out["formulation"] = direct ? "direct" : "reduced";
-    out["frames"] = nlohmann::json::array();
+    out["frames"] = nlohmann::ordered_json::array();
     for (const auto& f : result.frames) {
-      nlohmann::json jf;
+      nlohmann::ordered_json jf;
       jf["target"] = vec(f.target);
       jf["handle"] = vec(f.handle);
       jf["reached"] = f.reached;
@@ -51,7 +51,7 @@ void runMechanism(const std::string& file, bool direct, Context& ctx) {
       jf["energy"] = f.energy;
       jf["force"] = vec(f.force);
       jf["mobile_directions"] = f.mobile_directions;
-      nlohmann::json verts = nlohmann::json::object();
+      nlohmann::ordered_json verts = nlohmann::ordered_json::object();
       for (size_t k = 0; k < result.track.size(); ++k)
         verts[mech::vertexKey(result.track[k])] = vec(f.tracked[k]);
       jf["vertices"] = verts;
@@ -106,11 +106,11 @@ void runCount(int cols, int rows, const std::string& method, Context& ctx) {
     return;
   }
   if (ctx.json) {
-    nlohmann::json out;
+    nlohmann::ordered_json out;
     out["cols"] = count.cols;
     out["rows"] = count.rows;
     out["unique"] = count.unique;
-    nlohmann::json by = nlohmann::json::object();
+    nlohmann::ordered_json by = nlohmann::ordered_json::object();
     for (const auto& [k, v] : count.by_dof) by[std::to_string(k)] = v;
     out["by_dof"] = by;
     out["method"] = method;
