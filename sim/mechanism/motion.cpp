@@ -39,6 +39,11 @@ PathFollower::Solve PathFollower::energySolve(const Eigen::VectorXd& from, const
                                               bool with_active_area, int predict) {
   Solve s;
   s.directions = mobileDirections(f_->handleMobility(from, with_active_area));
+  // An eigenvector's sign is arbitrary; keep a single direction's sign from solve to solve so that the
+  // warm-start multiplier of its handle row keeps its meaning.
+  if (s.directions.cols() == 1 && lastDirections_.cols() == 1 &&
+      s.directions.col(0).dot(lastDirections_.col(0)) < 0)
+    s.directions *= -1;
   f_->setEnergyMode(s.directions, target);
   const bool warm = lambdaRows_ == s.directions.cols() && lambda_.size() == f_->numConstraints();
   Eigen::VectorXd lambda0;
@@ -55,6 +60,7 @@ PathFollower::Solve PathFollower::energySolve(const Eigen::VectorXd& from, const
     lambdaPrev_ = warm ? lambda_ : Eigen::VectorXd();
     lambda_ = s.result.lambda;
     lambdaRows_ = static_cast<int>(s.directions.cols());
+    lastDirections_ = s.directions;
   }
   return s;
 }

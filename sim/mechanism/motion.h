@@ -57,13 +57,13 @@ class Formulation : public NlpProblem {
   virtual void setDistanceMode(const Eigen::Vector2d& target) = 0;
 };
 
-// Follows the path sample by sample, warm-starting each solve from the previous frame (extrapolated through the
-// last frames where the path is sampled evenly and was followed without fallback).
-// Per frame: the handle is held only along its mobile directions (eigen-analysis of handleMobility at the
-// warm start), which keeps the solve well-posed for 1-DoF mechanisms whose reachable handle set is a curve;
-// if that solve fails or misses the target, the two-stage fallback of thesis 4.5.1 runs (minimise the
-// distance, then the energy with the handle held at the closest reachable point along its mobile directions
-// there). Not thread-safe per instance; Ipopt calls take the process-wide lock.
+// Follows the path sample by sample, warm-starting each solve from the previous frame (extrapolated through
+// the last frames where the path is sampled evenly and was followed without fallback). Per frame: the handle
+// is held only along its mobile directions (eigen-analysis of handleMobility at the warm start), which keeps
+// the solve well-posed for 1-DoF mechanisms whose reachable handle set is a curve; if that solve fails or
+// misses the target, the two-stage fallback of thesis 4.5.1 runs (minimise the distance, then the energy with
+// the handle held at the closest reachable point along its mobile directions there). Not thread-safe per
+// instance; Ipopt calls take the process-wide lock.
 class PathFollower {
  public:
   PathFollower(const MechanismSpec& spec, std::unique_ptr<Formulation> formulation,
@@ -97,6 +97,7 @@ class PathFollower {
   Eigen::VectorXd lambdaPrev_, lambdaPrev2_;  // multipliers of the energy solves before the last one
   Eigen::VectorXd lambda_;  // multipliers of the last energy solve (for warm starts with the same structure)
   int lambdaRows_ = -1;     // handle rows of that solve
+  Eigen::MatrixXd lastDirections_;  // and their directions
 };
 
 struct MotionResult {
