@@ -57,12 +57,13 @@ class Formulation : public NlpProblem {
   virtual void setDistanceMode(const Eigen::Vector2d& target) = 0;
 };
 
-// Follows the path sample by sample, warm-starting each solve from the previous frame.
-// Per frame: the handle is held only along its mobile directions (eigen-analysis of handleMobility at the
-// warm start), which keeps the solve well-posed for 1-DoF mechanisms whose reachable handle set is a curve;
-// if that solve fails or misses the target, the two-stage fallback of thesis 4.5.1 runs (minimise the
-// distance, then the energy with the handle held at the closest reachable point along its mobile directions
-// there). Not thread-safe per instance; Ipopt calls take the process-wide lock.
+// Follows the path sample by sample, warm-starting each solve from the previous frame (extrapolated through
+// the last frames where the path is sampled evenly and was followed without fallback). Per frame: the handle
+// is held only along its mobile directions (eigen-analysis of handleMobility at the warm start), which keeps
+// the solve well-posed for 1-DoF mechanisms whose reachable handle set is a curve; if that solve fails or
+// misses the target, the two-stage fallback of thesis 4.5.1 runs (minimise the distance, then the energy with
+// the handle held at the closest reachable point along its mobile directions there). Not thread-safe per
+// instance; Ipopt calls take the process-wide lock.
 class PathFollower {
  public:
   PathFollower(const MechanismSpec& spec, std::unique_ptr<Formulation> formulation,
@@ -76,7 +77,9 @@ class PathFollower {
     NlpResult result;
     Eigen::MatrixXd directions;
   };
-  Solve energySolve(const Eigen::VectorXd& from, const Eigen::Vector2d& target, bool with_active_area);
+  // `predict` 1: extrapolate the warm-start multipliers linearly, 2: quadratically (as the state).
+  Solve energySolve(const Eigen::VectorXd& from, const Eigen::Vector2d& target, bool with_active_area,
+                    int predict = 0);
   Eigen::MatrixXd mobileDirections(const HandleMobility& m) const;
   // The force along the mobile directions at y from the equilibrium relation (no multipliers needed).
   Eigen::Vector2d equilibriumForce(const Eigen::VectorXd& y, bool with_active_area) const;
@@ -86,8 +89,15 @@ class PathFollower {
   MotionOptions options_;
   NlpSolver solver_;
   Eigen::VectorXd y_;
+  // Secant predictor: the state and target of the frame before, valid while the last two frames were reached
+  // without fallback.
+  Eigen::VectorXd yPrev_, yPrev2_;
+  Eigen::Vector2d targetPrev_ = Eigen::Vector2d::Zero(), targetLast_ = Eigen::Vector2d::Zero();
+  int smoothFrames_ = 0;
+  Eigen::VectorXd lambdaPrev_, lambdaPrev2_;  // multipliers of the energy solves before the last one
   Eigen::VectorXd lambda_;  // multipliers of the last energy solve (for warm starts with the same structure)
   int lambdaRows_ = -1;     // handle rows of that solve
+  Eigen::MatrixXd lastDirections_;  // and their directions
 };
 
 struct MotionResult {
