@@ -247,3 +247,42 @@ TEST(TrackCli, TruncatedVideoGivesPartialOutputOnly) {
   EXPECT_GT(rows.size(), 0u);
   EXPECT_LT(rows.size(), 20u * 4u);
 }
+
+// `track-calibrate` on rendered board views writes a calibration file; `track` refuses it for a video of
+// another size; a bad board spec and images without a board are refused by name.
+TEST(TrackCli, CalibrateWritesAFileAndTrackChecksItsImageSize) {
+  at::CharucoBoardSpec spec;  // 7 x 5, 30 / 22 mm, 4x4_50
+  cv::Mat board = at::drawCharucoBoard(spec, 40);
+  std::string images;
+  const double tilt[][2] = {{0, 0}, {40, 0}, {-40, 10}, {0, 40}, {10, -40}, {30, 30}};
+  for (int k = 0; k < 6; ++k) {
+    sim::PlanarPattern p;
+    p.cells = board;
+    p.quiet_zone_cells = 20;
+    double x0 = 150, y0 = 100, w = 340, h = 243, a = tilt[k][0], b = tilt[k][1];
+    p.corners_px = {cv::Point2d(x0 + a, y0 + b), cv::Point2d(x0 + w - a, y0 - b),
+                    cv::Point2d(x0 + w + a, y0 + h + b), cv::Point2d(x0 - a, y0 + h - b)};
+    auto f = sim::renderPatterns({640, 480}, {p}, {});
+    fs::path png = dir() / ("board" + std::to_string(k) + ".png");
+    cv::imwrite(png.string(), f.image);
+    images += " " + png.string();
+  }
+  fs::path cal = dir() / "cam.yml";
+  CliRun r =
+      run("track-calibrate" + images + " --plane " + (dir() / "board0.png").string() + " -o " + cal.string());
+  ASSERT_EQ(r.rc, 0) << r.err;
+  EXPECT_TRUE(fs::exists(cal));
+  EXPECT_NE(r.out.find("calibrated from 6 views"), std::string::npos) << r.out;
+  CliRun other = run("track " + clip().path.string() + " --calibration " + cal.string() + " -o " +
+                     (dir() / "o.csv").string());
+  EXPECT_EQ(other.rc, 2);
+  EXPECT_NE(other.err.find("is for 640x480 images, the video is 640x360"), std::string::npos) << other.err;
+
+  CliRun bad = run("track-calibrate" + images + " --board 7by5 -o " + cal.string());
+  EXPECT_EQ(bad.rc, 2);
+  EXPECT_NE(bad.err.find("--board"), std::string::npos) << bad.err;
+  CliRun none = run("track-calibrate " + (dir() / "board0.png").string() + " --dictionary 5x5_50 -o " +
+                    (dir() / "x.yml").string());
+  EXPECT_EQ(none.rc, 2);
+  EXPECT_NE(none.err.find("found in 0 of 1"), std::string::npos) << none.err;
+}
