@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cctype>
 #include <chrono>
+#include <cmath>
 #include <filesystem>
 
 #include <opencv2/imgproc.hpp>
@@ -81,6 +82,7 @@ void VideoCamera::doOpen() {
   if (kind_ == VideoSourceKind::kDevice || kind_ == VideoSourceKind::kStream) {
     stop_ = false;
     reader_failed_ = false;
+    device_offset_s_ = 0, last_device_s_ = 0;
     latest_.reset();
     reader_ = std::thread([this] { readerLoop(); });
   }
@@ -117,6 +119,17 @@ void VideoCamera::readerLoop() {
     }
     Frame f;
     f.t = {clock_.now_s(), clock_.wall_ms()};  // stamped at grab, before any conversion
+    // V4L2 reports the driver's buffer timestamp (ms) as CAP_PROP_POS_MSEC: when it is there and advancing,
+    // use it for the spacing of frames, anchored to the bench clock at the first frame.
+    if (kind_ == VideoSourceKind::kDevice) {
+      double dev_s = cap_.get(cv::CAP_PROP_POS_MSEC) * 1e-3;
+      if (dev_s > 0 && dev_s > last_device_s_) {
+        if (device_offset_s_ == 0) device_offset_s_ = f.t.mono_s - dev_s;
+        double t = dev_s + device_offset_s_;
+        if (std::abs(t - f.t.mono_s) < 1.0) f.t.mono_s = t;  // ignore clocks that do not match ours
+        last_device_s_ = dev_s;
+      }
+    }
     f.index = index++;
     if (config_.grey && img.channels() == 3)
       cv::cvtColor(img, f.image, cv::COLOR_BGR2GRAY);

@@ -2,10 +2,11 @@
 // sequence ("frame_%04d.png") or a stream URL.
 //
 // Timestamps: files and image sequences carry media time (CAP_PROP_POS_MSEC, else index / fps) in
-// Frame::t.mono_s; live sources are stamped with the bench clock at grab. Live sources are read by a
-// background thread that keeps only the newest frame (V4L2 queues several), so grab() returns a fresh frame
-// or kTimeout; frame indices then count frames delivered by the device, so a gap in them shows frames that
-// were dropped.
+// Frame::t.mono_s; live sources are stamped with the bench clock at grab (V4L2: the driver's buffer
+// timestamps, anchored to the bench clock at the first frame, when the backend reports them). Live sources
+// are read by a background thread that keeps only the newest frame (V4L2 queues several), so grab() returns a
+// fresh frame or kTimeout; frame indices then count frames delivered by the device, so a gap in them shows
+// frames that were dropped.
 #pragma once
 
 #include <atomic>
@@ -76,6 +77,8 @@ class VideoCamera final : public Camera {
   std::condition_variable cv_;
   std::optional<Frame> latest_;
   bool reader_failed_ = false;
+  double device_offset_s_ = 0;  // device timestamp -> bench clock (reader thread only)
+  double last_device_s_ = 0;
   std::string reader_error_;
 };
 
