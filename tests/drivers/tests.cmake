@@ -21,6 +21,7 @@ if(METABENCH_WITH_SERIAL)
   metabench_test(test_driver_libserialport LABEL driver SOURCES drivers/test_libserialport.cpp
     LIBS metabench_driver_emulators ${CMAKE_DL_LIBS})
 endif()
+metabench_test(test_driver_configs LABEL driver SOURCES drivers/test_configs.cpp LIBS metabench_drivers)
 metabench_test(test_driver_gauges LABEL driver SOURCES drivers/test_gauges.cpp LIBS metabench_driver_emulators)
 metabench_test(test_driver_stages LABEL driver SOURCES drivers/test_stages.cpp LIBS metabench_driver_emulators)
 metabench_test(test_driver_conformance LABEL conformance SOURCES drivers/test_conformance.cpp
