@@ -52,20 +52,18 @@ TEST(HardwareConfigs, MisspeltOptionIsAnErrorNamingIt) {
 
 TEST(HardwareConfigs, BadValuesAreRefusedAtConstruction) {
   sim::RealClock clock;
-  const char*
-      bad[] =
-          {
-              "[devices.s]\ndriver = \"oriental-az\"\naddress = \"127.0.0.1:1502\"\n",  // no steps_per_mm
-              "[devices.s]\ndriver = \"oriental-az\"\naddress = \"nohost:\"\nsteps_per_mm = 1\n",  // bad
-                                                                                                   // address
-              "[devices.s]\ndriver = \"oriental-az\"\naddress = \"h:1\"\nport = \"/dev/x\"\nsteps_per_mm = "
-              "1\n",  // both
-              "[devices.s]\ndriver = \"zaber\"\nport = \"/dev/x\"\nmin_mm = 5\nmax_mm = 1\n",
-              "[devices.g]\ndriver = \"mark10\"\nport = \"/dev/x\"\nunit = \"kip\"\n",
-              "[devices.g]\ndriver = \"mark10\"\n",  // no port
-              "[devices.g]\ndriver = \"modbus-indicator\"\naddress = \"h:1\"\nformat = \"int64\"\n",
-              "[devices.g]\ndriver = \"grbl\"\nport = \"/dev/x\"\naxis = \"A\"\n",
-          };
+  const char* bad[] = {
+      "[devices.s]\ndriver = \"oriental-az\"\naddress = \"127.0.0.1:1502\"\n",             // no steps_per_mm
+      "[devices.s]\ndriver = \"oriental-az\"\naddress = \"nohost:\"\nsteps_per_mm = 1\n",  // bad
+                                                                                           // address
+      "[devices.s]\ndriver = \"oriental-az\"\naddress = \"h:1\"\nport = \"/dev/x\"\nsteps_per_mm = "
+      "1\n",  // both
+      "[devices.s]\ndriver = \"zaber\"\nport = \"/dev/x\"\nmin_mm = 5\nmax_mm = 1\n",
+      "[devices.g]\ndriver = \"mark10\"\nport = \"/dev/x\"\nunit = \"kip\"\n",
+      "[devices.g]\ndriver = \"mark10\"\n",  // no port
+      "[devices.g]\ndriver = \"modbus-indicator\"\naddress = \"h:1\"\nformat = \"int64\"\n",
+      "[devices.g]\ndriver = \"grbl\"\nport = \"/dev/x\"\naxis = \"A\"\n",
+  };
   for (const char* text : bad) {
     auto bench = config::parseBenchConfig(config::Section::parse(text, "bench.toml"));
     for (const auto& [role, spec] : bench.devices) {

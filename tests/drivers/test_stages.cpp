@@ -162,6 +162,18 @@ TEST(Zaber, ChecksummedLink) {
   EXPECT_EQ(st.error().code, Errc::kProtocol);
 }
 
+TEST(Zaber, AlertsAndInfoMessagesBetweenRepliesAreSkipped) {
+  sim::RealClock clock;
+  ZaberEmulator emu(1, 25000);
+  emu.setHomed(true);
+  emu.setChatty(true);
+  auto s = zaberOn(emu, clock);
+  s->open();
+  ASSERT_TRUE(s->moveTo(2, 100));
+  auto a = waitForArrival(*s, at(2, 0.002), clock);
+  ASSERT_TRUE(a) << a.error().describe();
+}
+
 TEST(Zaber, WrongAddressGarbageSilenceAndHangUp) {
   sim::RealClock clock;
   ZaberEmulator emu(1, 25000);
@@ -386,6 +398,25 @@ TEST_P(OrientalAz, RefusesOutOfRangeAndReportsTransportFaults) {
   EXPECT_EQ(st.error().code, Errc::kTimeout);
   emu->server().faults().no_reply = false;
   EXPECT_TRUE(s->status());
+}
+
+TEST(OrientalAzRtu, CrcErrorIsAProtocolErrorAndTheLinkRecovers) {
+  sim::RealClock clock;
+  AzEmulator emu(false);
+  auto s = makeDevice<drivers::AzStage>(
+      "oriental-az",
+      "port = " + quoted(emu.server().path()) + "\nsteps_per_mm = 1000\nresponse_timeout_ms = 250\n", clock);
+  s->open();
+  emu.server().faults().bad_crc = true;
+  auto st = s->status();
+  ASSERT_FALSE(st);
+  EXPECT_EQ(st.error().code, Errc::kProtocol) << st.error().describe();
+  emu.server().faults().bad_crc = false;
+  EXPECT_TRUE(s->status());
+  emu.server().faults().wrong_unit = true;
+  st = s->status();
+  ASSERT_FALSE(st);
+  EXPECT_EQ(st.error().code, Errc::kProtocol) << st.error().describe();
 }
 
 TEST(OrientalAzTcp, DisconnectMidRunIsAnIoErrorAndReopenReconnects) {

@@ -24,6 +24,10 @@ void ZaberEmulator::setChecksums(bool on) {
   std::lock_guard lock(state_mutex_);
   checksums_ = on;
 }
+void ZaberEmulator::setChatty(bool on) {
+  std::lock_guard lock(state_mutex_);
+  chatty_ = on;
+}
 void ZaberEmulator::setHomed(bool homed) {
   std::lock_guard lock(state_mutex_);
   if (homed) {
@@ -73,6 +77,12 @@ void ZaberEmulator::send(int axis, const std::string& id, bool ok, const std::st
   std::string body = head;
   if (!id.empty()) body += " " + id;
   body += std::string(ok ? " OK " : " RJ ") + (moving_ ? "BUSY " : "IDLE ") + topFlag() + " " + data;
+  if (chatty_) {
+    char alert[48];
+    std::snprintf(alert, sizeof alert, "!%02d %d IDLE --\r\n#%02d %d %s note\r\n", answer_as_, axis,
+                  answer_as_, axis, id.empty() ? "--" : id.c_str());
+    reply(alert);
+  }
   std::string out = "@" + body;
   if (checksums_) {
     char cc[4];

@@ -16,6 +16,8 @@ class ZaberEmulator final : public PtyEmulator {
   ~ZaberEmulator() override;
 
   void setChecksums(bool on);  // comm.checksum = 1
+  // Precede every reply with an alert (!) and an info (#) message, as devices with comm.alert = 1 do.
+  void setChatty(bool on);
   void setHomed(bool homed);
   void stallAt(std::optional<double> steps);  // motion stops there with FS
   void answerAsDevice(int device);            // replies carry a wrong address
@@ -34,6 +36,7 @@ class ZaberEmulator final : public PtyEmulator {
   int answer_as_;
   double max_steps_;
   bool checksums_ = false;
+  bool chatty_ = false;
   double pos_ = 0;
   double target_ = 0;
   double speed_ = 0;          // steps/s of the current move
