@@ -1,5 +1,6 @@
 # Transports and hardware drivers (serial, Modbus, HID). Options: METABENCH_WITH_SERIAL/_MODBUS/_HID.
-# Pure protocol modules build always (they are tested and fuzzed without any library); glue and transports
+# Pure protocol modules and the serial drivers build always (without libserialport, serial ports open through
+# termios); Modbus and HID glue and transports
 # build when their library is enabled, and registry.cpp #ifs its entries on the same definitions.
 target_sources(metabench_drivers PRIVATE
   transport/serial_port.cpp

@@ -3,12 +3,12 @@
 
 #include "drivers/sim/sim_gauge.h"
 #include "drivers/sim/sim_stage.h"
-#if defined(METABENCH_WITH_SERIAL)
+// Serial drivers are always built: without libserialport (METABENCH_WITH_SERIAL off) their ports are
+// opened through termios, which serves ttys and ptys alike.
 #include "drivers/grbl/grbl_stage.h"
 #include "drivers/imada/imada_gauge.h"
 #include "drivers/mark10/mark10_gauge.h"
 #include "drivers/zaber/zaber_stage.h"
-#endif
 #if defined(METABENCH_WITH_MODBUS)
 #include "drivers/modbus_indicator/indicator_gauge.h"
 #include "drivers/oriental_az/az_stage.h"
@@ -21,38 +21,32 @@ namespace metabench::drivers {
 
 const char* deviceKindName(DeviceKind kind) {
   switch (kind) {
-    case DeviceKind::kForceGauge:
-      return "force-gauge";
-    case DeviceKind::kLinearStage:
-      return "linear-stage";
-    case DeviceKind::kCamera:
-      return "camera";
+    case DeviceKind::kForceGauge: return "force-gauge";
+    case DeviceKind::kLinearStage: return "linear-stage";
+    case DeviceKind::kCamera: return "camera";
   }
   return "unknown";
 }
 
 const std::vector<DriverEntry>& driverTable() {
   static const std::vector<DriverEntry> table = {
-    {"sim-gauge", DeviceKind::kForceGauge, "simulated force gauge reading the virtual specimen",
-     &createSimGauge},
-    {"sim-stage", DeviceKind::kLinearStage, "simulated linear stage with acceleration limits and latency",
-     &createSimStage},
-#if defined(METABENCH_WITH_SERIAL)
-    {"mark10", DeviceKind::kForceGauge, "Mark-10 Series 5/7 force gauge (serial, polled or AOUT streaming)",
-     &createMark10},
-    {"imada", DeviceKind::kForceGauge, "Imada DST/DSV force gauge (serial)", &createImada},
-    {"zaber", DeviceKind::kLinearStage, "Zaber stage, ASCII protocol (serial)", &createZaber},
-    {"grbl", DeviceKind::kLinearStage, "GRBL 1.1 lead-screw rig (serial)", &createGrbl},
-#endif
+      {"sim-gauge", DeviceKind::kForceGauge, "simulated force gauge reading the virtual specimen", &createSimGauge},
+      {"sim-stage", DeviceKind::kLinearStage, "simulated linear stage with acceleration limits and latency",
+       &createSimStage},
+      {"mark10", DeviceKind::kForceGauge, "Mark-10 Series 5/7 force gauge (serial, polled or AOUT streaming)",
+       &createMark10},
+      {"imada", DeviceKind::kForceGauge, "Imada DST/DSV force gauge (serial)", &createImada},
+      {"zaber", DeviceKind::kLinearStage, "Zaber stage, ASCII protocol (serial)", &createZaber},
+      {"grbl", DeviceKind::kLinearStage, "GRBL 1.1 lead-screw rig (serial)", &createGrbl},
 #if defined(METABENCH_WITH_MODBUS)
-    {"modbus-indicator", DeviceKind::kForceGauge,
-     "Modbus RTU/TCP weighing indicator or load-cell transmitter", &createModbusIndicator},
-    {"oriental-az", DeviceKind::kLinearStage, "Oriental Motor AZ stepper, direct data over Modbus RTU/TCP",
-     &createOrientalAz},
+      {"modbus-indicator", DeviceKind::kForceGauge, "Modbus RTU/TCP weighing indicator or load-cell transmitter",
+       &createModbusIndicator},
+      {"oriental-az", DeviceKind::kLinearStage, "Oriental Motor AZ stepper, direct data over Modbus RTU/TCP",
+       &createOrientalAz},
 #endif
 #if defined(METABENCH_WITH_HID)
-    {"phidget-bridge", DeviceKind::kForceGauge, "PhidgetBridge 1046 load-cell interface (USB HID)",
-     &createPhidgetBridge},
+      {"phidget-bridge", DeviceKind::kForceGauge, "PhidgetBridge 1046 load-cell interface (USB HID)",
+       &createPhidgetBridge},
 #endif
   };
   return table;

@@ -20,10 +20,15 @@ TravelLimits AzStage::travel() const {
 }
 
 void AzStage::doOpen() {
-  client_ = opener_();
+  {
+    auto client = opener_();
+    std::lock_guard lock(lifetime_mutex_);
+    client_ = std::move(client);
+  }
   std::uint16_t regs[2];
   if (auto s = client_->readHolding(az::kOutputStatus, 2, regs); !s) {
     std::string why = s.error().describe();
+    std::lock_guard lock(lifetime_mutex_);
     client_.reset();
     throw DeviceSetupError("AZ driver: cannot read output status (" + why +
                            "); check address, unit id, 8E1/baud");
@@ -33,6 +38,7 @@ void AzStage::doOpen() {
 
 void AzStage::doClose() noexcept {
   stop();
+  std::lock_guard lock(lifetime_mutex_);
   client_.reset();
 }
 
@@ -78,6 +84,7 @@ Status AzStage::moveTo(double position_mm, double speed_mm_s) {
 }
 
 void AzStage::stop() noexcept {
+  std::lock_guard lock(lifetime_mutex_);
   if (!client_) return;
   stop_latched_ = true;
   (void)client_->writeRegister(az::kInputCommandLow, az::kInStop);

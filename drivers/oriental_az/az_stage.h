@@ -5,6 +5,7 @@
 #include <atomic>
 #include <functional>
 #include <memory>
+#include <mutex>
 #include <string>
 
 #include "drivers/linear_stage.h"
@@ -54,6 +55,7 @@ class AzStage final : public LinearStage {
   AzConfig config_;
   sim::Clock& clock_;
   Opener opener_;
+  std::mutex lifetime_mutex_;  // client_ is replaced only in open/close; stop() may run on another thread
   std::unique_ptr<transport::RegisterClient> client_;
   std::atomic<bool> stop_latched_{false};
   std::atomic<bool> last_in_position_{false};

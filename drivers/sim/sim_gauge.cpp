@@ -13,9 +13,7 @@ SimGauge::SimGauge(std::string role, SimGaugeConfig config, sim::World& world)
       rng_(config.seed),
       noise_(0.0, config.noise_n > 0 ? config.noise_n : 1e-300) {}
 
-void SimGauge::doOpen() {
-  tare_n_ = 0;
-}
+void SimGauge::doOpen() { tare_n_ = 0; }
 void SimGauge::doClose() noexcept {}
 
 void SimGauge::injectFault(Errc code, std::string detail) {
@@ -59,10 +57,8 @@ Status SimGauge::tare() {
   return okStatus();
 }
 
-std::unique_ptr<Device> createSimGauge(const std::string& role, config::Section& options,
-                                       const DriverContext& ctx) {
-  if (!ctx.world)
-    throw options.error("driver", "sim-gauge needs the simulated world ([world] in the bench config)");
+std::unique_ptr<Device> createSimGauge(const std::string& role, config::Section& options, const DriverContext& ctx) {
+  if (!ctx.world) throw options.error("driver", "sim-gauge needs the simulated world ([world] in the bench config)");
   SimGaugeConfig c;
   c.capacity_n = options.number("capacity_n", c.capacity_n, 1e-3, 1e6);
   c.resolution_n = options.number("resolution_n", c.resolution_n, 1e-9, 100);

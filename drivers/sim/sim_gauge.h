@@ -14,9 +14,9 @@ namespace metabench::drivers {
 
 struct SimGaugeConfig {
   double capacity_n = 50;
-  double resolution_n = 0.001;  // display quantisation
-  double noise_n = 0.003;       // standard deviation of white noise
-  double offset_n = 0.0;        // zero offset before tare
+  double resolution_n = 0.001;   // display quantisation
+  double noise_n = 0.003;        // standard deviation of white noise
+  double offset_n = 0.0;         // zero offset before tare
   double max_rate_hz = 20000;
   std::uint64_t seed = 7;
 };
@@ -49,7 +49,6 @@ class SimGauge final : public ForceGauge {
   std::optional<DeviceError> fault_;
 };
 
-std::unique_ptr<Device> createSimGauge(const std::string& role, config::Section& options,
-                                       const DriverContext& ctx);
+std::unique_ptr<Device> createSimGauge(const std::string& role, config::Section& options, const DriverContext& ctx);
 
 }  // namespace metabench::drivers

@@ -58,7 +58,6 @@ class SimStage final : public LinearStage {
   std::optional<DeviceError> fault_;
 };
 
-std::unique_ptr<Device> createSimStage(const std::string& role, config::Section& options,
-                                       const DriverContext& ctx);
+std::unique_ptr<Device> createSimStage(const std::string& role, config::Section& options, const DriverContext& ctx);
 
 }  // namespace metabench::drivers
