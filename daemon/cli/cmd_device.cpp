@@ -72,7 +72,9 @@ void addDeviceOptions(CLI::App& cmd, DeviceArgs& a, Context& ctx) {
   cmd.add_option("--baud", a.baud, "baud rate (default: the driver's)");
   cmd.add_option("--unit", a.unit, "Modbus unit id, or the Zaber device address");
   cmd.add_option("--set", a.set,
-                 "extra driver option KEY=VALUE (repeatable), e.g. --set mm_per_step=0.000047625");
+                 "extra driver option KEY=VALUE (repeatable), e.g. --set mm_per_step=0.000047625")
+      ->expected(1)
+      ->multi_option_policy(CLI::MultiOptionPolicy::TakeAll);
   cmd.add_flag("--json", ctx.json, "machine-readable JSON on stdout");
 }
 
