@@ -42,9 +42,9 @@ class LibmodbusClient final : public RegisterClient {
 
   Status writeRegister(int address, std::uint16_t value) override {
     std::vector<std::uint8_t> pdu = {0x06, hi(address), lo(address), hi(value), lo(value)};
-    auto r = transact(pdu, "write " + range(address, 1));
+    auto r = transact(pdu, Op{"write", address, 1});
     if (!r) return r.error();
-    if (r.value() != pdu) return mismatch("write " + range(address, 1), "echo differs from the request");
+    if (r.value() != pdu) return mismatch(Op{"write", address, 1}, "echo differs from the request");
     return okStatus();
   }
 
@@ -57,11 +57,11 @@ class LibmodbusClient final : public RegisterClient {
       pdu.push_back(hi(values[i]));
       pdu.push_back(lo(values[i]));
     }
-    auto r = transact(pdu, "write " + range(address, count));
+    auto r = transact(pdu, Op{"write", address, count});
     if (!r) return r.error();
     const auto& p = r.value();
     if (p.size() != 5 || !std::equal(p.begin(), p.end(), pdu.begin())) {
-      return mismatch("write " + range(address, count), "reply does not confirm address and count");
+      return mismatch(Op{"write", address, count}, "reply does not confirm address and count");
     }
     return okStatus();
   }
@@ -76,14 +76,22 @@ class LibmodbusClient final : public RegisterClient {
     std::snprintf(buf, sizeof buf, "0x%04X..0x%04X", address, address + count - 1);
     return buf;
   }
-  DeviceError mismatch(const std::string& what, const std::string& why) {
+  // What a request was, for error messages; the text is only built when something failed.
+  struct Op {
+    const char* verb;
+    int address;
+    int count;
+    std::string text() const { return std::string(verb) + " " + range(address, count); }
+  };
+
+  DeviceError mismatch(const Op& op, const std::string& why) {
     modbus_flush(ctx_);
-    return {Errc::kProtocol, name_ + " " + what + ": " + why};
+    return {Errc::kProtocol, name_ + " " + op.text() + ": " + why};
   }
 
   Status read(std::uint8_t fc, int address, int count, std::uint16_t* out) {
-    std::string what = std::string(fc == 3 ? "read holding " : "read input ") + range(address, count);
-    if (count < 1 || count > 125) return DeviceError{Errc::kOutOfRange, what + ": bad register count"};
+    Op what{fc == 3 ? "read holding" : "read input", address, count};
+    if (count < 1 || count > 125) return DeviceError{Errc::kOutOfRange, what.text() + ": bad register count"};
     auto r = transact({fc, hi(address), lo(address), hi(count), lo(count)}, what);
     if (!r) return r.error();
     const auto& p = r.value();
@@ -96,7 +104,7 @@ class LibmodbusClient final : public RegisterClient {
   }
 
   // Sends one request PDU, returns the reply PDU (function code first). Errors as the class comment.
-  Result<std::vector<std::uint8_t>> transact(const std::vector<std::uint8_t>& pdu, const std::string& what) {
+  Result<std::vector<std::uint8_t>> transact(const std::vector<std::uint8_t>& pdu, const Op& what) {
     std::lock_guard lock(mutex_);
     std::vector<std::uint8_t> req;
     req.reserve(pdu.size() + 1);
@@ -117,15 +125,16 @@ class LibmodbusClient final : public RegisterClient {
     std::vector<std::uint8_t> reply(rsp + header + 1, rsp + rc - trailer);
     if (reply[0] == (pdu[0] | 0x80)) {
       int code = reply.size() > 1 ? reply[1] : 0;
-      return DeviceError{Errc::kProtocol, name_ + " " + what + ": " + modbus_strerror(MODBUS_ENOBASE + code) +
-                                              " (exception reply " + std::to_string(code) + ")"};
+      return DeviceError{Errc::kProtocol, name_ + " " + what.text() + ": " +
+                                              modbus_strerror(MODBUS_ENOBASE + code) + " (exception reply " +
+                                              std::to_string(code) + ")"};
     }
     if (reply[0] != pdu[0]) return mismatch(what, "reply to another function code");
     return reply;
   }
 
-  DeviceError fail(const std::string& what, int err) {
-    DeviceError e = modbusError(name_ + " " + what, err);
+  DeviceError fail(const Op& what, int err) {
+    DeviceError e = modbusError(name_ + " " + what.text(), err);
     // A stale partial reply must not be taken for the next answer.
     if (e.code != Errc::kIo) modbus_flush(ctx_);
     return e;
