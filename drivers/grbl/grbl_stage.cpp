@@ -1,6 +1,7 @@
 // GRBL stage glue: send-and-wait-for-ok flow control, status polling, jog cancel / feed hold stops.
 #include "drivers/grbl/grbl_stage.h"
 
+#include <chrono>
 #include <cmath>
 
 #include "drivers/motion/arrival.h"
@@ -39,12 +40,19 @@ void GrblStage::noteAsync(const grbl::Line& line) {
 
 Status GrblStage::command(const std::string& line) {
   if (auto s = writeBytes(line); !s) return s;
+  std::string name = line.substr(0, line.size() - 1);
+  // One overall deadline: pushed messages (status reports, [MSG:...]) must not keep the wait alive.
+  auto deadline = std::chrono::steady_clock::now() + std::chrono::milliseconds(config_.timeout_ms);
   for (;;) {
-    auto text = lines_->readLine(config_.timeout_ms);
+    auto left =
+        std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now());
+    if (left.count() <= 0)
+      return DeviceError{Errc::kTimeout,
+                         "'" + name + "': no ok within " + std::to_string(config_.timeout_ms) + " ms"};
+    auto text = lines_->readLine(static_cast<int>(left.count()));
     if (!text) {
       if (text.error().code == Errc::kProtocol) continue;
-      return DeviceError{text.error().code,
-                         "'" + line.substr(0, line.size() - 1) + "': " + text.error().detail};
+      return DeviceError{text.error().code, "'" + name + "': " + text.error().detail};
     }
     grbl::Line l = grbl::parseLine(text.value());
     switch (l.kind) {
@@ -52,8 +60,7 @@ Status GrblStage::command(const std::string& line) {
         return okStatus();
       case grbl::Line::Kind::kError: {
         Errc code = l.code == 15 ? Errc::kOutOfRange : (l.code == 9 ? Errc::kFault : Errc::kProtocol);
-        return DeviceError{
-            code, "'" + line.substr(0, line.size() - 1) + "' refused: " + grbl::describeError(l.code)};
+        return DeviceError{code, "'" + name + "' refused: " + grbl::describeError(l.code)};
       }
       case grbl::Line::Kind::kAlarm:
         noteAsync(l);
@@ -67,11 +74,19 @@ Status GrblStage::command(const std::string& line) {
 
 Result<grbl::StatusReport> GrblStage::query() {
   if (auto s = writeBytes(std::string_view(&grbl::kStatusQuery, 1)); !s) return s.error();
-  int skipped = 0;
+  auto deadline = std::chrono::steady_clock::now() + std::chrono::milliseconds(config_.timeout_ms);
+  std::string garbage;
   for (;;) {
-    auto text = lines_->readLine(config_.timeout_ms);
+    auto left =
+        std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now());
+    if (left.count() <= 0) break;
+    auto text = lines_->readLine(static_cast<int>(left.count()));
     if (!text) {
-      if (text.error().code == Errc::kProtocol && ++skipped < 8) continue;
+      if (text.error().code == Errc::kProtocol) {
+        garbage = text.error().detail;
+        continue;
+      }
+      if (text.error().code == Errc::kTimeout) break;
       return text.error();
     }
     grbl::Line l = grbl::parseLine(text.value());
@@ -79,11 +94,12 @@ Result<grbl::StatusReport> GrblStage::query() {
       last_state_ = l.status.state;
       return l.status;
     }
+    if (l.kind == grbl::Line::Kind::kInvalid) garbage = "'" + text.value() + "' (" + l.text + ")";
     noteAsync(l);
-    if (l.kind == grbl::Line::Kind::kInvalid && ++skipped >= 8) {
-      return DeviceError{Errc::kProtocol, "no status report, only garbage such as '" + text.value() + "'"};
-    }
   }
+  if (!garbage.empty())
+    return DeviceError{Errc::kProtocol, "no status report, only garbage such as " + garbage};
+  return DeviceError{Errc::kTimeout, "no status report within " + std::to_string(config_.timeout_ms) + " ms"};
 }
 
 void GrblStage::doOpen() {

@@ -297,6 +297,12 @@ TEST(Grbl, OutOfRangeSendsNothingAndFaultsAreTyped) {
   emu.faults().garbage = true;
   EXPECT_TRUE(s->status()) << "noise before the report is skipped";
   emu.faults().garbage = false;
+  emu.faults().garbage_only = true;
+  st = s->status();
+  ASSERT_FALSE(st);
+  EXPECT_EQ(st.error().code, Errc::kProtocol) << st.error().describe();
+  emu.faults().garbage_only = false;
+  EXPECT_TRUE(s->status());
   emu.disconnect();
   st = s->status();
   ASSERT_FALSE(st);
