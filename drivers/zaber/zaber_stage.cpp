@@ -2,6 +2,7 @@
 #include "drivers/zaber/zaber_stage.h"
 
 #include <charconv>
+#include <chrono>
 #include <cmath>
 
 #include "drivers/motion/arrival.h"
@@ -39,12 +40,22 @@ Result<zaber::Message> ZaberStage::transact(const std::string& command) {
       !s) {
     return s.error();
   }
-  auto deadline = clock_.now_s() + config_.timeout_ms * 1e-3;
+  // I/O deadlines are wall time (steady clock), whatever clock timestamps the readings.
+  auto deadline = std::chrono::steady_clock::now() + std::chrono::milliseconds(config_.timeout_ms);
   std::string foreign;
   for (;;) {
-    int left_ms = static_cast<int>(std::ceil((deadline - clock_.now_s()) * 1e3));
-    if (left_ms <= 0) left_ms = 1;
-    auto line = lines_->readLine(left_ms);
+    auto left =
+        std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now());
+    // Past the deadline: one last non-blocking look, so a stream of foreign lines cannot extend the wait.
+    bool last = left.count() <= 0;
+    auto line = lines_->readLine(last ? 0 : static_cast<int>(left.count()));
+    if (line && last) {
+      auto parsed = zaber::parseMessage(line.value(), true, config_.checksum);
+      const auto& m = parsed.message;
+      if (!(m && m->type == '@' && m->device == config_.device && m->id == id)) {
+        line = DeviceError{Errc::kTimeout, "deadline passed"};
+      }
+    }
     if (!line) {
       if (line.error().code == Errc::kTimeout) {
         if (!foreign.empty())
