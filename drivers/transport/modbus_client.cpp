@@ -149,20 +149,6 @@ class LibmodbusClient final : public RegisterClient {
 
 }  // namespace
 
-bool parseHostPort(const std::string& text, std::string& host, int& port, int default_port) {
-  auto colon = text.rfind(':');
-  host = colon == std::string::npos ? text : text.substr(0, colon);
-  port = default_port;
-  if (host.empty()) return false;
-  if (colon != std::string::npos) {
-    std::string p = text.substr(colon + 1);
-    if (p.empty() || p.size() > 5 || p.find_first_not_of("0123456789") != std::string::npos) return false;
-    port = std::stoi(p);
-    if (port < 1 || port > 65535) return false;
-  }
-  return true;
-}
-
 std::unique_ptr<RegisterClient> openModbus(const ModbusOptions& o) {
   modbus_t* ctx = nullptr;
   std::string name;
