@@ -1,5 +1,5 @@
-// The register-client transport seam: Modbus holding/input registers over RTU or TCP, with 32-bit conversions.
-// Drivers of Modbus devices (Oriental AZ, weighing indicators) only ever see this interface.
+// The register-client transport seam: Modbus holding/input registers over RTU or TCP, with 32-bit
+// conversions. Drivers of Modbus devices (Oriental AZ, weighing indicators) only ever see this interface.
 #pragma once
 
 #include <cstdint>
