@@ -35,8 +35,7 @@ TEST(HardwareConfigs, ExamplesBuildEveryDevice) {
 
 TEST(HardwareConfigs, MisspeltOptionIsAnErrorNamingIt) {
   auto root = config::Section::parse(
-      "[devices.stage]\ndriver = \"oriental-az\"\naddress = \"127.0.0.1:1502\"\nsteps_per_mm = "
-      "100\nmax_spede = 3\n",
+      "[devices.stage]\ndriver = \"zaber\"\nport = \"/dev/ttyUSB0\"\nmm_per_step = 0.001\nmax_spede = 3\n",
       "bench.toml");
   auto bench = config::parseBenchConfig(root);
   sim::RealClock clock;
