@@ -5,12 +5,12 @@
 #include "drivers/camera/video_camera.h"
 #include "drivers/sim/sim_gauge.h"
 #include "drivers/sim/sim_stage.h"
-#if defined(METABENCH_WITH_SERIAL)
+// Serial drivers are always built: without libserialport (METABENCH_WITH_SERIAL off) their ports are
+// opened through termios, which serves ttys and ptys alike.
 #include "drivers/grbl/grbl_stage.h"
 #include "drivers/imada/imada_gauge.h"
 #include "drivers/mark10/mark10_gauge.h"
 #include "drivers/zaber/zaber_stage.h"
-#endif
 #if defined(METABENCH_WITH_MODBUS)
 #include "drivers/modbus_indicator/indicator_gauge.h"
 #include "drivers/oriental_az/az_stage.h"
@@ -40,13 +40,11 @@ const std::vector<DriverEntry>& driverTable() {
      &createVideoCamera},
     {"sim-camera", DeviceKind::kCamera, "simulated camera rendering ArUco markers riding on the sim stage",
      &createSimCamera},
-#if defined(METABENCH_WITH_SERIAL)
     {"mark10", DeviceKind::kForceGauge, "Mark-10 Series 5/7 force gauge (serial, polled or AOUT streaming)",
      &createMark10},
     {"imada", DeviceKind::kForceGauge, "Imada DST/DSV force gauge (serial)", &createImada},
     {"zaber", DeviceKind::kLinearStage, "Zaber stage, ASCII protocol (serial)", &createZaber},
     {"grbl", DeviceKind::kLinearStage, "GRBL 1.1 lead-screw rig (serial)", &createGrbl},
-#endif
 #if defined(METABENCH_WITH_MODBUS)
     {"modbus-indicator", DeviceKind::kForceGauge,
      "Modbus RTU/TCP weighing indicator or load-cell transmitter", &createModbusIndicator},
