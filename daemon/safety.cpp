@@ -153,8 +153,9 @@ void SafetySupervisor::latch(Trip trip) noexcept {
 }
 
 void SafetySupervisor::estop(const std::string& reason, const char* kind) noexcept {
-  stage_.stop();
+  // Latch first: from this instant no move is accepted and the sampler sees the stop as an e-stop.
   latch(Trip{kind, reason, 0});
+  stage_.stop();
 }
 
 std::string SafetySupervisor::estopReason() const {
