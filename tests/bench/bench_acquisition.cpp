@@ -21,6 +21,8 @@
 #include "daemon/service.h"
 #include "daemon/storage.h"
 
+#include <spdlog/spdlog.h>
+
 using namespace metabench;
 using Clock = std::chrono::steady_clock;
 
@@ -191,6 +193,7 @@ void stopLatency(int trips) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  spdlog::set_level(spdlog::level::err);  // every trip of the latency run logs a warning
   double rate = 5000, minutes = 10;
   std::int64_t memory_samples = 10000000;
   int trips = 2000;
