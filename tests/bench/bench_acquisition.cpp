@@ -20,6 +20,7 @@
 #include "daemon/executor.h"
 #include "daemon/service.h"
 #include "daemon/storage.h"
+#include "tests/fixtures/linear_specimen.h"
 
 #include <spdlog/spdlog.h>
 
@@ -28,17 +29,7 @@ using Clock = std::chrono::steady_clock;
 
 namespace {
 
-class LinearSpecimen : public sim::SpecimenModel {
- public:
-  explicit LinearSpecimen(double k) : k_(k) {}
-  double force(double d, double) override { return k_ * d; }
-  double peekForce(double d, double) const override { return k_ * d; }
-  void reset() override {}
-  std::map<std::string, double> truth() const override { return {{"k", k_}}; }
-
- private:
-  double k_;
-};
+using metabench::testing::LinearSpecimen;
 
 std::string benchConfig(double rate_hz) {
   return "[bench]\ntime = \"simulated\"\nsample_rate_hz = " + std::to_string(rate_hz) +

@@ -10,6 +10,7 @@
 #include "daemon/record_bus.h"
 #include "drivers/sim/sim_gauge.h"
 #include "drivers/sim/sim_stage.h"
+#include "tests/fixtures/linear_specimen.h"
 
 using namespace metabench;
 using daemon::Phase;
@@ -17,17 +18,7 @@ using daemon::StepKind;
 
 namespace {
 
-class LinearSpecimen : public sim::SpecimenModel {
- public:
-  explicit LinearSpecimen(double k) : k_(k) {}
-  double force(double d, double) override { return k_ * d; }
-  double peekForce(double d, double) const override { return k_ * d; }
-  void reset() override {}
-  std::map<std::string, double> truth() const override { return {{"k", k_}}; }
-
- private:
-  double k_;
-};
+using metabench::testing::LinearSpecimen;
 
 const char* kBench = R"(
 [bench]

@@ -8,23 +8,13 @@
 #include "drivers/sim/sim_gauge.h"
 #include "drivers/sim/sim_stage.h"
 #include "sim/world.h"
+#include "tests/fixtures/linear_specimen.h"
 
 using namespace metabench;
 
 namespace {
 
-// A linear spring: F = k d.
-class LinearSpecimen : public sim::SpecimenModel {
- public:
-  explicit LinearSpecimen(double k) : k_(k) {}
-  double force(double d, double) override { return k_ * d; }
-  double peekForce(double d, double) const override { return k_ * d; }
-  void reset() override {}
-  std::map<std::string, double> truth() const override { return {{"k_n_per_mm", k_}}; }
-
- private:
-  double k_;
-};
+using metabench::testing::LinearSpecimen;
 
 }  // namespace
 
