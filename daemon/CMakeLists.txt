@@ -1,6 +1,7 @@
 # daemon: bench ownership, run engine, safety supervisor, storage, HTTP API; metabenchd and the metabench CLI.
 add_library(metabench_daemon
   bench.cpp
+  capture.cpp
   executor.cpp
   plan.cpp
   record_bus.cpp

@@ -45,6 +45,19 @@ Bench::Bench(config::BenchConfig config, std::string config_text,
     }
     devices_.emplace(role, std::move(device));
   }
+  if (auto t = config_.root->section("tracking")) {
+    tracking_.enabled = t->boolean("enabled", true);
+    tracking_.dictionary = t->string("dictionary", tracking_.dictionary);
+    tracking_.frame_rate_hz = t->number("frame_rate_hz", 0, 0, 1000);
+    tracking_.calibration = t->string("calibration", "");
+    tracking_.marker_size_mm = t->number("marker_size_mm", 0, 0, 1000);
+    for (double id : t->numbers("ids", {})) {
+      if (id < 0 || id != static_cast<int>(id))
+        throw t->error("ids", "marker ids must be whole numbers >= 0");
+      tracking_.ids.push_back(static_cast<int>(id));
+    }
+    if (tracking_.enabled && !camera_) throw t->error("enabled", "live tracking needs a camera in [devices]");
+  }
   if (!gauge_) throw config::ConfigError(config_.file, 0, "devices", "the bench needs a force gauge");
   if (!stage_) throw config::ConfigError(config_.file, 0, "devices", "the bench needs a linear stage");
   // Every key has now been read by its consumer: anything left is unknown.

@@ -5,6 +5,7 @@
 #include <map>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "config/bench_config.h"
 #include "daemon/safety.h"
@@ -25,6 +26,16 @@ struct WorldSettings {
   double damping_n_s_per_mm = 0.0005;  // viscous term
 };
 
+// Live marker tracking during runs, from [tracking]; needs a camera device.
+struct TrackingSettings {
+  bool enabled = false;
+  std::string dictionary = "4x4_50";
+  double frame_rate_hz = 0;   // 0: the camera's rate
+  std::string calibration;    // camera calibration file with a plane homography: px -> mm
+  double marker_size_mm = 0;  // else: scale from the markers' side length (camera square onto the plane)
+  std::vector<int> ids;       // only these marker ids (empty: all)
+};
+
 class Bench {
  public:
   // Builds and opens the devices. Throws config::ConfigError (bad config) or drivers::DeviceSetupError.
@@ -40,6 +51,7 @@ class Bench {
   // The simulated world, or nullptr on a bench with real devices only.
   sim::World* world() { return world_.get(); }
   const WorldSettings& worldSettings() const { return world_settings_; }
+  const TrackingSettings& tracking() const { return tracking_; }
 
   drivers::ForceGauge& gauge() { return *gauge_; }
   drivers::LinearStage& stage() { return *stage_; }
@@ -52,6 +64,7 @@ class Bench {
   std::string config_text_;
   std::unique_ptr<sim::Clock> clock_;
   WorldSettings world_settings_;
+  TrackingSettings tracking_;
   std::unique_ptr<sim::World> world_;
   std::map<std::string, std::unique_ptr<drivers::Device>> devices_;
   drivers::ForceGauge* gauge_ = nullptr;

@@ -1,6 +1,8 @@
 // The sampler loop.
 #include "daemon/executor.h"
 
+#include "daemon/capture.h"
+
 #include <chrono>
 #include <cmath>
 #include <sstream>
@@ -36,6 +38,7 @@ struct Executor::Loop {
   ExecutionResult result;
   std::vector<SampleRecord> chunk;
   double last_publish = 0;
+  Capture* capture = nullptr;  // live tracking; pumped here in simulated time
 
   void event(const std::string& kind, const std::string& detail) {
     flush();
@@ -101,6 +104,7 @@ struct Executor::Loop {
       return fail(trip->kind == "estop" ? Outcome::kAborted : Outcome::kFailed,
                   trip->kind + ": " + trip->detail);
     }
+    if (capture && bench.simulatedTime()) capture->pump();
     if (status.alarm) {
       bench.safety().deviceFault("stage alarm: " + status.alarm_text);
       return fail(Outcome::kFailed, "stage '" + bench.stage().name() + "' alarm: " + status.alarm_text);
@@ -211,6 +215,17 @@ ExecutionResult Executor::execute(std::int64_t run_id, const Plan& plan, const s
     return loop.result;
   }
   bench_.safety().arm(plan.limits);
+  std::unique_ptr<Capture> capture;
+  if (bench_.tracking().enabled && bench_.camera() &&
+      bench_.camera()->state() == drivers::DeviceState::kReady) {
+    try {
+      capture = std::make_unique<Capture>(bench_, bus_, run_id, loop.t0);
+      if (!bench_.simulatedTime()) capture->start();
+      loop.capture = capture.get();
+    } catch (const std::exception& e) {
+      loop.event("tracking", std::string("live tracking is off for this run: ") + e.what());
+    }
+  }
   bool ok = true;
   for (std::size_t i = 0; ok && i < plan.steps.size(); ++i) {
     const Step& step = plan.steps[i];
@@ -235,6 +250,11 @@ ExecutionResult Executor::execute(std::int64_t run_id, const Plan& plan, const s
         break;
       }
     }
+  }
+  if (capture) {
+    capture->stop();
+    loop.event("tracking", std::to_string(capture->frames()) + " frames, " +
+                               std::to_string(capture->observations()) + " marker observations");
   }
   loop.flush();
   bench_.safety().disarm();

@@ -18,6 +18,9 @@ class RecordSubscriber {
   virtual ~RecordSubscriber() = default;
   virtual void onSamples(const SampleRecord* rows, std::size_t count) = 0;
   virtual void onEvent(const EventRecord& event) = 0;
+  // Marker observations; may come from the capture thread (real time), so implementations must be
+  // thread-safe.
+  virtual void onTracks(const TrackRecord* rows, std::size_t count) {}
 };
 
 // Subscribe before a run starts; the list is not changed while publishing.
@@ -29,6 +32,9 @@ class RecordBus {
   }
   void publish(const EventRecord& e) {
     for (auto* s : subscribers_) s->onEvent(e);
+  }
+  void publish(const TrackRecord* rows, std::size_t count) {
+    for (auto* s : subscribers_) s->onTracks(rows, count);
   }
 
  private:

@@ -31,6 +31,17 @@ struct SampleRecord {
   Phase phase = Phase::kSetup;
 };
 
+// One marker observation of a frame grabbed during a run, on the run's clock (t_s as in SampleRecord).
+struct TrackRecord {
+  std::int64_t run_id = 0;
+  std::int64_t frame = 0;  // 0, 1, 2, ... per run
+  double t_s = 0;
+  int marker_id = 0;
+  double x_px = 0, y_px = 0;  // marker centre, OpenCV pixel convention
+  bool has_mm = false;
+  double x_mm = 0, y_mm = 0;  // on the specimen plane, when a calibration or marker size gives the scale
+};
+
 struct EventRecord {
   std::int64_t run_id = 0;
   double t_s = 0;

@@ -96,6 +96,27 @@ void StorageSubscriber::onEvent(const EventRecord& event) {
   });
 }
 
+void StorageSubscriber::onTracks(const TrackRecord* rows, std::size_t count) {
+  std::vector<TrackRecord> copy(rows, rows + count);
+  storage_.execute([copy = std::move(copy)](sqlite3* db) {
+    Statement ins(db,
+                  "INSERT OR REPLACE INTO tracks(run_id, frame, t_s, marker_id, x_px, y_px, x_mm, y_mm) "
+                  "VALUES(?,?,?,?,?,?,?,?)");
+    for (const auto& t : copy) {
+      ins.bind(1, t.run_id).bind(2, t.frame).bind(3, t.t_s).bind(4, static_cast<std::int64_t>(t.marker_id));
+      ins.bind(5, t.x_px).bind(6, t.y_px);
+      if (t.has_mm) {
+        ins.bind(7, t.x_mm).bind(8, t.y_mm);
+      } else {
+        ins.bindNull(7).bindNull(8);
+      }
+      ins.step();
+      ins.reset();
+    }
+    return nlohmann::json();
+  });
+}
+
 Service::Service(std::unique_ptr<Bench> bench, const std::string& db_path, StorageOptions storage_options)
     : bench_(std::move(bench)),
       storage_(std::make_unique<Storage>(db_path, storage_options)),

@@ -45,6 +45,7 @@ class StorageSubscriber final : public RecordSubscriber {
     storage_.submitSamples(rows, count);
   }
   void onEvent(const EventRecord& event) override;
+  void onTracks(const TrackRecord* rows, std::size_t count) override;
 
  private:
   Storage& storage_;

@@ -1,0 +1,138 @@
+// Live marker tracking during runs.
+#include "daemon/capture.h"
+
+#include <optional>
+#include <stdexcept>
+#include <vector>
+
+#include "analysis/tracking/calibration.h"
+#include "analysis/tracking/tracker.h"
+
+namespace metabench::daemon {
+
+namespace {
+
+constexpr int kMaxFailures = 10;
+
+analysis::tracking::TrackerSettings trackerSettings(const TrackingSettings& t) {
+  analysis::tracking::TrackerSettings s;
+  s.dictionary = t.dictionary;
+  s.expected_ids.insert(t.ids.begin(), t.ids.end());
+  return s;
+}
+
+}  // namespace
+
+struct Capture::Impl {
+  Bench& bench;
+  RecordBus& bus;
+  std::int64_t run_id;
+  double t0;
+  analysis::tracking::MarkerTracker tracker;
+  std::optional<analysis::tracking::CameraCalibration> calibration;
+  double period_s = 0;
+  double next_due_s = 0;
+  int failures = 0;
+  bool dead = false;
+
+  Impl(Bench& b, RecordBus& r, std::int64_t id, double start)
+      : bench(b), bus(r), run_id(id), t0(start), tracker(trackerSettings(b.tracking())) {
+    const TrackingSettings& t = b.tracking();
+    if (!t.calibration.empty()) {
+      calibration = analysis::tracking::loadCalibration(t.calibration);
+      if (!calibration->plane_px_to_mm) {
+        throw std::runtime_error("calibration '" + t.calibration +
+                                 "' has no specimen-plane homography (px -> mm)");
+      }
+    }
+    double rate = t.frame_rate_hz > 0 ? t.frame_rate_hz : b.camera()->frameRateHz();
+    period_s = rate > 0 ? 1.0 / rate : 1.0 / 30.0;
+    next_due_s = b.clock().now_s();
+  }
+
+  void event(const std::string& kind, const std::string& detail) {
+    bus.publish(EventRecord{run_id, bench.clock().now_s() - t0, kind, detail});
+  }
+};
+
+Capture::Capture(Bench& bench, RecordBus& bus, std::int64_t run_id, double t0_s)
+    : impl_(std::make_unique<Impl>(bench, bus, run_id, t0_s)) {}
+
+Capture::~Capture() {
+  stop();
+}
+
+void Capture::start() {
+  thread_ = std::thread([this] {
+    while (!stop_.load() && !impl_->dead) {
+      impl_->bench.clock().sleepUntil(impl_->next_due_s);
+      if (stop_.load()) break;
+      grabOne();
+    }
+  });
+}
+
+void Capture::pump() {
+  if (impl_->dead || impl_->bench.clock().now_s() < impl_->next_due_s) return;
+  grabOne();
+}
+
+void Capture::stop() noexcept {
+  stop_ = true;
+  if (thread_.joinable()) thread_.join();
+}
+
+void Capture::grabOne() {
+  Impl& c = *impl_;
+  double now = c.bench.clock().now_s();
+  c.next_due_s = std::max(c.next_due_s + c.period_s, now);
+  auto grabbed = c.bench.camera()->grab();
+  if (!grabbed) {
+    c.event("camera", "camera '" + c.bench.camera()->name() + "': " + grabbed.error().describe());
+    if (++c.failures >= kMaxFailures) {
+      c.dead = true;
+      c.event("camera", "tracking stopped after " + std::to_string(kMaxFailures) + " failed grabs in a row");
+    }
+    return;
+  }
+  c.failures = 0;
+  // The run's clock at the grab: the bench clock the force samples use too.
+  double t_s = c.bench.clock().now_s() - c.t0;
+  std::int64_t frame = frames_.fetch_add(1);
+  analysis::tracking::FrameObservations obs;
+  try {
+    obs = c.tracker.process(grabbed.value().image, frame, t_s);
+  } catch (const std::exception& e) {
+    c.event("tracking", std::string("frame ") + std::to_string(frame) + ": " + e.what());
+    return;
+  }
+  for (const auto& w : obs.warnings) c.event("tracking", "frame " + std::to_string(frame) + ": " + w);
+  std::vector<TrackRecord> rows;
+  rows.reserve(obs.markers.size());
+  for (const auto& m : obs.markers) {
+    TrackRecord r;
+    r.run_id = c.run_id;
+    r.frame = frame;
+    r.t_s = t_s;
+    r.marker_id = m.id;
+    r.x_px = m.centre_px.x;
+    r.y_px = m.centre_px.y;
+    if (c.calibration) {
+      auto undistorted = analysis::tracking::undistortPixels({m.centre_px}, *c.calibration);
+      cv::Point2d mm = analysis::tracking::applyHomography(*c.calibration->plane_px_to_mm, undistorted[0]);
+      r.has_mm = true;
+      r.x_mm = mm.x;
+      r.y_mm = mm.y;
+    } else if (c.bench.tracking().marker_size_mm > 0 && m.side_px > 0) {
+      double scale = c.bench.tracking().marker_size_mm / m.side_px;
+      r.has_mm = true;
+      r.x_mm = m.centre_px.x * scale;
+      r.y_mm = m.centre_px.y * scale;
+    }
+    rows.push_back(r);
+  }
+  observations_ += static_cast<std::int64_t>(rows.size());
+  if (!rows.empty()) c.bus.publish(rows.data(), rows.size());
+}
+
+}  // namespace metabench::daemon

@@ -1,0 +1,43 @@
+// Live marker tracking during a run: frames from the bench camera go through the tracker, and every marker
+// observation is published on the record bus with the run's clock.
+//
+// Real time: a capture thread grabs, tracks and publishes, so a slow grab or render never delays the
+// sampler's safety checks. Simulated time: the sampler calls pump() on every tick, and a frame is grabbed
+// whenever its time has come (the camera never advances the clock from a second thread). Camera errors are
+// events, not run failures: the camera is not part of the safety chain; after 10 consecutive failures capture
+// stops.
+#pragma once
+
+#include <atomic>
+#include <memory>
+#include <string>
+#include <thread>
+
+#include "daemon/bench.h"
+#include "daemon/record_bus.h"
+
+namespace metabench::daemon {
+
+class Capture {
+ public:
+  // Throws std::runtime_error (bad dictionary, unreadable calibration) before the run starts.
+  Capture(Bench& bench, RecordBus& bus, std::int64_t run_id, double t0_s);
+  ~Capture();
+  void start();
+  // Simulated time only: grab and track if a frame is due. Sampler thread.
+  void pump();
+  void stop() noexcept;
+  std::int64_t frames() const { return frames_.load(); }
+  std::int64_t observations() const { return observations_.load(); }
+
+ private:
+  struct Impl;
+  void grabOne();
+  std::unique_ptr<Impl> impl_;
+  std::atomic<bool> stop_{false};
+  std::atomic<std::int64_t> frames_{0};
+  std::atomic<std::int64_t> observations_{0};
+  std::thread thread_;
+};
+
+}  // namespace metabench::daemon
