@@ -20,6 +20,7 @@
 #include "drivers/registry.h"
 #include "sim/camera/marker_sequence.h"
 #include "sim/world.h"
+#include "tests/fixtures/charuco_plane.h"
 
 using namespace metabench;
 namespace at = analysis::tracking;
@@ -208,10 +209,7 @@ TEST(SimCamera, MarkersOnTheStageAreTrackedInMillimetres) {
   drivers::SimCamera board_cam("board", bcfg, world);
   at::CharucoBoardSpec board{
       .squares_x = 7, .squares_y = 5, .square_mm = 20, .marker_mm = 15, .dictionary = "5x5_50"};
-  const double bw = 7 * 20, bh = 5 * 20, bx = -bw / 2 + 5, by = -bh / 2;
-  board_cam.addFixedPattern(at::drawCharucoBoard(board, 40),
-                            {cv::Point2d(bx, by), cv::Point2d(bx + bw, by), cv::Point2d(bx + bw, by + bh),
-                             cv::Point2d(bx, by + bh)});
+  metabench::testing::placeCharucoBoard(board_cam, board, 5);
   board_cam.open();
   auto bf = board_cam.grab();
   ASSERT_TRUE(bf.ok());

@@ -26,6 +26,7 @@
 #include "drivers/registry.h"
 #include "sim/camera/marker_sequence.h"
 #include "sim/world.h"
+#include "tests/fixtures/charuco_plane.h"
 
 using namespace metabench;
 namespace at = metabench::analysis::tracking;
@@ -257,10 +258,7 @@ void runBenchMm(int steps) {
   drivers::SimCamera board_cam("board", bcfg, world);
   at::CharucoBoardSpec board{
       .squares_x = 9, .squares_y = 7, .square_mm = 20, .marker_mm = 15, .dictionary = "5x5_100"};
-  const double bw = 9 * 20, bh = 7 * 20, bx = -bw / 2 + 10, by = -bh / 2;
-  board_cam.addFixedPattern(at::drawCharucoBoard(board, 40),
-                            {cv::Point2d(bx, by), cv::Point2d(bx + bw, by), cv::Point2d(bx + bw, by + bh),
-                             cv::Point2d(bx, by + bh)});
+  metabench::testing::placeCharucoBoard(board_cam, board, 10);
   board_cam.open();
   at::CameraCalibration cal;
   cal.image_size = camera.resolution();
