@@ -5,6 +5,8 @@
 
 #include <chrono>
 
+#include <spdlog/spdlog.h>
+
 #include "daemon/schema.sql.h"
 
 namespace metabench::daemon {
@@ -245,8 +247,9 @@ void Storage::writerLoop() {
         exec(writer_, "BEGIN IMMEDIATE");
         writeSamples(rows);
         exec(writer_, "COMMIT");
-      } catch (const std::exception&) {
+      } catch (const std::exception& e) {
         sqlite3_exec(writer_, "ROLLBACK", nullptr, nullptr, nullptr);
+        spdlog::error("storage: {} samples could not be written: {}", rows.size(), e.what());
       }
       for (auto& [work, promise] : jobs) {
         try {
