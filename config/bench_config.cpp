@@ -20,6 +20,14 @@ BenchConfig parseBenchConfig(const std::shared_ptr<Section>& root) {
     cfg.safety.max_force_n = safety->number("max_force_n", cfg.safety.max_force_n, 0, 1e6);
     cfg.safety.contact_force_n = safety->number("contact_force_n", cfg.safety.contact_force_n, 1e-6, 1e3);
     cfg.safety.travel_margin_mm = safety->number("travel_margin_mm", cfg.safety.travel_margin_mm, 0, 1000);
+    cfg.safety.overshoot_margin_pct =
+        safety->number("overshoot_margin_pct", cfg.safety.overshoot_margin_pct, 0.1, 100);
+    cfg.safety.stop_decel_mm_s2 = safety->number("stop_decel_mm_s2", cfg.safety.stop_decel_mm_s2, 1e-3, 1e6);
+    cfg.safety.stop_latency_ms = safety->number("stop_latency_ms", cfg.safety.stop_latency_ms, 0, 10000);
+    cfg.safety.max_reading_age_ms =
+        safety->number("max_reading_age_ms", cfg.safety.max_reading_age_ms, 1, 60000);
+    cfg.safety.jog_speed_mm_s = safety->number("jog_speed_mm_s", cfg.safety.jog_speed_mm_s, 1e-3, 1000);
+    cfg.safety.jog_force_n = safety->number("jog_force_n", cfg.safety.jog_force_n, 1e-6, 1e6);
   }
   if (auto api = root->section("api")) {
     cfg.api.listen = api->string("listen", cfg.api.listen);

@@ -24,6 +24,15 @@ struct SafetyConfig {
   double max_force_n = 0;         // bench-wide hard force limit; 0 = the gauge capacity
   double contact_force_n = 0.05;  // force that counts as contact during approach
   double travel_margin_mm = 0.0;  // kept clear of the stage's travel limits
+  // Worst case the dry run allows: the force a limit can be overshot by (travel between two checked
+  // readings plus the stop distance, times the predicted stiffness), in percent of the run's force limit.
+  double overshoot_margin_pct = 10;
+  // The stage's stopping behaviour where its driver does not report it (TravelLimits::stop_*).
+  double stop_decel_mm_s2 = 500;
+  double stop_latency_ms = 20;
+  double max_reading_age_ms = 100;  // a reading older than this when checked trips (stale data)
+  double jog_speed_mm_s = 1;        // fastest jog / retract / home approach
+  double jog_force_n = 2;           // a jog towards the specimen stops at this |force|
 };
 
 struct ApiConfig {

@@ -2,6 +2,7 @@
 // the safety supervisor that guards them. Built once at daemon start; a failure to build is a setup error.
 #pragma once
 
+#include <algorithm>
 #include <map>
 #include <memory>
 #include <string>
@@ -57,6 +58,10 @@ class Bench {
   drivers::LinearStage& stage() { return *stage_; }
   drivers::Camera* camera() { return camera_; }
   SafetySupervisor& safety() { return *safety_; }
+  // The rate the sampler reads and the safety supervisor checks the gauge during runs: the bench's
+  // sample_rate_hz, or a method's faster recording rate. A method recording slower is decimated; safety is
+  // never slower than the bench rate.
+  double checkRateHz(double record_rate_hz) const { return std::max(config_.sample_rate_hz, record_rate_hz); }
   const std::map<std::string, std::unique_ptr<drivers::Device>>& devices() const { return devices_; }
 
  private:

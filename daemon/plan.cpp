@@ -2,6 +2,9 @@
 #include "daemon/plan.h"
 
 #include <cmath>
+#include <sstream>
+
+#include "daemon/bench.h"
 
 namespace metabench::daemon {
 
@@ -11,6 +14,7 @@ const char* stepKindName(StepKind kind) {
     case StepKind::kMoveUntil: return "move-until";
     case StepKind::kTare: return "tare";
     case StepKind::kHold: return "hold";
+    case StepKind::kHome: return "home";
   }
   return "unknown";
 }
@@ -64,6 +68,15 @@ Step pushUntilStep(Phase phase, double target_mm, double speed_mm_s, double unti
   return s;
 }
 
+Step homeStep() {
+  Step s;
+  s.kind = StepKind::kHome;
+  s.phase = Phase::kSetup;
+  s.record = false;
+  s.label = "home";
+  return s;
+}
+
 Step tareStep() {
   Step s;
   s.kind = StepKind::kTare;
@@ -78,6 +91,7 @@ nlohmann::json Plan::toJson() const {
   return {{"steps", steps_json},
           {"sample_rate_hz", sample_rate_hz},
           {"frame_compliance_mm_per_n", frame_compliance_mm_per_n},
+          {"max_stiffness_n_per_mm", max_stiffness_n_per_mm},
           {"limits",
            {{"max_force_n", limits.max_force_n},
             {"min_position_mm", limits.min_position_mm},
@@ -94,6 +108,29 @@ double Plan::pathLengthMm(double start_mm, double contact_mm) const {
     x = target;
   }
   return total;
+}
+
+std::string checkPlan(const Plan& plan, Bench& bench) {
+  if (std::string why = bench.safety().validate(plan.limits); !why.empty()) return why;
+  if (!(plan.sample_rate_hz > 0) || !std::isfinite(plan.sample_rate_hz))
+    return "the recording rate must be a positive number of Hz";
+  if (plan.sample_rate_hz > bench.gauge().maxRateHz()) {
+    std::ostringstream out;
+    out << "sample_rate_hz " << plan.sample_rate_hz << " Hz exceeds the gauge's " << bench.gauge().maxRateHz()
+        << " Hz";
+    return out.str();
+  }
+  if (plan.max_stiffness_n_per_mm <= 0) return "";
+  double rate = bench.checkRateHz(plan.sample_rate_hz);
+  for (const auto& step : plan.steps) {
+    if (step.kind != StepKind::kMove && step.kind != StepKind::kMoveUntil) continue;
+    if (std::string why = bench.safety().checkOvershoot(step.speed_mm_s, rate, plan.max_stiffness_n_per_mm,
+                                                        plan.limits.max_force_n);
+        !why.empty()) {
+      return "dry run, step '" + step.label + "': " + why;
+    }
+  }
+  return "";
 }
 
 }  // namespace metabench::daemon

@@ -18,6 +18,7 @@ enum class StepKind {
   kMoveUntil,  // move towards target until force >= until_force_n (once armed); stop there
   kTare,       // zero the gauge at the present load
   kHold,       // stay, sampling, for hold_s
+  kHome,       // seek the stage's home reference, sampling, until it reports homed and at rest
 };
 const char* stepKindName(StepKind kind);
 
@@ -49,6 +50,7 @@ Step approachStep(double target_mm, double speed_mm_s, double contact_force_n, s
 Step pushUntilStep(Phase phase, double target_mm, double speed_mm_s, double until_force_n, double arm_below_n,
                    std::string label);
 Step tareStep();
+Step homeStep();
 
 struct Plan {
   std::vector<Step> steps;
@@ -56,10 +58,20 @@ struct Plan {
   double sample_rate_hz = 1000;
   double frame_compliance_mm_per_n = 0;  // for the deflection column
   double arrival_tolerance_mm = 0.005;
+  // The steepest force–displacement slope the prediction expects along the plan (specimen in series with
+  // the load frame), for the dry run's overshoot rule; 0 = not predicted (the rule is not applied).
+  double max_stiffness_n_per_mm = 0;
 
   nlohmann::json toJson() const;
   // Total stage travel of the plan assuming contact at `contact_mm` (for progress and time estimates).
   double pathLengthMm(double start_mm, double contact_mm) const;
 };
+
+class Bench;
+
+// The checks every plan passes before anything moves (at submission and again at execution): the run limits
+// against the machine limits, a recording rate, and the overshoot rule for every moving step at the rate the
+// safety supervisor checks readings (Bench::checkRateHz). Empty when the plan may run, else the reason.
+std::string checkPlan(const Plan& plan, Bench& bench);
 
 }  // namespace metabench::daemon

@@ -71,6 +71,52 @@ std::string SafetySupervisor::validate(const RunLimits& limits) const {
   return "";
 }
 
+StopDistance SafetySupervisor::stopDistance(double speed_mm_s, double check_rate_hz) const {
+  drivers::TravelLimits t = stage_.travel();
+  double decel = t.stop_decel_mm_s2 > 0 ? t.stop_decel_mm_s2 : config_.stop_decel_mm_s2;
+  double latency = t.stop_latency_s > 0 ? t.stop_latency_s : config_.stop_latency_ms * 1e-3;
+  double v = std::abs(speed_mm_s);
+  StopDistance d;
+  d.between_checks_mm = check_rate_hz > 0 ? v / check_rate_hz : INFINITY;
+  d.latency_mm = v * latency;
+  d.braking_mm = v * v / (2 * decel);
+  return d;
+}
+
+std::string SafetySupervisor::checkOvershoot(double speed_mm_s, double check_rate_hz,
+                                             double stiffness_n_per_mm, double max_force_n) const {
+  StopDistance d = stopDistance(speed_mm_s, check_rate_hz);
+  double overshoot = std::abs(stiffness_n_per_mm) * d.total();
+  double allowed = config_.overshoot_margin_pct / 100.0 * max_force_n;
+  if (!(overshoot <= allowed) || !(max_force_n + overshoot <= gauge_.capacityN())) {
+    return "at " + fmt(speed_mm_s) + " mm/s with readings checked at " + fmt(check_rate_hz) +
+           " Hz the stage can travel " + fmt(d.total()) + " mm past a limit reading (" +
+           fmt(d.between_checks_mm) + " mm between checks, " + fmt(d.latency_mm) + " mm stop latency, " +
+           fmt(d.braking_mm) + " mm braking); with the predicted stiffness " + fmt(stiffness_n_per_mm) +
+           " N/mm the force could overshoot max_force_n " + fmt(max_force_n) + " N by " + fmt(overshoot) +
+           " N, more than the " + fmt(config_.overshoot_margin_pct) + " % margin (" + fmt(allowed) +
+           " N) or the gauge capacity " + fmt(gauge_.capacityN()) +
+           " N; lower the speed or raise [bench] sample_rate_hz";
+  }
+  return "";
+}
+
+void SafetySupervisor::observe(const drivers::ForceSample& force,
+                               const drivers::StageStatus& stage) noexcept {
+  std::lock_guard lock(mutex_);
+  live_.valid = true;
+  live_.force_n = force.force_n;
+  live_.overload = force.overload;
+  live_.position_mm = stage.position_mm;
+  live_.moving = stage.moving;
+  live_.t_s = force.t.mono_s;
+}
+
+LiveReading SafetySupervisor::live() const {
+  std::lock_guard lock(mutex_);
+  return live_;
+}
+
 void SafetySupervisor::arm(const RunLimits& limits) {
   {
     std::lock_guard lock(mutex_);
@@ -108,13 +154,37 @@ drivers::Status SafetySupervisor::move(double target_mm, double speed_mm_s) {
   return stage_.moveTo(target_mm, speed_mm_s);
 }
 
+drivers::Status SafetySupervisor::home() {
+  if (estopped_)
+    return drivers::DeviceError{drivers::Errc::kNotReady, "emergency stop is latched: " + estopReason()};
+  if (!armed_) return drivers::DeviceError{drivers::Errc::kNotReady, "no run limits are armed"};
+  return stage_.home();
+}
+
 std::optional<Trip> SafetySupervisor::check(const drivers::ForceSample& force, double position_mm,
-                                            std::chrono::steady_clock::time_point read_time) {
+                                            std::chrono::steady_clock::time_point read_time, double age_s) {
   if (!armed_.load(std::memory_order_relaxed)) return std::nullopt;
   // Hot path: compare first, build strings only when tripping.
   const RunLimits& l = limits_;  // written only between runs (arm), read only by the sampler during one
   Trip trip;
-  if (force.overload) {
+  if (l.recovery_ceiling_n > 0) {
+    // Recovery off a loaded specimen: the force may start above the run limits; it must not rise.
+    if (std::abs(force.force_n) > l.recovery_ceiling_n) {
+      trip = {"force-limit", "force " + fmt(force.force_n) + " N rose above " + fmt(l.recovery_ceiling_n) +
+                                 " N during a recovery move"};
+    } else if (position_mm < l.min_position_mm - 1e-6 || position_mm > l.max_position_mm + 1e-6) {
+      trip = {"travel-limit", "position " + fmt(position_mm) + " mm left the recovery move's window [" +
+                                  fmt(l.min_position_mm) + ", " + fmt(l.max_position_mm) + "] mm"};
+    } else if (estopped_.load(std::memory_order_relaxed)) {
+      stage_.stop();
+      return Trip{"estop", estopReason(), 0};
+    } else {
+      return std::nullopt;
+    }
+  } else if (age_s * 1e3 > config_.max_reading_age_ms) {
+    trip = {"stale-reading", "gauge '" + gauge_.name() + "' reading is " + fmt(age_s * 1e3) +
+                                 " ms old when checked (limit " + fmt(config_.max_reading_age_ms) + " ms)"};
+  } else if (force.overload) {
     trip = {"overload", "gauge '" + gauge_.name() + "' reports overload at " + fmt(force.force_n) + " N"};
   } else if (std::abs(force.force_n) > l.max_force_n) {
     trip = {"force-limit",

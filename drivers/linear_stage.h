@@ -20,6 +20,10 @@ struct TravelLimits {
   double min_mm = 0;
   double max_mm = 0;
   double max_speed_mm_s = 0;
+  // How the stage comes to rest after stop(): deceleration and command latency; 0 = not known (the bench's
+  // [safety] stop_decel_mm_s2 / stop_latency_ms are assumed instead).
+  double stop_decel_mm_s2 = 0;
+  double stop_latency_s = 0;
   bool contains(double position_mm) const { return position_mm >= min_mm && position_mm <= max_mm; }
 };
 

@@ -34,7 +34,8 @@ const std::vector<sim::ParamSpec> kSpringParams = {
     {"start_mm", -1e9, -1e9, 1e9,
      "stage position the approach starts from; default: the stage's lower limit"},
     {"search_mm", 20.0, 0.01, 1000, "longest approach before giving up on contact"},
-    {"sample_rate_hz", 0.0, 0.0, 100000, "sampling rate; 0 = the bench's sample_rate_hz"},
+    {"sample_rate_hz", 0.0, 0.0, 100000,
+     "recording rate; 0 = the bench's sample_rate_hz (safety always checks at least at the bench rate)"},
 };
 
 std::vector<ResultRow> rowsOf(const analysis::SpringQuantities& q, const std::string& source) {
@@ -111,10 +112,6 @@ Prepared SpringMethod::prepare(const SpecimenInfo& specimen, const sim::ParamVal
   if (p["start_mm"] == -1e9) p["start_mm"] = travel.min_mm;
   if (p["contact_force_n"] == 0) p["contact_force_n"] = cfg.safety.contact_force_n;
   if (p["sample_rate_hz"] == 0) p["sample_rate_hz"] = cfg.sample_rate_hz;
-  if (p["sample_rate_hz"] > bench.gauge().maxRateHz()) {
-    throw MethodError("sample_rate_hz " + fmt(p["sample_rate_hz"]) + " Hz exceeds the gauge's " +
-                      fmt(bench.gauge().maxRateHz()) + " Hz");
-  }
 
   // The prediction for the nominal specimen doubles as the dry run.
   auto model = specimenSpringModel(specimen);
@@ -143,6 +140,30 @@ Prepared SpringMethod::prepare(const SpecimenInfo& specimen, const sim::ParamVal
 
   if (p["max_force_n"] == 0)
     p["max_force_n"] = std::min(2.0 * predicted_peak, bench.safety().machineMaxForceN());
+  // The steepest slope along the predicted path (both strokes, up to where the push turns), in series with
+  // the load frame: how fast the force can rise while the stage stops.
+  double k_specimen = 0;
+  auto slopes = [&](const std::vector<analysis::CurvePoint>& curve) {
+    for (std::size_t i = 1; i < curve.size(); ++i) {
+      if (curve[i].d_mm > predicted_stop_mm && curve[i - 1].d_mm > predicted_stop_mm) continue;
+      double dd = curve[i].d_mm - curve[i - 1].d_mm;
+      if (std::abs(dd) > 1e-9)
+        k_specimen = std::max(k_specimen, std::abs((curve[i].f_n - curve[i - 1].f_n) / dd));
+    }
+  };
+  slopes(prediction.forward);
+  slopes(prediction.back);
+  double k_series = cfg.frame_compliance_mm_per_n > 0 && k_specimen > 0
+                        ? 1.0 / (1.0 / k_specimen + cfg.frame_compliance_mm_per_n)
+                        : k_specimen;
+  // Enough recorded samples for the analysis: at least 100 over the push stroke.
+  double stroke_samples = travel_mm / p["speed_mm_s"] * p["sample_rate_hz"];
+  if (stroke_samples < 100) {
+    throw MethodError("sample_rate_hz " + fmt(p["sample_rate_hz"]) + " Hz records only " +
+                      fmt(stroke_samples) + " samples over the " + fmt(travel_mm) + " mm push at " +
+                      fmt(p["speed_mm_s"]) +
+                      " mm/s; at least 100 are needed (raise sample_rate_hz or lower speed_mm_s)");
+  }
 
   Prepared out;
   Plan& plan = out.plan;
@@ -153,7 +174,7 @@ Prepared SpringMethod::prepare(const SpecimenInfo& specimen, const sim::ParamVal
   plan.limits.max_position_mm =
       std::max(p["start_mm"] + p["search_mm"] + travel_mm, bench.stage().travel().min_mm);
   plan.limits.max_speed_mm_s = std::max(p["speed_mm_s"], p["approach_speed_mm_s"]);
-  if (std::string why = bench.safety().validate(plan.limits); !why.empty()) throw MethodError(why);
+  plan.max_stiffness_n_per_mm = k_series;
   if (p["start_mm"] < travel.min_mm || p["start_mm"] > travel.max_mm) {
     throw MethodError("start_mm " + fmt(p["start_mm"]) + " mm is outside the stage travel");
   }
@@ -177,12 +198,19 @@ Prepared SpringMethod::prepare(const SpecimenInfo& specimen, const sim::ParamVal
       moveStep(Phase::kReturn, 0, true, p["speed_mm_s"], "return to the first stable state"),
       moveStep(Phase::kRetract, start, false, p["approach_speed_mm_s"], "retract"),
   };
+  if (std::string why = checkPlan(plan, bench); !why.empty()) throw MethodError(why);
   out.params = p;
   out.predicted = rowsOf(prediction.quantities, "predicted");
   out.dry_run = {{"predicted_peak_force_n", predicted_peak},
                  {"predicted_push_end_mm", predicted_stop_mm},
                  {"max_force_n", p["max_force_n"]},
                  {"bench_force_limit_n", bench.safety().machineMaxForceN()},
+                 {"max_stiffness_n_per_mm", k_series},
+                 {"check_rate_hz", bench.checkRateHz(plan.sample_rate_hz)},
+                 {"worst_overshoot_n", k_series * bench.safety()
+                                                      .stopDistance(plan.limits.max_speed_mm_s,
+                                                                    bench.checkRateHz(plan.sample_rate_hz))
+                                                      .total()},
                  {"travel_window_mm", {plan.limits.min_position_mm, plan.limits.max_position_mm}},
                  {"stage_travel_mm", {travel.min_mm, travel.max_mm}}};
   if (bench.world()) {

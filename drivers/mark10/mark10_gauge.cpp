@@ -107,7 +107,28 @@ Result<ForceSample> Mark10Gauge::nextReading(int timeout_ms) {
 
 Result<ForceSample> Mark10Gauge::read() {
   if (auto s = requireReady(); !s) return s.error();
-  if (streaming_) return nextReading(config_.timeout_ms);
+  if (streaming_) {
+    // The gauge streams at its own rate; a caller reading slower finds older lines queued. The current force
+    // is the newest complete line: wait for one, then take every line that has already arrived.
+    auto newest = nextReading(config_.timeout_ms);
+    if (!newest) return newest;
+    for (;;) {
+      auto line = lines_->readLine(0);
+      if (!line) break;  // nothing more has arrived (or a partial line: kept for the next read)
+      mark10::Reply reply = mark10::parseReply(line.value());
+      if (reply.kind != mark10::Reply::Kind::kReading || !reply.unit) {
+        ++rejected_;
+        continue;
+      }
+      ForceSample sample;
+      sample.force_n = reply.value * mark10::newtonsPer(*reply.unit);
+      sample.overload = std::abs(sample.force_n) > config_.capacity_n;
+      sample.t = {clock_.now_s(), clock_.wall_ms()};
+      newest = sample;
+      ++skipped_;
+    }
+    return newest;
+  }
   lines_->clear();  // a late reply to an earlier, timed-out query must not be taken for this one
   if (auto s = send(mark10::kCurrentReading); !s) return s.error();
   return nextReading(config_.timeout_ms);

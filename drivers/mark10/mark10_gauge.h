@@ -33,12 +33,15 @@ class Mark10Gauge final : public ForceGauge {
   double capacityN() const override { return config_.capacity_n; }
   double maxRateHz() const override;
 
-  // Streaming: AOUTn on, then nextStreamed() returns each line in arrival order. Errors as read().
+  // Streaming: AOUTn on; read() then returns the newest line that has arrived (older queued lines are
+  // skipped and counted: the supervisor must see the current force, not a backlog). Errors as read().
   Status startStreaming(int per_s);
   Status stopStreaming();
   bool streaming() const { return streaming_; }
   // Lines that did not parse since open (garbage, partial, unknown units), for diagnostics.
   long rejectedLines() const { return rejected_; }
+  // Streamed lines superseded by a newer one before they were read.
+  long skippedLines() const { return skipped_; }
 
  protected:
   void doOpen() override;
@@ -55,6 +58,7 @@ class Mark10Gauge final : public ForceGauge {
   std::unique_ptr<transport::LineReader> lines_;
   bool streaming_ = false;
   long rejected_ = 0;
+  long skipped_ = 0;
 };
 
 std::unique_ptr<Device> createMark10(const std::string& role, config::Section& options,

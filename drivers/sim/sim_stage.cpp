@@ -6,14 +6,19 @@
 namespace metabench::drivers {
 
 SimStage::SimStage(std::string role, SimStageConfig config, sim::World& world)
-    : LinearStage(std::move(role), "sim-stage"), config_(config), world_(world), homed_(config.homed_at_start) {}
+    : LinearStage(std::move(role), "sim-stage"),
+      config_(config),
+      world_(world),
+      homed_(config.homed_at_start) {}
 
 void SimStage::doOpen() {
   world_.setPosition(config_.start_mm);
   homed_ = config_.homed_at_start;
 }
 
-void SimStage::doClose() noexcept { stop(); }
+void SimStage::doClose() noexcept {
+  stop();
+}
 
 Status SimStage::checkFault() const {
   std::lock_guard lock(fault_mutex_);
@@ -43,9 +48,9 @@ Status SimStage::home() {
 Status SimStage::moveTo(double position_mm, double speed_mm_s) {
   if (auto s = requireReady(); !s) return s;
   if (!std::isfinite(position_mm) || position_mm < config_.min_mm || position_mm > config_.max_mm) {
-    return DeviceError{Errc::kOutOfRange, "target " + std::to_string(position_mm) + " mm is outside travel [" +
-                                              std::to_string(config_.min_mm) + ", " +
-                                              std::to_string(config_.max_mm) + "] mm"};
+    return DeviceError{Errc::kOutOfRange, "target " + std::to_string(position_mm) +
+                                              " mm is outside travel [" + std::to_string(config_.min_mm) +
+                                              ", " + std::to_string(config_.max_mm) + "] mm"};
   }
   if (!std::isfinite(speed_mm_s) || speed_mm_s <= 0 || speed_mm_s > config_.max_speed_mm_s) {
     return DeviceError{Errc::kOutOfRange, "speed " + std::to_string(speed_mm_s) + " mm/s is outside (0, " +
@@ -79,10 +84,15 @@ Result<StageStatus> SimStage::status() {
   return st;
 }
 
-TravelLimits SimStage::travel() const { return {config_.min_mm, config_.max_mm, config_.max_speed_mm_s}; }
+TravelLimits SimStage::travel() const {
+  return {config_.min_mm, config_.max_mm, config_.max_speed_mm_s, config_.stop_decel_mm_s2,
+          config_.latency_ms * 1e-3};
+}
 
-std::unique_ptr<Device> createSimStage(const std::string& role, config::Section& options, const DriverContext& ctx) {
-  if (!ctx.world) throw options.error("driver", "sim-stage needs the simulated world ([world] in the bench config)");
+std::unique_ptr<Device> createSimStage(const std::string& role, config::Section& options,
+                                       const DriverContext& ctx) {
+  if (!ctx.world)
+    throw options.error("driver", "sim-stage needs the simulated world ([world] in the bench config)");
   SimStageConfig c;
   c.min_mm = options.number("min_mm", c.min_mm, -1000, 1000);
   c.max_mm = options.number("max_mm", c.max_mm, -1000, 1000);

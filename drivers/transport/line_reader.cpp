@@ -21,6 +21,7 @@ Result<std::string> LineReader::readLine(int timeout_ms) {
   using Clock = std::chrono::steady_clock;
   auto deadline = Clock::now() + std::chrono::milliseconds(timeout_ms);
   std::size_t scanned = 0;
+  bool polled = false;
   for (;;) {
     // Frame what is buffered.
     while (scanned < buffer_.size()) {
@@ -56,8 +57,14 @@ Result<std::string> LineReader::readLine(int timeout_ms) {
     }
     auto left = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - Clock::now()).count();
     if (left <= 0) {
-      return DeviceError{Errc::kTimeout, "no complete line within " + std::to_string(timeout_ms) + " ms" +
-                                             (buffer_.empty() ? "" : " (partial: '" + buffer_ + "')")};
+      // timeout 0 still takes what has already arrived: one read that does not wait.
+      if (timeout_ms == 0 && !polled) {
+        polled = true;
+        left = 0;
+      } else {
+        return DeviceError{Errc::kTimeout, "no complete line within " + std::to_string(timeout_ms) + " ms" +
+                                               (buffer_.empty() ? "" : " (partial: '" + buffer_ + "')")};
+      }
     }
     std::uint8_t chunk[512];
     auto n = stream_.readSome(chunk, sizeof chunk, static_cast<int>(left));

@@ -203,7 +203,28 @@ TEST(Mark10, DisconnectIsAnIoErrorAndReopenOnANewPortWorks) {
   EXPECT_NEAR(ok.value().force_n, 9.80665, 0.0005);
 }
 
-TEST(Mark10, StreamingDeliversEveryLineInOrder) {
+TEST(Mark10, StreamingReadSlowerThanTheStreamReturnsTheNewestReading) {
+  sim::RealClock clock;
+  Mark10Emulator emu(Unit::kN);
+  emu.setForce([](double t) { return 10 * t; });  // rising 10 N/s
+  auto g = mark10On(emu.path(), clock, "stream_per_s = 250\n");
+  g->open();
+  ASSERT_TRUE(g->streaming());
+  EXPECT_TRUE(eventually([&] { return emu.aoutRate() == 250; }));
+  auto first = g->read();
+  ASSERT_TRUE(first) << first.error().describe();
+  auto t_first = std::chrono::steady_clock::now();
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));  // ~75 lines queue up meanwhile
+  auto second = g->read();
+  ASSERT_TRUE(second) << second.error().describe();
+  double waited = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_first).count();
+  // The next queued line would be 1/250 s newer (+0.04 N); the newest is ~0.3 s newer (+3 N).
+  EXPECT_GT(second.value().force_n - first.value().force_n, 10 * (waited - 0.05));
+  EXPECT_GT(g->skippedLines(), 50);
+  g->close();
+}
+
+TEST(Mark10, StreamingReadsAreInOrderAndPacedByTheGauge) {
   sim::RealClock clock;
   Mark10Emulator emu(Unit::kN);
   emu.setForce([](double t) { return 10 * t; });  // rising
@@ -223,7 +244,9 @@ TEST(Mark10, StreamingDeliversEveryLineInOrder) {
     ++n;
   }
   double dt = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  EXPECT_NEAR(dt, 50 / 250.0, 0.1);  // paced by the gauge, not by polling
+  // Every read waits for at least one new line: never faster than the gauge streams.
+  EXPECT_GE(dt, 50 / 250.0 - 0.01);
+  EXPECT_LT(dt, 50 / 250.0 * 3);
   g->close();
   EXPECT_TRUE(eventually([&] { return emu.aoutRate() == 0; })) << "close stops the stream";
 }
