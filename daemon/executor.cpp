@@ -3,6 +3,8 @@
 
 #include "daemon/capture.h"
 
+#include <spdlog/spdlog.h>
+
 #include <chrono>
 #include <cmath>
 #include <sstream>
@@ -32,8 +34,11 @@ struct Executor::Loop {
   std::int64_t run_id;
   const std::atomic<bool>& abort;
   double t0 = 0;
-  double dt = 0;
+  double dt = 0;  // between checked readings (the safety rate)
   double t_next = 0;
+  double record_dt = 0;  // between recorded samples (the method's rate)
+  double record_next = 0;
+  const Storage* storage = nullptr;
   std::int64_t seq = 0;
   ExecutionResult result;
   std::vector<SampleRecord> chunk;
@@ -41,6 +46,10 @@ struct Executor::Loop {
   Capture* capture = nullptr;  // live tracking; pumped here in simulated time
 
   void event(const std::string& kind, const std::string& detail) {
+    if (run_id == 0) {  // bench maintenance (jog, retract, home): logged, not stored
+      spdlog::info("bench: {}: {}", kind, detail);
+      return;
+    }
     flush();
     bus.publish(EventRecord{run_id, bench.clock().now_s() - t0, kind, detail});
   }
@@ -49,22 +58,28 @@ struct Executor::Loop {
     if (chunk.empty()) return;
     bus.publish(chunk.data(), chunk.size());
     chunk.clear();
-    last_publish = bench.clock().now_s();
   }
 
-  bool fail(Outcome outcome, const std::string& error) {
+  bool fail(Outcome outcome, const std::string& error, const char* kind = nullptr) {
     bench.stage().stop();
     result.outcome = outcome;
     result.error = error;
-    event(outcome == Outcome::kAborted ? "abort" : "fault", error);
+    event(kind ? kind : outcome == Outcome::kAborted ? "abort" : "fault", error);
     return false;
   }
 
-  // One sampler tick: read, check, publish. Returns false when the run must end.
+  // One sampler tick at the safety rate: read, check, publish when a recorded sample is due. Returns false
+  // when the run must end.
   bool tick(const Step& step, double& force_n, drivers::StageStatus& status) {
     t_next += dt;
     bench.clock().sleepUntil(t_next);
     if (abort.load(std::memory_order_relaxed)) return fail(Outcome::kAborted, "aborted by request");
+    if (storage && storage->faulted()) {
+      // Nothing may move that cannot be recorded: stop first, then end the run with the reason.
+      bench.stage().stop();
+      result.storage_fault = true;
+      return fail(Outcome::kFailed, "storage: " + storage->fault(), "storage");
+    }
     // Stage first, then the gauge: the force reading goes straight to the supervisor.
     auto st = bench.stage().status();
     if (!st) {
@@ -83,9 +98,16 @@ struct Executor::Loop {
     force_n = reading.value().force_n;
     // The supervisor sees the reading first (and stops the stage on a trip); then it is recorded, the
     // tripping reading included.
-    auto trip = bench.safety().check(reading.value(), status.position_mm, read_time);
+    double age_s = bench.clock().now_s() - reading.value().t.mono_s;
+    auto trip = bench.safety().check(reading.value(), status.position_mm, read_time, age_s);
     if (!trip) bench.safety().feedWatchdog();
-    if (step.record) {
+    // Record at the method's rate; a tripping reading is always recorded.
+    bool due = t_next + 0.5 * dt >= record_next || trip.has_value();
+    if (due) {
+      record_next += record_dt;
+      if (record_next < t_next) record_next = t_next + record_dt;
+    }
+    if (step.record && due && run_id != 0) {
       SampleRecord s;
       s.run_id = run_id;
       s.seq = seq++;
@@ -97,7 +119,11 @@ struct Executor::Loop {
                                              : 0.0;
       s.phase = step.phase;
       chunk.push_back(s);
-      if (chunk.size() >= kChunk || bench.clock().now_s() - last_publish > 0.01) flush();
+    }
+    if (chunk.size() >= kChunk || t_next - last_publish > 0.01) {
+      bench.safety().observe(reading.value(), status);
+      flush();
+      last_publish = t_next;
     }
     if (trip) {
       result.trip = trip;
@@ -180,6 +206,20 @@ struct Executor::Loop {
     return true;
   }
 
+  bool runHome(const Step& step) {
+    auto sent = bench.safety().home();
+    if (!sent) return fail(Outcome::kFailed, "home refused: " + sent.error().describe());
+    double sent_s = bench.clock().now_s();
+    double deadline = sent_s + 120.0;
+    double force = 0;
+    drivers::StageStatus status;
+    for (;;) {
+      if (!tick(step, force, status)) return false;
+      if (status.homed && !status.moving && bench.clock().now_s() - sent_s > 0.05) return true;
+      if (bench.clock().now_s() > deadline) return fail(Outcome::kFailed, "homing did not finish in 120 s");
+    }
+  }
+
   bool runHold(const Step& step) {
     double end = bench.clock().now_s() + step.hold_s;
     double force = 0;
@@ -193,18 +233,23 @@ struct Executor::Loop {
   std::size_t current_step = 0;
 };
 
-Executor::Executor(Bench& bench, RecordBus& bus, LiveBuffer* live) : bench_(bench), bus_(bus), live_(live) {}
+Executor::Executor(Bench& bench, RecordBus& bus, LiveBuffer* live, const Storage* storage)
+    : bench_(bench), bus_(bus), live_(live), storage_(storage) {}
 
 ExecutionResult Executor::execute(std::int64_t run_id, const Plan& plan, const std::atomic<bool>& abort) {
-  Loop loop{bench_, bus_, live_, plan, run_id, abort};
+  // Run 0 is bench maintenance: nothing goes to the live view or storage.
+  Loop loop{bench_, bus_, run_id != 0 ? live_ : nullptr, plan, run_id, abort};
   loop.chunk.reserve(kChunk);
   loop.t0 = bench_.clock().now_s();
   loop.t_next = loop.t0;
-  loop.dt = 1.0 / plan.sample_rate_hz;
+  loop.dt = 1.0 / bench_.checkRateHz(plan.sample_rate_hz);
+  loop.record_dt = 1.0 / plan.sample_rate_hz;
+  loop.record_next = loop.t0 + loop.dt;
   loop.last_publish = loop.t0;
-  if (live_) live_->beginRun(run_id, plan.steps.size());
+  loop.storage = storage_;
+  if (loop.live) loop.live->beginRun(run_id, plan.steps.size());
 
-  if (std::string why = bench_.safety().validate(plan.limits); !why.empty()) {
+  if (std::string why = checkPlan(plan, bench_); !why.empty()) {
     loop.result.error = "refused: " + why;
     loop.event("refused", why);
     return loop.result;
@@ -216,7 +261,7 @@ ExecutionResult Executor::execute(std::int64_t run_id, const Plan& plan, const s
   }
   bench_.safety().arm(plan.limits);
   std::unique_ptr<Capture> capture;
-  if (bench_.tracking().enabled && bench_.camera() &&
+  if (run_id != 0 && bench_.tracking().enabled && bench_.camera() &&
       bench_.camera()->state() == drivers::DeviceState::kReady) {
     try {
       capture = std::make_unique<Capture>(bench_, bus_, run_id, loop.t0);
@@ -230,7 +275,7 @@ ExecutionResult Executor::execute(std::int64_t run_id, const Plan& plan, const s
   for (std::size_t i = 0; ok && i < plan.steps.size(); ++i) {
     const Step& step = plan.steps[i];
     loop.current_step = i;
-    if (live_) live_->setStep(i, 0);
+    if (loop.live) loop.live->setStep(i, 0);
     switch (step.kind) {
       case StepKind::kTare: {
         auto t = bench_.gauge().tare();
@@ -238,6 +283,7 @@ ExecutionResult Executor::execute(std::int64_t run_id, const Plan& plan, const s
         break;
       }
       case StepKind::kHold: ok = loop.runHold(step); break;
+      case StepKind::kHome: ok = loop.runHome(step); break;
       case StepKind::kMove:
       case StepKind::kMoveUntil: {
         if (step.relative_to_contact && !loop.result.contact_found) {

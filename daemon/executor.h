@@ -10,6 +10,7 @@
 #include "daemon/bench.h"
 #include "daemon/plan.h"
 #include "daemon/record_bus.h"
+#include "daemon/storage.h"
 
 namespace metabench::daemon {
 
@@ -20,14 +21,16 @@ struct ExecutionResult {
   std::string error;      // why it did not complete
   double contact_mm = 0;  // where kMoveUntil found contact
   bool contact_found = false;
-  std::int64_t samples = 0;  // recorded samples (seq runs 0 .. samples-1)
-  std::optional<Trip> trip;  // the safety trip that ended it, if any
+  std::int64_t samples = 0;    // recorded samples (seq runs 0 .. samples-1)
+  std::optional<Trip> trip;    // the safety trip that ended it, if any
+  bool storage_fault = false;  // ended because storage could not keep up or failed
 };
 
 // Not thread-safe: one execution at a time (the run engine's worker). abort may be set from any thread.
 class Executor {
  public:
-  Executor(Bench& bench, RecordBus& bus, LiveBuffer* live = nullptr);
+  // With `storage`, a storage fault stops the stage and ends the run (nothing moves that cannot be recorded).
+  Executor(Bench& bench, RecordBus& bus, LiveBuffer* live = nullptr, const Storage* storage = nullptr);
   ExecutionResult execute(std::int64_t run_id, const Plan& plan, const std::atomic<bool>& abort);
 
  private:
@@ -35,6 +38,7 @@ class Executor {
   Bench& bench_;
   RecordBus& bus_;
   LiveBuffer* live_;
+  const Storage* storage_;
 };
 
 }  // namespace metabench::daemon

@@ -3,7 +3,13 @@
 
 #include <sqlite3.h>
 
+#include <fcntl.h>
+#include <sys/file.h>
+#include <unistd.h>
+
+#include <cerrno>
 #include <chrono>
+#include <cstring>
 
 #include <spdlog/spdlog.h>
 
@@ -26,6 +32,34 @@ sqlite3* openDb(const std::string& path, bool create) {
   return db;
 }
 
+// One daemon per database: an exclusive lock on PATH.lock for the daemon's lifetime, holding its pid. The
+// database itself stays open to everyone else (users query it directly).
+int lockDatabase(const std::string& path) {
+  std::string lock_path = path + ".lock";
+  int fd = ::open(lock_path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+  if (fd < 0) {
+    throw StorageError("cannot open lock file '" + lock_path + "': " + std::strerror(errno));
+  }
+  if (::flock(fd, LOCK_EX | LOCK_NB) != 0) {
+    int err = errno;
+    char buf[32] = {0};
+    ssize_t n = ::pread(fd, buf, sizeof buf - 1, 0);
+    std::string holder = n > 0 ? std::string(buf, static_cast<std::size_t>(n)) : std::string("?");
+    while (!holder.empty() && (holder.back() == '\n' || holder.back() == ' ')) holder.pop_back();
+    ::close(fd);
+    if (err == EWOULDBLOCK) {
+      throw DatabaseInUse("database '" + path + "' is in use by another metabenchd (pid " + holder +
+                          ", lock " + lock_path + "); stop it first or use another --db");
+    }
+    throw StorageError("cannot lock '" + lock_path + "': " + std::strerror(err));
+  }
+  std::string pid = std::to_string(::getpid()) + "\n";
+  if (::ftruncate(fd, 0) != 0 || ::pwrite(fd, pid.data(), pid.size(), 0) < 0) {
+    // The lock holds regardless; the pid is only for the message above.
+  }
+  return fd;
+}
+
 }  // namespace
 
 const char* phaseName(Phase phase) {
@@ -41,18 +75,34 @@ const char* phaseName(Phase phase) {
   return "unknown";
 }
 
+bool StorageError::environmental() const {
+  switch (code_) {
+    case SQLITE_BUSY:
+    case SQLITE_LOCKED:
+    case SQLITE_FULL:
+    case SQLITE_IOERR:
+    case SQLITE_READONLY:
+    case SQLITE_CANTOPEN:
+    case SQLITE_PROTOCOL:
+    case SQLITE_NOMEM: return true;
+    default: return false;
+  }
+}
+
 void exec(sqlite3* db, const char* sql) {
   char* err = nullptr;
-  if (sqlite3_exec(db, sql, nullptr, nullptr, &err) != SQLITE_OK) {
-    std::string msg = err ? err : "unknown error";
+  int rc = sqlite3_exec(db, sql, nullptr, nullptr, &err);
+  if (rc != SQLITE_OK) {
+    std::string msg = err ? err : sqlite3_errstr(rc);
     sqlite3_free(err);
-    throw StorageError("SQL error: " + msg);
+    throw StorageError("SQL error: " + msg, rc & 0xff);
   }
 }
 
 Statement::Statement(sqlite3* db, const char* sql) : db_(db) {
-  if (sqlite3_prepare_v2(db, sql, -1, &stmt_, nullptr) != SQLITE_OK) {
-    throw StorageError(std::string("cannot prepare statement: ") + sqlite3_errmsg(db));
+  int rc = sqlite3_prepare_v2(db, sql, -1, &stmt_, nullptr);
+  if (rc != SQLITE_OK) {
+    throw StorageError(std::string("cannot prepare statement: ") + sqlite3_errmsg(db), rc & 0xff);
   }
 }
 
@@ -81,7 +131,7 @@ bool Statement::step() {
   int rc = sqlite3_step(stmt_);
   if (rc == SQLITE_ROW) return true;
   if (rc == SQLITE_DONE) return false;
-  throw StorageError(std::string("SQL step failed: ") + sqlite3_errmsg(db_));
+  throw StorageError(std::string("SQL step failed: ") + sqlite3_errmsg(db_), rc & 0xff);
 }
 
 void Statement::reset() {
@@ -104,7 +154,13 @@ bool Statement::isNull(int column) const {
 }
 
 Storage::Storage(const std::string& path, StorageOptions options) : path_(path), options_(options) {
-  writer_ = openDb(path, true);
+  lock_fd_ = lockDatabase(path);
+  try {
+    writer_ = openDb(path, true);
+  } catch (...) {
+    ::close(lock_fd_);
+    throw;
+  }
   try {
     exec(writer_, "PRAGMA journal_mode=WAL");
     exec(writer_, options_.synchronous_full ? "PRAGMA synchronous=FULL" : "PRAGMA synchronous=NORMAL");
@@ -145,8 +201,12 @@ Storage::Storage(const std::string& path, StorageOptions options) : path_(path),
   } catch (...) {
     sqlite3_close(writer_);
     sqlite3_close(reader_);
+    ::close(lock_fd_);
     throw;
   }
+  // From here on the writer waits only briefly for a lock another connection holds: a longer wait is a
+  // storage fault to retry, not a stall of the run.
+  sqlite3_busy_timeout(writer_, options_.busy_timeout_ms);
   writer_thread_ = std::thread([this] { writerLoop(); });
 }
 
@@ -159,6 +219,7 @@ Storage::~Storage() {
   if (writer_thread_.joinable()) writer_thread_.join();
   sqlite3_close(reader_);
   sqlite3_close(writer_);
+  if (lock_fd_ >= 0) ::close(lock_fd_);  // releases the lock
 }
 
 void Storage::submitSamples(const SampleRecord* rows, std::size_t count) {
@@ -172,7 +233,7 @@ void Storage::submitSamples(const SampleRecord* rows, std::size_t count) {
   if (wake) wake_.notify_one();
 }
 
-std::future<nlohmann::json> Storage::execute(std::function<nlohmann::json(sqlite3*)> work) {
+std::future<nlohmann::json> Storage::execute(std::function<nlohmann::json(sqlite3*)> work, JobKind kind) {
   std::promise<nlohmann::json> promise;
   auto future = promise.get_future();
   {
@@ -181,7 +242,13 @@ std::future<nlohmann::json> Storage::execute(std::function<nlohmann::json(sqlite
       promise.set_exception(std::make_exception_ptr(StorageError("storage is shutting down")));
       return future;
     }
-    jobs_.emplace_back(std::move(work), std::move(promise));
+    if (kind == JobKind::kRequest && faulted_) {
+      // A user's request is answered now rather than held until the disk is back.
+      promise.set_exception(
+          std::make_exception_ptr(StorageError("storage is failing: " + fault_, SQLITE_IOERR)));
+      return future;
+    }
+    jobs_.push_back(Job{std::move(work), std::move(promise), kind});
     ++submitted_seq_;
   }
   wake_.notify_one();
@@ -195,11 +262,36 @@ void Storage::flush() {
   drained_.wait(lock, [&] { return committed_seq_ >= target || stopping_; });
 }
 
+bool Storage::flush(double timeout_s) {
+  std::unique_lock lock(mutex_);
+  std::uint64_t target = submitted_seq_;
+  wake_.notify_one();
+  return drained_.wait_for(lock, std::chrono::duration<double>(timeout_s),
+                           [&] { return committed_seq_ >= target; });
+}
+
 StorageStats Storage::stats() const {
   std::lock_guard lock(mutex_);
   StorageStats s = stats_;
-  s.pending = pending_.size();
+  s.pending = pending_.size() + retained_rows_;
+  s.fault = fault_;
   return s;
+}
+
+std::string Storage::fault() const {
+  std::lock_guard lock(mutex_);
+  return fault_;
+}
+
+void Storage::setFault(const std::string& what) {
+  {
+    std::lock_guard lock(mutex_);
+    if (faulted_ && fault_ == what) return;
+    fault_ = what;
+  }
+  faulted_ = true;
+  spdlog::error("storage: commits keep failing, {} rows kept in memory until they can be written: {}",
+                retained_rows_.load(), what);
 }
 
 void Storage::writeSamples(std::vector<SampleRecord>& rows) {
@@ -222,61 +314,156 @@ void Storage::writeSamples(std::vector<SampleRecord>& rows) {
   }
 }
 
+void Storage::commitSamples(std::vector<SampleRecord>& rows) {
+  if (rows.empty()) return;
+  if (options_.inject_fault && options_.inject_fault())
+    throw StorageError("injected I/O error", SQLITE_IOERR);
+  exec(writer_, "BEGIN IMMEDIATE");
+  writeSamples(rows);
+  exec(writer_, "COMMIT");
+}
+
+bool Storage::attempt(std::vector<SampleRecord>& rows, std::vector<Job>& jobs) {
+  if (std::int64_t cap = max_page_count_.load(); cap != applied_page_count_) {
+    // The writer's own setting (per connection); 0 lifts it to SQLite's maximum.
+    std::string sql = "PRAGMA max_page_count=" + std::to_string(cap > 0 ? cap : 4294967294LL);
+    try {
+      exec(writer_, sql.c_str());
+      applied_page_count_ = cap;
+    } catch (const StorageError& e) {
+      last_error_ = e.what();
+      return false;
+    }
+  }
+  // Samples first, then jobs: a job (e.g. "run completed") sees every sample submitted before it.
+  try {
+    commitSamples(rows);
+  } catch (const StorageError& e) {
+    sqlite3_exec(writer_, "ROLLBACK", nullptr, nullptr, nullptr);
+    last_error_ = e.what();
+    std::lock_guard lock(mutex_);
+    ++stats_.failed_commits;
+    return false;
+  }
+  if (!rows.empty()) {
+    std::lock_guard lock(mutex_);
+    stats_.samples_written += rows.size();
+    ++stats_.transactions;
+  }
+  rows.clear();
+  retained_rows_ = 0;
+  std::size_t done = 0;
+  for (; done < jobs.size(); ++done) {
+    Job& job = jobs[done];
+    try {
+      if (options_.inject_fault && options_.inject_fault())
+        throw StorageError("injected I/O error", SQLITE_IOERR);
+      exec(writer_, "BEGIN IMMEDIATE");
+      nlohmann::json out = job.work(writer_);
+      exec(writer_, "COMMIT");
+      job.promise.set_value(std::move(out));
+    } catch (const StorageError& e) {
+      sqlite3_exec(writer_, "ROLLBACK", nullptr, nullptr, nullptr);
+      if (!e.environmental()) {
+        job.promise.set_exception(std::current_exception());
+        continue;
+      }
+      // The medium failed, not the job: keep it and everything after it, in order.
+      last_error_ = e.what();
+      jobs.erase(jobs.begin(), jobs.begin() + static_cast<std::ptrdiff_t>(done));
+      std::lock_guard lock(mutex_);
+      ++stats_.failed_commits;
+      return false;
+    } catch (...) {
+      sqlite3_exec(writer_, "ROLLBACK", nullptr, nullptr, nullptr);
+      job.promise.set_exception(std::current_exception());
+    }
+  }
+  jobs.clear();
+  return true;
+}
+
 void Storage::writerLoop() {
+  // Rows and jobs taken from the queues stay here until committed: a failed commit loses nothing.
   std::vector<SampleRecord> rows;
   rows.reserve(options_.batch_rows);
-  std::vector<std::pair<std::function<nlohmann::json(sqlite3*)>, std::promise<nlohmann::json>>> jobs;
-  auto interval = std::chrono::duration<double>(options_.flush_interval_s);
+  std::vector<Job> jobs;
+  std::size_t retries = 0;
+  double wait_s = options_.flush_interval_s;
   for (;;) {
     std::uint64_t seq;
     bool stop;
     {
       std::unique_lock lock(mutex_);
-      wake_.wait_for(lock, interval, [&] {
-        return stopping_ || !jobs_.empty() || pending_.size() >= options_.batch_rows ||
-               committed_seq_ < submitted_seq_;
-      });
-      rows.swap(pending_);
-      jobs.swap(jobs_);
+      auto pause = std::chrono::duration<double>(wait_s);
+      if (!rows.empty() || !jobs.empty()) {
+        wake_.wait_for(lock, pause, [&] { return stopping_; });  // retrying: wait the pause out
+      } else {
+        wake_.wait_for(lock, pause, [&] {
+          return stopping_ || !jobs_.empty() || pending_.size() >= options_.batch_rows ||
+                 committed_seq_ < submitted_seq_;
+        });
+      }
+      if (rows.empty()) {
+        rows.swap(pending_);
+      } else {
+        rows.insert(rows.end(), pending_.begin(), pending_.end());
+        pending_.clear();
+      }
+      for (auto& j : jobs_) jobs.push_back(std::move(j));
+      jobs_.clear();
+      retained_rows_ = rows.size();
       seq = submitted_seq_;
       stop = stopping_;
     }
-    if (!rows.empty() || !jobs.empty()) {
-      // Samples first, then jobs: a job (e.g. "run completed") sees every sample submitted before it.
-      try {
-        exec(writer_, "BEGIN IMMEDIATE");
-        writeSamples(rows);
-        exec(writer_, "COMMIT");
-      } catch (const std::exception& e) {
-        sqlite3_exec(writer_, "ROLLBACK", nullptr, nullptr, nullptr);
-        spdlog::error("storage: {} samples could not be written: {}", rows.size(), e.what());
+    bool written = (rows.empty() && jobs.empty()) || attempt(rows, jobs);
+    if (written) {
+      if (faulted_) {
+        {
+          std::lock_guard lock(mutex_);
+          fault_.clear();
+        }
+        faulted_ = false;
+        spdlog::warn("storage: writing again; every kept row is committed");
       }
-      for (auto& [work, promise] : jobs) {
-        try {
-          exec(writer_, "BEGIN IMMEDIATE");
-          nlohmann::json out = work(writer_);
-          exec(writer_, "COMMIT");
-          promise.set_value(std::move(out));
-        } catch (...) {
-          sqlite3_exec(writer_, "ROLLBACK", nullptr, nullptr, nullptr);
-          promise.set_exception(std::current_exception());
+      retries = 0;
+      wait_s = options_.flush_interval_s;
+      {
+        std::lock_guard lock(mutex_);
+        committed_seq_ = seq;
+      }
+      drained_.notify_all();
+    } else if (retries < options_.retry_pauses_s.size()) {
+      spdlog::warn("storage: commit failed ({}), retrying", last_error_);
+      wait_s = options_.retry_pauses_s[retries++];
+    } else {
+      setFault(last_error_);
+      // Requests waiting behind the fault are answered now; records stay.
+      for (auto it = jobs.begin(); it != jobs.end();) {
+        if (it->kind == JobKind::kRequest) {
+          it->promise.set_exception(
+              std::make_exception_ptr(StorageError("storage is failing: " + last_error_, SQLITE_IOERR)));
+          it = jobs.erase(it);
+        } else {
+          ++it;
         }
       }
+      wait_s = options_.retry_interval_s;
     }
-    {
-      std::lock_guard lock(mutex_);
-      stats_.samples_written += rows.size();
-      if (!rows.empty()) ++stats_.transactions;
-      committed_seq_ = seq;
-    }
-    drained_.notify_all();
-    rows.clear();
-    jobs.clear();
     if (stop) {
       std::lock_guard lock(mutex_);
-      if (pending_.empty() && jobs_.empty()) break;
+      if (written && pending_.empty() && jobs_.empty()) break;
+      if (!written && faulted_) {
+        // Shutting down while the medium fails: say what is lost (the run is recovered as interrupted).
+        spdlog::error("storage: shutting down with {} samples and {} records unwritten: {}", rows.size(),
+                      jobs.size(), last_error_);
+        for (auto& j : jobs)
+          j.promise.set_exception(std::make_exception_ptr(StorageError("storage shut down: " + last_error_)));
+        break;
+      }
     }
   }
+  drained_.notify_all();
 }
 
 }  // namespace metabench::daemon

@@ -5,6 +5,7 @@
 // or migrated; write calls report failure through the returned future (StorageError).
 #pragma once
 
+#include <atomic>
 #include <condition_variable>
 #include <cstdint>
 #include <functional>
@@ -27,7 +28,21 @@ namespace metabench::daemon {
 
 class StorageError : public std::runtime_error {
  public:
-  using std::runtime_error::runtime_error;
+  explicit StorageError(const std::string& what, int code = 0) : std::runtime_error(what), code_(code) {}
+  // The SQLite primary result code (SQLITE_FULL, SQLITE_BUSY ...), 0 when the error is not SQLite's.
+  int code() const { return code_; }
+  // A failure of the storage medium or of access to it (disk full, I/O error, database locked past the
+  // busy timeout, read-only file) rather than of the statement: worth retrying, and never the data's fault.
+  bool environmental() const;
+
+ private:
+  int code_;
+};
+
+// Another process (another metabenchd) holds the database's lock.
+class DatabaseInUse : public StorageError {
+ public:
+  using StorageError::StorageError;
 };
 
 inline constexpr int kSchemaVersion = 1;
@@ -59,17 +74,34 @@ struct StorageOptions {
   bool synchronous_full = true;    // fsync every commit: a power cut loses only what was not yet committed
   double flush_interval_s = 0.05;  // samples are committed at least this often
   std::size_t batch_rows = 5000;   // or when this many are pending
+  int busy_timeout_ms = 250;       // the writer's wait for a lock another connection holds, per attempt
+  // A failed commit is retried after each of these pauses; when the last retry fails too, storage is
+  // faulted (faulted()), keeps every unwritten row and job, and retries every retry_interval_s until it
+  // works.
+  std::vector<double> retry_pauses_s = {0.05, 0.2, 0.5};
+  double retry_interval_s = 1.0;
+  // Fault injection for tests: called before every commit attempt; true makes it fail like an I/O error.
+  std::function<bool()> inject_fault;
 };
 
 struct StorageStats {
-  std::uint64_t samples_written = 0;
+  std::uint64_t samples_written = 0;  // committed rows only
   std::uint64_t transactions = 0;
-  std::size_t pending = 0;
+  std::size_t pending = 0;  // submitted, not yet committed (kept in memory, retained ones included)
+  std::uint64_t failed_commits = 0;
+  std::string fault;  // empty unless faulted
 };
+
+// What a job is for: a user's request fails fast while storage is faulted (the caller gets the error at
+// once, nothing is written); a record of the run engine (event, result, state change) is kept and written
+// once storage works again, in order, like samples.
+enum class JobKind { kRecord, kRequest };
 
 class Storage {
  public:
-  // Opens or creates the database, applies the schema, marks runs left 'running' or 'queued' as interrupted.
+  // Locks the database for this process (PATH.lock; a second Storage on the same path, in this or another
+  // process, throws StorageError naming the holder's pid), opens or creates it, applies the schema, marks
+  // runs left 'running' or 'queued' as interrupted (only the lock holder recovers).
   explicit Storage(const std::string& path, StorageOptions options = {});
   ~Storage();
   Storage(const Storage&) = delete;
@@ -83,10 +115,18 @@ class Storage {
   void submitSamples(const SampleRecord* rows, std::size_t count);
   void submitSample(const SampleRecord& row) { submitSamples(&row, 1); }
   // Runs `work` on the writer thread inside a transaction, after every sample submitted before it.
-  std::future<nlohmann::json> execute(std::function<nlohmann::json(sqlite3*)> work);
-  // Waits until everything submitted so far is committed.
+  std::future<nlohmann::json> execute(std::function<nlohmann::json(sqlite3*)> work,
+                                      JobKind kind = JobKind::kRecord);
+  // Waits until everything submitted so far is committed (while storage is faulted, until it works again).
   void flush();
+  // As flush(), giving up after timeout_s; false when something is still unwritten.
+  bool flush(double timeout_s);
   StorageStats stats() const;
+  // True while commits fail persistently; what failed. Cheap: the sampler checks it on every tick.
+  bool faulted() const { return faulted_.load(std::memory_order_relaxed); }
+  std::string fault() const;
+  // Caps the database size (PRAGMA max_page_count on the writer; 0 = no cap). For tests of a full disk.
+  void setMaxPageCount(std::int64_t pages) { max_page_count_.store(pages); }
 
   // Reads on a connection of the calling thread's own (serialised by a mutex).
   template <class F>
@@ -96,11 +136,21 @@ class Storage {
   }
 
  private:
+  struct Job {
+    std::function<nlohmann::json(sqlite3*)> work;
+    std::promise<nlohmann::json> promise;
+    JobKind kind;
+  };
   void writerLoop();
   void writeSamples(std::vector<SampleRecord>& rows);
+  void commitSamples(std::vector<SampleRecord>& rows);  // throws StorageError
+  // One attempt to commit everything retained; true when all of it is written.
+  bool attempt(std::vector<SampleRecord>& rows, std::vector<Job>& jobs);
+  void setFault(const std::string& what);
 
   std::string path_;
   StorageOptions options_;
+  int lock_fd_ = -1;
   sqlite3* writer_ = nullptr;
   sqlite3* reader_ = nullptr;
   std::mutex read_mutex_;
@@ -110,11 +160,17 @@ class Storage {
   std::condition_variable wake_;
   std::condition_variable drained_;
   std::vector<SampleRecord> pending_;
-  std::vector<std::pair<std::function<nlohmann::json(sqlite3*)>, std::promise<nlohmann::json>>> jobs_;
+  std::vector<Job> jobs_;
   std::uint64_t submitted_seq_ = 0;  // bumps on every submit
   std::uint64_t committed_seq_ = 0;
   StorageStats stats_;
   bool stopping_ = false;
+  std::atomic<bool> faulted_{false};
+  std::string fault_;  // under mutex_
+  std::atomic<std::int64_t> max_page_count_{0};
+  std::int64_t applied_page_count_ = 0;  // writer thread only
+  std::string last_error_;               // writer thread only
+  std::atomic<std::size_t> retained_rows_{0};
   std::thread writer_thread_;
 };
 
