@@ -5,9 +5,15 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include <sys/socket.h>
+
+#include <condition_variable>
 #include <cstdio>
+#include <deque>
 #include <fstream>
+#include <mutex>
 #include <random>
+#include <thread>
 
 #include <httplib.h>
 #include <spdlog/spdlog.h>
@@ -15,6 +21,9 @@
 namespace metabench::daemon {
 
 namespace {
+
+constexpr std::size_t kMaxBodyBytes = 64u << 20;  // a 200,000-row specimen CSV fits
+constexpr std::size_t kMaxConnections = 512;
 
 void sendJson(httplib::Response& res, const nlohmann::json& body, int status = 200) {
   res.status = status;
@@ -61,6 +70,59 @@ nlohmann::json parseBody(const httplib::Request& req) {
   }
 }
 
+// Connections get a thread each, at once, up to a bound: an idle or half-sent connection holds only its own
+// thread (until the read timeout drops it), never the e-stop's or status's. Beyond the bound, connections
+// wait for a free thread.
+class ConnectionThreads final : public httplib::TaskQueue {
+ public:
+  explicit ConnectionThreads(std::size_t max_threads) : max_(max_threads) {}
+
+  void enqueue(std::function<void()> fn) override {
+    std::lock_guard lock(mutex_);
+    if (active_ < max_) {
+      ++active_;
+      std::thread([this, fn = std::move(fn)]() mutable { run(std::move(fn)); }).detach();
+    } else {
+      backlog_.push_back(std::move(fn));
+    }
+  }
+
+  void shutdown() override {
+    std::unique_lock lock(mutex_);
+    idle_.wait(lock, [&] { return active_ == 0; });
+  }
+
+ private:
+  void run(std::function<void()> fn) {
+    for (;;) {
+      try {
+        fn();
+      } catch (...) {
+      }
+      std::lock_guard lock(mutex_);
+      if (backlog_.empty()) {
+        if (--active_ == 0) idle_.notify_all();
+        return;
+      }
+      fn = std::move(backlog_.front());
+      backlog_.pop_front();
+    }
+  }
+
+  std::size_t max_;
+  std::mutex mutex_;
+  std::condition_variable idle_;
+  std::size_t active_ = 0;
+  std::deque<std::function<void()>> backlog_;
+};
+
+// Only SO_REUSEADDR (restart while old connections linger in TIME_WAIT). httplib's default adds SO_REUSEPORT,
+// which lets a second daemon bind the same port and split the requests with the first.
+void exclusiveSocketOptions(socket_t sock) {
+  int yes = 1;
+  ::setsockopt(sock, SOL_SOCKET, SO_REUSEADDR, &yes, sizeof yes);
+}
+
 }  // namespace
 
 struct ApiServer::Impl {
@@ -68,6 +130,7 @@ struct ApiServer::Impl {
   std::string token;
   std::string token_file;
   httplib::Server server;
+  int listen_fd = -1;  // the listening socket, seen in the socket-options hook
 
   bool authorised(const httplib::Request& req) const {
     auto it = req.headers.find("Authorization");
@@ -159,6 +222,14 @@ struct ApiServer::Impl {
                                : "";
       sendJson(res, service.estop(reason));
     });
+    post("/api/v1/jog", [this](const httplib::Request& req, httplib::Response& res) {
+      sendJson(res, service.jog(parseBody(req)));
+    });
+    post("/api/v1/retract", [this](const httplib::Request& req, httplib::Response& res) {
+      sendJson(res, service.retract(parseBody(req)));
+    });
+    post("/api/v1/home",
+         [this](const httplib::Request&, httplib::Response& res) { sendJson(res, service.home()); });
     post("/api/v1/estop/reset",
          [this](const httplib::Request&, httplib::Response& res) { sendJson(res, service.resetEstop()); });
     server.set_error_handler([](const httplib::Request& req, httplib::Response& res) {
@@ -167,9 +238,18 @@ struct ApiServer::Impl {
                   res.status == 404 ? "no such endpoint: " + req.method + " " + req.path : "request failed");
       }
     });
-    server.set_payload_max_length(1 << 20);
-    server.set_read_timeout(5, 0);
+    server.set_payload_max_length(kMaxBodyBytes);
+    // Bounded per connection: a request's bytes must keep coming (each read waits at most 2 s), an idle
+    // keep-alive connection is closed after 2 s, and one connection serves at most 100 requests.
+    server.set_read_timeout(2, 0);
     server.set_write_timeout(5, 0);
+    server.set_keep_alive_timeout(2);
+    server.set_keep_alive_max_count(100);
+    server.set_socket_options([this](socket_t sock) {
+      exclusiveSocketOptions(sock);
+      listen_fd = sock;
+    });
+    server.new_task_queue = [] { return new ConnectionThreads(kMaxConnections); };
   }
 };
 
@@ -183,16 +263,18 @@ ApiServer::~ApiServer() {
 }
 
 int ApiServer::bind(const std::string& host, int port) {
+  int bound = port;
   if (port == 0) {
-    int p = impl_->server.bind_to_any_port(host.c_str());
-    if (p < 0) throw std::runtime_error("cannot bind " + host + " to any port");
-    return p;
-  }
-  if (!impl_->server.bind_to_port(host.c_str(), port)) {
+    bound = impl_->server.bind_to_any_port(host.c_str());
+    if (bound < 0) throw std::runtime_error("cannot bind " + host + " to any port");
+  } else if (!impl_->server.bind_to_port(host.c_str(), port)) {
     throw std::runtime_error("cannot listen on " + host + ":" + std::to_string(port) +
                              " (address in use or not available)");
   }
-  return port;
+  // httplib listens with a backlog of 5: a burst of connections would have its SYNs dropped and retried a
+  // second later, e-stop included. A second listen() on the same socket raises the backlog.
+  if (impl_->listen_fd >= 0) ::listen(impl_->listen_fd, static_cast<int>(kMaxConnections));
+  return bound;
 }
 
 void ApiServer::serve() {
@@ -202,7 +284,7 @@ void ApiServer::stop() {
   if (impl_) impl_->server.stop();
 }
 
-std::string writeTokenFile(const std::string& path) {
+std::string newToken() {
   std::random_device rd;
   std::string token;
   static const char* hex = "0123456789abcdef";
@@ -211,15 +293,23 @@ std::string writeTokenFile(const std::string& path) {
     token += hex[v & 15];
     token += hex[(v >> 4) & 15];
   }
-  ::unlink(path.c_str());
-  int fd = ::open(path.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_TRUNC, 0600);
+  return token;
+}
+
+void writeTokenFile(const std::string& path, const std::string& token) {
+  // Written beside, then renamed over: a reader never sees a half-written token.
+  std::string tmp = path + ".new";
+  ::unlink(tmp.c_str());
+  int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_TRUNC | O_CLOEXEC, 0600);
   if (fd < 0) throw std::runtime_error("cannot write token file '" + path + "'");
   ::fchmod(fd, 0600);
   std::string line = token + "\n";
   bool ok = ::write(fd, line.data(), line.size()) == static_cast<ssize_t>(line.size());
   ::close(fd);
-  if (!ok) throw std::runtime_error("cannot write token file '" + path + "'");
-  return token;
+  if (!ok || ::rename(tmp.c_str(), path.c_str()) != 0) {
+    ::unlink(tmp.c_str());
+    throw std::runtime_error("cannot write token file '" + path + "'");
+  }
 }
 
 }  // namespace metabench::daemon

@@ -27,7 +27,10 @@ class ApiServer {
   std::unique_ptr<Impl> impl_;
 };
 
-// Creates a fresh random token and writes it to `path` with mode 0600. Throws std::runtime_error.
-std::string writeTokenFile(const std::string& path);
+// A fresh random token (128 bits, hex).
+std::string newToken();
+// Writes `token` to `path` with mode 0600 (atomically: a new file renamed over the old). Throws
+// std::runtime_error.
+void writeTokenFile(const std::string& path, const std::string& token);
 
 }  // namespace metabench::daemon

@@ -1,6 +1,12 @@
 // metabenchd: the bench daemon. Owns the bench described by its config, keeps the run queue, stores every
 // sample in SQLite and serves the local HTTP/JSON API.
+#include <netdb.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
+#include <cerrno>
 #include <csignal>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
@@ -33,6 +39,37 @@ std::string defaultConfig(const char* argv0) {
   }
   (void)argv0;
   return "config/bench.sim.toml";
+}
+
+struct AddressInUse : std::runtime_error {
+  using std::runtime_error::runtime_error;
+};
+
+// Fails (AddressInUse, else std::runtime_error) when host:port cannot be bound exclusively, e.g. another
+// daemon listens there.
+void probePort(const std::string& host, int port) {
+  addrinfo hints{};
+  hints.ai_family = AF_UNSPEC;
+  hints.ai_socktype = SOCK_STREAM;
+  hints.ai_flags = AI_PASSIVE;
+  addrinfo* found = nullptr;
+  if (::getaddrinfo(host.c_str(), std::to_string(port).c_str(), &hints, &found) != 0 || !found)
+    throw std::runtime_error("cannot resolve listen address '" + host + "'");
+  int fd = ::socket(found->ai_family, found->ai_socktype | SOCK_CLOEXEC, found->ai_protocol);
+  int yes = 1;
+  ::setsockopt(fd, SOL_SOCKET, SO_REUSEADDR, &yes, sizeof yes);
+  int rc = fd < 0 ? -1 : ::bind(fd, found->ai_addr, found->ai_addrlen);
+  int err = errno;
+  if (fd >= 0) ::close(fd);
+  ::freeaddrinfo(found);
+  if (rc != 0 && err == EADDRINUSE) {
+    throw AddressInUse("cannot listen on " + host + ":" + std::to_string(port) +
+                       ": the address is in use (another metabenchd or program listens there)");
+  }
+  if (rc != 0) {
+    throw std::runtime_error("cannot listen on " + host + ":" + std::to_string(port) + ": " +
+                             std::strerror(err));
+  }
 }
 
 }  // namespace
@@ -77,20 +114,33 @@ int main(int argc, char** argv) {
     if (port < 0 || port > 65535) throw std::runtime_error("port out of range in '" + listen + "'");
     std::optional<config::TimeBase> override;
     if (!time.empty()) override = time == "real" ? config::TimeBase::kReal : config::TimeBase::kSimulated;
+    // Refuse before anything is touched: a port another process listens on (no shared ports), then a
+    // database another daemon holds (its lock, taken for this daemon's lifetime), then the devices.
+    if (port != 0) probePort(host, port);
+    auto storage = std::make_unique<daemon::Storage>(db_path);
     auto bench = std::make_unique<daemon::Bench>(std::move(cfg), text.str(), override);
-    service = std::make_unique<daemon::Service>(std::move(bench), db_path);
+    service = std::make_unique<daemon::Service>(std::move(bench), std::move(storage));
   } catch (const config::ConfigError& e) {
     std::cerr << "metabenchd: config error: " << e.what() << "\n";
     return 2;
+  } catch (const AddressInUse& e) {
+    std::cerr << "metabenchd: cannot start: " << e.what() << "\n";
+    return 3;
+  } catch (const daemon::DatabaseInUse& e) {
+    std::cerr << "metabenchd: cannot start: " << e.what() << "\n";
+    return 3;
   } catch (const std::exception& e) {
     std::cerr << "metabenchd: cannot start: " << e.what() << "\n";
     return 2;
   }
 
   try {
-    std::string token = daemon::writeTokenFile(token_file);
+    // The token file is written only once the address is ours: a daemon that cannot start never replaces
+    // the token of one that runs.
+    std::string token = daemon::newToken();
     daemon::ApiServer server(*service, token, std::filesystem::absolute(token_file).string());
     int bound = server.bind(host, port);
+    daemon::writeTokenFile(token_file, token);
     g_server = &server;
     std::signal(SIGINT, onSignal);
     std::signal(SIGTERM, onSignal);

@@ -58,8 +58,11 @@ class DaemonProcess {
   DaemonProcess(const std::filesystem::path& dir, const std::string& config_path, const std::string& db_path,
                 std::vector<std::string> extra = {})
       : out_(dir / "daemon.out"), err_(dir / "daemon.err") {
-    std::vector<std::string> args = {METABENCHD_PATH, "--config",    config_path,   "--db", db_path,
-                                     "--listen",      "127.0.0.1:0", "--log-level", "warn"};
+    std::vector<std::string> args = {METABENCHD_PATH, "--config",    config_path, "--db",
+                                     db_path,         "--log-level", "warn"};
+    bool listen_given = false;
+    for (const auto& a : extra) listen_given = listen_given || a == "--listen";
+    if (!listen_given) args.insert(args.end(), {"--listen", "127.0.0.1:0"});
     args.insert(args.end(), extra.begin(), extra.end());
     std::filesystem::remove(out_);  // a previous daemon's address must not be read as this one's
     std::filesystem::remove(err_);
