@@ -30,6 +30,7 @@ add_executable(metabench
   cli/cmd_sim_mechanism.cpp
   cli/cmd_track.cpp
   cli/cmd_device.cpp
+  cli/cmd_motion.cpp
 )
 target_link_libraries(metabench PRIVATE metabench_daemon CLI11::CLI11 PkgConfig::HTTPLIB)
 

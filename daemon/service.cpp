@@ -6,7 +6,9 @@
 #include <chrono>
 #include <cmath>
 #include <ctime>
+#include <optional>
 #include <sstream>
+#include <thread>
 
 #include <spdlog/spdlog.h>
 
@@ -86,6 +88,15 @@ void insertResults(sqlite3* db, std::int64_t run_id, const std::vector<ResultRow
 
 }  // namespace
 
+nlohmann::json Service::request(std::function<nlohmann::json(sqlite3*)> work) {
+  try {
+    return storage_->execute(std::move(work), JobKind::kRequest).get();
+  } catch (const StorageError& e) {
+    if (!e.environmental()) throw;
+    throw ApiError(503, "storage", std::string("storage is failing, nothing was written: ") + e.what());
+  }
+}
+
 void StorageSubscriber::onEvent(const EventRecord& event) {
   EventRecord e = event;
   storage_.execute([e](sqlite3* db) {
@@ -118,14 +129,18 @@ void StorageSubscriber::onTracks(const TrackRecord* rows, std::size_t count) {
 }
 
 Service::Service(std::unique_ptr<Bench> bench, const std::string& db_path, StorageOptions storage_options)
+    : Service(std::move(bench), std::make_unique<Storage>(db_path, std::move(storage_options))) {}
+
+Service::Service(std::unique_ptr<Bench> bench, std::unique_ptr<Storage> storage)
     : bench_(std::move(bench)),
-      storage_(std::make_unique<Storage>(db_path, storage_options)),
+      storage_(std::move(storage)),
       storage_subscriber_(*storage_),
-      executor_(*bench_, bus_, &live_) {
+      executor_(*bench_, bus_, &live_, storage_.get()) {
   bus_.subscribe(&storage_subscriber_);
   bus_.subscribe(&live_);
   for (auto id : storage_->recoveredRuns()) spdlog::warn("storage: run {} was interrupted by a restart", id);
   worker_ = std::thread([this] { workerLoop(); });
+  monitor_ = std::thread([this] { monitorLoop(); });
 }
 
 Service::~Service() {
@@ -135,8 +150,63 @@ Service::~Service() {
     abort_active_ = true;
   }
   queue_changed_.notify_all();
+  abort_motion_ = true;
+  stop_monitor_ = true;
   if (worker_.joinable()) worker_.join();
-  storage_->flush();
+  if (monitor_.joinable()) monitor_.join();
+  if (!storage_->flush(10.0)) spdlog::error("storage: stopping with unwritten data: {}", storage_->fault());
+}
+
+void Service::monitorLoop() {
+  // Between runs nobody else reads the devices: take a reading now and then so that status shows the live
+  // force and position and a device that stopped answering shows it.
+  while (!stop_monitor_) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    std::unique_lock dev(device_mutex_, std::try_to_lock);
+    if (!dev) continue;
+    auto st = bench_->stage().status();
+    auto f = bench_->gauge().read();
+    {
+      std::lock_guard lock(monitor_mutex_);
+      monitor_errors_[bench_->stage().name()] = st ? "" : st.error().describe();
+      monitor_errors_[bench_->gauge().name()] = f ? "" : f.error().describe();
+    }
+    if (st && f) bench_->safety().observe(f.value(), st.value());
+  }
+}
+
+LiveReading Service::readNow() {
+  auto st = bench_->stage().status();
+  if (!st) throw ApiError(503, "device", "stage '" + bench_->stage().name() + "': " + st.error().describe());
+  auto f = bench_->gauge().read();
+  if (!f) throw ApiError(503, "device", "gauge '" + bench_->gauge().name() + "': " + f.error().describe());
+  bench_->safety().observe(f.value(), st.value());
+  return bench_->safety().live();
+}
+
+std::string Service::notReadyReason(double max_force_n, bool check_devices) {
+  auto& safety = bench_->safety();
+  if (safety.estopped()) {
+    return "the emergency stop is latched (" + safety.estopReason() +
+           "); clear it with `metabench estop --reset`";
+  }
+  for (const auto& [role, device] : bench_->devices()) {
+    if (check_devices && device->state() == drivers::DeviceState::kFaulted) {
+      return "device '" + role + "' is faulted: " + device->lastError();
+    }
+  }
+  if (max_force_n > 0) {
+    LiveReading live = safety.live();
+    if (live.valid && (live.overload || std::abs(live.force_n) >= 0.9 * max_force_n)) {
+      std::ostringstream out;
+      out.precision(4);
+      out << "the gauge reads " << live.force_n << " N" << (live.overload ? " (overload)" : "")
+          << ", at or near this run's force limit " << max_force_n
+          << " N: the stage is pressed into the specimen; move it off with `metabench retract`";
+      return out.str();
+    }
+  }
+  return "";
 }
 
 nlohmann::json Service::devices() {
@@ -150,12 +220,32 @@ nlohmann::json Service::devices() {
                      {"kind", kind},
                      {"state", drivers::deviceStateName(device->state())},
                      {"last_error", device->lastError()}};
-    if (auto* g = dynamic_cast<drivers::ForceGauge*>(device.get())) d["capacity_n"] = g->capacityN();
+    LiveReading live = bench_->safety().live();
+    std::string fault;
+    if (device->state() == drivers::DeviceState::kFaulted) fault = device->lastError();
+    {
+      std::lock_guard lock(monitor_mutex_);
+      auto it = monitor_errors_.find(role);
+      if (fault.empty() && it != monitor_errors_.end()) fault = it->second;
+    }
+    if (auto* g = dynamic_cast<drivers::ForceGauge*>(device.get())) {
+      d["capacity_n"] = g->capacityN();
+      if (device.get() == &bench_->gauge() && live.valid) {
+        d["force_n"] = live.force_n;
+        d["overload"] = live.overload;
+        if (fault.empty() && live.overload) fault = "overload: reads " + std::to_string(live.force_n) + " N";
+      }
+    }
     if (auto* s = dynamic_cast<drivers::LinearStage*>(device.get())) {
       auto t = s->travel();
       d["travel_mm"] = {t.min_mm, t.max_mm};
       d["max_speed_mm_s"] = t.max_speed_mm_s;
+      if (device.get() == &bench_->stage() && live.valid) {
+        d["position_mm"] = live.position_mm;
+        d["moving"] = live.moving;
+      }
     }
+    d["fault"] = fault;
     out.push_back(d);
   }
   return out;
@@ -171,6 +261,21 @@ nlohmann::json Service::status() {
       {"schema_version", kSchemaVersion},
       {"devices", devices()},
       {"estop", {{"latched", bench_->safety().estopped()}, {"reason", bench_->safety().estopReason()}}}};
+  LiveReading live = bench_->safety().live();
+  if (live.valid) {
+    out["live"] = {{"force_n", live.force_n},
+                   {"overload", live.overload},
+                   {"position_mm", live.position_mm},
+                   {"moving", live.moving},
+                   {"age_s", std::max(0.0, bench_->clock().now_s() - live.t_s)}};
+  } else {
+    out["live"] = nullptr;
+  }
+  StorageStats st = storage_->stats();
+  out["storage"] = {{"fault", st.fault.empty() ? nlohmann::json() : nlohmann::json(st.fault)},
+                    {"samples_written", st.samples_written},
+                    {"pending_rows", st.pending},
+                    {"failed_commits", st.failed_commits}};
   std::lock_guard lock(mutex_);
   out["active_run"] = active_run_ ? nlohmann::json(active_run_) : nlohmann::json();
   out["queued"] = queue_.size();
@@ -212,32 +317,30 @@ nlohmann::json Service::addSpecimen(const nlohmann::json& body) {
   std::string batch = stringField(body, "batch", "");
   std::string notes = stringField(body, "notes", "");
   auto id =
-      storage_
-          ->execute([=](sqlite3* db) {
-            Statement ins(db,
-                          "INSERT INTO specimens(label, cell_type, model, params, material, printer, batch, "
-                          "notes, created_at) VALUES(?,?,?,?,?,?,?,?,?)");
-            // A unique placeholder until the id is known.
-            std::string initial = label.empty() ? "pending-" + nowIso() : label;
-            ins.bind(1, initial).bind(2, type).bind(3, model).bind(4, p.dump()).bind(5, material);
-            ins.bind(6, printer).bind(7, batch).bind(8, notes).bind(9, nowIso());
-            try {
-              ins.step();
-            } catch (const StorageError&) {
-              throw ApiError(409, "conflict", "a specimen labelled '" + initial + "' exists already");
-            }
-            std::int64_t new_id = sqlite3_last_insert_rowid(db);
-            if (label.empty()) {
-              char buf[32];
-              std::snprintf(buf, sizeof buf, "S-%04lld", static_cast<long long>(new_id));
-              Statement upd(db, "UPDATE specimens SET label=? WHERE id=?");
-              upd.bind(1, std::string(buf)).bind(2, new_id);
-              upd.step();
-            }
-            return nlohmann::json(new_id);
-          })
-          .get()
-          .get<std::int64_t>();
+      request([=](sqlite3* db) {
+        Statement ins(db,
+                      "INSERT INTO specimens(label, cell_type, model, params, material, printer, batch, "
+                      "notes, created_at) VALUES(?,?,?,?,?,?,?,?,?)");
+        // A unique placeholder until the id is known.
+        std::string initial = label.empty() ? "pending-" + nowIso() : label;
+        ins.bind(1, initial).bind(2, type).bind(3, model).bind(4, p.dump()).bind(5, material);
+        ins.bind(6, printer).bind(7, batch).bind(8, notes).bind(9, nowIso());
+        try {
+          ins.step();
+        } catch (const StorageError& e) {
+          if (e.code() != SQLITE_CONSTRAINT) throw;
+          throw ApiError(409, "conflict", "a specimen labelled '" + initial + "' exists already");
+        }
+        std::int64_t new_id = sqlite3_last_insert_rowid(db);
+        if (label.empty()) {
+          char buf[32];
+          std::snprintf(buf, sizeof buf, "S-%04lld", static_cast<long long>(new_id));
+          Statement upd(db, "UPDATE specimens SET label=? WHERE id=?");
+          upd.bind(1, std::string(buf)).bind(2, new_id);
+          upd.step();
+        }
+        return nlohmann::json(new_id);
+      }).get<std::int64_t>();
   return getSpecimen(id);
 }
 
@@ -294,6 +397,16 @@ nlohmann::json Service::submitRun(const nlohmann::json& body) {
   } catch (const sim::ParamError& e) {
     throw ApiError(422, "bad-parameter", e.what());
   }
+  // Refused now rather than queued to fail: a latched e-stop, or a specimen the stage still presses on.
+  if (bench_->safety().estopped()) {
+    throw ApiError(409, "estop",
+                   "the emergency stop is latched (" + bench_->safety().estopReason() +
+                       "); clear it with `metabench estop --reset` before starting a run");
+  }
+  // (A faulted device is not refused here: the run reconnects it when it starts.)
+  if (std::string why = notReadyReason(prepared.plan.limits.max_force_n, false); !why.empty()) {
+    throw ApiError(409, "not-ready", why);
+  }
   nlohmann::json params = prepared.params;
   nlohmann::json plan = prepared.plan.toJson();
   plan["dry_run"] = prepared.dry_run;
@@ -302,20 +415,17 @@ nlohmann::json Service::submitRun(const nlohmann::json& body) {
   rows.insert(rows.end(), prepared.truth.begin(), prepared.truth.end());
   std::int64_t specimen_id = specimen.id;
   auto run_id =
-      storage_
-          ->execute([=](sqlite3* db) {
-            Statement ins(db,
-                          "INSERT INTO runs(specimen_id, method, method_params, bench_config, plan, state, "
-                          "created_at) VALUES(?,?,?,?,?,'queued',?)");
-            ins.bind(1, specimen_id).bind(2, method_name).bind(3, params.dump());
-            ins.bind(4, config_text).bind(5, plan.dump()).bind(6, nowIso());
-            ins.step();
-            std::int64_t id = sqlite3_last_insert_rowid(db);
-            insertResults(db, id, rows);
-            return nlohmann::json(id);
-          })
-          .get()
-          .get<std::int64_t>();
+      request([=](sqlite3* db) {
+        Statement ins(db,
+                      "INSERT INTO runs(specimen_id, method, method_params, bench_config, plan, state, "
+                      "created_at) VALUES(?,?,?,?,?,'queued',?)");
+        ins.bind(1, specimen_id).bind(2, method_name).bind(3, params.dump());
+        ins.bind(4, config_text).bind(5, plan.dump()).bind(6, nowIso());
+        ins.step();
+        std::int64_t id = sqlite3_last_insert_rowid(db);
+        insertResults(db, id, rows);
+        return nlohmann::json(id);
+      }).get<std::int64_t>();
   {
     std::lock_guard lock(mutex_);
     queue_.push_back(Job{run_id, method, std::move(specimen), std::move(prepared)});
@@ -379,9 +489,38 @@ void Service::workerLoop() {
 }
 
 void Service::execute(Job& job) {
+  std::unique_lock dev(device_mutex_);
   transition(job.run_id, RunEvent::kStart);
-  if (bench_->world()) job.method->mount(job.specimen, job.prepared, *bench_);
+  // A device that faulted earlier (unplugged, timed out) gets one reconnect: close + open.
+  for (const auto& [role, device] : bench_->devices()) {
+    if (device->state() != drivers::DeviceState::kFaulted) continue;
+    try {
+      device->close();
+      device->open();
+      spdlog::info("bench: reconnected {}", role);
+    } catch (const std::exception& e) {
+      std::string why = "device '" + role + "' is faulted and could not be reopened: " + e.what();
+      bus_.publish(EventRecord{job.run_id, 0, "refused", why});
+      live_.endRun("failed");
+      transition(job.run_id, RunEvent::kFail, why);
+      return;
+    }
+  }
+  if (job.method && bench_->world()) job.method->mount(job.specimen, job.prepared, *bench_);
+  try {
+    readNow();
+  } catch (const ApiError& e) {
+    // Not fatal here: the executor's first reading fails the same way and marks the device.
+  }
+  if (std::string why = notReadyReason(job.prepared.plan.limits.max_force_n, true); !why.empty()) {
+    bus_.publish(EventRecord{job.run_id, 0, "refused", why});
+    live_.endRun("failed");
+    transition(job.run_id, RunEvent::kFail, "refused: " + why);
+    return;
+  }
   ExecutionResult result = executor_.execute(job.run_id, job.prepared.plan, abort_active_);
+  dev.unlock();
+  // While storage is faulted this waits until it works again: the run's rows are kept, not dropped.
   storage_->flush();
   if (result.outcome != Outcome::kCompleted) {
     live_.endRun(result.outcome == Outcome::kAborted ? "aborted" : "failed");
@@ -577,6 +716,7 @@ nlohmann::json Service::live(std::int64_t id, std::int64_t after, int wait_ms) {
 
 nlohmann::json Service::estop(const std::string& reason) {
   bench_->safety().estop(reason.empty() ? "emergency stop requested" : reason);
+  abort_motion_ = true;
   {
     std::lock_guard lock(mutex_);
     if (active_run_) abort_active_ = true;
@@ -592,6 +732,185 @@ nlohmann::json Service::resetEstop() {
   if (!bench_->safety().resetEstop())
     throw ApiError(409, "alarm", "the stage reports an alarm; clear it first");
   return {{"latched", false}};
+}
+
+namespace {
+
+double numberField(const nlohmann::json& body, const char* key, std::optional<double> fallback) {
+  if (!body.contains(key)) {
+    if (fallback) return *fallback;
+    throw ApiError(400, "bad-request", std::string("'") + key + "' is required");
+  }
+  if (!body[key].is_number() || !std::isfinite(body[key].get<double>()))
+    throw ApiError(400, "bad-request", std::string("'") + key + "' must be a number");
+  return body[key].get<double>();
+}
+
+void onlyKeys(const nlohmann::json& body, std::initializer_list<const char*> keys) {
+  if (!body.is_object()) throw ApiError(400, "bad-request", "expected a JSON object");
+  for (const auto& [k, v] : body.items()) {
+    bool known = false;
+    for (const char* key : keys) known = known || k == key;
+    if (!known) throw ApiError(400, "bad-request", "unknown key '" + k + "'");
+  }
+}
+
+std::string num(double v) {
+  std::ostringstream out;
+  out.precision(5);
+  out << v;
+  return out.str();
+}
+
+}  // namespace
+
+nlohmann::json Service::runMaintenance(const Plan& plan, const std::string& what) {
+  abort_motion_ = false;
+  ExecutionResult r = executor_.execute(0, plan, abort_motion_);
+  LiveReading after = readNow();
+  nlohmann::json out{{"operation", what},
+                     {"position_mm", after.position_mm},
+                     {"force_n", after.force_n},
+                     {"overload", after.overload}};
+  if (r.outcome != Outcome::kCompleted) {
+    throw ApiError(
+        409, "stopped",
+        what + " stopped at " + num(after.position_mm) + " mm, " + num(after.force_n) + " N: " + r.error);
+  }
+  return out;
+}
+
+nlohmann::json Service::jog(const nlohmann::json& body) {
+  onlyKeys(body, {"distance_mm", "speed_mm_s"});
+  const auto& cfg = bench_->config().safety;
+  double distance = numberField(body, "distance_mm", std::nullopt);
+  double speed = numberField(body, "speed_mm_s", cfg.jog_speed_mm_s);
+  if (!(speed > 0) || speed > cfg.jog_speed_mm_s) {
+    throw ApiError(422, "bad-parameter",
+                   "speed_mm_s " + num(speed) + " mm/s is outside (0, " + num(cfg.jog_speed_mm_s) +
+                       "] mm/s ([safety] jog_speed_mm_s)");
+  }
+  if (std::abs(distance) < 1e-4) throw ApiError(422, "bad-parameter", "distance_mm must not be zero");
+  std::unique_lock dev(device_mutex_, std::try_to_lock);
+  {
+    std::lock_guard lock(mutex_);
+    if (!dev || active_run_) throw ApiError(409, "busy", "a run is using the bench; wait for it or abort it");
+  }
+  auto& safety = bench_->safety();
+  if (safety.estopped()) {
+    throw ApiError(409, "estop",
+                   "the emergency stop is latched (" + safety.estopReason() +
+                       "); clear it with `metabench estop --reset` first");
+  }
+  LiveReading now = readNow();
+  double cap = bench_->gauge().capacityN();
+  bool loaded = now.overload || std::abs(now.force_n) > cfg.jog_force_n;
+  // Compression (positive) is relieved by moving down the axis, tension by moving up.
+  int unload_direction = now.force_n >= 0 ? -1 : +1;
+  int direction = distance > 0 ? +1 : -1;
+  if (loaded && direction != unload_direction) {
+    throw ApiError(422, "refused",
+                   "the gauge reads " + num(now.force_n) + " N" + (now.overload ? " (overload)" : "") +
+                       ": only moves that unload the specimen are allowed (distance_mm " +
+                       (unload_direction < 0 ? "< 0" : "> 0") + "); `metabench retract` does that");
+  }
+  double target = now.position_mm + distance;
+  drivers::TravelLimits travel = safety.machineTravel();
+  if (target < travel.min_mm || target > travel.max_mm) {
+    throw ApiError(422, "refused",
+                   "target " + num(target) + " mm is outside the usable travel [" + num(travel.min_mm) +
+                       ", " + num(travel.max_mm) + "] mm");
+  }
+  drivers::TravelLimits stage = bench_->stage().travel();
+  Plan plan;
+  plan.sample_rate_hz = bench_->config().sample_rate_hz;
+  plan.limits.min_position_mm = std::max(stage.min_mm, std::min(now.position_mm, target) - 0.05);
+  plan.limits.max_position_mm = std::min(stage.max_mm, std::max(now.position_mm, target) + 0.05);
+  plan.limits.max_speed_mm_s = speed;
+  if (loaded) {
+    // Off a loaded specimen: the force may start above every limit; it may only fall.
+    plan.limits.max_force_n = safety.machineMaxForceN();
+    plan.limits.recovery_ceiling_n =
+        std::max(std::abs(now.force_n), now.overload ? cap : 0.0) + std::max(cfg.jog_force_n, 0.02 * cap);
+    plan.steps = {moveStep(Phase::kSetup, target, false, speed, "jog off the specimen", false)};
+  } else {
+    // Free, or touching lightly: a jog towards the specimen stops at jog_force_n; anything beyond twice
+    // that trips.
+    plan.limits.max_force_n = std::min(safety.machineMaxForceN(), 2 * cfg.jog_force_n);
+    Step step;
+    step.kind = StepKind::kMoveUntil;
+    step.phase = Phase::kSetup;
+    step.target_mm = target;
+    step.speed_mm_s = speed;
+    step.until_force_n = cfg.jog_force_n;
+    step.record = false;
+    step.label = "jog";
+    plan.steps = {step};
+  }
+  if (std::string why = checkPlan(plan, *bench_); !why.empty()) throw ApiError(422, "refused", why);
+  auto out = runMaintenance(plan, loaded ? "jog (unloading)" : "jog");
+  out["from_mm"] = now.position_mm;
+  out["target_mm"] = target;
+  return out;
+}
+
+nlohmann::json Service::retract(const nlohmann::json& body) {
+  onlyKeys(body, {"distance_mm", "speed_mm_s"});
+  const auto& cfg = bench_->config().safety;
+  double distance = numberField(body, "distance_mm", 5.0);
+  if (!(distance > 0)) throw ApiError(422, "bad-parameter", "distance_mm must be positive");
+  LiveReading now;
+  {
+    std::unique_lock dev(device_mutex_, std::try_to_lock);
+    {
+      std::lock_guard lock(mutex_);
+      if (!dev || active_run_)
+        throw ApiError(409, "busy", "a run is using the bench; wait for it or abort it");
+    }
+    now = readNow();
+  }
+  bool loaded = now.overload || std::abs(now.force_n) > cfg.jog_force_n;
+  int direction = loaded && now.force_n < 0 ? +1 : -1;
+  drivers::TravelLimits travel = bench_->safety().machineTravel();
+  double target = std::clamp(now.position_mm + direction * distance, travel.min_mm, travel.max_mm);
+  if (std::abs(target - now.position_mm) < 1e-3) {
+    throw ApiError(
+        422, "refused",
+        "the stage is at the end of its usable travel (" + num(now.position_mm) + " mm); nothing to retract");
+  }
+  nlohmann::json jog_body{{"distance_mm", target - now.position_mm}};
+  if (body.contains("speed_mm_s")) jog_body["speed_mm_s"] = body["speed_mm_s"];
+  return jog(jog_body);
+}
+
+nlohmann::json Service::home() {
+  const auto& cfg = bench_->config().safety;
+  std::unique_lock dev(device_mutex_, std::try_to_lock);
+  {
+    std::lock_guard lock(mutex_);
+    if (!dev || active_run_) throw ApiError(409, "busy", "a run is using the bench; wait for it or abort it");
+  }
+  auto& safety = bench_->safety();
+  if (safety.estopped()) {
+    throw ApiError(409, "estop",
+                   "the emergency stop is latched (" + safety.estopReason() +
+                       "); clear it with `metabench estop --reset` first");
+  }
+  LiveReading now = readNow();
+  if (now.overload || std::abs(now.force_n) > cfg.jog_force_n) {
+    throw ApiError(409, "loaded",
+                   "the gauge reads " + num(now.force_n) +
+                       " N: move the stage off the specimen (`metabench retract`) before homing");
+  }
+  drivers::TravelLimits stage = bench_->stage().travel();
+  Plan plan;
+  plan.sample_rate_hz = bench_->config().sample_rate_hz;
+  plan.limits.min_position_mm = stage.min_mm;
+  plan.limits.max_position_mm = stage.max_mm;
+  plan.limits.max_speed_mm_s = stage.max_speed_mm_s;
+  plan.limits.max_force_n = std::min(safety.machineMaxForceN(), 2 * cfg.jog_force_n);
+  plan.steps = {homeStep()};
+  return runMaintenance(plan, "home");
 }
 
 nlohmann::json Service::waitRun(std::int64_t id, double timeout_s) {

@@ -54,6 +54,8 @@ class StorageSubscriber final : public RecordSubscriber {
 class Service {
  public:
   Service(std::unique_ptr<Bench> bench, const std::string& db_path, StorageOptions storage_options = {});
+  // With storage opened (and locked) before the bench's devices were opened.
+  Service(std::unique_ptr<Bench> bench, std::unique_ptr<Storage> storage);
   ~Service();
 
   nlohmann::json status();
@@ -80,6 +82,18 @@ class Service {
   nlohmann::json estop(const std::string& reason);
   nlohmann::json resetEstop();
 
+  // Supervised recovery motion, allowed between runs (409 while a run holds the bench). Each goes through
+  // the safety supervisor and blocks until the stage is at rest.
+  // jog: {"distance_mm": signed, "speed_mm_s": optional, at most [safety] jog_speed_mm_s}. While the gauge
+  // reads a loaded specimen (|force| above jog_force_n, or overload) only moves that unload it are allowed,
+  // and the force may not rise; otherwise a jog towards the specimen stops at jog_force_n.
+  nlohmann::json jog(const nlohmann::json& body);
+  // retract: {"distance_mm": default 5, "speed_mm_s": optional}: a jog away from the specimen (the direction
+  // that unloads it; towards the lower travel end when unloaded), clipped to the travel.
+  nlohmann::json retract(const nlohmann::json& body);
+  // home: seeks the stage's reference; refused while the specimen is loaded.
+  nlohmann::json home();
+
   // Blocks until the run reaches a final state or the timeout passes; returns the run record.
   nlohmann::json waitRun(std::int64_t id, double timeout_s);
   Bench& bench() { return *bench_; }
@@ -93,8 +107,17 @@ class Service {
     Prepared prepared;
   };
   SpecimenInfo loadSpecimen(std::int64_t id);
+  // A user's write: fails fast (ApiError 503) while storage is faulted instead of waiting for it.
+  nlohmann::json request(std::function<nlohmann::json(sqlite3*)> work);
   void workerLoop();
+  void monitorLoop();
   void execute(Job& job);
+  // A fresh reading under the device lock (held by the caller); throws ApiError 503 when a device fails.
+  LiveReading readNow();
+  nlohmann::json runMaintenance(const Plan& plan, const std::string& what);
+  // Why a run may not start now (empty when it may): e-stop latched, a device faulted, a loaded specimen
+  // (|force| near max_force_n; 0 skips that check).
+  std::string notReadyReason(double max_force_n, bool check_devices);
   void transition(std::int64_t run_id, RunEvent event, const std::string& error = "");
   nlohmann::json runRecord(std::int64_t id);
 
@@ -111,8 +134,16 @@ class Service {
   std::deque<Job> queue_;
   std::int64_t active_run_ = 0;
   std::atomic<bool> abort_active_{false};
+  std::atomic<bool> abort_motion_{false};
   bool stopping_ = false;
+  // Held by whoever drives the devices: the worker during a run, a recovery move, or the idle monitor for
+  // one reading.
+  std::mutex device_mutex_;
+  std::mutex monitor_mutex_;
+  std::map<std::string, std::string> monitor_errors_;  // by role, under monitor_mutex_
+  std::atomic<bool> stop_monitor_{false};
   std::thread worker_;
+  std::thread monitor_;
 };
 
 }  // namespace metabench::daemon

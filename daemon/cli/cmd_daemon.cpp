@@ -187,6 +187,18 @@ void registerDaemonCommands(CLI::App& app, Context& ctx) {
                 << "\n";
       std::cout << "active run " << (s["active_run"].is_null() ? "none" : s["active_run"].dump())
                 << ", queued " << s["queued"] << "\n";
+      if (s.contains("live") && !s["live"].is_null()) {
+        const auto& l = s["live"];
+        std::cout << "live: position " << fixed(l["position_mm"].get<double>(), 6) << " mm, force "
+                  << fixed(l["force_n"].get<double>(), 4) << " N"
+                  << (l["overload"].get<bool>() ? " OVERLOAD" : "")
+                  << (l["moving"].get<bool>() ? ", moving" : "") << " (" << fixed(l["age_s"].get<double>(), 2)
+                  << " s ago)\n";
+      }
+      if (s.contains("storage") && !s["storage"]["fault"].is_null()) {
+        std::cout << "STORAGE FAULT: " << s["storage"]["fault"].get<std::string>() << " ("
+                  << s["storage"]["pending_rows"] << " rows kept in memory)\n";
+      }
       printDevices(s["devices"]);
     });
   });

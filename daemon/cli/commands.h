@@ -16,10 +16,11 @@ struct Context {
 };
 
 // Each group adds its subcommands to `app` (or to `sim`, the `metabench sim ...` group).
-void registerDaemonCommands(CLI::App& app, Context& ctx);      // status, specimen, run, runs, show, export, ...
-void registerSimSpringCommands(CLI::App& sim, Context& ctx);   // sim spring
+void registerDaemonCommands(CLI::App& app, Context& ctx);  // status, specimen, run, runs, show, export, ...
+void registerSimSpringCommands(CLI::App& sim, Context& ctx);     // sim spring
 void registerSimMechanismCommands(CLI::App& sim, Context& ctx);  // sim mechanism, sim mechanisms
-void registerTrackCommands(CLI::App& app, Context& ctx);       // track
-void registerDeviceCommands(CLI::App& app, Context& ctx);      // devices, device read|move|home
+void registerTrackCommands(CLI::App& app, Context& ctx);         // track
+void registerDeviceCommands(CLI::App& app, Context& ctx);        // devices, device read|move|home
+void registerMotionCommands(CLI::App& app, Context& ctx);        // jog, retract, home (through the daemon)
 
 }  // namespace metabench::cli

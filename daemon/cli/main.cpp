@@ -25,6 +25,7 @@ int main(int argc, char** argv) {
   metabench::cli::registerSimMechanismCommands(*sim, ctx);
   metabench::cli::registerTrackCommands(app, ctx);
   metabench::cli::registerDeviceCommands(app, ctx);
+  metabench::cli::registerMotionCommands(app, ctx);
 
   try {
     app.parse(argc, argv);
