@@ -16,6 +16,7 @@ WorldSettings readWorld(config::Section& w) {
   s.thickness_factor = w.number("thickness_factor", s.thickness_factor, 0.5, 2);
   s.hysteresis = w.number("hysteresis", s.hysteresis, 0, 0.9);
   s.damping_n_s_per_mm = w.number("damping_n_s_per_mm", s.damping_n_s_per_mm, 0, 10);
+  s.specimen_scatter_pct = w.number("specimen_scatter_pct", s.specimen_scatter_pct, 0, 10);
   return s;
 }
 

@@ -24,6 +24,10 @@ struct WorldSettings {
   double thickness_factor = 1.02;
   double hysteresis = 0.17;            // loss factor of the virtual specimen
   double damping_n_s_per_mm = 0.0005;  // viscous term
+  // Print-to-print scatter around the batch deviations above: each virtual specimen's stiffness and geometry
+  // factors get their own draw (seed, specimen id) with this relative standard deviation; 0 = every print
+  // of a design is identical.
+  double specimen_scatter_pct = 1.0;
 };
 
 // Live marker tracking during runs, from [tracking]; needs a camera device.

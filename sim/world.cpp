@@ -110,6 +110,11 @@ bool World::mounted() const {
   return specimen_ != nullptr;
 }
 
+std::map<std::string, double> World::specimenTruth() const {
+  std::lock_guard lock(mutex_);
+  return specimen_ ? specimen_->truth() : std::map<std::string, double>{};
+}
+
 double World::contactMm() const {
   std::lock_guard lock(mutex_);
   return contact_mm_;

@@ -8,6 +8,7 @@
 #pragma once
 
 #include <cstdint>
+#include <map>
 #include <memory>
 #include <mutex>
 #include <random>
@@ -49,6 +50,8 @@ class World {
   void mount(std::shared_ptr<SpecimenModel> specimen, double contact_mm);
   void unmount();
   bool mounted() const;
+  // The mounted specimen's hidden parameters (SpecimenModel::truth()); empty when nothing is mounted.
+  std::map<std::string, double> specimenTruth() const;
   double contactMm() const;
   // The force on the gauge at time t_s (0 when not touching). Advances the specimen's memory: call in time
   // order.

@@ -51,19 +51,20 @@ std::vector<ResultRow> rowsOf(const analysis::SpringQuantities& q, const std::st
           {"bistable", source, q.bistable ? 1.0 : 0.0, ""}};
 }
 
-sim::SpringDeviation virtualDeviations(const WorldSettings& w) {
+// The batch's deviations from [world], then this print's own scatter around them.
+sim::SpringDeviation virtualDeviations(const WorldSettings& w, std::int64_t specimen_id) {
   sim::SpringDeviation d;
   d.youngs_factor = w.youngs_modulus_factor;
   d.thickness_factor = w.thickness_factor;
   d.hysteresis_eta = w.hysteresis;
   d.viscous_n_s_per_mm = w.damping_n_s_per_mm;
-  return d;
+  return sim::scatterSpringDeviation(d, w.seed, specimen_id, w.specimen_scatter_pct);
 }
 
 std::shared_ptr<sim::VirtualSpring> virtualSpecimen(const SpecimenInfo& specimen, const WorldSettings& w) {
   try {
     return std::make_shared<sim::VirtualSpring>(specimen.model.empty() ? "bit-cell" : specimen.model,
-                                                specimen.params, virtualDeviations(w));
+                                                specimen.params, virtualDeviations(w, specimen.id));
   } catch (const sim::ParamError& e) {
     throw MethodError(std::string("virtual specimen: ") + e.what());
   }

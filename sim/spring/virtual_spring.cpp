@@ -1,8 +1,10 @@
 // The virtual bistable spring: as-printed parameters, hysteresis and damping on top of a spring model.
 #include "sim/spring/virtual_spring.h"
 
+#include <algorithm>
 #include <cmath>
 #include <random>
+#include <string>
 
 namespace metabench::sim {
 
@@ -15,6 +17,43 @@ SpringDeviation springDeviationFromSeed(std::uint64_t seed) {
   d.hysteresis_eta = uniform(0.16, 0.20);
   d.hysteresis_width_mm = uniform(0.03, 0.08);
   d.viscous_n_s_per_mm = uniform(0.001, 0.004);
+  return d;
+}
+
+namespace {
+
+// SplitMix64: a portable, well-mixed sequence from one 64-bit state (std:: distributions differ between
+// standard libraries, so the draw is done here).
+std::uint64_t splitMix64(std::uint64_t& state) {
+  std::uint64_t z = (state += 0x9e3779b97f4a7c15ULL);
+  z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
+  z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
+  return z ^ (z >> 31);
+}
+
+// Uniform in (0, 1): 53 random bits, never 0.
+double unitOpen(std::uint64_t& state) {
+  return (static_cast<double>(splitMix64(state) >> 11) + 0.5) * 0x1.0p-53;
+}
+
+}  // namespace
+
+SpringDeviation scatterSpringDeviation(const SpringDeviation& batch, std::uint64_t seed,
+                                       std::int64_t specimen_id, double scatter_pct) {
+  if (!(scatter_pct >= 0 && scatter_pct <= 10))
+    throw ParamError("specimen scatter must be 0..10 %, got " + std::to_string(scatter_pct));
+  if (scatter_pct == 0) return batch;
+  std::uint64_t state = seed;
+  state = splitMix64(state) ^ static_cast<std::uint64_t>(specimen_id);
+  splitMix64(state);
+  // Box-Muller: two independent standard normals, truncated to ±3 so a draw never leaves the model's range.
+  const double r = std::sqrt(-2.0 * std::log(unitOpen(state)));
+  const double phi = 2.0 * M_PI * unitOpen(state);
+  const double z_youngs = std::clamp(r * std::cos(phi), -3.0, 3.0);
+  const double z_thickness = std::clamp(r * std::sin(phi), -3.0, 3.0);
+  SpringDeviation d = batch;
+  d.youngs_factor *= 1.0 + scatter_pct / 100.0 * z_youngs;
+  d.thickness_factor *= 1.0 + scatter_pct / 100.0 * z_thickness;
   return d;
 }
 

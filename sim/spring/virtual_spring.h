@@ -30,6 +30,13 @@ struct SpringDeviation {
 // hysteresis width 0.03–0.08 mm, viscous 0.001–0.004 N·s/mm.
 SpringDeviation springDeviationFromSeed(std::uint64_t seed);
 
+// One print of a batch: `batch` with its stiffness (youngs_factor) and geometry (thickness_factor) each
+// multiplied by 1 + scatter_pct/100 · z, z a standard normal draw truncated to ±3, drawn independently for
+// the two factors from (seed, specimen_id) alone (the same specimen always gets the same draw, on every
+// platform). scatter_pct 0 returns `batch` unchanged. Throws ParamError for scatter_pct outside 0..10.
+SpringDeviation scatterSpringDeviation(const SpringDeviation& batch, std::uint64_t seed,
+                                       std::int64_t specimen_id, double scatter_pct);
+
 // force(d, v) = F_el(d) + eta · s · |F_el(d)| + c · v with F_el the as-printed model evaluated along the path
 // (snaps followed with a SpringState). Deflections below 0 use the model's curve as well (the spring is
 // latched to the gauge tip). Not thread-safe (SpecimenModel contract: the World serialises calls).

@@ -101,3 +101,49 @@ TEST(VirtualSpring, RejectsBadDeviation) {
   EXPECT_THROW(sim::VirtualSpring("bit-cell", {}, dev), sim::ParamError);
   EXPECT_THROW(sim::VirtualSpring("bit-cell", {{"nope", 1}}, {}), sim::ParamError);
 }
+
+TEST(VirtualSpring, SpecimenScatterIsPerSpecimenDeterministicAndOfTheSetSize) {
+  sim::SpringDeviation batch;
+  batch.youngs_factor = 1.15;
+  batch.thickness_factor = 1.02;
+  // The same specimen always gets the same draw; another specimen or another world seed a different one.
+  const auto a = sim::scatterSpringDeviation(batch, 42, 7, 1.0);
+  const auto b = sim::scatterSpringDeviation(batch, 42, 7, 1.0);
+  EXPECT_EQ(a.youngs_factor, b.youngs_factor);
+  EXPECT_EQ(a.thickness_factor, b.thickness_factor);
+  EXPECT_NE(a.youngs_factor, sim::scatterSpringDeviation(batch, 42, 8, 1.0).youngs_factor);
+  EXPECT_NE(a.youngs_factor, sim::scatterSpringDeviation(batch, 43, 7, 1.0).youngs_factor);
+  // Only stiffness and geometry scatter; the losses are the batch's.
+  EXPECT_EQ(a.hysteresis_eta, batch.hysteresis_eta);
+  EXPECT_EQ(a.viscous_n_s_per_mm, batch.viscous_n_s_per_mm);
+  // 0 % is the batch itself.
+  const auto none = sim::scatterSpringDeviation(batch, 42, 7, 0.0);
+  EXPECT_EQ(none.youngs_factor, batch.youngs_factor);
+  EXPECT_EQ(none.thickness_factor, batch.thickness_factor);
+  EXPECT_THROW(sim::scatterSpringDeviation(batch, 42, 7, -1), sim::ParamError);
+  EXPECT_THROW(sim::scatterSpringDeviation(batch, 42, 7, 11), sim::ParamError);
+
+  // Over 2000 specimens: each factor has the set relative standard deviation (2 %), mean at the batch value,
+  // no draw beyond 3 standard deviations, and the two factors are uncorrelated.
+  const int n = 2000;
+  double sy = 0, syy = 0, st = 0, stt = 0, syt = 0;
+  for (int id = 1; id <= n; ++id) {
+    const auto d = sim::scatterSpringDeviation(batch, 42, id, 2.0);
+    const double y = d.youngs_factor / batch.youngs_factor - 1,
+                 t = d.thickness_factor / batch.thickness_factor - 1;
+    EXPECT_LE(std::abs(y), 0.06 + 1e-12);
+    EXPECT_LE(std::abs(t), 0.06 + 1e-12);
+    sy += y;
+    syy += y * y;
+    st += t;
+    stt += t * t;
+    syt += y * t;
+  }
+  const double my = sy / n, mt = st / n;
+  const double sdy = std::sqrt(syy / n - my * my), sdt = std::sqrt(stt / n - mt * mt);
+  EXPECT_NEAR(my, 0, 0.002);
+  EXPECT_NEAR(mt, 0, 0.002);
+  EXPECT_NEAR(sdy, 0.02, 0.002);
+  EXPECT_NEAR(sdt, 0.02, 0.002);
+  EXPECT_LT(std::abs((syt / n - my * mt) / (sdy * sdt)), 0.1);
+}
