@@ -1,4 +1,5 @@
-// The database schema, version 1. Documented for users in README.md ("Database schema").
+// The database schema: version 1, then one migration per later version, applied in order to a new or an
+// older database. Documented for users in README.md ("Database schema").
 #pragma once
 
 namespace metabench::daemon {
@@ -96,5 +97,20 @@ CREATE TABLE IF NOT EXISTS calibrations (
   created_at  TEXT NOT NULL
 );
 )SQL";
+
+// Version 2: the predicted curve of each run, stored once at submission (reports draw it, never re-predict).
+inline constexpr const char* kMigrationV2 = R"SQL(
+CREATE TABLE IF NOT EXISTS predictions (
+  run_id  INTEGER PRIMARY KEY REFERENCES runs(id),
+  curve   TEXT NOT NULL                     -- JSON: {"push": [[d_mm, f_n], ...], "return": [...], "key_points": {...}}
+);
+)SQL";
+
+struct Migration {
+  int to_version;
+  const char* sql;
+};
+// Applied in order to a database whose schema_version is below `to_version`.
+inline constexpr Migration kMigrations[] = {{2, kMigrationV2}};
 
 }  // namespace metabench::daemon

@@ -301,6 +301,7 @@ nlohmann::json Service::submitRun(const nlohmann::json& body) {
   std::vector<ResultRow> rows = prepared.predicted;
   rows.insert(rows.end(), prepared.truth.begin(), prepared.truth.end());
   std::int64_t specimen_id = specimen.id;
+  nlohmann::json curve = prepared.predicted_curve;
   auto run_id =
       storage_
           ->execute([=](sqlite3* db) {
@@ -312,6 +313,11 @@ nlohmann::json Service::submitRun(const nlohmann::json& body) {
             ins.step();
             std::int64_t id = sqlite3_last_insert_rowid(db);
             insertResults(db, id, rows);
+            if (!curve.is_null()) {
+              Statement pred(db, "INSERT INTO predictions(run_id, curve) VALUES(?,?)");
+              pred.bind(1, id).bind(2, curve.dump());
+              pred.step();
+            }
             return nlohmann::json(id);
           })
           .get()
@@ -611,7 +617,13 @@ nlohmann::json Service::reportData(std::int64_t id) {
   auto run = getRun(id);
   auto specimen = getSpecimen(run["specimen"]);
   auto samples = runSamples(id, -1, 10000000);
-  return {{"run", run}, {"specimen", specimen}, {"samples", samples["samples"]}};
+  // The prediction stored at submission (null for a run stored before schema version 2).
+  auto prediction = storage_->read([id](sqlite3* db) {
+    Statement q(db, "SELECT curve FROM predictions WHERE run_id=?");
+    q.bind(1, id);
+    return q.step() ? nlohmann::json::parse(q.text(0)) : nlohmann::json();
+  });
+  return {{"run", run}, {"specimen", specimen}, {"samples", samples["samples"]}, {"prediction", prediction}};
 }
 
 }  // namespace metabench::daemon

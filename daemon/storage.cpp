@@ -109,6 +109,7 @@ Storage::Storage(const std::string& path, StorageOptions options) : path_(path),
     exec(writer_, "PRAGMA journal_mode=WAL");
     exec(writer_, options_.synchronous_full ? "PRAGMA synchronous=FULL" : "PRAGMA synchronous=NORMAL");
     exec(writer_, "PRAGMA foreign_keys=ON");
+    int from_version = 0;  // 0: a new database
     {
       Statement check(writer_, "SELECT count(*) FROM sqlite_master WHERE type='table' AND name='meta'");
       check.step();
@@ -120,11 +121,17 @@ Storage::Storage(const std::string& path, StorageOptions options) : path_(path),
             throw StorageError("database '" + path + "' has schema version " + std::to_string(v) +
                                ", newer than this metabench (" + std::to_string(kSchemaVersion) + ")");
           }
+          from_version = v;
         }
       }
     }
     exec(writer_, "BEGIN IMMEDIATE");
-    exec(writer_, kSchemaV1);
+    exec(writer_, kSchemaV1);  // CREATE ... IF NOT EXISTS: leaves an existing database as it is
+    for (const auto& m : kMigrations) {
+      if (m.to_version <= from_version) continue;
+      exec(writer_, m.sql);
+      if (from_version > 0) spdlog::info("database '{}': schema migrated to version {}", path, m.to_version);
+    }
     exec(writer_, ("INSERT OR REPLACE INTO meta(key, value) VALUES('schema_version', '" +
                    std::to_string(kSchemaVersion) + "')")
                       .c_str());

@@ -30,7 +30,7 @@ class StorageError : public std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
-inline constexpr int kSchemaVersion = 1;
+inline constexpr int kSchemaVersion = 2;
 
 // A prepared statement with RAII; bind by 1-based index.
 class Statement {

@@ -85,6 +85,10 @@ class SvgCanvas final : public Canvas {
     if (vertical) body_ << " transform=\"rotate(-90 " << num(x) << ' ' << num(y) << ")\"";
     body_ << ">" << escape(s) << "</text>\n";
   }
+  double textWidth(const std::string& s, double size, bool bold) const override {
+    // Helvetica/Arial average about 0.5 em for lower case; 0.6 em covers capitals and digits.
+    return static_cast<double>(s.size()) * size * (bold ? 0.64 : 0.6);
+  }
   void clip(double x, double y, double w, double h) override {
     ++clip_id_;
     clipping_ = true;
@@ -205,6 +209,13 @@ class ImageCanvas final : public Canvas {
     cv::Mat src = rotated(cv::Rect(inside.x - dst.x, inside.y - dst.y, inside.width, inside.height));
     cv::Mat target = image_(inside);
     cv::min(target, src, target);  // dark text over a light background
+  }
+  double textWidth(const std::string& s, double size, bool bold) const override {
+    const double font_scale = size * scale_ / 30.0;
+    const int thick = bold ? std::max(2, static_cast<int>(std::lround(font_scale * 2.6)))
+                           : std::max(1, static_cast<int>(std::lround(font_scale * 1.4)));
+    int base = 0;
+    return cv::getTextSize(s, cv::FONT_HERSHEY_SIMPLEX, font_scale, thick, &base).width / scale_;
   }
   void clip(double x, double y, double w, double h) override {
     cv::Rect r(static_cast<int>(std::floor(x * scale_)), static_cast<int>(std::floor(y * scale_)),

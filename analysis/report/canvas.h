@@ -34,6 +34,9 @@ class Canvas {
   // `size` is the font height in logical px; `vertical` rotates the text by −90° about (x, y).
   virtual void text(double x, double y, const std::string& s, double size, const Color& color, Anchor anchor,
                     bool bold = false, bool vertical = false) = 0;
+  // The advance width of `s` in logical px as this back end draws it (the SVG back end, whose viewer picks
+  // the font, errs on the wide side), for laying labels out without overlaps.
+  virtual double textWidth(const std::string& s, double size, bool bold = false) const = 0;
   // Clip following polylines to a rectangle (one level); clearClip() ends it.
   virtual void clip(double x, double y, double w, double h) = 0;
   virtual void clearClip() = 0;

@@ -10,6 +10,7 @@
 #include <map>
 #include <sstream>
 #include <stdexcept>
+#include <tuple>
 
 #include "analysis/report/canvas.h"
 
@@ -125,38 +126,86 @@ void drawSeries(Canvas& c, const Axes& a, const PlotSeries& s, const Color& colo
   c.polyline(pts, {color, width, dashed});
 }
 
-// Label placement around a marker.
-enum class Place { kAboveRight, kAboveLeft, kBelowRight, kBelowLeft };
+// Label layout: every label, marker and dimension line of the plot claims a box; a label takes the first of
+// its candidate positions that stays inside the plot and clear of every box claimed before it.
+struct Box {
+  double x0, y0, x1, y1;
+  bool overlaps(const Box& o, double pad) const {
+    return x0 < o.x1 + pad && o.x0 < x1 + pad && y0 < o.y1 + pad && o.y0 < y1 + pad;
+  }
+  double overlapArea(const Box& o) const {
+    return std::max(0.0, std::min(x1, o.x1) - std::max(x0, o.x0)) *
+           std::max(0.0, std::min(y1, o.y1) - std::max(y0, o.y0));
+  }
+};
 
-// `lift` moves an "above" label further up (to keep two labels at one point apart).
-void marker(Canvas& c, const Axes& a, double d, double f, const Color& color, const std::string& label,
-            Place place, double lift = 0) {
-  if (!std::isfinite(d) || !std::isfinite(f)) return;
-  if (f < a.y0 || f > a.y1 || d < a.x0 || d > a.x1) return;
-  const Point p = a.map(d, f);
-  Stroke ring{kWhite, 1.5};
-  c.circle(p.x, p.y, 4.5, color, &ring);
-  // Keep labels inside the plot: flip to the left near the right edge (about 6.5 px per character at 12 px).
-  const double text_w = 6.5 * static_cast<double>(label.size());
-  if (p.x + 7 + text_w > kPlotX + kPlotW) {
-    if (place == Place::kAboveRight) place = Place::kAboveLeft;
-    if (place == Place::kBelowRight) place = Place::kBelowLeft;
+struct Candidate {
+  double x, y;  // text anchor point (baseline)
+  Anchor anchor;
+};
+
+class LabelLayout {
+ public:
+  explicit LabelLayout(const Canvas& c) : c_(c) {}
+  void claim(const Box& b) { taken_.push_back(b); }
+  const std::vector<Box>& taken() const { return taken_; }
+
+  // The box of `label` drawn at `k` (cap height above the baseline, descenders below).
+  Box boxOf(const Candidate& k, const std::string& label, double size) const {
+    const double w = c_.textWidth(label, size);
+    const double x0 = k.anchor == Anchor::kStart ? k.x : k.anchor == Anchor::kMiddle ? k.x - w / 2 : k.x - w;
+    return {x0, k.y - 0.8 * size, x0 + w, k.y + 0.25 * size};
   }
-  switch (place) {
-    case Place::kAboveRight:
-      c.text(p.x + 7, p.y - 8 - lift, label, 12, color, Anchor::kStart);
-      break;
-    case Place::kAboveLeft:
-      c.text(p.x - 7, p.y - 8 - lift, label, 12, color, Anchor::kEnd);
-      break;
-    case Place::kBelowRight:
-      c.text(p.x + 7, p.y + 16, label, 12, color, Anchor::kStart);
-      break;
-    case Place::kBelowLeft:
-      c.text(p.x - 7, p.y + 16, label, 12, color, Anchor::kEnd);
-      break;
+
+  // Draws `label` at the first free candidate (else the least crowded one) and claims its box.
+  void place(Canvas& c, const std::vector<Candidate>& candidates, const std::string& label, double size,
+             const Color& color) {
+    const Box plot{kPlotX + 2, kPlotY + 2, kPlotX + kPlotW - 2, kPlotY + kPlotH - 2};
+    const Candidate* best = nullptr;
+    double best_cost = std::numeric_limits<double>::infinity();
+    for (const auto& k : candidates) {
+      const Box b = boxOf(k, label, size);
+      double cost = 0;
+      if (b.x0 < plot.x0 || b.x1 > plot.x1 || b.y0 < plot.y0 || b.y1 > plot.y1) cost += 1e6;
+      for (const auto& t : taken_) {
+        if (b.overlaps(t, 2)) cost += 1 + t.overlapArea(b);
+      }
+      if (cost < best_cost) {
+        best_cost = cost;
+        best = &k;
+      }
+      if (cost == 0) break;
+    }
+    if (!best) return;
+    c.text(best->x, best->y, label, size, color, best->anchor);
+    claim(boxOf(*best, label, size));
   }
+
+ private:
+  const Canvas& c_;
+  std::vector<Box> taken_;
+};
+
+// Candidate label positions around a point, the preferred side first, then the others, then further out.
+std::vector<Candidate> around(const Point& p, bool above_first, bool right_first) {
+  std::vector<Candidate> out;
+  for (double lift : {0.0, 16.0, 32.0, 48.0}) {
+    for (int i = 0; i < 4; ++i) {
+      const bool above = (i < 2) == above_first;
+      const bool right = (i % 2 == 0) == right_first;
+      const double y = above ? p.y - 8 - lift : p.y + 16 + lift;
+      out.push_back({right ? p.x + 7 : p.x - 7, y, right ? Anchor::kStart : Anchor::kEnd});
+    }
+  }
+  return out;
 }
+
+struct KeyMark {
+  Point at;
+  std::string label;
+  Color color;
+  bool above, right;  // preferred side
+};
 
 void drawPlot(Canvas& c, const ReportData& r) {
   Axes a = fitAxes(r);
@@ -185,6 +234,8 @@ void drawPlot(Canvas& c, const ReportData& r) {
   c.text(kPlotX + kPlotW / 2, kPlotY + kPlotH + 44, "displacement d [mm]", 14, kInk, Anchor::kMiddle);
   c.text(kPlotX - 52, kPlotY + kPlotH / 2, "force F [N]  (push > 0)", 14, kInk, Anchor::kMiddle, false, true);
 
+  // Every series is clipped to the plot frame; one that leaves it past the top is marked where it leaves,
+  // with its largest force (the force axis may be focused on the spring's features, see focusAxes).
   c.clip(kPlotX, kPlotY, kPlotW, kPlotH);
   drawSeries(c, a, r.predicted_return, kPredReturn, true, 2);
   drawSeries(c, a, r.predicted_push, kPredPush, true, 2);
@@ -192,29 +243,7 @@ void drawPlot(Canvas& c, const ReportData& r) {
   drawSeries(c, a, r.measured_push, kMeasPush, false, 1.8);
   c.clearClip();
 
-  auto keyMarkers = [&](const std::optional<SpringKeyPoints>& k, const Color& color, const std::string& tag) {
-    if (!k) return;
-    const double peak_f = k->charge_peak_n;
-    const bool pred = tag == " (pred.)";
-    marker(c, a, k->charge_peak_mm, peak_f, color, "charge peak" + tag, Place::kAboveRight);
-    marker(c, a, k->valley_mm, k->valley_n, color, "valley" + tag, Place::kBelowRight);
-    marker(c, a, k->unstable_mm, 0, color, "unstable" + tag, pred ? Place::kBelowRight : Place::kAboveLeft);
-    marker(c, a, k->stable_mm, 0, color, "stable" + tag, Place::kAboveRight, pred ? 16 : 0);
-    // Stroke: a dimension line under the zero line from the first to the second stable position.
-    if (std::isfinite(k->start_mm) && std::isfinite(k->stable_mm) && a.y0 < 0) {
-      const double y = a.map(0, 0).y;
-      const Point p0 = a.map(k->start_mm, 0), p1 = a.map(k->stable_mm, 0);
-      const double off = tag == " (pred.)" ? 30 : 18;
-      const double yy = std::min(y + off, kPlotY + kPlotH - 6);
-      c.polyline({{p0.x, yy}, {p1.x, yy}}, {color, 1.2});
-      c.polyline({{p0.x, yy - 5}, {p0.x, yy + 5}}, {color, 1.2});
-      c.polyline({{p1.x, yy - 5}, {p1.x, yy + 5}}, {color, 1.2});
-      c.text((p0.x + p1.x) / 2, yy - 4, "stroke" + tag, 11, color, Anchor::kMiddle);
-    }
-  };
-  keyMarkers(r.predicted_points, kPredPush, " (pred.)");
-  keyMarkers(r.measured_points, kMeasPush, "");
-
+  LabelLayout layout(c);
   // Legend (top right inside the plot).
   struct Entry {
     const PlotSeries* s;
@@ -236,6 +265,94 @@ void drawPlot(Canvas& c, const ReportData& r) {
       c.polyline({{lx + 10, y - 4}, {lx + 42, y - 4}}, {entries[i].color, 2.2, entries[i].dashed});
       c.text(lx + 50, y, entries[i].s->label, 12, kInk, Anchor::kStart);
     }
+    layout.claim({lx, ly, lx + lw, ly + lh});
+  }
+
+  // Where a series leaves the plot at the top: an arrow at the frame and its peak force.
+  for (Entry e : {Entry{&r.predicted_push, kPredPush, true}, Entry{&r.predicted_return, kPredReturn, true},
+                  Entry{&r.measured_push, kMeasPush, false}, Entry{&r.measured_return, kMeasReturn, false}}) {
+    const auto& pts = e.s->points;
+    double peak = -std::numeric_limits<double>::infinity(), exit_d = kNaN;
+    for (std::size_t i = 0; i < pts.size(); ++i) {
+      if (!std::isfinite(pts[i].f_n) || !std::isfinite(pts[i].d_mm)) continue;
+      peak = std::max(peak, pts[i].f_n);
+      if (std::isnan(exit_d) && pts[i].f_n > a.y1 && pts[i].d_mm >= a.x0 && pts[i].d_mm <= a.x1) {
+        exit_d = pts[i].d_mm;
+        if (i > 0 && pts[i - 1].f_n < a.y1) {
+          const double t = (a.y1 - pts[i - 1].f_n) / (pts[i].f_n - pts[i - 1].f_n);
+          exit_d = pts[i - 1].d_mm + t * (pts[i].d_mm - pts[i - 1].d_mm);
+        }
+      }
+    }
+    if (std::isnan(exit_d)) continue;
+    const double x = a.map(exit_d, a.y1).x;
+    c.polyline({{x - 5, kPlotY + 8}, {x, kPlotY + 2}, {x + 5, kPlotY + 8}}, {e.color, 1.6});
+    layout.claim({x - 6, kPlotY, x + 6, kPlotY + 9});
+    std::vector<Candidate> spots;
+    for (double dy = 14; dy < kPlotH / 2; dy += 16) {
+      spots.push_back({x - 8, kPlotY + dy, Anchor::kEnd});
+      spots.push_back({x + 8, kPlotY + dy, Anchor::kStart});
+    }
+    layout.place(c, spots, "off scale: up to " + sig3(peak) + " N", 11, e.color);
+  }
+
+  // Key points: markers first (they claim their place), then the stroke dimension lines, then the labels.
+  std::vector<KeyMark> marks;
+  auto collect = [&](const std::optional<SpringKeyPoints>& k, const Color& color, const std::string& tag,
+                     bool pred) {
+    if (!k) return;
+    auto add = [&](double d, double f, const std::string& label, bool above, bool right) {
+      if (!std::isfinite(d) || !std::isfinite(f)) return;
+      if (f < a.y0 || f > a.y1 || d < a.x0 || d > a.x1) return;
+      marks.push_back({a.map(d, f), label + tag, color, above, right});
+    };
+    add(k->charge_peak_mm, k->charge_peak_n, "charge peak", true, true);
+    add(k->valley_mm, k->valley_n, "valley", false, true);
+    add(k->unstable_mm, 0, "unstable", !pred, pred);
+    add(k->stable_mm, 0, "stable", true, true);
+  };
+  collect(r.measured_points, kMeasPush, "", false);
+  collect(r.predicted_points, kPredPush, " (pred.)", true);
+  Stroke ring{kWhite, 1.5};
+  for (const auto& m : marks) {
+    c.circle(m.at.x, m.at.y, 4.5, m.color, &ring);
+    layout.claim({m.at.x - 5, m.at.y - 5, m.at.x + 5, m.at.y + 5});
+  }
+  // Stroke: a dimension line under the zero line from the first to the second stable position, measured
+  // nearest the zero line, the prediction below it; each label beside its own line.
+  struct Dim {
+    Point p0, p1;
+    double y;
+    std::string label;
+    Color color;
+  };
+  std::vector<Dim> dims;
+  double next_off = 16;
+  for (const auto& [k, color, tag] : {std::tuple{&r.measured_points, kMeasPush, std::string()},
+                                      std::tuple{&r.predicted_points, kPredPush, std::string(" (pred.)")}}) {
+    if (!*k || !std::isfinite((*k)->start_mm) || !std::isfinite((*k)->stable_mm) || a.y0 >= 0) continue;
+    const double y0 = a.map(0, 0).y;
+    const double yy = std::min(y0 + next_off, kPlotY + kPlotH - 8);
+    next_off += 24;
+    const Point p0 = a.map((*k)->start_mm, 0), p1 = a.map((*k)->stable_mm, 0);
+    c.polyline({{p0.x, yy}, {p1.x, yy}}, {color, 1.2});
+    c.polyline({{p0.x, yy - 5}, {p0.x, yy + 5}}, {color, 1.2});
+    c.polyline({{p1.x, yy - 5}, {p1.x, yy + 5}}, {color, 1.2});
+    layout.claim({std::min(p0.x, p1.x) - 1, yy - 5, std::max(p0.x, p1.x) + 1, yy + 5});
+    dims.push_back({p0, p1, yy, "stroke" + tag, color});
+  }
+  for (const auto& m : marks) layout.place(c, around(m.at, m.above, m.right), m.label, 12, m.color);
+  for (const auto& d : dims) {
+    const double mid = (d.p0.x + d.p1.x) / 2, right = std::max(d.p0.x, d.p1.x),
+                 left = std::min(d.p0.x, d.p1.x);
+    layout.place(c,
+                 {{right + 6, d.y + 4, Anchor::kStart},
+                  {mid, d.y - 7, Anchor::kMiddle},
+                  {mid, d.y + 15, Anchor::kMiddle},
+                  {left - 6, d.y + 4, Anchor::kEnd},
+                  {mid + 0.25 * (right - left), d.y - 7, Anchor::kMiddle},
+                  {mid - 0.25 * (right - left), d.y + 15, Anchor::kMiddle}},
+                 d.label, 11, d.color);
   }
 }
 
@@ -261,8 +378,8 @@ void drawTable(Canvas& c, const ReportData& r) {
       if (flag) return std::isnan(v) ? std::string("-") : std::string(v > 0.5 ? "yes" : "no");
       return sig3(v);
     };
-    const std::string unit = flag ? "" : " [" + row.unit + "]";
-    c.text(col1, y + 17, row.name + unit, 12, kInk, Anchor::kStart);
+    const std::string unit = flag || row.unit == "-" ? "" : " [" + row.unit + "]";
+    c.text(col1, y + 17, row.name + unit + (row.footnote.empty() ? "" : " *"), 12, kInk, Anchor::kStart);
     c.text(col2, y + 17, value(row.measured), 12, kInk, Anchor::kEnd);
     c.text(col3, y + 17, value(row.predicted), 12, kInk, Anchor::kEnd);
     std::string err = "-";
@@ -277,6 +394,23 @@ void drawTable(Canvas& c, const ReportData& r) {
   c.text(x, y + 18, "error = (predicted - measured) / |measured|", 11, kGrey, Anchor::kStart);
   c.text(x, y + 34, "energies in mJ = N mm; stroke between the", 11, kGrey, Anchor::kStart);
   c.text(x, y + 48, "two stable zero-force positions", 11, kGrey, Anchor::kStart);
+  // Footnotes, wrapped at word boundaries to the table width.
+  double fy = y + 66;
+  for (const auto& row : r.rows) {
+    if (row.footnote.empty()) continue;
+    std::string line = "*", word;
+    std::istringstream words(row.footnote);
+    while (words >> word) {
+      if (c.textWidth(line + " " + word, 11) > w) {
+        c.text(x, fy, line, 11, kGrey, Anchor::kStart);
+        fy += 14;
+        line = " ";
+      }
+      line += " " + word;
+    }
+    c.text(x, fy, line, 11, kGrey, Anchor::kStart);
+    fy += 16;
+  }
 }
 
 void drawReport(Canvas& c, const ReportData& r) {
@@ -325,7 +459,8 @@ std::vector<QuantityRow> springQuantityRows(const SpringQuantities* m, const Spr
   auto ratio = [](const SpringQuantities* q) {
     return q && q->charge_energy_mj > 0 ? q->output_energy_mj / q->charge_energy_mj : kNaN;
   };
-  rows.push_back({"output / charge", "-", ratio(m), ratio(p)});
+  rows.push_back({"output / charge", "-", ratio(m), ratio(p),
+                  "the prediction is elastic (no losses): its output / charge is 1 by construction"});
   // The thesis's fan-out criterion (5.4.4): a cell can trigger as many neighbours as its output energy covers
   // trigger energies; bifurcation needs at least 2.
   auto fan = [](const SpringQuantities* q) {

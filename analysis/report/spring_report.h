@@ -22,6 +22,7 @@ struct QuantityRow {
   std::string unit;  // "N"
   double measured;
   double predicted;
+  std::string footnote = {};  // printed under the table, the row marked with "*"
 };
 
 // Everything a force-displacement report shows. Any series may be empty; key points are drawn when present.
@@ -35,8 +36,9 @@ struct ReportData {
   std::string note;  // footer line (e.g. gauge noise, travel)
 };
 
-// The table rows for the six spring quantities, output/charge (losses), output/trigger (the thesis's fan-out
-// measure: 2 or more allows bifurcation) and bistability; either side may be null.
+// The table rows for the six spring quantities, output/charge (losses; footnoted: the prediction is elastic,
+// so its ratio is 1 by construction), output/trigger (the thesis's fan-out measure: 2 or more allows
+// bifurcation) and bistability; either side may be null.
 std::vector<QuantityRow> springQuantityRows(const SpringQuantities* measured,
                                             const SpringQuantities* predicted);
 

@@ -40,6 +40,21 @@ std::optional<analysis::SpringQuantities> quantitiesFrom(const nlohmann::json& r
   return q;
 }
 
+std::vector<analysis::CurvePoint> curveFrom(const nlohmann::json& points) {
+  std::vector<analysis::CurvePoint> out;
+  out.reserve(points.size());
+  for (const auto& p : points) out.push_back({p[0].get<double>(), p[1].get<double>()});
+  return out;
+}
+
+analysis::SpringKeyPoints keyPointsFrom(const nlohmann::json& k) {
+  auto get = [&](const char* name) {
+    return k.contains(name) && k[name].is_number() ? k[name].get<double>() : NAN;
+  };
+  return {get("start_mm"),  get("charge_peak_mm"), get("charge_peak_n"), get("unstable_mm"),
+          get("stable_mm"), get("valley_mm"),      get("valley_n"),      get("return_unstable_mm")};
+}
+
 void writeText(const std::filesystem::path& path, const std::string& text) {
   std::ofstream out(path, std::ios::binary);
   out << text;
@@ -54,30 +69,46 @@ void writeRunReport(const nlohmann::json& data, const std::string& path) {
   if (run["method"] != "spring")
     throw CliError("reports exist for spring runs; run " + run["id"].dump() + " is a " +
                    run["method"].get<std::string>() + " run");
+  // Measured: the stored samples (curve and key points); predicted: what the daemon stored when the run was
+  // submitted (curve, key points, quantities), never a new prediction. The table shows the stored results,
+  // the same numbers as `metabench show`.
   std::vector<analysis::CurvePoint> push, back;
   for (const auto& s : data["samples"]) {
     int phase = phaseCode(s[5]);
     if (phase == kPhasePush) push.push_back({s[4].get<double>(), s[3].get<double>()});
     if (phase == kPhaseReturn) back.push_back({s[4].get<double>(), s[3].get<double>()});
   }
-  std::optional<analysis::SpringPrediction> measured;
+  const auto& results = run["results"];
+  auto measured_q = quantitiesFrom(results, "measured");
+  auto predicted_q = quantitiesFrom(results, "predicted");
+  std::optional<analysis::SpringPrediction> measured, predicted;
   if (push.size() >= 3) {
     auto a = analysis::analyzeSpring(push, back);
-    measured = analysis::SpringPrediction{push, back, a.quantities, a.points};
+    measured = analysis::SpringPrediction{push, back, measured_q.value_or(a.quantities), a.points};
   }
-  sim::ParamValues params;
-  for (const auto& [k, v] : specimen["params"].items()) params[k] = v.get<double>();
-  auto model = sim::makeSpringModel(specimen["model"].get<std::string>(), params);
-  double travel = run["params"].value("travel_mm", 0.0);
-  auto predicted = analysis::predictSpring(*model, travel, 400);
+  const bool stored_curve = data.contains("prediction") && data["prediction"].is_object();
+  if (stored_curve) {
+    const auto& c = data["prediction"];
+    predicted = analysis::SpringPrediction{curveFrom(c["push"]), curveFrom(c["return"]),
+                                           predicted_q.value_or(analysis::SpringQuantities{}),
+                                           keyPointsFrom(c["key_points"])};
+  }
   std::string title = specimen["label"].get<std::string>() + "   bistable spring   run " + run["id"].dump();
-  std::string subtitle = specimen["model"].get<std::string>() + " model, " + run["state"].get<std::string>() +
-                         ", " + (run["started_at"].is_string() ? run["started_at"].get<std::string>() : std::string("not started")) + ", speed " +
-                         std::to_string(run["params"].value("speed_mm_s", 0.0)).substr(0, 5) + " mm/s";
-  auto report = analysis::springReport(title, subtitle, measured ? &*measured : nullptr, &predicted);
+  std::string subtitle =
+      specimen["model"].get<std::string>() + " model, " + run["state"].get<std::string>() + ", " +
+      (run["started_at"].is_string() ? run["started_at"].get<std::string>() : std::string("not started")) +
+      ", speed " + std::to_string(run["params"].value("speed_mm_s", 0.0)).substr(0, 5) + " mm/s";
+  auto report = analysis::springReport(title, subtitle, measured ? &*measured : nullptr,
+                                       predicted ? &*predicted : nullptr);
+  // Only stored numbers in the table: without stored measured results (a run that did not complete) the
+  // measured column stays empty, as in `show`.
+  report.rows = analysis::springQuantityRows(measured_q ? &*measured_q : nullptr,
+                                             predicted_q ? &*predicted_q : nullptr);
   report.note = std::to_string(data["samples"].size()) +
                 " samples; deflection = stage position - contact - frame "
                 "compliance x force";
+  if (!stored_curve)
+    report.note += "; no predicted curve stored with this run (recorded before schema version 2)";
   try {
     analysis::writeForceDisplacementReport(report, path);
   } catch (const std::exception& e) {

@@ -45,7 +45,10 @@ struct Prepared {
   nlohmann::json params;             // resolved method parameters, frozen into the run
   std::vector<ResultRow> predicted;  // the simulator's prediction for the nominal specimen
   std::vector<ResultRow> truth;      // simulated bench only: the virtual specimen's hidden truth
-  nlohmann::json dry_run;            // what the dry run checked, for the run record
+  // The predicted curve behind `predicted`, stored once with the run (table predictions) for reports:
+  // {"push": [[d_mm, f_n], ...], "return": [...] in the order travelled, "key_points": {...}}; null if none.
+  nlohmann::json predicted_curve;
+  nlohmann::json dry_run;  // what the dry run checked, for the run record
 };
 
 struct RunSamples {

@@ -51,6 +51,28 @@ std::vector<ResultRow> rowsOf(const analysis::SpringQuantities& q, const std::st
           {"bistable", source, q.bistable ? 1.0 : 0.0, ""}};
 }
 
+nlohmann::json curveJson(const std::vector<analysis::CurvePoint>& points) {
+  nlohmann::json out = nlohmann::json::array();
+  for (const auto& p : points) out.push_back({p.d_mm, p.f_n});
+  return out;
+}
+
+// The prediction as stored for reports (NaN key points become null).
+nlohmann::json predictionJson(const analysis::SpringPrediction& p) {
+  const auto& k = p.points;
+  return {{"push", curveJson(p.forward)},
+          {"return", curveJson(p.back)},
+          {"key_points",
+           {{"start_mm", k.start_mm},
+            {"charge_peak_mm", k.charge_peak_mm},
+            {"charge_peak_n", k.charge_peak_n},
+            {"unstable_mm", k.unstable_mm},
+            {"stable_mm", k.stable_mm},
+            {"valley_mm", k.valley_mm},
+            {"valley_n", k.valley_n},
+            {"return_unstable_mm", k.return_unstable_mm}}}};
+}
+
 // The batch's deviations from [world], then this print's own scatter around them.
 sim::SpringDeviation virtualDeviations(const WorldSettings& w, std::int64_t specimen_id) {
   sim::SpringDeviation d;
@@ -179,7 +201,14 @@ Prepared SpringMethod::prepare(const SpecimenInfo& specimen, const sim::ParamVal
       moveStep(Phase::kRetract, start, false, p["approach_speed_mm_s"], "retract"),
   };
   out.params = p;
-  out.predicted = rowsOf(prediction.quantities, "predicted");
+  // What this run is predicted to record: the nominal model along the plan's path (push to the predicted
+  // stop, then back), as the hidden truth below follows the virtual specimen's own path. Its quantities and
+  // its curve are stored with the run; reports draw them.
+  const analysis::SpringPrediction along = stop_early && predicted_stop_mm < travel_mm
+                                               ? analysis::predictSpring(*model, predicted_stop_mm, 800)
+                                               : prediction;
+  out.predicted = rowsOf(along.quantities, "predicted");
+  out.predicted_curve = predictionJson(along);
   out.dry_run = {{"predicted_peak_force_n", predicted_peak},
                  {"predicted_push_end_mm", predicted_stop_mm},
                  {"max_force_n", p["max_force_n"]},

@@ -4,6 +4,8 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <regex>
+#include <vector>
 
 #include <opencv2/imgcodecs.hpp>
 
@@ -138,4 +140,114 @@ TEST(SweepReport, TablesAndGridCoverAllSprings) {
   EXPECT_NE(msvg.find(">1.5<"), std::string::npos);  // the one measured charge force, in its cell
   // Six hatch strokes per non-bistable cell and quantity.
   EXPECT_EQ(count(svg, "stroke=\"#ced4da\""), static_cast<std::size_t>(6 * 6 * non_bistable));
+}
+
+namespace {
+
+struct SvgText {
+  double x0, y0, x1, y1;
+  std::string label;
+};
+
+// Text boxes inside the plot frame (84..704 x 78..548), with the SVG back end's width (0.6 em per
+// character), cap height above and descenders below the baseline.
+std::vector<SvgText> plotTexts(const std::string& svg) {
+  std::vector<SvgText> out;
+  std::regex re(
+      R"re(<text x="([-0-9.]+)" y="([-0-9.]+)" font-size="([0-9.]+)" fill="#[0-9a-f]+" text-anchor="(\w+)"[^>]*>([^<]*)</text>)re");
+  for (std::sregex_iterator it(svg.begin(), svg.end(), re), end; it != end; ++it) {
+    const double x = std::stod((*it)[1]), y = std::stod((*it)[2]), size = std::stod((*it)[3]);
+    const std::string anchor = (*it)[4], label = (*it)[5];
+    if (x < 84 || x > 704 || y < 78 || y > 548) continue;
+    const double w = 0.6 * size * static_cast<double>(label.size());
+    const double x0 = anchor == "start" ? x : anchor == "middle" ? x - w / 2 : x - w;
+    out.push_back({x0, y - 0.8 * size, x0 + w, y + 0.25 * size, label});
+  }
+  return out;
+}
+
+// Horizontal two-point lines drawn inside the plot with width 1.2: the zero line and the stroke dimension
+// lines.
+std::vector<SvgText> plotRules(const std::string& svg) {
+  std::vector<SvgText> out;
+  std::regex re(
+      R"re(<polyline fill="none" stroke="#[0-9a-f]+" stroke-width="1.20"[^>]*points="([-0-9.]+),([-0-9.]+) ([-0-9.]+),([-0-9.]+) "/>)re");
+  for (std::sregex_iterator it(svg.begin(), svg.end(), re), end; it != end; ++it) {
+    const double x0 = std::stod((*it)[1]), y0 = std::stod((*it)[2]), x1 = std::stod((*it)[3]),
+                 y1 = std::stod((*it)[4]);
+    if (y0 != y1) continue;
+    out.push_back({std::min(x0, x1), y0 - 0.6, std::max(x0, x1), y0 + 0.6, "rule"});
+  }
+  return out;
+}
+
+bool overlap(const SvgText& a, const SvgText& b) {
+  return a.x0 < b.x1 && b.x0 < a.x1 && a.y0 < b.y1 && b.y0 < a.y1;
+}
+
+void expectNoOverlaps(const analysis::ReportData& r, const char* what) {
+  const std::string svg = analysis::forceDisplacementSvg(r);
+  const auto texts = plotTexts(svg);
+  const auto rules = plotRules(svg);
+  ASSERT_GE(texts.size(), 8u) << what;  // key-point labels, two stroke labels, the legend
+  ASSERT_GE(rules.size(), 3u) << what;  // zero line, two stroke dimension lines
+  for (std::size_t i = 0; i < texts.size(); ++i) {
+    for (std::size_t j = i + 1; j < texts.size(); ++j)
+      EXPECT_FALSE(overlap(texts[i], texts[j]))
+          << what << ": '" << texts[i].label << "' / '" << texts[j].label << "'";
+    for (const auto& rule : rules)
+      EXPECT_FALSE(overlap(texts[i], rule))
+          << what << ": '" << texts[i].label << "' on a line at y " << rule.y0;
+  }
+}
+
+}  // namespace
+
+TEST(SpringReport, PlotLabelsNeitherOverlapEachOtherNorTheLines) {
+  expectNoOverlaps(report(), "measured beside prediction");
+  // The hardest case: measurement and prediction on top of each other, every label pair at one point.
+  auto model = sim::makeSpringModel("bit-cell", {});
+  const auto pred = analysis::predictSpring(*model, 0, 400);
+  expectNoOverlaps(analysis::springReport("same", "", &pred, &pred), "identical curves");
+}
+
+TEST(SpringReport, ASeriesLeavingAFocusedAxisIsClippedAndMarkedWithItsPeak) {
+  // The prediction over the model's whole travel climbs far into the wall behind the second stable state:
+  // the force axis keeps the spring's features, the curve is clipped at the frame and its peak printed.
+  auto model = sim::makeSpringModel("bit-cell", {});
+  const auto pred = analysis::predictSpring(*model, 0, 400);
+  double peak = 0;
+  for (const auto& p : pred.forward) peak = std::max(peak, p.f_n);
+  ASSERT_GT(peak, 3 * pred.quantities.charge_force_n);
+  const std::string svg = analysis::forceDisplacementSvg(analysis::springReport("wall", "", nullptr, &pred));
+  char label[64];
+  std::snprintf(label, sizeof label, peak >= 100 ? ">off scale: up to %.0f N<" : ">off scale: up to %.1f N<",
+                peak);
+  EXPECT_NE(svg.find(label), std::string::npos) << label;
+  // Every drawn series carries the plot's clip path.
+  std::size_t series = 0;
+  for (auto pos = svg.find("stroke-dasharray"); pos != std::string::npos;
+       pos = svg.find("stroke-dasharray", pos + 1)) {
+    const auto line_end = svg.find('\n', pos);
+    const auto line_start = svg.rfind('\n', pos);
+    const std::string line = svg.substr(line_start, line_end - line_start);
+    if (std::count(line.begin(), line.end(), ',') < 10) continue;  // legend samples
+    ++series;
+    EXPECT_NE(line.find("clip-path"), std::string::npos);
+  }
+  EXPECT_EQ(series, 2u);
+  // A curve that fits is not marked: the same prediction ending just past the second stable state.
+  const auto short_pred = analysis::predictSpring(*model, pred.points.stable_mm + 0.05, 400);
+  EXPECT_EQ(analysis::forceDisplacementSvg(analysis::springReport("fits", "", nullptr, &short_pred))
+                .find("off scale"),
+            std::string::npos);
+}
+
+TEST(SpringReport, TheElasticPredictionOfOutputOverChargeIsLabelled) {
+  const auto rows = analysis::springQuantityRows(nullptr, nullptr);
+  EXPECT_EQ(rows[6].name, "output / charge");
+  EXPECT_NE(rows[6].footnote.find("elastic"), std::string::npos);
+  const std::string svg = analysis::forceDisplacementSvg(report());
+  EXPECT_NE(svg.find(">output / charge *<"), std::string::npos);
+  EXPECT_NE(svg.find("the prediction is elastic (no losses)"), std::string::npos);
 }

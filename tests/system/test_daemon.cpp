@@ -7,6 +7,7 @@
 #include <httplib.h>
 #include <nlohmann/json.hpp>
 
+#include "analysis/spring/spring_features.h"
 #include "tests/system/daemon_process.h"
 
 using metabench::testing::DaemonProcess;
@@ -143,6 +144,78 @@ TEST(System, SpringRunMeasuresTheHiddenTruthAndStoresEverything) {
   std::string csv = readFile(dir / "s.csv");
   EXPECT_EQ(csv.rfind("seq,t_s,position_mm,force_n,deflection_mm,phase\n", 0), 0u);
   EXPECT_EQ(std::count(csv.begin(), csv.end(), '\n'), n + 1);
+}
+
+TEST(System, ReportDrawsThePredictionStoredWithTheRun) {
+  auto dir = tempDir("report");
+  writeFile(dir / "bench.toml", simConfig());
+  std::string db = (dir / "bench.db").string();
+  DaemonProcess d(dir, (dir / "bench.toml").string(), db);
+  ASSERT_TRUE(d.running()) << d.stderrText();
+  Api api(d, dir / "bench.db.token");
+  auto add = d.cli("specimen add --type bistable_spring --label R-1 --json");
+  ASSERT_EQ(add.exit_code, 0) << add.out;
+  std::string specimen = std::to_string(json::parse(add.out)["id"].get<std::int64_t>());
+  auto run = d.cli("run spring --specimen " + specimen + " --set speed_mm_s=2 --wait --json");
+  ASSERT_EQ(run.exit_code, 0) << run.out;
+  std::string id = std::to_string(json::parse(run.out)["id"].get<std::int64_t>());
+  auto show = d.cli("show " + id + " --json");
+  ASSERT_EQ(show.exit_code, 0);
+  const json shown = json::parse(show.out)["results"];
+
+  // The curve was stored once, at submission, in the predictions table (schema version 2).
+  EXPECT_EQ(text(db, "SELECT value FROM meta WHERE key='schema_version'"), "2");
+  EXPECT_EQ(scalar(db, "SELECT count(*) FROM predictions WHERE run_id=" + id), 1);
+  auto [status, data] = api.get("/runs/" + id + "/report-data");
+  ASSERT_EQ(status, 200);
+  ASSERT_TRUE(data["prediction"].is_object()) << "report-data carries no stored prediction";
+  const auto& pred = data["prediction"];
+  ASSERT_EQ(pred["push"].size(), 800u);
+  ASSERT_EQ(pred["return"].size(), 800u);
+  // The report's predicted values are show's, exactly, and the stored curve is the one they came from.
+  std::vector<metabench::analysis::CurvePoint> push, back;
+  for (const auto& p : pred["push"]) push.push_back({p[0].get<double>(), p[1].get<double>()});
+  for (const auto& p : pred["return"]) back.push_back({p[0].get<double>(), p[1].get<double>()});
+  const auto a = metabench::analysis::analyzeSpring(push, back);
+  const std::pair<const char*, double> from_curve[] = {{"charge_force_n", a.quantities.charge_force_n},
+                                                       {"trigger_force_n", a.quantities.trigger_force_n},
+                                                       {"stroke_mm", a.quantities.stroke_mm},
+                                                       {"charge_energy_mj", a.quantities.charge_energy_mj},
+                                                       {"trigger_energy_mj", a.quantities.trigger_energy_mj},
+                                                       {"output_energy_mj", a.quantities.output_energy_mj}};
+  for (const auto& [name, value] : from_curve) {
+    ASSERT_TRUE(shown[name]["predicted"].is_number()) << name;
+    EXPECT_EQ(data["run"]["results"][name]["predicted"].get<double>(), shown[name]["predicted"].get<double>())
+        << name;
+    EXPECT_EQ(value, shown[name]["predicted"].get<double>()) << name;
+  }
+  EXPECT_EQ(pred["key_points"]["charge_peak_n"].get<double>(), a.points.charge_peak_n);
+  EXPECT_EQ(pred["key_points"]["stable_mm"].get<double>(), a.points.stable_mm);
+
+  // The picture draws the stored curve (all 800 points of the predicted push) and prints show's numbers.
+  auto report = d.cli("report " + id + " -o " + (dir / "r.svg").string());
+  ASSERT_EQ(report.exit_code, 0) << report.out;
+  const std::string svg = readFile(dir / "r.svg");
+  std::size_t longest_pred_push = 0;
+  for (auto pos = svg.find("<polyline fill=\"none\" stroke=\"#d84315\""); pos != std::string::npos;
+       pos = svg.find("<polyline fill=\"none\" stroke=\"#d84315\"", pos + 1)) {
+    auto from = svg.find("points=\"", pos) + 8, to = svg.find('"', from);
+    std::string pts = svg.substr(from, to - from);
+    longest_pred_push =
+        std::max(longest_pred_push, static_cast<std::size_t>(std::count(pts.begin(), pts.end(), ',')));
+  }
+  EXPECT_EQ(longest_pred_push, 800u);
+  // The table's three significant figures.
+  const double f = shown["charge_force_n"]["predicted"].get<double>();
+  char charge[32];
+  std::snprintf(charge, sizeof charge,
+                f >= 100  ? ">%.0f<"
+                : f >= 10 ? ">%.1f<"
+                : f >= 1  ? ">%.2f<"
+                          : ">%.3f<",
+                f);
+  EXPECT_NE(svg.find(charge), std::string::npos) << charge;
+  EXPECT_NE(svg.find("the prediction is elastic (no losses)"), std::string::npos);
 }
 
 TEST(System, RefusesLimitsBeyondTheBenchBeforeAnythingMoves) {

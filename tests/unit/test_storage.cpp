@@ -7,6 +7,7 @@
 
 #include <filesystem>
 
+#include "daemon/schema.sql.h"
 #include "daemon/storage.h"
 
 using namespace metabench::daemon;
@@ -58,11 +59,49 @@ TEST(Storage, CreatesVersionedSchemaInWalMode) {
     return q.text(0);
   });
   EXPECT_EQ(mode, "wal");
-  for (const char* table :
-       {"specimens", "runs", "samples", "events", "results", "tracks", "cycles", "calibrations"}) {
+  for (const char* table : {"specimens", "runs", "samples", "events", "results", "predictions", "tracks",
+                            "cycles", "calibrations"}) {
     std::string sql = std::string("SELECT count(*) FROM sqlite_master WHERE name='") + table + "'";
     EXPECT_EQ(scalar(s, sql.c_str()), 1) << table;
   }
+}
+
+TEST(Storage, MigratesAVersion1DatabaseKeepingItsRuns) {
+  auto path = tempDb("v1.db");
+  {
+    // A database as version 1 wrote it: the version-1 schema, one finished run with its results.
+    sqlite3* db = nullptr;
+    ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
+    exec(db, kSchemaV1);
+    exec(db, "INSERT INTO meta(key, value) VALUES('schema_version', '1')");
+    exec(db,
+         "INSERT INTO specimens(id, label, cell_type, model, params, created_at) VALUES(1, 'S-1', "
+         "'bistable_spring', 'bit-cell', '{}', 'now')");
+    exec(db,
+         "INSERT INTO runs(specimen_id, method, method_params, bench_config, plan, state, created_at) "
+         "VALUES(1, 'spring', '{}', '', '{}', 'completed', 'now')");
+    exec(db,
+         "INSERT INTO results(run_id, name, source, value, unit) VALUES(1, 'charge_force_n', 'predicted', "
+         "12.5, 'N')");
+    sqlite3_close(db);
+  }
+  {
+    Storage s(path);
+    EXPECT_EQ(scalar(s, "SELECT CAST(value AS INTEGER) FROM meta WHERE key='schema_version'"), 2);
+    EXPECT_EQ(scalar(s, "SELECT count(*) FROM sqlite_master WHERE type='table' AND name='predictions'"), 1);
+    EXPECT_EQ(scalar(s, "SELECT count(*) FROM runs WHERE state='completed'"), 1);
+    EXPECT_EQ(scalar(s, "SELECT count(*) FROM results WHERE value=12.5"), 1);
+    EXPECT_EQ(scalar(s, "SELECT count(*) FROM predictions"), 0);  // old runs keep no curve
+    s.execute([](sqlite3* db) {
+       exec(db, "INSERT INTO predictions(run_id, curve) VALUES(1, '{\"push\": []}')");
+       return nlohmann::json();
+     }).get();
+  }
+  // Opening the migrated database again changes nothing.
+  Storage again(path);
+  EXPECT_EQ(scalar(again, "SELECT CAST(value AS INTEGER) FROM meta WHERE key='schema_version'"),
+            kSchemaVersion);
+  EXPECT_EQ(scalar(again, "SELECT count(*) FROM predictions"), 1);
 }
 
 TEST(Storage, SamplesAreBatchedAndAllArrive) {
