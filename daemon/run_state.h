@@ -7,6 +7,7 @@
 //     ▼                 │  └──────────► failed
 //   aborted ◄───────────┘ abort
 //
+//   queued ── fail (an internal error before the run started) ──► failed
 //   queued / running ── recover (daemon restarted) ──► interrupted
 #pragma once
 

@@ -226,7 +226,10 @@ TEST(TrackCli, DuplicateIdsAreWarnedAbout) {
   CliRun r = run("track " + (dir() / "dup.avi").string() + " -o " + out.string());
   EXPECT_EQ(r.rc, 0) << r.err;
   EXPECT_NE(r.err.find("duplicate marker id 2"), std::string::npos) << r.err;
-  for (const auto& row : readCsv(out, nullptr)) EXPECT_EQ(row.at("marker_id"), "5");
+  // The unique marker is still tracked in each of the three frames; the duplicated id is left out.
+  const auto rows = readCsv(out, nullptr);
+  EXPECT_EQ(rows.size(), 3u);
+  for (const auto& row : rows) EXPECT_EQ(row.at("marker_id"), "5");
 }
 
 // A recording cut off mid-file: the rows read so far go to "<output>.partial" with exit code 4, never to the

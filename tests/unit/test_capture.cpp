@@ -7,6 +7,9 @@
 
 #include <filesystem>
 #include <map>
+#include <mutex>
+#include <set>
+#include <vector>
 
 #include "config/section.h"
 #include "daemon/bench.h"
@@ -136,16 +139,27 @@ TEST(Capture, TrackingWithoutACameraIsAConfigError) {
 TEST(Capture, RealTimeCaptureRunsBesideTheSampler) {
   std::string text = kBench;
   text.replace(text.find("time = \"simulated\""), 18, "time = \"real\"");
+  // 10 fps: a 100 ms budget per 1280 x 720 frame (render and track), kept on a loaded 2-core machine.
+  text.replace(text.find("fps = 20"), 8, "fps = 10");
   auto root = config::Section::parse(text, "bench.toml");
   daemon::Bench bench(config::parseBenchConfig(root), text);
-  struct Counter : daemon::RecordSubscriber {
-    std::atomic<int> samples{0}, tracks{0};
+  struct Collector : daemon::RecordSubscriber {
+    std::atomic<int> samples{0};
+    std::mutex mutex;
+    std::vector<daemon::TrackRecord> tracks;
+    std::vector<daemon::EventRecord> events;
     void onSamples(const daemon::SampleRecord*, std::size_t n) override { samples += static_cast<int>(n); }
-    void onEvent(const daemon::EventRecord&) override {}
-    void onTracks(const daemon::TrackRecord*, std::size_t n) override { tracks += static_cast<int>(n); }
-  } counter;
+    void onEvent(const daemon::EventRecord& e) override {
+      std::lock_guard lock(mutex);
+      events.push_back(e);
+    }
+    void onTracks(const daemon::TrackRecord* rows, std::size_t n) override {
+      std::lock_guard lock(mutex);
+      tracks.insert(tracks.end(), rows, rows + n);
+    }
+  } collector;
   daemon::RecordBus bus;
-  bus.subscribe(&counter);
+  bus.subscribe(&collector);
   daemon::Executor ex(bench, bus);
   daemon::Plan plan;
   plan.sample_rate_hz = 500;
@@ -155,6 +169,42 @@ TEST(Capture, RealTimeCaptureRunsBesideTheSampler) {
   auto r = ex.execute(1, plan, abort);
   ASSERT_EQ(r.outcome, daemon::Outcome::kCompleted) << r.error;
   // One second at 500 Hz: the sampler kept its rate while the capture thread rendered and tracked frames.
-  EXPECT_GE(counter.samples.load(), 450);
-  EXPECT_GE(counter.tracks.load(), 2 * 10);  // two markers, 20 fps, generous for a loaded machine
+  EXPECT_NEAR(collector.samples.load(), 500, 10);
+
+  // One second at 10 fps: every one of the 10 frames (an 11th may fall on the end of the hold), numbered
+  // 0, 1, 2, ... on the run clock 100 ms apart, and both markers found in every frame.
+  std::map<std::int64_t, std::set<int>> ids_by_frame;
+  std::map<std::int64_t, double> t_by_frame;
+  for (const auto& t : collector.tracks) {
+    ids_by_frame[t.frame].insert(t.marker_id);
+    t_by_frame[t.frame] = t.t_s;
+  }
+  const auto frames = static_cast<std::int64_t>(ids_by_frame.size());
+  RecordProperty("frames", std::to_string(frames));
+  RecordProperty("samples", std::to_string(collector.samples.load()));
+  EXPECT_GE(frames, 10);
+  EXPECT_LE(frames, 11);
+  ASSERT_FALSE(ids_by_frame.empty());
+  EXPECT_EQ(ids_by_frame.begin()->first, 0);
+  EXPECT_EQ(ids_by_frame.rbegin()->first, frames - 1);  // no frame without observations
+  for (const auto& [frame, ids] : ids_by_frame) EXPECT_EQ(ids, (std::set<int>{3, 7})) << "frame " << frame;
+  EXPECT_EQ(collector.tracks.size(), 2 * ids_by_frame.size());
+  std::vector<double> gaps_s;
+  for (auto it = std::next(t_by_frame.begin()); it != t_by_frame.end(); ++it)
+    gaps_s.push_back(it->second - std::prev(it)->second);
+  ASSERT_FALSE(gaps_s.empty());
+  for (double g : gaps_s) EXPECT_GT(g, 0.0);
+  std::nth_element(gaps_s.begin(), gaps_s.begin() + gaps_s.size() / 2, gaps_s.end());
+  EXPECT_NEAR(gaps_s[gaps_s.size() / 2], 0.1, 0.005);
+  EXPECT_GE(t_by_frame.begin()->second, 0.0);
+  EXPECT_LE(t_by_frame.rbegin()->second, 1.1);
+  // The run's summary event counts the same.
+  bool summary = false;
+  for (const auto& e : collector.events) {
+    if (e.kind != "tracking") continue;
+    EXPECT_EQ(e.detail, std::to_string(frames) + " frames, " + std::to_string(collector.tracks.size()) +
+                            " marker observations");
+    summary = true;
+  }
+  EXPECT_TRUE(summary);
 }

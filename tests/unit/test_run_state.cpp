@@ -1,44 +1,63 @@
-// The run state machine: every legal transition, and every illegal one refused.
+// The run state machine: the whole transition table, every (state, event) pair either allowed with its
+// target state or refused.
 #include <gtest/gtest.h>
+
+#include <optional>
 
 #include "daemon/run_state.h"
 
 using namespace metabench::daemon;
 
-TEST(RunState, LegalTransitions) {
-  EXPECT_EQ(nextRunState(RunState::kQueued, RunEvent::kStart), RunState::kRunning);
-  EXPECT_EQ(nextRunState(RunState::kQueued, RunEvent::kAbort), RunState::kAborted);
-  EXPECT_EQ(nextRunState(RunState::kQueued, RunEvent::kRecover), RunState::kInterrupted);
-  EXPECT_EQ(nextRunState(RunState::kRunning, RunEvent::kFinish), RunState::kCompleted);
-  EXPECT_EQ(nextRunState(RunState::kRunning, RunEvent::kAbort), RunState::kAborted);
-  EXPECT_EQ(nextRunState(RunState::kRunning, RunEvent::kFail), RunState::kFailed);
-  EXPECT_EQ(nextRunState(RunState::kRunning, RunEvent::kRecover), RunState::kInterrupted);
-}
+namespace {
 
-TEST(RunState, EveryOtherTransitionIsRefused) {
-  const RunState states[] = {RunState::kQueued,  RunState::kRunning, RunState::kCompleted,
-                             RunState::kAborted, RunState::kFailed,  RunState::kInterrupted};
-  const RunEvent events[] = {RunEvent::kStart, RunEvent::kFinish, RunEvent::kAbort, RunEvent::kFail,
-                             RunEvent::kRecover};
-  int legal = 0;
-  for (auto s : states) {
-    for (auto e : events) {
-      auto next = nextRunState(s, e);
-      if (isFinal(s)) {
-        EXPECT_FALSE(next) << runStateName(s) << " + " << runEventName(e);
-      }
-      if (s == RunState::kQueued && (e == RunEvent::kFinish)) EXPECT_FALSE(next);
-      if (s == RunState::kRunning && e == RunEvent::kStart) EXPECT_FALSE(next);
-      legal += next.has_value();
+constexpr RunState kStates[] = {RunState::kQueued,  RunState::kRunning, RunState::kCompleted,
+                                RunState::kAborted, RunState::kFailed,  RunState::kInterrupted};
+constexpr RunEvent kEvents[] = {RunEvent::kStart, RunEvent::kFinish, RunEvent::kAbort, RunEvent::kFail,
+                                RunEvent::kRecover};
+
+// The documented table (daemon/run_state.h, README "How a run works"): rows are states in kStates order,
+// columns events in kEvents order; nullopt = refused.
+const std::optional<RunState> kExpected[6][5] = {
+    // start               finish                 abort               fail               recover
+    {RunState::kRunning, std::nullopt, RunState::kAborted, RunState::kFailed,
+     RunState::kInterrupted},  // queued
+    {std::nullopt, RunState::kCompleted, RunState::kAborted, RunState::kFailed,
+     RunState::kInterrupted},                                                // running
+    {std::nullopt, std::nullopt, std::nullopt, std::nullopt, std::nullopt},  // completed
+    {std::nullopt, std::nullopt, std::nullopt, std::nullopt, std::nullopt},  // aborted
+    {std::nullopt, std::nullopt, std::nullopt, std::nullopt, std::nullopt},  // failed
+    {std::nullopt, std::nullopt, std::nullopt, std::nullopt, std::nullopt},  // interrupted
+};
+
+}  // namespace
+
+TEST(RunState, EveryStateAndEventPairFollowsTheTable) {
+  static_assert(std::size(kStates) == 6 && std::size(kEvents) == 5, "the test covers every state and event");
+  int allowed = 0;
+  for (std::size_t s = 0; s < std::size(kStates); ++s) {
+    for (std::size_t e = 0; e < std::size(kEvents); ++e) {
+      const auto next = nextRunState(kStates[s], kEvents[e]);
+      const auto& want = kExpected[s][e];
+      EXPECT_EQ(next, want) << runStateName(kStates[s]) << " + " << runEventName(kEvents[e]) << ": got "
+                            << (next ? runStateName(*next) : "refused") << ", want "
+                            << (want ? runStateName(*want) : "refused");
+      allowed += want.has_value();
     }
   }
-  EXPECT_EQ(legal, 8);
+  EXPECT_EQ(allowed, 8);  // the table's eight transitions
+}
+
+TEST(RunState, FinalStatesAreExactlyThoseWithoutWayOut) {
+  for (std::size_t s = 0; s < std::size(kStates); ++s) {
+    bool any = false;
+    for (std::size_t e = 0; e < std::size(kEvents); ++e) any = any || kExpected[s][e].has_value();
+    EXPECT_EQ(isFinal(kStates[s]), !any) << runStateName(kStates[s]);
+  }
 }
 
 TEST(RunState, NamesRoundTrip) {
-  for (int i = 0; i < 6; ++i) {
-    auto s = static_cast<RunState>(i);
-    EXPECT_EQ(parseRunState(runStateName(s)), s);
-  }
+  for (auto s : kStates) EXPECT_EQ(parseRunState(runStateName(s)), s);
   EXPECT_FALSE(parseRunState("paused"));
+  EXPECT_FALSE(parseRunState(""));
+  EXPECT_STREQ(runEventName(RunEvent::kRecover), "recover");
 }

@@ -2,7 +2,10 @@
 // the e-stop is latched, and nothing moves past a limit.
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <chrono>
 #include <thread>
+#include <vector>
 
 #include "config/section.h"
 #include "daemon/bench.h"
@@ -150,12 +153,51 @@ TEST(Safety, OverloadFlagTrips) {
 
 TEST(Safety, StopLatencyIsMeasuredAndSmall) {
   Fixture f;
+  using Clock = std::chrono::steady_clock;
+  // The figure is measured from the reading's time: a reading taken 3 ms ago reports at least 3 ms, and no
+  // more than the time that really passed.
   f.bench->safety().arm({5, 0, 49, 10});
-  auto t = std::chrono::steady_clock::now();
-  auto trip = f.bench->safety().check({6.0, {}, false}, 1.0, t);
+  const auto old_read = Clock::now() - std::chrono::milliseconds(3);
+  auto trip = f.bench->safety().check({6.0, {}, false}, 1.0, old_read);
+  const double passed_s = std::chrono::duration<double>(Clock::now() - old_read).count();
   ASSERT_TRUE(trip);
-  EXPECT_GE(trip->latency_s, 0.0);
-  EXPECT_EQ(f.stage().stopCount(), 1);
+  EXPECT_GE(trip->latency_s, 3e-3);
+  EXPECT_LE(trip->latency_s, passed_s);
+  ASSERT_TRUE(f.bench->safety().resetEstop());
+
+  // The stop is sent inside check(), before it returns: 200 trips, each one stop, each latency at most the
+  // time check() took; the median well under the 1 ms a stop deferred to the next 1 kHz sample would cost
+  // (250 us leaves room for a loaded machine; the acquisition benchmark measures about 2 us).
+  std::vector<double> latencies_s;
+  for (int i = 0; i < 200; ++i) {
+    f.bench->safety().arm({5, 0, 49, 10});
+    const int stops = f.stage().stopCount();
+    const auto read = Clock::now();
+    auto t = f.bench->safety().check({6.0, {}, false}, 1.0, read);
+    const double call_s = std::chrono::duration<double>(Clock::now() - read).count();
+    ASSERT_TRUE(t);
+    ASSERT_EQ(f.stage().stopCount(), stops + 1) << "trip " << i << ": the stop was not issued in check()";
+    EXPECT_GT(t->latency_s, 0.0);
+    EXPECT_LE(t->latency_s, call_s);
+    latencies_s.push_back(t->latency_s);
+    f.bench->safety().disarm();
+    ASSERT_TRUE(f.bench->safety().resetEstop());
+  }
+  std::nth_element(latencies_s.begin(), latencies_s.begin() + 100, latencies_s.end());
+  RecordProperty("median_stop_latency_us", std::to_string(latencies_s[100] * 1e6));
+  EXPECT_LT(latencies_s[100], 250e-6) << "median stop latency " << latencies_s[100] * 1e6 << " us";
+
+  // On the run's clock: the stage stop is commanded at the very time of the sample that tripped, not one
+  // sampler tick (1 ms) later.
+  const double t0 = f.bench->clock().now_s();
+  auto r = f.run(f.pushPlan(10.0, 8.0));
+  ASSERT_EQ(r.outcome, daemon::Outcome::kFailed);
+  ASSERT_TRUE(r.trip);
+  ASSERT_EQ(r.trip->kind, "force-limit");
+  ASSERT_FALSE(f.collector.samples.empty());
+  const auto& tripping = f.collector.samples.back();
+  EXPECT_GT(tripping.force_n, 8.0);
+  EXPECT_NEAR(f.stage().lastStopTime() - t0, tripping.t_s, 1e-4);
 }
 
 TEST(Safety, LimitsBeyondTheBenchAreRefusedBeforeStart) {
@@ -192,11 +234,22 @@ TEST(Safety, WatchdogTripsWhenTheSamplerIsSilent) {
   std::string text = kBench;
   text.replace(text.find("watchdog_ms = 2000"), 18, "watchdog_ms = 100");
   Fixture f(2.0, text.c_str());
+  using Clock = std::chrono::steady_clock;
   f.bench->safety().arm({30, 0, 49, 10});
-  // Nobody feeds the watchdog: after 100 ms of silence it latches (checked for up to 1 s).
+  // Fed every 10 ms for 400 ms (four times the limit): it stays quiet.
+  for (auto until = Clock::now() + std::chrono::milliseconds(400); Clock::now() < until;) {
+    f.bench->safety().feedWatchdog();
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  EXPECT_FALSE(f.bench->safety().estopped()) << f.bench->safety().estopReason();
+  // Then nobody feeds it: it latches, not before 100 ms of silence (checked for up to 1 s).
+  f.bench->safety().feedWatchdog();
+  const auto silent_from = Clock::now();
   for (int i = 0; i < 200 && !f.bench->safety().estopped(); ++i)
     std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  const double silent_s = std::chrono::duration<double>(Clock::now() - silent_from).count();
   ASSERT_TRUE(f.bench->safety().estopped());
+  EXPECT_GE(silent_s, 0.099);
   EXPECT_EQ(f.bench->safety().lastTrip()->kind, "watchdog");
   EXPECT_GE(f.stage().stopCount(), 1);
 }
