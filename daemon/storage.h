@@ -45,7 +45,7 @@ class DatabaseInUse : public StorageError {
   using StorageError::StorageError;
 };
 
-inline constexpr int kSchemaVersion = 1;
+inline constexpr int kSchemaVersion = 2;
 
 // A prepared statement with RAII; bind by 1-based index.
 class Statement {

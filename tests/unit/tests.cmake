@@ -6,3 +6,4 @@ metabench_test(test_storage LABEL unit SOURCES unit/test_storage.cpp LIBS metabe
 metabench_test(test_capture LABEL unit SOURCES unit/test_capture.cpp LIBS metabench_daemon)
 metabench_test(test_safety_rate LABEL unit SOURCES unit/test_safety_rate.cpp LIBS metabench_daemon)
 metabench_test(test_storage_faults LABEL unit SOURCES unit/test_storage_faults.cpp LIBS metabench_daemon)
+metabench_test(test_spring_method LABEL unit SOURCES unit/test_spring_method.cpp LIBS metabench_daemon)
