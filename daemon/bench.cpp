@@ -1,6 +1,8 @@
 // Building the bench from its config.
 #include "daemon/bench.h"
 
+#include <sstream>
+
 #include <spdlog/spdlog.h>
 
 namespace metabench::daemon {
@@ -19,7 +21,48 @@ WorldSettings readWorld(config::Section& w) {
   return s;
 }
 
+// An error about [table] key: at the key's line when the config sets it, else about its default.
+config::ConfigError keyError(const config::BenchConfig& cfg, const char* table, const char* key,
+                             const std::string& message) {
+  auto section = cfg.root ? cfg.root->section(table) : nullptr;
+  if (section && section->has(key)) return section->error(key, message);
+  return config::ConfigError(cfg.file, 0, std::string(table) + "." + key, message + " (the default value)");
+}
+
+std::string num(double v) {
+  std::ostringstream out;
+  out << v;
+  return out.str();
+}
+
 }  // namespace
+
+void checkBenchAgainstDevices(const config::BenchConfig& config, const drivers::ForceGauge& gauge,
+                              const std::string& gauge_role, const drivers::LinearStage& stage,
+                              const std::string& stage_role) {
+  const auto travel = stage.travel();
+  const double span_mm = travel.max_mm - travel.min_mm;
+  const double margin_mm = config.safety.travel_margin_mm;
+  if (2 * margin_mm >= span_mm) {
+    throw keyError(config, "safety", "travel_margin_mm",
+                   num(margin_mm) + " mm at both ends leaves no travel of stage '" + stage_role + "' (" +
+                       num(travel.min_mm) + ".." + num(travel.max_mm) + " mm); it must be below " +
+                       num(span_mm / 2) + " mm");
+  }
+  if (config.sample_rate_hz > gauge.maxRateHz()) {
+    throw keyError(config, "bench", "sample_rate_hz",
+                   num(config.sample_rate_hz) + " Hz is faster than gauge '" + gauge_role + "' (" +
+                       gauge.driver() + ") can deliver (" + num(gauge.maxRateHz()) +
+                       " Hz); the supervisor would judge stale forces. Set at most " +
+                       num(gauge.maxRateHz()));
+  }
+  if (config.safety.max_force_n > gauge.capacityN()) {
+    throw keyError(config, "safety", "max_force_n",
+                   num(config.safety.max_force_n) + " N exceeds the capacity of gauge '" + gauge_role +
+                       "' (" + num(gauge.capacityN()) +
+                       " N); the gauge would be overloaded before the limit trips");
+  }
+}
 
 Bench::Bench(config::BenchConfig config, std::string config_text,
              std::optional<config::TimeBase> time_override)
@@ -60,6 +103,14 @@ Bench::Bench(config::BenchConfig config, std::string config_text,
   }
   if (!gauge_) throw config::ConfigError(config_.file, 0, "devices", "the bench needs a force gauge");
   if (!stage_) throw config::ConfigError(config_.file, 0, "devices", "the bench needs a linear stage");
+  {
+    std::string gauge_role, stage_role;
+    for (const auto& [role, device] : devices_) {
+      if (device.get() == gauge_) gauge_role = role;
+      if (device.get() == stage_) stage_role = role;
+    }
+    checkBenchAgainstDevices(config_, *gauge_, gauge_role, *stage_, stage_role);
+  }
   // Every key has now been read by its consumer: anything left is unknown.
   config_.root->finish();
   for (auto& [role, device] : devices_) {

@@ -36,6 +36,13 @@ struct TrackingSettings {
   std::vector<int> ids;       // only these marker ids (empty: all)
 };
 
+// Cross-checks of the bench config against its devices, before any is opened: 2 × the travel margin must
+// leave stage travel, the sample rate must not exceed the gauge's maximum rate, the bench force limit must
+// not exceed the gauge capacity. Throws config::ConfigError naming the key's file and line.
+void checkBenchAgainstDevices(const config::BenchConfig& config, const drivers::ForceGauge& gauge,
+                              const std::string& gauge_role, const drivers::LinearStage& stage,
+                              const std::string& stage_role);
+
 class Bench {
  public:
   // Builds and opens the devices. Throws config::ConfigError (bad config) or drivers::DeviceSetupError.
