@@ -4,6 +4,8 @@
 #include <sqlite3.h>
 
 #include <chrono>
+#include <cstring>
+#include <fstream>
 
 #include <spdlog/spdlog.h>
 
@@ -24,6 +26,54 @@ sqlite3* openDb(const std::string& path, bool create) {
   }
   sqlite3_busy_timeout(db, 5000);
   return db;
+}
+
+// Refuses a file that is not a metabench database, before anything writes to it: an existing non-empty file
+// must be SQLite, and a SQLite file with tables must have metabench's meta table with a schema version.
+void checkDatabaseIsOurs(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return;  // absent: created fresh
+  char header[16] = {};
+  in.read(header, sizeof header);
+  if (in.gcount() == 0) return;  // empty file: SQLite treats it as a new database
+  if (in.gcount() < 16 || std::memcmp(header, "SQLite format 3", 16) != 0) {
+    throw StorageError("'" + path +
+                       "' is not a SQLite database (not a metabench database); refusing to touch it. " +
+                       "Give --db a new file or an existing metabench database");
+  }
+  in.close();
+  sqlite3* db = nullptr;
+  if (sqlite3_open_v2(path.c_str(), &db, SQLITE_OPEN_READONLY, nullptr) != SQLITE_OK) {
+    std::string msg = db ? sqlite3_errmsg(db) : "cannot open";
+    sqlite3_close(db);
+    throw StorageError("cannot open database '" + path + "': " + msg);
+  }
+  std::string problem;
+  sqlite3_stmt* st = nullptr;
+  int tables = -1;
+  if (sqlite3_prepare_v2(db, "SELECT count(*), sum(name='meta') FROM sqlite_master WHERE type='table'", -1,
+                         &st, nullptr) == SQLITE_OK &&
+      sqlite3_step(st) == SQLITE_ROW) {
+    tables = sqlite3_column_int(st, 0);
+    bool has_meta = sqlite3_column_int(st, 1) > 0;
+    if (tables > 0 && !has_meta) problem = "it has tables but no metabench 'meta' table";
+  } else {
+    problem = std::string("it cannot be read: ") + sqlite3_errmsg(db);
+  }
+  sqlite3_finalize(st);
+  if (problem.empty() && tables > 0) {
+    st = nullptr;
+    if (sqlite3_prepare_v2(db, "SELECT value FROM meta WHERE key='schema_version'", -1, &st, nullptr) !=
+            SQLITE_OK ||
+        sqlite3_step(st) != SQLITE_ROW)
+      problem = "its 'meta' table has no metabench schema_version";
+    sqlite3_finalize(st);
+  }
+  sqlite3_close(db);
+  if (!problem.empty()) {
+    throw StorageError("'" + path + "' is not a metabench database (" + problem +
+                       "); refusing to touch it. Give --db a new file or an existing metabench database");
+  }
 }
 
 }  // namespace
@@ -104,6 +154,7 @@ bool Statement::isNull(int column) const {
 }
 
 Storage::Storage(const std::string& path, StorageOptions options) : path_(path), options_(options) {
+  checkDatabaseIsOurs(path);
   writer_ = openDb(path, true);
   try {
     exec(writer_, "PRAGMA journal_mode=WAL");
