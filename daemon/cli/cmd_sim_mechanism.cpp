@@ -95,7 +95,7 @@ void runCount(int cols, int rows, const std::string& method, Context& ctx) {
         const mech::MechanismCount brute = mech::enumerateBruteForce(cols, rows);
         if (brute.unique != count.unique || brute.by_dof != count.by_dof) {
           std::cerr << "metabench: brute force and formula disagree on " << cols << " x " << rows << "\n";
-          ctx.exit_code = 3;
+          ctx.exit_code = 1;
           return;
         }
       }

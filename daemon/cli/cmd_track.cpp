@@ -1,5 +1,6 @@
 // `metabench track`: marker tracks from a recorded video; `metabench track-calibrate`: a ChArUco calibration.
 #include <chrono>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
@@ -8,6 +9,7 @@
 #include <set>
 
 #include <nlohmann/json.hpp>
+#include <opencv2/core/utils/logger.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/videoio.hpp>
 
@@ -24,10 +26,20 @@ namespace {
 
 namespace at = analysis::tracking;
 
-// Exit codes: 2 bad input (file, dictionary, calibration), 3 nothing found, 4 incomplete (partial output).
+// Exit codes as every command (README "Command line"): 2 bad input (file, dictionary, calibration), 1 failed
+// (no markers found, or the recording ended early: partial output).
 constexpr int kExitBadInput = 2;
-constexpr int kExitNothingFound = 3;
-constexpr int kExitIncomplete = 4;
+constexpr int kExitNothingFound = 1;
+constexpr int kExitIncomplete = 1;
+
+// OpenCV's and GStreamer's own diagnostics ("[ WARN:0@...] global cap_gstreamer.cpp ...") are not for the
+// user: every problem is reported by this command in its own words. A user's GST_DEBUG still wins.
+void quietVideoBackends() {
+  cv::utils::logging::setLogLevel(cv::utils::logging::LOG_LEVEL_SILENT);
+  ::setenv("OPENCV_LOG_LEVEL", "SILENT", 0);
+  ::setenv("OPENCV_FFMPEG_LOGLEVEL", "-8", 0);  // AV_LOG_QUIET
+  ::setenv("GST_DEBUG", "0", 0);
+}
 
 struct TrackArgs {
   std::string video;
@@ -47,6 +59,7 @@ bool isVideoPath(const std::string& p) {
 }
 
 int runTrack(const TrackArgs& a, Context& ctx) {
+  quietVideoBackends();
   auto fail = [&](int code, const std::string& msg) {
     std::cerr << "metabench track: " << msg << "\n";
     if (ctx.json) std::cout << nlohmann::json{{"ok", false}, {"error", msg}}.dump() << "\n";
@@ -203,6 +216,7 @@ struct CalibrateArgs {
 };
 
 int runCalibrate(const CalibrateArgs& a, Context& ctx) {
+  quietVideoBackends();
   auto fail = [&](const std::string& msg) {
     std::cerr << "metabench track-calibrate: " << msg << "\n";
     return kExitBadInput;

@@ -202,14 +202,20 @@ TEST(TrackCli, BadInputIsNamedAndNothingIsPassedOffAsComplete) {
   CliRun junk = run("track " + (dir() / "junk.avi").string() + " -o " + out.string());
   EXPECT_EQ(junk.rc, 2);
   EXPECT_NE(junk.err.find("junk.avi"), std::string::npos) << junk.err;
+  // Only the command's own words reach the user: no OpenCV / GStreamer / FFmpeg diagnostics.
+  for (const CliRun* r : {&missing, &junk}) {
+    for (const char* noise : {"WARN", "GStreamer", "global ", "[ERROR", "ffmpeg", "gst_"}) {
+      EXPECT_EQ(r->err.find(noise), std::string::npos) << noise << " in: " << r->err;
+    }
+  }
 
   // A video without markers: an error, and no CSV that looks like a result.
   writeAvi(dir() / "blank.avi", std::vector<cv::Mat>(5, cv::Mat(240, 320, CV_8UC1, cv::Scalar(128))));
   CliRun blank = run("track " + (dir() / "blank.avi").string() + " -o " + out.string());
-  EXPECT_EQ(blank.rc, 3);
+  EXPECT_EQ(blank.rc, 1);  // failed, not "daemon unreachable" (3)
   EXPECT_NE(blank.err.find("no markers"), std::string::npos) << blank.err;
   EXPECT_FALSE(fs::exists(out));
-  EXPECT_EQ(run("track " + c.path.string() + " --dictionary 5x5_50 -o " + out.string()).rc, 3);
+  EXPECT_EQ(run("track " + c.path.string() + " --dictionary 5x5_50 -o " + out.string()).rc, 1);
   EXPECT_FALSE(fs::exists(out));
 }
 
@@ -229,7 +235,7 @@ TEST(TrackCli, DuplicateIdsAreWarnedAbout) {
   for (const auto& row : readCsv(out, nullptr)) EXPECT_EQ(row.at("marker_id"), "5");
 }
 
-// A recording cut off mid-file: the rows read so far go to "<output>.partial" with exit code 4, never to the
+// A recording cut off mid-file: the rows read so far go to "<output>.partial" with exit code 1, never to the
 // requested name.
 TEST(TrackCli, TruncatedVideoGivesPartialOutputOnly) {
   const Clip& c = clip();
@@ -239,7 +245,7 @@ TEST(TrackCli, TruncatedVideoGivesPartialOutputOnly) {
   std::ofstream(cut, std::ios::binary) << bytes.substr(0, bytes.size() / 2);
   fs::path out = dir() / "cut.csv";
   CliRun r = run("track " + cut.string() + " -o " + out.string());
-  EXPECT_EQ(r.rc, 4) << r.err;
+  EXPECT_EQ(r.rc, 1) << r.err;
   EXPECT_FALSE(fs::exists(out));
   EXPECT_TRUE(fs::exists(out.string() + ".partial"));
   EXPECT_NE(r.err.find("partial"), std::string::npos) << r.err;
