@@ -2,6 +2,7 @@
 // thesis-style tables and parameter-grid picture of a spring sweep.
 #pragma once
 
+#include <cstdint>
 #include <optional>
 #include <string>
 #include <vector>
@@ -54,6 +55,11 @@ void writeForceDisplacementReport(const ReportData& report, const std::string& p
 
 // One spring of a sweep with whatever is known about it.
 struct SweepResult {
+  // Which specimen and run the row is (a measured batch); 0 / "" for a prediction-only sweep, whose tables
+  // then have no such columns.
+  std::int64_t specimen_id = 0;
+  std::string label;
+  std::int64_t run_id = 0;
   sim::ParamValues params;  // bit-cell parameters (arm_angle_deg, bridge_length_ratio, ...)
   std::optional<SpringQuantities> measured;
   std::optional<SpringQuantities> predicted;

@@ -69,6 +69,27 @@ Color ramp(double t) {
   return {mix(0), mix(1), mix(2)};
 }
 
+bool identified(const std::vector<SweepResult>& results) {
+  return std::any_of(results.begin(), results.end(), [](auto& r) { return r.specimen_id > 0; });
+}
+
+std::string idCell(std::int64_t id) {
+  return id > 0 ? std::to_string(id) : std::string();
+}
+
+std::string csvText(const std::string& text) {
+  if (text.find_first_of(",\"\n\r") == std::string::npos) return text;
+  std::string out = "\"";
+  for (char c : text) out += c == '"' ? std::string("\"\"") : std::string(1, c);
+  return out + "\"";
+}
+
+std::string markdownText(const std::string& text) {
+  std::string out;
+  for (char c : text) out += c == '|' ? std::string("\\|") : std::string(1, c);
+  return out;
+}
+
 }  // namespace
 
 std::string sweepTableMarkdown(const std::vector<SweepResult>& results) {
@@ -76,7 +97,9 @@ std::string sweepTableMarkdown(const std::vector<SweepResult>& results) {
       std::any_of(results.begin(), results.end(), [](auto& r) { return r.measured.has_value(); });
   const bool any_pred =
       std::any_of(results.begin(), results.end(), [](auto& r) { return r.predicted.has_value(); });
+  const bool ids = identified(results);
   std::ostringstream out;
+  if (ids) out << "| specimen | label | run ";
   out << "| arm angle [deg] | bridge length [% wall] | bridge thickness [x t] | buckle [% bridge] |";
   for (const auto& q : kQuantities) {
     if (any_meas) out << ' ' << q.label << " meas. [" << q.unit << "] |";
@@ -85,10 +108,13 @@ std::string sweepTableMarkdown(const std::vector<SweepResult>& results) {
   if (any_meas) out << " bistable meas. |";
   if (any_pred) out << " bistable pred. |";
   out << "\n|";
-  const int cols = 4 + 6 * (any_meas + any_pred) + any_meas + any_pred;
+  const int cols = 3 * ids + 4 + 6 * (any_meas + any_pred) + any_meas + any_pred;
   for (int i = 0; i < cols; ++i) out << "---:|";
   out << '\n';
   for (const auto& r : results) {
+    if (ids)
+      out << "| " << idCell(r.specimen_id) << " | " << markdownText(r.label) << " | " << idCell(r.run_id)
+          << ' ';
     out << "| " << fmt("%.0f", param(r, "arm_angle_deg")) << " | "
         << fmt("%.0f", 100 * param(r, "bridge_length_ratio")) << " | "
         << fmt("%.2f", param(r, "bridge_thickness_factor")) << " | "
@@ -107,7 +133,9 @@ std::string sweepTableMarkdown(const std::vector<SweepResult>& results) {
 }
 
 std::string sweepTableCsv(const std::vector<SweepResult>& results) {
+  const bool ids = identified(results);
   std::ostringstream out;
+  if (ids) out << "specimen_id,label,run_id,";
   for (const char* k : kParamKeys) out << k << ',';
   out << "source,bistable";
   for (const auto& q : kQuantities) out << ',' << q.key;
@@ -115,6 +143,7 @@ std::string sweepTableCsv(const std::vector<SweepResult>& results) {
   for (const auto& r : results) {
     for (auto [source, q] : {std::pair{"measured", &r.measured}, std::pair{"predicted", &r.predicted}}) {
       if (!q->has_value()) continue;
+      if (ids) out << idCell(r.specimen_id) << ',' << csvText(r.label) << ',' << idCell(r.run_id) << ',';
       for (const char* k : kParamKeys) out << fmt("%.6g", param(r, k)) << ',';
       out << source << ',' << ((*q)->bistable ? 1 : 0);
       for (const auto& qu : kQuantities) {

@@ -106,6 +106,9 @@ nlohmann::json writeBatchReport(const nlohmann::json& entries, const std::string
   bool any_measured = false;
   for (const auto& e : entries) {
     analysis::SweepResult r;
+    r.specimen_id = e["specimen"].value("id", std::int64_t{0});
+    r.label = e["specimen"].value("label", "");
+    r.run_id = e["run"].value("id", std::int64_t{0});
     for (const auto& [k, v] : e["specimen"]["params"].items()) r.params[k] = v.get<double>();
     r.measured = quantitiesFrom(e["run"]["results"], "measured");
     r.predicted = quantitiesFrom(e["run"]["results"], "predicted");
