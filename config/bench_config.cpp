@@ -1,7 +1,27 @@
 // Reading the bench-level part of a bench config.
 #include "config/bench_config.h"
 
+#include <stdexcept>
+#include <tuple>
+
 namespace metabench::config {
+
+std::pair<std::string, int> parseListen(const std::string& text) {
+  auto colon = text.rfind(':');
+  if (colon == std::string::npos)
+    throw std::invalid_argument("expected HOST:PORT (e.g. 127.0.0.1:18080), got '" + text + "'");
+  std::string host = text.substr(0, colon), port = text.substr(colon + 1);
+  if (host.size() >= 2 && host.front() == '[' && host.back() == ']') {
+    host = host.substr(1, host.size() - 2);
+  } else if (host.find(':') != std::string::npos) {
+    throw std::invalid_argument("an IPv6 address needs brackets, e.g. [::1]:18080; got '" + text + "'");
+  }
+  if (host.empty()) throw std::invalid_argument("no host before the port in '" + text + "'");
+  if (port.empty() || port.size() > 5 || port.find_first_not_of("0123456789") != std::string::npos ||
+      std::stoi(port) > 65535)
+    throw std::invalid_argument("port must be a number 0..65535, got '" + port + "' in '" + text + "'");
+  return {host, std::stoi(port)};
+}
 
 BenchConfig parseBenchConfig(const std::shared_ptr<Section>& root) {
   BenchConfig cfg;
@@ -23,6 +43,11 @@ BenchConfig parseBenchConfig(const std::shared_ptr<Section>& root) {
   }
   if (auto api = root->section("api")) {
     cfg.api.listen = api->string("listen", cfg.api.listen);
+    try {
+      std::tie(cfg.api.host, cfg.api.port) = parseListen(cfg.api.listen);
+    } catch (const std::invalid_argument& e) {
+      throw api->error("listen", e.what());
+    }
     cfg.api.token_file = api->string("token_file", cfg.api.token_file);
   }
   auto devices = root->requireSection("devices");

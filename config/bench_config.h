@@ -28,8 +28,14 @@ struct SafetyConfig {
 
 struct ApiConfig {
   std::string listen = "127.0.0.1:18080";
+  std::string host = "127.0.0.1";  // `listen` split; checked when the config is read
+  int port = 18080;
   std::string token_file;  // default: <db>.token beside the database
 };
+
+// Splits "HOST:PORT" ("[::1]:PORT" for IPv6; port 0..65535, 0 = any free port). Throws
+// std::invalid_argument with a message that says what is wrong.
+std::pair<std::string, int> parseListen(const std::string& text);
 
 struct BenchConfig {
   std::string file;

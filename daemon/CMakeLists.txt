@@ -8,6 +8,7 @@ add_library(metabench_daemon
   run_state.cpp
   safety.cpp
   service.cpp
+  specimen_import.cpp
   storage.cpp
   methods/methods.cpp
   methods/spring_method.cpp

@@ -5,8 +5,10 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include <cctype>
 #include <cstdio>
 #include <fstream>
+#include <optional>
 #include <random>
 
 #include <httplib.h>
@@ -52,13 +54,91 @@ std::int64_t queryInt(const httplib::Request& req, const char* key, std::int64_t
   }
 }
 
-nlohmann::json parseBody(const httplib::Request& req) {
-  if (req.body.empty()) return nlohmann::json::object();
-  try {
-    return nlohmann::json::parse(req.body);
-  } catch (const nlohmann::json::exception& e) {
-    throw ApiError(400, "bad-json", std::string("request body is not valid JSON: ") + e.what());
+// Request bodies: JSON everywhere (an import may also be text/csv), at most kMaxBodyBytes (an import
+// kMaxImportBytes); a JSON-library message loses its "[json.exception...]" prefix.
+constexpr std::size_t kMaxBodyBytes = 1 << 20;
+constexpr std::size_t kMaxImportBytes = 64 << 20;
+// List pages: GET /specimens and GET /runs take limit (default, maximum) and offset.
+constexpr std::int64_t kDefaultPage = 100;
+constexpr std::int64_t kMaxPage = 1000;
+
+std::string jsonMessage(const nlohmann::json::exception& e) {
+  std::string text = e.what();
+  if (text.rfind("[json.exception.", 0) == 0) {
+    auto close = text.find("] ");
+    if (close != std::string::npos) text = text.substr(close + 2);
   }
+  return text;
+}
+
+// The media type of the request ("application/json"), lower case, without parameters.
+std::string mediaType(const httplib::Request& req) {
+  std::string type = req.get_header_value("Content-Type");
+  type = type.substr(0, type.find(';'));
+  while (!type.empty() && (type.back() == ' ' || type.back() == '\t')) type.pop_back();
+  type.erase(0, type.find_first_not_of(" \t"));
+  for (auto& c : type) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  return type;
+}
+
+void requireMediaType(const httplib::Request& req, std::initializer_list<const char*> allowed) {
+  std::string type = mediaType(req);
+  std::string names;
+  for (const char* a : allowed) {
+    if (type == a) return;
+    names += (names.empty() ? "" : " or ") + std::string(a);
+  }
+  throw ApiError(
+      415, "unsupported-media-type",
+      "the request body must be " + names + " (Content-Type: " + (type.empty() ? "none" : type) + ")");
+}
+
+// The JSON body of a POST; an empty body is {}. Keys outside `keys` are refused.
+nlohmann::json parseBody(const httplib::Request& req, std::initializer_list<const char*> keys) {
+  if (req.body.empty()) return nlohmann::json::object();
+  requireMediaType(req, {"application/json"});
+  nlohmann::json body;
+  try {
+    body = nlohmann::json::parse(req.body);
+  } catch (const nlohmann::json::parse_error& e) {
+    throw ApiError(400, "bad-json", "request body is not valid JSON: " + jsonMessage(e));
+  }
+  if (body.is_object() && keys.size() > 0) {
+    for (const auto& [key, value] : body.items()) {
+      bool known = false;
+      std::string names;
+      for (const char* k : keys) {
+        known = known || key == k;
+        names += (names.empty() ? "" : ", ") + std::string(k);
+      }
+      if (!known) throw ApiError(400, "unknown-key", "unknown key '" + key + "' (known: " + names + ")");
+    }
+  }
+  return body;
+}
+
+// A body that must be empty or {}.
+void emptyBody(const httplib::Request& req) {
+  auto body = parseBody(req, {});
+  if (!body.is_object() || !body.empty())
+    throw ApiError(400, "unknown-key", "this request takes no body (or {})");
+}
+
+// List paging: X-Total-Count and, when more rows follow, X-Next-Offset.
+void pageHeaders(httplib::Response& res, std::int64_t total, std::int64_t offset, std::size_t got) {
+  res.set_header("X-Total-Count", std::to_string(total));
+  if (offset + static_cast<std::int64_t>(got) < total)
+    res.set_header("X-Next-Offset", std::to_string(offset + static_cast<std::int64_t>(got)));
+}
+
+// limit/offset of a list request.
+std::pair<int, std::int64_t> page(const httplib::Request& req) {
+  return {static_cast<int>(queryInt(req, "limit", kDefaultPage, 1, kMaxPage)),
+          queryInt(req, "offset", 0, 0, INT64_MAX)};
+}
+
+bool isLoopback(const std::string& host) {
+  return host == "localhost" || host == "::1" || host == "[::1]" || host.rfind("127.", 0) == 0;
 }
 
 }  // namespace
@@ -68,6 +148,7 @@ struct ApiServer::Impl {
   std::string token;
   std::string token_file;
   httplib::Server server;
+  bool token_for_reads = false;  // set for a non-loopback listen address
 
   bool authorised(const httplib::Request& req) const {
     auto it = req.headers.find("Authorization");
@@ -85,10 +166,19 @@ struct ApiServer::Impl {
   using Handler = std::function<void(const httplib::Request&, httplib::Response&)>;
 
   // Wraps a handler: JSON errors for ApiError and anything unexpected; the daemon is unaffected.
-  Handler wrap(Handler h, bool mutating) {
-    return [this, h, mutating](const httplib::Request& req, httplib::Response& res) {
-      if (mutating && !authorised(req)) {
-        sendError(res, 401, "unauthorised", "missing or wrong bearer token (see " + token_file + ")");
+  Handler wrap(Handler h, bool mutating, std::size_t max_body = kMaxBodyBytes) {
+    return [this, h, mutating, max_body](const httplib::Request& req, httplib::Response& res) {
+      if ((mutating || token_for_reads) && !authorised(req)) {
+        sendError(res, 401, "unauthorised",
+                  std::string("missing or wrong bearer token") +
+                      (mutating ? "" : " (this daemon listens beyond loopback: every request needs it)") +
+                      " (see " + token_file + ")");
+        return;
+      }
+      if (req.body.size() > max_body) {
+        sendError(res, 413, "too-large",
+                  "request body of " + std::to_string(req.body.size()) + " bytes exceeds the limit of " +
+                      std::to_string(max_body) + " bytes");
         return;
       }
       try {
@@ -96,7 +186,7 @@ struct ApiServer::Impl {
       } catch (const ApiError& e) {
         sendError(res, e.status(), e.code(), e.what());
       } catch (const nlohmann::json::exception& e) {
-        sendError(res, 400, "bad-request", e.what());
+        sendError(res, 400, "bad-request", jsonMessage(e));
       } catch (const std::exception& e) {
         spdlog::error("api: {} {}: {}", req.method, req.path, e.what());
         sendError(res, 500, "internal", e.what());
@@ -106,7 +196,9 @@ struct ApiServer::Impl {
 
   void routes() {
     auto get = [this](const char* path, Handler h) { server.Get(path, wrap(std::move(h), false)); };
-    auto post = [this](const char* path, Handler h) { server.Post(path, wrap(std::move(h), true)); };
+    auto post = [this](const char* path, Handler h, std::size_t max_body = kMaxBodyBytes) {
+      server.Post(path, wrap(std::move(h), true, max_body));
+    };
     get("/api/v1/status", [this](const httplib::Request&, httplib::Response& res) {
       auto s = service.status();
       s["token_file"] = token_file;
@@ -116,19 +208,47 @@ struct ApiServer::Impl {
         [this](const httplib::Request&, httplib::Response& res) { sendJson(res, service.devices()); });
     get("/api/v1/methods",
         [this](const httplib::Request&, httplib::Response& res) { sendJson(res, service.methodsInfo()); });
-    get("/api/v1/specimens",
-        [this](const httplib::Request&, httplib::Response& res) { sendJson(res, service.listSpecimens()); });
-    post("/api/v1/specimens", [this](const httplib::Request& req, httplib::Response& res) {
-      sendJson(res, service.addSpecimen(parseBody(req)), 201);
+    get("/api/v1/specimens", [this](const httplib::Request& req, httplib::Response& res) {
+      auto [limit, offset] = page(req);
+      auto list = service.listSpecimens(limit, offset);
+      pageHeaders(res, service.count("specimens"), offset, list.size());
+      sendJson(res, list);
     });
+    post("/api/v1/specimens", [this](const httplib::Request& req, httplib::Response& res) {
+      sendJson(res, service.addSpecimen(parseBody(req, {})), 201);
+    });
+    // One request, one transaction: CSV text (text/csv, ?file=NAME for messages) or {"specimens": [...]}.
+    post(
+        "/api/v1/specimens/import",
+        [this](const httplib::Request& req, httplib::Response& res) {
+          requireMediaType(req, {"text/csv", "application/json"});
+          if (mediaType(req) == "text/csv") {
+            std::string file = req.has_param("file") ? req.get_param_value("file") : "import.csv";
+            auto rows = parseSpecimenCsv(req.body, file);
+            sendJson(res,
+                     service.importSpecimens(std::move(rows),
+                                             [file](int line) { return file + ":" + std::to_string(line); }),
+                     201);
+          } else {
+            auto rows = checkSpecimenRows(parseBody(req, {"specimens"}));
+            sendJson(res,
+                     service.importSpecimens(std::move(rows),
+                                             [](int i) { return "specimens[" + std::to_string(i) + "]"; }),
+                     201);
+          }
+        },
+        kMaxImportBytes);
     get(R"(/api/v1/specimens/([^/]+))", [this](const httplib::Request& req, httplib::Response& res) {
       sendJson(res, service.getSpecimen(pathId(req)));
     });
     get("/api/v1/runs", [this](const httplib::Request& req, httplib::Response& res) {
-      sendJson(res, service.listRuns(static_cast<int>(queryInt(req, "limit", 50, 1, 100000))));
+      auto [limit, offset] = page(req);
+      auto list = service.listRuns(limit, offset);
+      pageHeaders(res, service.count("runs"), offset, list.size());
+      sendJson(res, list);
     });
     post("/api/v1/runs", [this](const httplib::Request& req, httplib::Response& res) {
-      sendJson(res, service.submitRun(parseBody(req)), 201);
+      sendJson(res, service.submitRun(parseBody(req, {"method", "specimen", "params"})), 201);
     });
     get(R"(/api/v1/runs/([^/]+))", [this](const httplib::Request& req, httplib::Response& res) {
       sendJson(res, service.getRun(pathId(req)));
@@ -150,24 +270,53 @@ struct ApiServer::Impl {
       sendJson(res, service.reportData(pathId(req)));
     });
     post(R"(/api/v1/runs/([^/]+)/abort)", [this](const httplib::Request& req, httplib::Response& res) {
+      emptyBody(req);
       sendJson(res, service.abortRun(pathId(req)));
     });
     post("/api/v1/estop", [this](const httplib::Request& req, httplib::Response& res) {
-      auto body = parseBody(req);
-      std::string reason = body.is_object() && body.contains("reason") && body["reason"].is_string()
-                               ? body["reason"].get<std::string>()
-                               : "";
-      sendJson(res, service.estop(reason));
+      // A malformed body still stops the bench: the e-stop never waits on a parse; the error follows.
+      std::string reason;
+      std::optional<ApiError> refused;
+      try {
+        auto body = parseBody(req, {"reason"});
+        if (!body.is_object()) throw ApiError(400, "bad-request", "expected a JSON object");
+        if (body.contains("reason")) {
+          if (!body["reason"].is_string()) throw ApiError(400, "bad-request", "'reason' must be a string");
+          reason = body["reason"].get<std::string>();
+        }
+      } catch (const ApiError& e) {
+        refused = e;
+      }
+      auto state = service.estop(reason);
+      if (refused)
+        throw ApiError(refused->status(), refused->code(),
+                       std::string(refused->what()) + " (the emergency stop is latched all the same)");
+      sendJson(res, state);
     });
-    post("/api/v1/estop/reset",
-         [this](const httplib::Request&, httplib::Response& res) { sendJson(res, service.resetEstop()); });
+    post("/api/v1/estop/reset", [this](const httplib::Request& req, httplib::Response& res) {
+      emptyBody(req);
+      sendJson(res, service.resetEstop());
+    });
     server.set_error_handler([](const httplib::Request& req, httplib::Response& res) {
-      if (res.body.empty()) {
-        sendError(res, res.status, res.status == 404 ? "not-found" : "error",
-                  res.status == 404 ? "no such endpoint: " + req.method + " " + req.path : "request failed");
+      if (!res.body.empty()) return;
+      switch (res.status) {
+        case 404: sendError(res, 404, "not-found", "no such endpoint: " + req.method + " " + req.path); break;
+        case 405:
+          sendError(res, 405, "method-not-allowed", req.method + " is not allowed on " + req.path);
+          break;
+        case 413:
+          sendError(res, 413, "too-large",
+                    "request body exceeds the limit of " + std::to_string(kMaxImportBytes) +
+                        " bytes (an import; other requests " + std::to_string(kMaxBodyBytes) + ")");
+          break;
+        case 414: sendError(res, 414, "uri-too-long", "request URI too long"); break;
+        case 400: sendError(res, 400, "bad-request", "malformed HTTP request"); break;
+        default:
+          sendError(res, res.status, "error",
+                    "HTTP " + std::to_string(res.status) + " from the daemon's HTTP layer");
       }
     });
-    server.set_payload_max_length(1 << 20);
+    server.set_payload_max_length(kMaxImportBytes);
     server.set_read_timeout(5, 0);
     server.set_write_timeout(5, 0);
   }
@@ -193,6 +342,14 @@ int ApiServer::bind(const std::string& host, int port) {
                              " (address in use or not available)");
   }
   return port;
+}
+
+void ApiServer::requireTokenForReads(bool required) {
+  impl_->token_for_reads = required;
+}
+
+bool isLoopbackHost(const std::string& host) {
+  return isLoopback(host);
 }
 
 void ApiServer::serve() {

@@ -18,6 +18,9 @@ class ApiServer {
   ~ApiServer();
   // Binds host:port; throws std::runtime_error when the address cannot be bound. Port 0 picks a free port.
   int bind(const std::string& host, int port);
+  // Every request, GETs included, needs the token (for a listen address beyond loopback). Call before
+  // serve().
+  void requireTokenForReads(bool required);
   // Serves until stop(); blocks.
   void serve();
   void stop();
@@ -26,6 +29,9 @@ class ApiServer {
   struct Impl;
   std::unique_ptr<Impl> impl_;
 };
+
+// True for localhost, 127.0.0.0/8 and ::1.
+bool isLoopbackHost(const std::string& host);
 
 // Creates a fresh random token and writes it to `path` with mode 0600. Throws std::runtime_error.
 std::string writeTokenFile(const std::string& path);

@@ -6,6 +6,7 @@
 #include <iostream>
 #include <sstream>
 #include <thread>
+#include <tuple>
 
 #include <spdlog/spdlog.h>
 #include <CLI/CLI.hpp>
@@ -53,7 +54,11 @@ int main(int argc, char** argv) {
   app.add_option("--token-file", token_file, "where to write the API token (default DB.token)");
   app.add_option("--log-level", log_level, "trace, debug, info, warn, error")
       ->check(CLI::IsMember({"trace", "debug", "info", "warn", "error"}));
-  CLI11_PARSE(app, argc, argv);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e) == 0 ? 0 : 2;  // bad arguments are bad input, exit code 2
+  }
   spdlog::set_level(spdlog::level::from_str(log_level));
 
   using namespace metabench;
@@ -67,14 +72,17 @@ int main(int argc, char** argv) {
     text << in.rdbuf();
     auto root = config::Section::parse(text.str(), config_path);
     config::BenchConfig cfg = config::parseBenchConfig(root);
-    if (listen.empty()) listen = cfg.api.listen;
     if (token_file.empty()) token_file = cfg.api.token_file.empty() ? db_path + ".token" : cfg.api.token_file;
-    auto colon = listen.rfind(':');
-    if (colon == std::string::npos)
-      throw std::runtime_error("--listen must be HOST:PORT, got '" + listen + "'");
-    host = listen.substr(0, colon);
-    port = std::stoi(listen.substr(colon + 1));
-    if (port < 0 || port > 65535) throw std::runtime_error("port out of range in '" + listen + "'");
+    host = cfg.api.host;
+    port = cfg.api.port;
+    if (!listen.empty()) {
+      try {
+        std::tie(host, port) = config::parseListen(listen);
+      } catch (const std::invalid_argument& e) {
+        std::cerr << "metabenchd: --listen: " << e.what() << "\n";
+        return 2;
+      }
+    }
     std::optional<config::TimeBase> override;
     if (!time.empty()) override = time == "real" ? config::TimeBase::kReal : config::TimeBase::kSimulated;
     auto bench = std::make_unique<daemon::Bench>(std::move(cfg), text.str(), override);
@@ -90,6 +98,13 @@ int main(int argc, char** argv) {
   try {
     std::string token = daemon::writeTokenFile(token_file);
     daemon::ApiServer server(*service, token, std::filesystem::absolute(token_file).string());
+    if (!daemon::isLoopbackHost(host)) {
+      // Reachable from other machines: the token guards reads too, and the operator is told.
+      server.requireTokenForReads(true);
+      std::cerr << "metabenchd: warning: the API listens on " << host
+                << ", reachable beyond this machine; every request needs the bearer token from " << token_file
+                << "\n";
+    }
     int bound = server.bind(host, port);
     g_server = &server;
     std::signal(SIGINT, onSignal);

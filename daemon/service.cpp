@@ -11,6 +11,7 @@
 #include <spdlog/spdlog.h>
 
 #include "daemon/methods/spring_method.h"
+#include "daemon/specimen_import.h"
 #include "sim/spring/spring_model.h"
 
 namespace metabench::daemon {
@@ -190,63 +191,110 @@ nlohmann::json Service::methodsInfo() const {
   return out;
 }
 
-nlohmann::json Service::addSpecimen(const nlohmann::json& body) {
-  if (!body.is_object()) throw ApiError(400, "bad-request", "expected a JSON object");
-  std::string type = stringField(body, "type", "bistable_spring");
-  if (type != "bistable_spring") {
-    throw ApiError(422, "unsupported",
-                   "cell type '" + type + "' is not supported (supported: bistable_spring)");
+namespace {
+
+// Inserts checked specimens in the caller's transaction, ids consecutive from max(id) + 1, an empty label
+// becoming S-NNNN. `where(line)` names a row in messages. Throws ApiError 409 for a label in use.
+nlohmann::json insertSpecimens(sqlite3* db, const std::vector<SpecimenFields>& rows,
+                               const std::function<std::string(int)>& where) {
+  std::vector<std::string> conflicts;
+  std::size_t conflict_count = 0;
+  {
+    Statement exists(db, "SELECT 1 FROM specimens WHERE label=?");
+    for (const auto& s : rows) {
+      if (s.label.empty()) continue;
+      exists.bind(1, s.label);
+      if (exists.step()) {
+        if (++conflict_count <= kMaxImportErrors)
+          conflicts.push_back(where(s.line) + ": a specimen labelled '" + s.label + "' exists already");
+      }
+      exists.reset();
+    }
   }
-  std::string model = stringField(body, "model", "bit-cell");
-  sim::ParamValues params;
-  try {
-    params = sim::resolveParams(sim::springParamSpecs(model), numberMap(body, "params"));
-    sim::makeSpringModel(model, params);  // validates combinations the ranges cannot
-  } catch (const sim::ParamError& e) {
-    throw ApiError(422, "bad-parameter", e.what());
+  auto refuse = [&](std::vector<std::string> lines, std::size_t count) {
+    std::string text = lines.size() == 1 ? lines[0] : std::to_string(count) + " labels are in use:";
+    if (lines.size() > 1)
+      for (const auto& l : lines) text += "\n" + l;
+    if (count > lines.size()) text += "\n... and " + std::to_string(count - lines.size()) + " more";
+    if (rows.size() > 1) text += (lines.size() == 1 ? "; " : "\n") + std::string("nothing was imported");
+    throw ApiError(409, "conflict", text);
+  };
+  if (!conflicts.empty()) refuse(conflicts, conflict_count);
+  Statement next(db, "SELECT coalesce(max(id), 0) + 1 FROM specimens");
+  next.step();
+  const std::int64_t first = next.integer(0);
+  Statement ins(db,
+                "INSERT INTO specimens(id, label, cell_type, model, params, material, printer, batch, notes, "
+                "created_at) VALUES(?,?,?,?,?,?,?,?,?,?)");
+  const std::string created = nowIso();
+  nlohmann::json added = nlohmann::json::array();
+  std::int64_t id = first;
+  for (const auto& s : rows) {
+    std::string label = s.label;
+    if (label.empty()) {
+      char buf[32];
+      std::snprintf(buf, sizeof buf, "S-%04lld", static_cast<long long>(id));
+      label = buf;
+    }
+    ins.bind(1, id).bind(2, label).bind(3, s.type).bind(4, s.model).bind(5, nlohmann::json(s.params).dump());
+    ins.bind(6, s.material).bind(7, s.printer).bind(8, s.batch).bind(9, s.notes).bind(10, created);
+    try {
+      ins.step();
+    } catch (const StorageError&) {
+      if (sqlite3_extended_errcode(db) != SQLITE_CONSTRAINT_UNIQUE) throw;
+      refuse({where(s.line) + ": a specimen labelled '" + label + "' exists already"}, 1);
+    }
+    ins.reset();
+    added.push_back({{"id", id}, {"label", std::move(label)}});
+    ++id;
   }
-  nlohmann::json p = params;
-  std::string label = stringField(body, "label", "");
-  std::string material = stringField(body, "material", "");
-  std::string printer = stringField(body, "printer", "");
-  std::string batch = stringField(body, "batch", "");
-  std::string notes = stringField(body, "notes", "");
-  auto id =
-      storage_
-          ->execute([=](sqlite3* db) {
-            Statement ins(db,
-                          "INSERT INTO specimens(label, cell_type, model, params, material, printer, batch, "
-                          "notes, created_at) VALUES(?,?,?,?,?,?,?,?,?)");
-            // A unique placeholder until the id is known.
-            std::string initial = label.empty() ? "pending-" + nowIso() : label;
-            ins.bind(1, initial).bind(2, type).bind(3, model).bind(4, p.dump()).bind(5, material);
-            ins.bind(6, printer).bind(7, batch).bind(8, notes).bind(9, nowIso());
-            try {
-              ins.step();
-            } catch (const StorageError&) {
-              throw ApiError(409, "conflict", "a specimen labelled '" + initial + "' exists already");
-            }
-            std::int64_t new_id = sqlite3_last_insert_rowid(db);
-            if (label.empty()) {
-              char buf[32];
-              std::snprintf(buf, sizeof buf, "S-%04lld", static_cast<long long>(new_id));
-              Statement upd(db, "UPDATE specimens SET label=? WHERE id=?");
-              upd.bind(1, std::string(buf)).bind(2, new_id);
-              upd.step();
-            }
-            return nlohmann::json(new_id);
-          })
-          .get()
-          .get<std::int64_t>();
-  return getSpecimen(id);
+  return added;
 }
 
-nlohmann::json Service::listSpecimens() {
-  return storage_->read([](sqlite3* db) {
-    Statement q(db, (std::string("SELECT ") + kSpecimenColumns + " FROM specimens ORDER BY id").c_str());
+}  // namespace
+
+nlohmann::json Service::addSpecimen(const nlohmann::json& body) {
+  std::vector<SpecimenFields> rows{checkSpecimen(body)};
+  auto added = storage_
+                   ->execute([rows = std::move(rows)](sqlite3* db) {
+                     return insertSpecimens(db, rows, [](int) { return std::string("specimen"); });
+                   })
+                   .get();
+  return getSpecimen(added[0]["id"].get<std::int64_t>());
+}
+
+nlohmann::json Service::importSpecimens(std::vector<SpecimenFields> rows,
+                                        std::function<std::string(int)> where) {
+  auto added = storage_
+                   ->execute([rows = std::move(rows), where = std::move(where)](sqlite3* db) {
+                     return insertSpecimens(db, rows, where);
+                   })
+                   .get();
+  nlohmann::json out{{"imported", added.size()}, {"specimens", added}};
+  if (!added.empty()) {
+    out["first_id"] = added.front()["id"];
+    out["last_id"] = added.back()["id"];
+  }
+  return out;
+}
+
+nlohmann::json Service::listSpecimens(int limit, std::int64_t offset) {
+  return storage_->read([=](sqlite3* db) {
+    Statement q(
+        db,
+        (std::string("SELECT ") + kSpecimenColumns + " FROM specimens ORDER BY id LIMIT ? OFFSET ?").c_str());
+    q.bind(1, static_cast<std::int64_t>(limit)).bind(2, offset);
     nlohmann::json out = nlohmann::json::array();
     while (q.step()) out.push_back(specimenRow(q));
     return out;
+  });
+}
+
+std::int64_t Service::count(const char* table) {
+  return storage_->read([table](sqlite3* db) {
+    Statement q(db, (std::string("SELECT count(*) FROM ") + table).c_str());
+    q.step();
+    return q.integer(0);
   });
 }
 
@@ -285,7 +333,17 @@ nlohmann::json Service::submitRun(const nlohmann::json& body) {
     throw ApiError(400, "bad-request", "'specimen' must be a specimen id");
   }
   SpecimenInfo specimen = loadSpecimen(body["specimen"].get<std::int64_t>());
+  if (bench_->safety().estopped()) {
+    throw ApiError(409, "estop-latched",
+                   "the emergency stop is latched (" + bench_->safety().estopReason() +
+                       "); nothing was queued. Clear it with `metabench estop --reset` first");
+  }
   sim::ParamValues given = numberMap(body, "params");
+  try {
+    sim::resolveParams(method->params(), given);  // an unknown or out-of-range parameter is bad input
+  } catch (const sim::ParamError& e) {
+    throw ApiError(422, "bad-parameter", e.what());
+  }
   Prepared prepared;
   try {
     prepared = method->prepare(specimen, given, *bench_);
@@ -485,13 +543,13 @@ nlohmann::json Service::getRun(std::int64_t id) {
   return run;
 }
 
-nlohmann::json Service::listRuns(int limit) {
-  return storage_->read([limit](sqlite3* db) {
+nlohmann::json Service::listRuns(int limit, std::int64_t offset) {
+  return storage_->read([limit, offset](sqlite3* db) {
     Statement q(db,
                 "SELECT r.id, r.specimen_id, s.label, r.method, r.state, r.created_at, r.ended_at, r.error "
                 "FROM runs r "
-                "JOIN specimens s ON s.id = r.specimen_id ORDER BY r.id DESC LIMIT ?");
-    q.bind(1, static_cast<std::int64_t>(limit));
+                "JOIN specimens s ON s.id = r.specimen_id ORDER BY r.id DESC LIMIT ? OFFSET ?");
+    q.bind(1, static_cast<std::int64_t>(limit)).bind(2, offset);
     nlohmann::json out = nlohmann::json::array();
     while (q.step()) {
       out.push_back({{"id", q.integer(0)},

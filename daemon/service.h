@@ -7,6 +7,7 @@
 #include <atomic>
 #include <condition_variable>
 #include <deque>
+#include <functional>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -21,6 +22,7 @@
 #include "daemon/methods/method.h"
 #include "daemon/record_bus.h"
 #include "daemon/run_state.h"
+#include "daemon/specimen_import.h"
 #include "daemon/storage.h"
 
 namespace metabench::daemon {
@@ -61,14 +63,20 @@ class Service {
   nlohmann::json methodsInfo() const;
 
   nlohmann::json addSpecimen(const nlohmann::json& body);
-  nlohmann::json listSpecimens();
+  // Stores checked specimens in one transaction: all or none (ApiError 409 names the rows whose label is in
+  // use). `where(line)` names a row in messages. Returns {"imported", "first_id", "last_id", "specimens"}.
+  nlohmann::json importSpecimens(std::vector<SpecimenFields> rows, std::function<std::string(int)> where);
+  // Pages in id order; `count("specimens")` / `count("runs")` give the totals.
+  nlohmann::json listSpecimens(int limit, std::int64_t offset = 0);
+  std::int64_t count(const char* table);
   nlohmann::json getSpecimen(std::int64_t id);
 
   // Validates and queues a run: {"method": "spring", "specimen": N, "params": {"key": number, ...}}.
   // Refusals (bad parameters, limits beyond the bench, dry run) throw ApiError 422 and store nothing.
   nlohmann::json submitRun(const nlohmann::json& body);
   nlohmann::json getRun(std::int64_t id);
-  nlohmann::json listRuns(int limit);
+  // Newest first.
+  nlohmann::json listRuns(int limit, std::int64_t offset = 0);
   nlohmann::json abortRun(std::int64_t id);
   // Samples from storage: [[seq, t_s, position_mm, force_n, deflection_mm, phase], ...] with seq > after.
   nlohmann::json runSamples(std::int64_t id, std::int64_t after, int limit);

@@ -31,30 +31,87 @@ void parseUrl(const std::string& url, std::string& host, int& port) {
   }
 }
 
+httplib::Headers readHeaders(const std::string& authorization) {
+  if (authorization.empty()) return {};
+  return {{"Authorization", authorization}};
+}
+
+// The exit code for a refusal (README "Command line"): 2 for bad input, 4 for a missing or wrong token,
+// 1 for anything refused or failed.
+int exitCodeFor(int status, const std::string& code) {
+  if (status == 401) return 4;
+  if (status == 400 || status == 413 || status == 414 || status == 415) return 2;
+  if (code == "bad-parameter" || code == "bad-input" || code == "unknown-method" || code == "unsupported")
+    return 2;
+  return 1;
+}
+
+const char* statusText(int status) {
+  switch (status) {
+    case 400: return "bad request";
+    case 401: return "unauthorised";
+    case 404: return "not found";
+    case 405: return "method not allowed";
+    case 408: return "request timeout";
+    case 413: return "request body too large";
+    case 414: return "request URI too long";
+    case 415: return "unsupported content type";
+    case 422: return "refused";
+    case 500: return "internal error of the daemon";
+    case 503: return "daemon busy";
+    default: return "error";
+  }
+}
+
 nlohmann::json decode(const httplib::Result& res, const std::string& what, const std::string& base) {
   if (!res) {
     throw CliError("cannot reach metabenchd at " + base + " (" + httplib::to_string(res.error()) +
                        "); is it running? Set METABENCH_SERVER or --server.",
                    3);
   }
-  nlohmann::json body;
-  try {
-    body = nlohmann::json::parse(res->body);
-  } catch (const std::exception&) {
-    if (res->status >= 400) throw CliError(what + ": HTTP " + std::to_string(res->status) + " " + res->body);
-    throw CliError(what + ": the daemon sent a reply that is not JSON");
+  const int status = res->status;
+  nlohmann::json body = nlohmann::json::parse(res->body, nullptr, false);
+  if (status >= 400) {
+    std::string code, message;
+    if (body.is_object() && body.contains("error") && body["error"].is_object()) {
+      code = body["error"].value("code", "");
+      message = body["error"].value("message", "");
+    }
+    if (message.empty()) {
+      // No JSON error from the daemon (a proxy, another server on the port, a cut-off reply): say so.
+      std::string snippet = res->body.substr(0, 200);
+      message = what + ": HTTP " + std::to_string(status) + " (" + statusText(status) + ")" +
+                (snippet.empty() ? " with an empty reply" : ": " + snippet);
+    }
+    throw CliError(message, exitCodeFor(status, code));
   }
-  if (res->status >= 400) {
-    std::string msg = body.contains("error") ? body["error"].value("message", res->body) : res->body;
-    throw CliError(msg);
+  if (body.is_discarded()) {
+    throw CliError(what + ": the daemon sent a reply that is not JSON" +
+                   (res->body.empty() ? std::string(" (an empty body)") : std::string()));
   }
   return body;
 }
 
 }  // namespace
 
-Client::Client(const Context& ctx) : base_(ctx.server), token_file_(ctx.token_file) {
+Client::Client(const Context& ctx)
+    : base_(ctx.server), token_file_(ctx.token_file), token_given_(!ctx.token_file.empty()) {
   parseUrl(ctx.server, host_, port_);
+}
+
+std::string Client::readAuthorization() {
+  // A daemon listening beyond loopback wants the token on reads too: send it when the user named the file.
+  return token_given_ ? "Bearer " + token() : std::string();
+}
+
+void Client::explainUnauthorisedRead(int status) {
+  if (status == 401 && !token_given_) {
+    throw CliError(
+        "metabenchd at " + base_ +
+            " requires the API token for every request (it listens beyond loopback); give --token-file or "
+            "METABENCH_TOKEN_FILE",
+        4);
+  }
 }
 
 std::string Client::token() {
@@ -77,7 +134,9 @@ nlohmann::json Client::get(const std::string& path, double timeout_s) {
   httplib::Client http(host_, port_);
   http.set_connection_timeout(5, 0);
   http.set_read_timeout(static_cast<time_t>(timeout_s), 0);
-  return decode(http.Get(("/api/v1" + path).c_str()), "GET " + path, base_);
+  auto res = http.Get(("/api/v1" + path).c_str(), readHeaders(readAuthorization()));
+  if (res) explainUnauthorisedRead(res->status);
+  return decode(res, "GET " + path, base_);
 }
 
 nlohmann::json Client::post(const std::string& path, const nlohmann::json& body, double timeout_s) {
@@ -90,11 +149,24 @@ nlohmann::json Client::post(const std::string& path, const nlohmann::json& body,
                 "POST " + path, base_);
 }
 
+nlohmann::json Client::postText(const std::string& path, const std::string& body,
+                                const std::string& content_type, double timeout_s) {
+  std::string auth = "Bearer " + token();
+  httplib::Client http(host_, port_);
+  http.set_connection_timeout(5, 0);
+  http.set_read_timeout(static_cast<time_t>(timeout_s), 0);
+  http.set_write_timeout(static_cast<time_t>(timeout_s), 0);
+  httplib::Headers headers{{"Authorization", auth}};
+  return decode(http.Post(("/api/v1" + path).c_str(), headers, body, content_type.c_str()), "POST " + path,
+                base_);
+}
+
 std::string Client::getText(const std::string& path, double timeout_s) {
   httplib::Client http(host_, port_);
   http.set_connection_timeout(5, 0);
   http.set_read_timeout(static_cast<time_t>(timeout_s), 0);
-  auto res = http.Get(("/api/v1" + path).c_str());
+  auto res = http.Get(("/api/v1" + path).c_str(), readHeaders(readAuthorization()));
+  if (res) explainUnauthorisedRead(res->status);
   if (!res)
     throw CliError("cannot reach metabenchd at " + base_ + " (" + httplib::to_string(res.error()) + ")", 3);
   if (res->status >= 400) decode(res, "GET " + path, base_);

@@ -10,7 +10,8 @@
 
 namespace metabench::cli {
 
-// An error to show the user; `exit_code` is what the command returns (1 by default, 3 unreachable daemon).
+// An error to show the user; `exit_code` is what the command returns (1 refused or failed, 2 bad input, 3
+// unreachable daemon, 4 no token).
 class CliError : public std::runtime_error {
  public:
   CliError(const std::string& message, int exit_code = 1)
@@ -28,13 +29,21 @@ class Client {
   nlohmann::json get(const std::string& path, double timeout_s = 30);
   nlohmann::json post(const std::string& path, const nlohmann::json& body, double timeout_s = 30);
   std::string getText(const std::string& path, double timeout_s = 300);
+  // POSTs a body that is not JSON (a CSV import); the answer is JSON.
+  nlohmann::json postText(const std::string& path, const std::string& body, const std::string& content_type,
+                          double timeout_s = 300);
 
  private:
   std::string token();
+  // "Bearer TOKEN" for reads when the user named the token file, else "".
+  std::string readAuthorization();
+  // Throws CliError (exit 4) for a 401 on a read without a token file.
+  void explainUnauthorisedRead(int status);
   std::string host_;
   int port_ = 0;
   std::string base_;
   std::string token_file_;
+  bool token_given_ = false;  // the user named the token file (--token-file, METABENCH_TOKEN_FILE)
   std::string token_;
 };
 

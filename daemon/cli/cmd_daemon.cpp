@@ -2,7 +2,11 @@
 // abort, estop, batch.
 #include <unistd.h>
 
+#include <csignal>
+
 #include <algorithm>
+#include <cctype>
+#include <climits>
 #include <cmath>
 #include <cstdio>
 #include <fstream>
@@ -108,10 +112,42 @@ void progressBar(const nlohmann::json& live, double force_n, double position_mm)
   std::fflush(stderr);
 }
 
+// Ctrl-C while `run --wait` waits: the run goes on on the bench; the user is asked (or told) what to do.
+volatile std::sig_atomic_t g_interrupted = 0;
+void onInterrupt(int) {
+  g_interrupted = 1;
+}
+struct RunInterrupted {};
+
+// Catches SIGINT for its lifetime; the previous handler comes back after.
+class InterruptGuard {
+ public:
+  InterruptGuard() {
+    g_interrupted = 0;
+    struct sigaction sa {};
+    sa.sa_handler = onInterrupt;
+    sigemptyset(&sa.sa_mask);
+    sa.sa_flags = SA_RESTART;
+    sigaction(SIGINT, &sa, &old_);
+  }
+  ~InterruptGuard() { sigaction(SIGINT, &old_, nullptr); }
+  // While asking: a second Ctrl-C ends the command (the run still goes on).
+  void defaultAction() {
+    struct sigaction sa {};
+    sa.sa_handler = SIG_DFL;
+    sigemptyset(&sa.sa_mask);
+    sigaction(SIGINT, &sa, nullptr);
+  }
+
+ private:
+  struct sigaction old_ {};
+};
+
 nlohmann::json waitForRun(Client& client, std::int64_t id, bool show_progress) {
   std::int64_t after = -1;
   double force = 0, position = 0;
   for (;;) {
+    if (g_interrupted) throw RunInterrupted{};
     auto live =
         client.get("/runs/" + std::to_string(id) + "/live?after=" + std::to_string(after) + "&wait_ms=500");
     if (live.value("active", false)) {
@@ -132,11 +168,41 @@ nlohmann::json waitForRun(Client& client, std::int64_t id, bool show_progress) {
   if (show_progress && isatty(STDERR_FILENO)) std::fprintf(stderr, "\n");
   // The live buffer ends before results are stored: wait for the final record.
   for (int i = 0; i < 600; ++i) {
+    if (g_interrupted) throw RunInterrupted{};
     auto run = client.get("/runs/" + std::to_string(id));
     if (run["state"] != "running" && run["state"] != "queued") return run;
     usleep(50000);
   }
   return client.get("/runs/" + std::to_string(id));
+}
+
+std::string urlEncode(const std::string& text) {
+  std::string out;
+  for (unsigned char c : text) {
+    if (std::isalnum(c) || c == '-' || c == '_' || c == '.' || c == '~' || c == '/') {
+      out += static_cast<char>(c);
+    } else {
+      char buf[4];
+      std::snprintf(buf, sizeof buf, "%%%02X", c);
+      out += buf;
+    }
+  }
+  return out;
+}
+
+// Follows the daemon's list pages (at most 1000 rows each): `limit` rows from `offset` (0 = all).
+nlohmann::json getPages(Client& client, const std::string& path, std::int64_t limit, std::int64_t offset) {
+  constexpr std::int64_t kPage = 1000;  // the API's maximum page size
+  nlohmann::json all = nlohmann::json::array();
+  for (;;) {
+    std::int64_t want = limit > 0 ? std::min(kPage, limit - static_cast<std::int64_t>(all.size())) : kPage;
+    if (want <= 0) break;
+    auto page = client.get(path + "?limit=" + std::to_string(want) + "&offset=" + std::to_string(offset));
+    for (auto& row : page) all.push_back(std::move(row));
+    offset += static_cast<std::int64_t>(page.size());
+    if (static_cast<std::int64_t>(page.size()) < want) break;
+  }
+  return all;
 }
 
 std::vector<std::int64_t> parseIdList(const std::string& text) {
@@ -146,11 +212,19 @@ std::vector<std::int64_t> parseIdList(const std::string& text) {
   while (std::getline(in, part, ',')) {
     try {
       auto dash = part.find('-');
+      std::size_t used = 0;
       if (dash == std::string::npos) {
-        out.push_back(std::stoll(part));
+        out.push_back(std::stoll(part, &used));
+        if (used != part.size() || out.back() <= 0) throw std::invalid_argument(part);
       } else {
-        auto a = std::stoll(part.substr(0, dash)), b = std::stoll(part.substr(dash + 1));
-        if (b < a || b - a > 100000) throw std::invalid_argument(part);
+        auto whole = [](const std::string& t) {
+          std::size_t n = 0;
+          auto v = std::stoll(t, &n);
+          if (n != t.size()) throw std::invalid_argument(t);
+          return v;
+        };
+        auto a = whole(part.substr(0, dash)), b = whole(part.substr(dash + 1));
+        if (a <= 0 || b < a || b - a > 100000) throw std::invalid_argument(part);
         for (auto i = a; i <= b; ++i) out.push_back(i);
       }
     } catch (const std::exception&) {
@@ -261,12 +335,17 @@ void registerDaemonCommands(CLI::App& app, Context& ctx) {
       });
     });
 
-    auto* list = specimen->add_subcommand("list", "all specimens");
+    auto* list = specimen->add_subcommand("list", "specimens in id order (all unless --limit)");
+    auto list_limit = std::make_shared<std::int64_t>(0);
+    auto list_offset = std::make_shared<std::int64_t>(0);
+    list->add_option("--limit", *list_limit, "at most this many (default: all)")
+        ->check(CLI::NonNegativeNumber);
+    list->add_option("--offset", *list_offset, "skip this many first")->check(CLI::NonNegativeNumber);
     json_flag(list);
-    list->callback([&ctx] {
+    list->callback([&ctx, list_limit, list_offset] {
       guarded(ctx, [&] {
         Client client(ctx);
-        auto all = client.get("/specimens");
+        auto all = getPages(client, "/specimens", *list_limit, *list_offset);
         if (ctx.json) {
           std::cout << nlohmann::json{{"specimens", all}}.dump(2) << std::endl;
           return;
@@ -285,7 +364,7 @@ void registerDaemonCommands(CLI::App& app, Context& ctx) {
 
     auto* show = specimen->add_subcommand("show", "one specimen with its parameters");
     auto id = std::make_shared<std::int64_t>(0);
-    show->add_option("ID", *id, "specimen id")->required();
+    show->add_option("ID", *id, "specimen id")->required()->check(CLI::PositiveNumber);
     json_flag(show);
     show->callback([&ctx, id] {
       guarded(ctx, [&] {
@@ -317,19 +396,32 @@ void registerDaemonCommands(CLI::App& app, Context& ctx) {
     import->callback([&ctx, file, sweep, batch] {
       guarded(ctx, [&] {
         if (file->empty() == !*sweep) throw CliError("give either FILE or --thesis-sweep", 2);
-    std::vector<nlohmann::json> rows = *sweep ? thesisSweepSpecimens(*batch) : readSpecimenCsv(*file);
+    // One request, one transaction: the daemon checks the whole file and registers all of it or nothing.
     Client client(ctx);
-    nlohmann::json added = nlohmann::json::array();
-    for (const auto& body : rows) {
-      auto s = client.post("/specimens", body);
-      added.push_back({{"id", s["id"]}, {"label", s["label"]}});
-      if (!ctx.json) std::cout << s["id"] << "\t" << s["label"].get<std::string>() << "\n";
+    nlohmann::json answer;
+    if (*sweep) {
+      nlohmann::json rows = thesisSweepSpecimens(*batch);
+      answer = client.post("/specimens/import", {{"specimens", rows}}, 300);
+    } else {
+      std::ifstream in(*file, std::ios::binary);
+      if (!in) throw CliError("cannot open '" + *file + "'", 2);
+      std::ostringstream text;
+      text << in.rdbuf();
+      if (!in && !in.eof()) throw CliError("cannot read '" + *file + "'", 2);
+      answer = client.postText("/specimens/import?file=" + urlEncode(*file), text.str(), "text/csv");
     }
-    if (ctx.json) std::cout << nlohmann::json{{"specimens", added}}.dump(2) << std::endl;
+    if (ctx.json) {
+      std::cout << nlohmann::json{{"specimens", answer["specimens"]}}.dump(2) << std::endl;
+      return;
+    }
+    std::string out;
+    for (const auto& s : answer["specimens"])
+      out += std::to_string(s["id"].get<std::int64_t>()) + "\t" + s["label"].get<std::string>() + "\n";
+    std::cout << out;
+    std::cerr << "imported " << answer["imported"] << " specimens\n";
   });
 });
 }  // namespace metabench::cli
-
 // run METHOD --specimen ID [--set k=v] [--wait]
 {
   auto* run = app.add_subcommand("run", "queue a test method on a specimen");
@@ -338,7 +430,7 @@ void registerDaemonCommands(CLI::App& app, Context& ctx) {
   auto sets = std::make_shared<std::vector<std::string>>();
   auto wait = std::make_shared<bool>(false);
   run->add_option("METHOD", *method, "test method (see `metabench methods`)")->required();
-  run->add_option("--specimen", *specimen_id, "specimen id")->required();
+  run->add_option("--specimen", *specimen_id, "specimen id")->required()->check(CLI::PositiveNumber);
   run->add_option("--set", *sets, "method parameter key=value");
   run->add_flag("--wait", *wait, "wait for the run to end, with a progress bar");
   json_flag(run);
@@ -349,8 +441,39 @@ void registerDaemonCommands(CLI::App& app, Context& ctx) {
                            {{"method", *method}, {"specimen", *specimen_id}, {"params", assignments(*sets)}});
       std::int64_t id = r["id"];
       if (*wait) {
-        if (!ctx.json) std::cout << "run " << id << " queued\n";
-        r = waitForRun(client, id, !ctx.json);
+        if (!ctx.json) std::cout << "run " << id << " queued" << std::endl;
+        InterruptGuard guard;
+        for (bool aborting = false;;) {
+          try {
+            r = waitForRun(client, id, !ctx.json && !aborting);
+            break;
+          } catch (const RunInterrupted&) {
+          } catch (const CliError&) {
+            if (!g_interrupted) throw;  // a request cut short by Ctrl-C is the interruption, not a fault
+          }
+          std::fprintf(stderr, "\n");
+          const std::string ids = std::to_string(id);
+          bool abort = false;
+          if (isatty(STDIN_FILENO)) {
+            guard.defaultAction();
+            std::fprintf(stderr, "run %s continues on the bench. Abort the run? [y/N] ", ids.c_str());
+            std::fflush(stderr);
+            std::string answer;
+            std::getline(std::cin, answer);
+            abort = answer == "y" || answer == "Y" || answer == "yes";
+          }
+          if (!abort) {
+            std::fprintf(stderr, "run %s continues on the bench; abort it with `metabench abort %s`\n",
+                         ids.c_str(), ids.c_str());
+            if (ctx.json) std::cout << nlohmann::json{{"id", id}, {"detached", true}}.dump() << std::endl;
+            ctx.exit_code = 130;  // interrupted (128 + SIGINT)
+            return;
+          }
+          client.post("/runs/" + ids + "/abort", nlohmann::json::object());
+          std::fprintf(stderr, "aborting run %s\n", ids.c_str());
+          g_interrupted = 0;
+          aborting = true;
+        }
       }
       if (ctx.json) {
         std::cout << r.dump(2) << std::endl;
@@ -364,14 +487,16 @@ void registerDaemonCommands(CLI::App& app, Context& ctx) {
 }
 
 {
-  auto* runs = app.add_subcommand("runs", "recent runs");
-  auto limit = std::make_shared<int>(20);
-  runs->add_option("--limit", *limit, "how many")->check(CLI::Range(1, 100000));
+  auto* runs = app.add_subcommand("runs", "recent runs, newest first");
+  auto limit = std::make_shared<std::int64_t>(20);
+  auto offset = std::make_shared<std::int64_t>(0);
+  runs->add_option("--limit", *limit, "how many (default 20)")->check(CLI::Range(std::int64_t{1}, INT64_MAX));
+  runs->add_option("--offset", *offset, "skip this many newest")->check(CLI::NonNegativeNumber);
   json_flag(runs);
-  runs->callback([&ctx, limit] {
+  runs->callback([&ctx, limit, offset] {
     guarded(ctx, [&] {
       Client client(ctx);
-      auto all = client.get("/runs?limit=" + std::to_string(*limit));
+      auto all = getPages(client, "/runs", *limit, *offset);
       if (ctx.json) {
         std::cout << nlohmann::json{{"runs", all}}.dump(2) << std::endl;
         return;
@@ -392,7 +517,7 @@ void registerDaemonCommands(CLI::App& app, Context& ctx) {
 {
   auto* show = app.add_subcommand("show", "one run with its results");
   auto id = std::make_shared<std::int64_t>(0);
-  show->add_option("RUN", *id, "run id")->required();
+  show->add_option("RUN", *id, "run id")->required()->check(CLI::PositiveNumber);
   json_flag(show);
   show->callback([&ctx, id] {
     guarded(ctx, [&] {
@@ -416,7 +541,7 @@ void registerDaemonCommands(CLI::App& app, Context& ctx) {
   auto id = std::make_shared<std::int64_t>(0);
   auto format = std::make_shared<std::string>("csv");
   auto out = std::make_shared<std::string>();
-  exp->add_option("RUN", *id, "run id")->required();
+  exp->add_option("RUN", *id, "run id")->required()->check(CLI::PositiveNumber);
   exp->add_option("--format", *format, "csv or json")->check(CLI::IsMember({"csv", "json"}));
   exp->add_option("-o,--output", *out, "output file (default stdout)");
   exp->callback([&ctx, id, format, out] {
@@ -447,7 +572,7 @@ void registerDaemonCommands(CLI::App& app, Context& ctx) {
       app.add_subcommand("report", "picture of a run: force over displacement, measured over predicted");
   auto id = std::make_shared<std::int64_t>(0);
   auto out = std::make_shared<std::string>();
-  report->add_option("RUN", *id, "run id")->required();
+  report->add_option("RUN", *id, "run id")->required()->check(CLI::PositiveNumber);
   report->add_option("-o,--output", *out, "FILE.svg or FILE.png")->required();
   json_flag(report);
   report->callback([&ctx, id, out] {
@@ -467,7 +592,7 @@ void registerDaemonCommands(CLI::App& app, Context& ctx) {
 {
   auto* abort = app.add_subcommand("abort", "abort a queued or running run (the stage stops)");
   auto id = std::make_shared<std::int64_t>(0);
-  abort->add_option("RUN", *id, "run id")->required();
+  abort->add_option("RUN", *id, "run id")->required()->check(CLI::PositiveNumber);
   json_flag(abort);
   abort->callback([&ctx, id] {
     guarded(ctx, [&] {
@@ -518,18 +643,39 @@ void registerDaemonCommands(CLI::App& app, Context& ctx) {
     guarded(ctx, [&] {
       Client client(ctx);
       auto ids = parseIdList(*list);
+      auto params = assignments(*sets);
+      // Everything is checked before the first run: the method, and that every specimen exists.
+      bool known_method = false;
+      for (const auto& m : client.get("/methods")) known_method = known_method || m["name"] == *method;
+      if (!known_method) throw CliError("unknown method '" + *method + "' (see `metabench methods`)", 2);
+      std::map<std::int64_t, nlohmann::json> specimens;
+      std::string missing;
+      std::size_t missing_count = 0;
+      for (auto sid : ids) {
+        try {
+          specimens[sid] = client.get("/specimens/" + std::to_string(sid));
+        } catch (const CliError& e) {
+          if (e.exitCode() >= 3) throw;  // unreachable daemon, no token
+          if (++missing_count <= 20) missing += (missing.empty() ? "" : ", ") + std::to_string(sid);
+        }
+      }
+      if (missing_count) {
+        throw CliError("no specimen " + missing + (missing_count > 20 ? " (and more)" : "") + " (" +
+                           std::to_string(missing_count) + " of " + std::to_string(ids.size()) +
+                           " ids); nothing was run",
+                       2);
+      }
       nlohmann::json entries = nlohmann::json::array();
       int index = 0, failed = 0;
       for (auto sid : ids) {
         ++index;
-        auto specimen = client.get("/specimens/" + std::to_string(sid));
+        const auto& specimen = specimens[sid];
         nlohmann::json run;
         try {
-          run =
-              client.post("/runs", {{"method", *method}, {"specimen", sid}, {"params", assignments(*sets)}});
+          run = client.post("/runs", {{"method", *method}, {"specimen", sid}, {"params", params}});
           run = waitForRun(client, run["id"], false);
         } catch (const CliError& e) {
-          if (e.exitCode() == 3) throw;
+          if (e.exitCode() >= 3) throw;  // unreachable daemon, no token
           run = {{"state", "refused"}, {"error", e.what()}, {"results", nlohmann::json::object()}};
         }
         if (run["state"] != "completed") ++failed;

@@ -13,6 +13,8 @@ int main(int argc, char** argv) {
 
   CLI::App app{"metabench: test-bench controller for 3D-printed metamaterial cells"};
   app.require_subcommand(1);
+  app.fallthrough();  // --server, --token-file, --json also after the command: `metabench status --token-file
+                      // F`
   app.set_help_all_flag("--help-all", "Show help for every command");
   app.add_option("--server", ctx.server, "daemon URL (default $METABENCH_SERVER or http://127.0.0.1:18080)");
   app.add_option("--token-file", ctx.token_file, "bearer token file (default: ask the daemon where it is)");
@@ -29,7 +31,10 @@ int main(int argc, char** argv) {
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
-    return app.exit(e);
+    // --help prints and succeeds; any other parse error (unknown option, a value that is not a number, a
+    // missing argument) is bad input: exit code 2 as the README says, not CLI11's own 100+ codes.
+    int code = app.exit(e);
+    return code == 0 ? 0 : 2;
   } catch (const std::exception& e) {
     std::cerr << "metabench: " << e.what() << "\n";
     return 1;

@@ -1,4 +1,4 @@
-// Output helpers shared by CLI commands: device tables, specimen CSV import, report and batch files.
+// Output helpers shared by CLI commands: device tables, the thesis sweep specimens, report and batch files.
 #pragma once
 
 #include <string>
@@ -9,9 +9,6 @@
 namespace metabench::cli {
 
 void printDevices(const nlohmann::json& devices);
-// Reads a specimen CSV into specimen request bodies. Columns label,type,model,material,printer,batch,notes
-// are fields; every other column is a numeric parameter. Throws CliError naming the file, line and column.
-std::vector<nlohmann::json> readSpecimenCsv(const std::string& path);
 // The thesis's 75-spring sweep as specimen request bodies (labels SW-<angle>-<length>-<strength>).
 std::vector<nlohmann::json> thesisSweepSpecimens(const std::string& batch);
 // Renders a run's report (SVG or PNG by extension) from /runs/{id}/report-data. Throws CliError.

@@ -2,3 +2,7 @@ metabench_test(test_system LABEL system SOURCES system/test_daemon.cpp LIBS SQLi
 target_compile_definitions(test_system PRIVATE METABENCHD_PATH="$<TARGET_FILE:metabenchd>"
   METABENCH_CLI_PATH="$<TARGET_FILE:metabench>" METABENCH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(test_system metabenchd metabench)
+metabench_test(test_system_input LABEL system SOURCES system/test_input.cpp LIBS SQLite::SQLite3 nlohmann_json::nlohmann_json PkgConfig::HTTPLIB Threads::Threads)
+target_compile_definitions(test_system_input PRIVATE METABENCHD_PATH="$<TARGET_FILE:metabenchd>"
+  METABENCH_CLI_PATH="$<TARGET_FILE:metabench>" METABENCH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+add_dependencies(test_system_input metabenchd metabench)

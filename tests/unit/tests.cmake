@@ -4,3 +4,4 @@ metabench_test(test_run_state LABEL unit SOURCES unit/test_run_state.cpp LIBS me
 metabench_test(test_safety LABEL unit SOURCES unit/test_safety.cpp LIBS metabench_daemon)
 metabench_test(test_storage LABEL unit SOURCES unit/test_storage.cpp LIBS metabench_daemon)
 metabench_test(test_capture LABEL unit SOURCES unit/test_capture.cpp LIBS metabench_daemon)
+metabench_test(test_input_checks LABEL unit SOURCES unit/test_input_checks.cpp LIBS metabench_daemon)
