@@ -3,6 +3,8 @@
 #include <gtest/gtest.h>
 
 #include <fcntl.h>
+#include <poll.h>
+#include <pty.h>
 #include <sqlite3.h>
 
 #include <httplib.h>
@@ -446,6 +448,60 @@ TEST(Input, CtrlCOnRunWaitLeavesTheRunAndSaysHowToAbortIt) {
       << text;
   EXPECT_EQ(api.get("/runs/1").body["state"], "running");  // Ctrl-C on the client did not stop the bench
   ASSERT_EQ(api.post("/runs/1/abort", "").status, 200);
+}
+
+TEST(Input, CtrlCOnRunWaitAtATerminalAsksAndAbortsOnYes) {
+  auto dir = tempDir("sigint-tty");
+  writeFile(dir / "bench.toml", simConfig("real"));
+  std::string db = (dir / "bench.db").string();
+  DaemonProcess d(dir, (dir / "bench.toml").string(), db);
+  ASSERT_TRUE(d.running());
+  Api api(d.port(), dir / "bench.db.token");
+  ASSERT_EQ(api.post("/specimens", "{}").status, 201);
+
+  int master = -1;
+  pid_t pid = ::forkpty(&master, nullptr, nullptr, nullptr);
+  ASSERT_GE(pid, 0);
+  if (pid == 0) {
+    ::setenv("METABENCH_SERVER", d.url().c_str(), 1);
+    ::execl(METABENCH_CLI_PATH, METABENCH_CLI_PATH, "run", "spring", "--specimen", "1", "--set",
+            "speed_mm_s=0.5", "--wait", static_cast<char*>(nullptr));
+    ::_exit(127);
+  }
+  std::string screen;
+  auto drain = [&](int ms) {  // reads what the terminal shows (the CLI blocks if nobody reads)
+    pollfd p{master, POLLIN, 0};
+    char buf[4096];
+    while (::poll(&p, 1, ms) > 0) {
+      ssize_t n = ::read(master, buf, sizeof buf);
+      if (n <= 0) break;
+      screen.append(buf, static_cast<std::size_t>(n));
+      ms = 0;
+    }
+  };
+  bool running = false;
+  for (int i = 0; i < 400 && !running; ++i) {
+    drain(25);
+    auto r = api.get("/runs/1");
+    running = r.status == 200 && r.body["state"] == "running";
+  }
+  ASSERT_TRUE(running);
+  drain(300);
+  ::kill(pid, SIGINT);
+  for (int i = 0; i < 200 && screen.find("[y/N]") == std::string::npos; ++i) drain(25);
+  EXPECT_NE(screen.find("run 1 continues on the bench. Abort the run? [y/N]"), std::string::npos) << screen;
+  ASSERT_EQ(::write(master, "y\n", 2), 2);
+  int status = 0;
+  pid_t reaped = 0;
+  for (int i = 0; i < 800 && (reaped = ::waitpid(pid, &status, WNOHANG)) == 0; ++i) {
+    drain(25);
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));  // the terminal closes before the exit
+  }
+  ::close(master);
+  ASSERT_EQ(reaped, pid) << screen;
+  ASSERT_TRUE(WIFEXITED(status));
+  EXPECT_EQ(WEXITSTATUS(status), 1) << screen;  // the run did not complete
+  EXPECT_EQ(api.get("/runs/1").body["state"], "aborted");
 }
 
 TEST(Input, ConfigCrossChecksRefuseTheStartNamingFileAndLine) {
