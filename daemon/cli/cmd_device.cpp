@@ -308,11 +308,15 @@ void runHome(const DeviceArgs& a, double timeout_s, Context& ctx) {
   }
 }
 
-// Runs a command body; setup errors (config, open) become a message and exit code 1.
+// Runs a command body; setup errors become a message and an exit code: 2 for a bad option or value (bad
+// input, README "Command line"), 1 for anything else (the device cannot be opened, ...).
 template <class F>
 void guarded(Context& ctx, F body) {
   try {
     body();
+  } catch (const config::ConfigError& e) {
+    fail(ctx, e.what());
+    ctx.exit_code = 2;
   } catch (const std::exception& e) {
     fail(ctx, e.what());
   }

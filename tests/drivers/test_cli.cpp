@@ -89,7 +89,7 @@ TEST(Cli, GlobalJsonFlagAndTypedFailure) {
   EXPECT_EQ(nlohmann::json::parse(o.out)["samples"].size(), 2u);
   // A misspelt driver option is refused, naming the key.
   o = run({"device", "read", "--driver", "mark10", "--port", emu.path(), "--set", "capacty_n=5", "--json"});
-  EXPECT_EQ(o.exit_code, 1);
+  EXPECT_EQ(o.exit_code, 2);  // bad input
   EXPECT_NE(nlohmann::json::parse(o.out)["error"].get<std::string>().find("capacty_n"), std::string::npos)
       << o.out;
   // A gauge that stops answering mid-run gives an error, not a hang.
