@@ -10,6 +10,7 @@
 #include "sim/mechanism/enumeration.h"
 #include "sim/mechanism/mechanism.h"
 #include "sim/mechanism/motion.h"
+#include "sim/mechanism/size_bound.h"
 
 namespace metabench::cli {
 
@@ -21,12 +22,23 @@ nlohmann::ordered_json vec(const Eigen::Vector2d& v) {
   return nlohmann::ordered_json::array({v.x(), v.y()});
 }
 
-void runMechanism(const std::string& file, bool direct, Context& ctx) {
+// A frame's outcome: the target reached, not reachable (the handle held at the closest reachable point,
+// thesis 4.5.1), or the solver failed (the result is neither).
+const char* frameStatus(const mech::Frame& f) {
+  if (!f.converged) return "solver_failed";
+  return f.reached ? "reached" : "unreachable";
+}
+
+void runMechanism(const std::string& file, bool direct, int max_iterations, Context& ctx) {
   mech::MechanismSpec spec;
   mech::MotionResult result;
   try {
     spec = mech::loadMechanism(file);
-    result = mech::simulate(spec, direct ? mech::FormulationKind::kDirect : mech::FormulationKind::kReduced);
+    mech::MotionOptions options;
+    options.nlp.max_iterations = max_iterations;
+    mech::requireWithinSizeBound(spec, file, direct);
+    result = mech::simulate(spec, direct ? mech::FormulationKind::kDirect : mech::FormulationKind::kReduced,
+                            options);
   } catch (const mech::MechanismError& e) {
     std::cerr << "metabench: " << e.what() << "\n";
     ctx.exit_code = 2;
@@ -40,11 +52,13 @@ void runMechanism(const std::string& file, bool direct, Context& ctx) {
     out["locked_shear_cells"] = nlohmann::ordered_json::array();  // S cells that cannot shear (thesis 4.4)
     for (const auto& c : locked) out["locked_shear_cells"].push_back({c.i, c.j});
     out["formulation"] = direct ? "direct" : "reduced";
+    out["solver_failed_frames"] = result.solver_failures;
     out["frames"] = nlohmann::ordered_json::array();
     for (const auto& f : result.frames) {
       nlohmann::ordered_json jf;
       jf["target"] = vec(f.target);
       jf["handle"] = vec(f.handle);
+      jf["status"] = frameStatus(f);
       jf["reached"] = f.reached;
       jf["fallback"] = f.fallback;
       jf["converged"] = f.converged;
@@ -72,15 +86,21 @@ void runMechanism(const std::string& file, bool direct, Context& ctx) {
     int missed = 0;
     for (size_t k = 0; k < result.frames.size(); ++k) {
       const auto& f = result.frames[k];
-      missed += f.reached ? 0 : 1;
+      const char* reached = !f.converged ? "FAILED" : f.reached ? "yes" : (f.fallback ? "no*" : "no");
+      missed += f.converged && !f.reached ? 1 : 0;
       std::printf("%5zu  (%9.5f,%9.5f)  (%9.5f,%9.5f)  %7s  %12.6g  (%10.5g,%10.5g)\n", k, f.target.x(),
-                  f.target.y(), f.handle.x(), f.handle.y(), f.reached ? "yes" : (f.fallback ? "no*" : "no"),
-                  f.energy, f.force.x(), f.force.y());
+                  f.target.y(), f.handle.x(), f.handle.y(), reached, f.energy, f.force.x(), f.force.y());
     }
     if (missed > 0)
       std::printf(
-          "%d frame(s) not reached: the handle was held at the closest reachable point (thesis 4.5.1)\n",
+          "%d frame(s) not reachable: the handle was held at the closest reachable point (thesis 4.5.1)\n",
           missed);
+  }
+  if (result.solver_failures > 0) {
+    std::cerr << "metabench: " << file << ": the solver failed on " << result.solver_failures << " of "
+              << result.frames.size()
+              << " frame(s) (marked FAILED, status \"solver_failed\"): their results are not solutions\n";
+    ctx.exit_code = 1;
   }
 }
 
@@ -129,10 +149,13 @@ void registerSimMechanismCommands(CLI::App& sim, Context& ctx) {
   auto* one = sim.add_subcommand("mechanism", "simulate a cell-grid mechanism along its handle path");
   auto file = std::make_shared<std::string>();
   auto direct = std::make_shared<bool>(false);
+  auto max_iterations = std::make_shared<int>(mech::NlpOptions{}.max_iterations);
   one->add_option("FILE", *file, "mechanism description (JSON, see sim/mechanism/README.md)")->required();
   one->add_flag("--direct", *direct, "use the direct full-vertex formulation (reference; slower)");
+  one->add_option("--max-iterations", *max_iterations, "Ipopt iteration limit per solve")
+      ->check(CLI::Range(1, 100000));
   one->add_flag("--json", ctx.json, "machine-readable JSON on stdout");
-  one->callback([file, direct, &ctx] { runMechanism(*file, *direct, ctx); });
+  one->callback([file, direct, max_iterations, &ctx] { runMechanism(*file, *direct, *max_iterations, ctx); });
 
   auto* many =
       sim.add_subcommand("mechanisms", "count the distinct mechanisms on a cols x rows grid, by DoF");

@@ -1,12 +1,15 @@
 // Parsing and validation of mechanism descriptions (JSON).
 #include "sim/mechanism/mechanism.h"
 
+#include <climits>
 #include <cmath>
 #include <fstream>
 #include <set>
 #include <sstream>
 
 #include <nlohmann/json.hpp>
+
+#include "sim/mechanism/size_bound.h"
 
 namespace metabench::sim::mechanism {
 
@@ -21,6 +24,9 @@ using nlohmann::json;
 GridVertex parseVertex(const json& j, const std::string& source, const std::string& what) {
   if (!j.is_array() || j.size() != 2 || !j[0].is_number_integer() || !j[1].is_number_integer())
     fail(source, what + " must be an [i, j] pair of integers, got " + j.dump());
+  for (const json& c : j)  // get<int>() would wrap larger values onto the grid
+    if (c.get<double>() < INT_MIN || c.get<double>() > INT_MAX)
+      fail(source, what + " " + j.dump() + " is far off the grid");
   return GridVertex{j[0].get<int>(), j[1].get<int>()};
 }
 
@@ -60,7 +66,7 @@ MechanismSpec makeGrid(const std::vector<std::string>& rows_top_to_bottom) {
   spec.rows = static_cast<int>(rows_top_to_bottom.size());
   spec.cols = static_cast<int>(rows_top_to_bottom.front().size());
   if (spec.cols == 0) fail(source, "\"cells\" row 1 (top) is empty");
-  spec.cells.assign(static_cast<size_t>(spec.cols * spec.rows), CellType::kVoid);
+  spec.cells.assign(static_cast<size_t>(spec.cols) * static_cast<size_t>(spec.rows), CellType::kVoid);
   for (int r = 0; r < spec.rows; ++r) {
     const std::string& row = rows_top_to_bottom[static_cast<size_t>(r)];
     if (static_cast<int>(row.size()) != spec.cols)
@@ -106,6 +112,12 @@ MechanismSpec parseMechanism(const std::string& json_text, const std::string& so
     if (!r.is_string()) fail(source, "\"cells\" rows must be strings, got " + r.dump());
     rows.push_back(r.get<std::string>());
   }
+  // Before the grid is allocated (and before cols x rows could overflow).
+  if (static_cast<double>(rows.size()) * static_cast<double>(rows.front().size()) > kMaxGridCells)
+    fail(source, "too large for the solver: " + std::to_string(rows.front().size()) + " x " +
+                     std::to_string(rows.size()) + " = " + std::to_string(rows.front().size() * rows.size()) +
+                     " cells, the bound is " + std::to_string(kMaxGridCells) +
+                     " (see the size bound in sim/mechanism/README.md)");
   MechanismSpec spec;
   try {
     spec = makeGrid(rows);
@@ -133,12 +145,17 @@ MechanismSpec parseMechanism(const std::string& json_text, const std::string& so
 
   if (!doc.contains("path") || !doc["path"].is_array() || doc["path"].empty())
     fail(source, "\"path\" must be a non-empty array of [x, y] points");
+  if (doc["path"].size() > static_cast<size_t>(kMaxPathFrames))
+    fail(source, "too large for the solver: " + std::to_string(doc["path"].size()) +
+                     " path samples, the bound is " + std::to_string(kMaxPathFrames));
   for (size_t k = 0; k < doc["path"].size(); ++k) {
     const json& p = doc["path"][k];
     if (!p.is_array() || p.size() != 2 || !p[0].is_number() || !p[1].is_number())
       fail(source, "\"path\" point " + std::to_string(k) + " must be [x, y] numbers, got " + p.dump());
     Eigen::Vector2d q(p[0].get<double>(), p[1].get<double>());
-    if (!q.allFinite()) fail(source, "\"path\" point " + std::to_string(k) + " is not finite");
+    if (!q.allFinite() || q.cwiseAbs().maxCoeff() > kMaxPathCoordinate)
+      fail(source, "\"path\" point " + std::to_string(k) + " " + p.dump() + " is not within +-" +
+                       std::to_string(static_cast<int>(kMaxPathCoordinate)) + " cell lengths");
     spec.path.push_back(q);
   }
 
@@ -160,8 +177,9 @@ MechanismSpec parseMechanism(const std::string& json_text, const std::string& so
     for (const auto& [key, value] : s.items())
       if (key != "default" && key != "cells") fail(source, "unknown key \"stiffness." + key + "\"");
     auto check = [&](const json& v, const std::string& what) {
-      if (!v.is_number() || !std::isfinite(v.get<double>()) || v.get<double>() < 0)
-        fail(source, what + " must be a finite number >= 0, got " + v.dump());
+      if (!v.is_number() || !std::isfinite(v.get<double>()) || v.get<double>() < 0 ||
+          v.get<double>() > kMaxStiffness)
+        fail(source, what + " must be a number from 0 to 1e6, got " + v.dump());
       return v.get<double>();
     };
     if (s.contains("default"))
@@ -180,6 +198,7 @@ MechanismSpec parseMechanism(const std::string& json_text, const std::string& so
       }
     }
   }
+  requireWithinSizeBound(spec, source);
   return spec;
 }
 

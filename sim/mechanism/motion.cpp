@@ -5,6 +5,7 @@
 
 #include "sim/mechanism/direct.h"
 #include "sim/mechanism/reduced.h"
+#include "sim/mechanism/size_bound.h"
 
 namespace metabench::sim::mechanism {
 
@@ -135,7 +136,9 @@ Frame PathFollower::step(const Eigen::Vector2d& target) {
   frame.iterations += settle.result.iterations;
   if (settle.result.solved && settle.result.max_violation <= kViolationTol &&
       (f_->handlePosition(settle.result.x) - reachable).norm() <= options_.reach_tolerance) {
-    frame.converged = true;
+    // Only a solved stage 1 makes `reachable` the closest reachable point; otherwise stage 2 merely settled
+    // wherever stage 1 stopped, and the frame is a solver failure.
+    frame.converged = near.solved;
     frame.force = forceOf(settle, settle.result.x);
     return finish(settle.result.x);
   }
@@ -154,6 +157,7 @@ std::unique_ptr<Formulation> makeFormulation(const MechanismSpec& spec, Formulat
 }
 
 MotionResult simulate(const MechanismSpec& spec, FormulationKind kind, const MotionOptions& options) {
+  requireWithinSizeBound(spec, spec.name, kind == FormulationKind::kDirect);
   MotionResult out;
   {
     ReducedModel model(spec);
@@ -162,7 +166,10 @@ MotionResult simulate(const MechanismSpec& spec, FormulationKind kind, const Mot
   }
   out.track = spec.track;
   PathFollower follower(spec, makeFormulation(spec, kind), options);
-  for (const Eigen::Vector2d& target : spec.path) out.frames.push_back(follower.step(target));
+  for (const Eigen::Vector2d& target : spec.path) {
+    out.frames.push_back(follower.step(target));
+    out.solver_failures += out.frames.back().converged ? 0 : 1;
+  }
   return out;
 }
 

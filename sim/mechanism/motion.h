@@ -16,9 +16,12 @@ struct Frame {
   Eigen::Vector2d target = Eigen::Vector2d::Zero();  // path sample
   Eigen::Vector2d handle = Eigen::Vector2d::Zero();  // handle position reached
   bool reached = false;                              // |handle - target| <= reach tolerance
-  bool fallback = false;   // the unreachable-target fallback of thesis 4.5.1 ran for this frame
-  bool converged = false;  // the final solve ended with Ipopt status 0
-  double energy = 0;       // sum k_i (alpha_i - pi/2)^2 at the result
+  bool fallback = false;  // the unreachable-target fallback of thesis 4.5.1 ran for this frame
+  // The frame's solves ended with Ipopt status 0: the held solve, or in the fallback the distance
+  // minimisation (stage 1). A frame that did not converge is a solver failure: its result is neither the
+  // target nor the closest reachable point, whatever `reached` says.
+  bool converged = false;
+  double energy = 0;  // sum k_i (alpha_i - pi/2)^2 at the result
   // Force on the handle, dE/dp_handle along the directions the handle can move (from the multipliers of the
   // handle rows, F = -lambda); in energy units per cell length (stiffness units / cell size).
   Eigen::Vector2d force = Eigen::Vector2d::Zero();
@@ -105,13 +108,14 @@ struct MotionResult {
   int dof_anchored = 0;  // components not fixed by the anchors
   std::vector<GridVertex> track;
   std::vector<Frame> frames;
+  int solver_failures = 0;  // frames whose final solve did not converge
 };
 
 enum class FormulationKind { kReduced, kDirect };
 
 std::unique_ptr<Formulation> makeFormulation(const MechanismSpec& spec, FormulationKind kind);
-// Simulates the whole path. Throws MechanismError if the mechanism cannot be simulated (e.g. a part of it is
-// not connected to any anchor).
+// Simulates the whole path. Throws MechanismError if the mechanism cannot be simulated (a part of it is not
+// connected to any anchor, or it is beyond the size bound of size_bound.h).
 MotionResult simulate(const MechanismSpec& spec, FormulationKind kind = FormulationKind::kReduced,
                       const MotionOptions& options = {});
 

@@ -8,5 +8,6 @@ target_sources(metabench_sim PRIVATE
   mechanism/reduced.cpp
   mechanism/direct.cpp
   mechanism/motion.cpp
+  mechanism/size_bound.cpp
 )
 target_link_libraries(metabench_sim PUBLIC nlohmann_json::nlohmann_json)

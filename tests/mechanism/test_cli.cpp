@@ -1,6 +1,8 @@
 // The `metabench sim mechanism(s)` commands: JSON shape, both --json positions, and errors for bad files.
 #include <array>
+#include <chrono>
 #include <cstdio>
+#include <fstream>
 #include <memory>
 #include <string>
 
@@ -18,8 +20,8 @@ struct RunResult {
   std::string out;
 };
 
-RunResult run(const std::string& args) {
-  const std::string cmd = std::string(METABENCH_CLI) + " " + args + " 2>&1";
+RunResult run(const std::string& args, const std::string& stderr_to = "&1") {
+  const std::string cmd = std::string(METABENCH_CLI) + " " + args + " 2>" + stderr_to;
   std::unique_ptr<FILE, int (*)(FILE*)> pipe(popen(cmd.c_str(), "r"), pclose);
   std::string out;
   std::array<char, 4096> buf{};
@@ -73,6 +75,75 @@ TEST(MechanismCli, InvalidFileIsReported) {
   const RunResult r = run("sim mechanism " + path + " --json");
   EXPECT_NE(r.status, 0);
   EXPECT_NE(r.out.find("ragged"), std::string::npos) << r.out;
+}
+
+// JSON on stdout only (stderr dropped).
+RunResult runJson(const std::string& args) {
+  return run(args + " --json", "/dev/null");
+}
+
+// A target the solver fails on (Ipopt stopped after one iteration) is a failure: exit 1, status
+// "solver_failed", never "unreachable" (the fallback settling wherever the failed stage 1 stopped).
+TEST(MechanismCli, SolverFailureIsReportedAsFailureNotAsUnreachable) {
+  const RunResult j = runJson("sim mechanism config/mechanisms/four_bar.json --max-iterations 1");
+  EXPECT_EQ(j.status, 1) << j.out;
+  const nlohmann::json doc = nlohmann::json::parse(j.out);
+  EXPECT_EQ(doc["solver_failed_frames"], 10);
+  int failed = 0;
+  for (const auto& f : doc["frames"]) {
+    EXPECT_NE(f["status"], "unreachable") << f.dump();
+    failed += f["status"] == "solver_failed" ? 1 : 0;
+  }
+  EXPECT_EQ(failed, 10);
+  EXPECT_EQ(doc["frames"][0]["status"], "reached");  // the start point needs no iteration
+
+  const RunResult t = run("sim mechanism config/mechanisms/four_bar.json --max-iterations 1");
+  EXPECT_EQ(t.status, 1);
+  EXPECT_NE(t.out.find("FAILED"), std::string::npos) << t.out;
+  EXPECT_NE(t.out.find("the solver failed on 10 of 11 frame(s)"), std::string::npos) << t.out;
+  EXPECT_EQ(t.out.find("not reachable"), std::string::npos) << t.out;
+}
+
+// The same path with the normal iteration limit: every target reached, exit 0.
+TEST(MechanismCli, ReachedPathHasNoSolverFailure) {
+  const RunResult j = runJson("sim mechanism config/mechanisms/four_bar.json");
+  ASSERT_EQ(j.status, 0) << j.out;
+  const nlohmann::json doc = nlohmann::json::parse(j.out);
+  EXPECT_EQ(doc["solver_failed_frames"], 0);
+  for (const auto& f : doc["frames"]) EXPECT_EQ(f["status"], "reached") << f.dump();
+}
+
+// A target the mechanism cannot reach is a result, not a failure: status "unreachable", exit 0.
+TEST(MechanismCli, UnreachableTargetIsNotAFailure) {
+  const RunResult j = runJson("sim mechanism config/mechanisms/walker_leg.json");
+  ASSERT_EQ(j.status, 0) << j.out;
+  const nlohmann::json doc = nlohmann::json::parse(j.out);
+  EXPECT_EQ(doc["solver_failed_frames"], 0);
+  int unreachable = 0;
+  for (const auto& f : doc["frames"]) unreachable += f["status"] == "unreachable" ? 1 : 0;
+  EXPECT_EQ(unreachable, 1);
+}
+
+// 100 x 100 shear cells took 22 s and 563 MB and then misreported; 300 x 300 ended in bad_alloc. Both are
+// refused at once with exit 2 (bad input) and the bound.
+TEST(MechanismCli, GridsBeyondTheSizeBoundAreRefusedAtOnce) {
+  for (int n : {100, 300}) {
+    SCOPED_TRACE(n);
+    const std::string path = testing::TempDir() + "/shear_" + std::to_string(n) + ".json";
+    {
+      std::ofstream f(path);
+      f << R"({"cells": [)";
+      for (int r = 0; r < n; ++r)
+        f << (r ? "," : "") << '"' << std::string(static_cast<size_t>(n), 'S') << '"';
+      f << R"(], "anchors": [[0,0],[1,0]], "handle": [1,1], "path": [[1,1],[1.01,1.01]]})";
+    }
+    const auto t0 = std::chrono::steady_clock::now();
+    const RunResult r = run("sim mechanism " + path);
+    const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    EXPECT_EQ(r.status, 2) << r.out;
+    EXPECT_NE(r.out.find("too large for the solver"), std::string::npos) << r.out;
+    EXPECT_LT(s, 10.0);
+  }
 }
 
 TEST(MechanismCli, MechanismsCount) {

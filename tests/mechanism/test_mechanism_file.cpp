@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include "sim/mechanism/mechanism.h"
+#include "sim/mechanism/size_bound.h"
 
 namespace metabench::sim::mechanism {
 namespace {
@@ -101,8 +102,69 @@ INSTANTIATE_TEST_SUITE_P(
             "not a non-void cell"},
         BadCase{"all_void", R"({"cells": [".."], "anchors": [[0,0]], "handle": [1,1], "path": [[1,1]]})",
                 "only void"},
-        BadCase{"not_json", R"({"cells": ["S"],)", "not valid JSON"}),
+        BadCase{"not_json", R"({"cells": ["S"],)", "not valid JSON"},
+        // Absurd values: an index beyond int must not wrap onto the grid (4294967296 -> 0).
+        BadCase{"anchor_beyond_int",
+                R"({"cells": ["S"], "anchors": [[4294967296,0]], "handle": [1,1], "path": [[1,1]]})",
+                "anchor [4294967296,0] is far off the grid"},
+        BadCase{
+            "handle_beyond_int",
+            R"({"cells": ["S"], "anchors": [[0,0]], "handle": [1,-9223372036854775808], "path": [[1,1]]})",
+            "far off the grid"},
+        BadCase{"anchor_negative",
+                R"({"cells": ["S"], "anchors": [[-1,0]], "handle": [1,1], "path": [[1,1]]})",
+                "anchor [-1, 0] is not a corner"},
+        BadCase{
+            "huge_k",
+            R"({"cells": ["S"], "anchors": [[0,0]], "handle": [1,1], "path": [[1,1]], "stiffness": {"default": 1e300}})",
+            "stiffness.default must be a number from 0 to 1e6"},
+        BadCase{"huge_path", R"({"cells": ["S"], "anchors": [[0,0]], "handle": [1,1], "path": [[1,1e300]]})",
+                "\"path\" point 0 [1,1e+300] is not within"},
+        BadCase{
+            "non_integer_key",
+            R"({"cells": ["S"], "anchors": [[0,0]], "handle": [1,1], "path": [[1,1]], "stiffness": {"cells": {"0.5,0": 2}}})",
+            "is not \"i,j\""}),
     [](const ::testing::TestParamInfo<BadCase>& i) { return std::string(i.param.name); });
+
+std::string grid(int cols, int rows, char cell, std::size_t frames = 1) {
+  std::string cells;
+  for (int r = 0; r < rows; ++r) cells += std::string(r ? "," : "") + "\"" + std::string(cols, cell) + "\"";
+  std::string path;
+  for (std::size_t k = 0; k < frames; ++k) path += std::string(k ? "," : "") + "[1,1]";
+  return R"({"cells": [)" + cells + R"(], "anchors": [[0,0]], "handle": [1,1], "path": [)" + path + "]}";
+}
+
+void expectTooLarge(const std::string& json, const std::string& what) {
+  try {
+    parseMechanism(json, "big.json");
+    FAIL() << "accepted";
+  } catch (const MechanismError& e) {
+    const std::string msg = e.what();
+    EXPECT_EQ(msg.rfind("big.json: too large for the solver: ", 0), 0u) << msg;
+    EXPECT_NE(msg.find(what), std::string::npos) << msg;
+  }
+}
+
+// The size bound (README "Size bound"): refused at load, before anything of the grid's size is allocated.
+TEST(MechanismFile, GridsBeyondTheSizeBoundAreRefused) {
+  expectTooLarge(grid(101, 100, 'R'), "101 x 100 = 10100 cells, the bound is 10000");
+  expectTooLarge(grid(300, 300, 'S'), "300 x 300");
+  // 100 x 100 shear cells: few cells but a dense NLP of 200 components and 10,000 area rows.
+  expectTooLarge(grid(100, 100, 'S'), "200 constraint-graph components and 10000 shearing cells");
+  expectTooLarge(grid(23, 23, 'S'), "53084 constraint-Jacobian entries, the bound is 50000");
+  expectTooLarge(grid(2, 2, 'S', kMaxPathFrames + 1), "10001 path samples");
+}
+
+TEST(MechanismFile, GridsAtTheSizeBoundAreAccepted) {
+  EXPECT_NO_THROW(parseMechanism(grid(100, 100, 'R'), "t"));  // one component: small NLP
+  EXPECT_NO_THROW(parseMechanism(grid(22, 22, 'S'), "t"));    // 46,640 Jacobian entries
+  EXPECT_NO_THROW(parseMechanism(grid(2, 2, 'S', kMaxPathFrames), "t"));
+  const ProblemSize s = problemSize(parseMechanism(grid(22, 22, 'S'), "t"));
+  EXPECT_EQ(s.components, 44);
+  EXPECT_EQ(s.shear_cells, 484);
+  EXPECT_EQ(s.nlp_entries, (44 + 484 + 2) * 88);
+  EXPECT_LE(s.nlp_entries, kMaxNlpEntries);
+}
 
 TEST(MechanismFile, MissingFileIsAnError) {
   EXPECT_THROW(loadMechanism("/nonexistent/mechanism.json"), MechanismError);

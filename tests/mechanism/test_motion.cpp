@@ -353,5 +353,37 @@ TEST(MechanismMotion, ConcurrentSimulationsAreSerialisedAndIdentical) {
   }
 }
 
+// Solver failure is not unreachability: with Ipopt stopped after one iteration, the fallback's stage 2
+// settles wherever the failed stage 1 stopped; such frames must say converged = false.
+TEST(MechanismMotion, FailedSolvesAreNotReportedAsClosestReachablePoints) {
+  const MechanismSpec spec = loadMechanism("config/mechanisms/four_bar.json");
+  MotionOptions options;
+  options.nlp.max_iterations = 1;
+  const MotionResult r = simulate(spec, FormulationKind::kReduced, options);
+  EXPECT_EQ(r.solver_failures, 10);
+  for (std::size_t k = 1; k < r.frames.size(); ++k) {
+    SCOPED_TRACE(k);
+    EXPECT_FALSE(r.frames[k].reached);
+    EXPECT_FALSE(r.frames[k].converged);
+  }
+  const MotionResult ok = simulate(spec);
+  EXPECT_EQ(ok.solver_failures, 0);
+}
+
+TEST(MechanismMotion, SimulateRefusesMechanismsBeyondTheSizeBound) {
+  MechanismSpec spec = makeGrid(std::vector<std::string>(30, std::string(30, 'S')));
+  spec.anchors = {{0, 0}, {1, 0}};
+  spec.handle = {1, 1};
+  spec.path = {Eigen::Vector2d(1, 1)};
+  spec.track = {{1, 1}};
+  EXPECT_THROW(simulate(spec), MechanismError);
+  MechanismSpec small = makeGrid(std::vector<std::string>(21, std::string(21, 'R')));
+  small.anchors = {{0, 0}};
+  small.handle = {1, 1};
+  small.path = {Eigen::Vector2d(1, 1)};
+  EXPECT_NO_THROW(simulate(small));                                         // 441 cells, reduced
+  EXPECT_THROW(simulate(small, FormulationKind::kDirect), MechanismError);  // direct bound 400
+}
+
 }  // namespace
 }  // namespace metabench::sim::mechanism
