@@ -221,6 +221,11 @@ std::vector<double> Section::numbers(std::string_view key, std::vector<double> f
   std::vector<double> out;
   for (const auto& item : *a) {
     if (auto* d = std::get_if<double>(&item.data)) {
+      if (!std::isfinite(*d)) {
+        std::ostringstream msg;
+        msg << "item " << out.size() + 1 << " is " << *d << ", expected a finite number";
+        throw error(key, msg.str());
+      }
       out.push_back(*d);
     } else if (auto* i = std::get_if<std::int64_t>(&item.data)) {
       out.push_back(static_cast<double>(*i));

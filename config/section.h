@@ -51,6 +51,7 @@ class Section {
   std::string requireString(std::string_view key);
   // A string that must be one of `allowed`.
   std::string choice(std::string_view key, std::string fallback, const std::vector<std::string>& allowed);
+  // An array of finite numbers (integers count); nan and inf are errors.
   std::vector<double> numbers(std::string_view key, std::vector<double> fallback);
   // A nested table; nullptr when absent. Throws if the key holds a non-table.
   std::shared_ptr<Section> section(std::string_view key);

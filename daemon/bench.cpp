@@ -1,6 +1,8 @@
 // Building the bench from its config.
 #include "daemon/bench.h"
 
+#include <cmath>
+
 #include <spdlog/spdlog.h>
 
 namespace metabench::daemon {
@@ -52,7 +54,7 @@ Bench::Bench(config::BenchConfig config, std::string config_text,
     tracking_.calibration = t->string("calibration", "");
     tracking_.marker_size_mm = t->number("marker_size_mm", 0, 0, 1000);
     for (double id : t->numbers("ids", {})) {
-      if (id < 0 || id != static_cast<int>(id))
+      if (!(id >= 0 && id <= 1e9) || id != std::floor(id))  // checked before the conversion to int
         throw t->error("ids", "marker ids must be whole numbers >= 0");
       tracking_.ids.push_back(static_cast<int>(id));
     }

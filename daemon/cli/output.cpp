@@ -1,6 +1,7 @@
 // Device tables and the specimen CSV reader.
 #include "daemon/cli/output.h"
 
+#include <cmath>
 #include <fstream>
 #include <iomanip>
 #include <iostream>
@@ -96,11 +97,12 @@ std::vector<nlohmann::json> readSpecimenCsv(const std::string& path) {
       try {
         std::size_t used = 0;
         double v = std::stod(cells[i], &used);
-        if (used != cells[i].size()) throw std::invalid_argument(cells[i]);
+        // stod also reads "nan" and "inf", which no parameter can take (and JSON cannot carry)
+        if (used != cells[i].size() || !std::isfinite(v)) throw std::invalid_argument(cells[i]);
         body["params"][header[i]] = v;
       } catch (const std::exception&) {
         throw CliError(path + ":" + std::to_string(number) + ": column '" + header[i] + "': '" + cells[i] +
-                           "' is not a number",
+                           "' is not a finite number",
                        2);
       }
     }

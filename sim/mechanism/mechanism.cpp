@@ -96,7 +96,7 @@ MechanismSpec parseMechanism(const std::string& json_text, const std::string& so
   json doc;
   try {
     doc = json::parse(json_text);
-  } catch (const json::parse_error& e) {
+  } catch (const json::exception& e) {  // parse_error, and out_of_range for numbers beyond double
     fail(source, std::string("not valid JSON: ") + e.what());
   }
   if (!doc.is_object()) fail(source, "the top level must be a JSON object");

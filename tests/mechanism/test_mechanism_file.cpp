@@ -103,6 +103,10 @@ INSTANTIATE_TEST_SUITE_P(
         BadCase{"all_void", R"({"cells": [".."], "anchors": [[0,0]], "handle": [1,1], "path": [[1,1]]})",
                 "only void"},
         BadCase{"not_json", R"({"cells": ["S"],)", "not valid JSON"},
+        // Found by fuzz_mechanism: a number beyond double escaped as nlohmann's out_of_range (CLI abort).
+        BadCase{"number_beyond_double",
+                R"({"cells": ["S"], "anchors": [[0,0]], "handle": [1,1], "path": [[1,1e708]]})",
+                "number overflow parsing '1e708'"},
         // Absurd values: an index beyond int must not wrap onto the grid (4294967296 -> 0).
         BadCase{"anchor_beyond_int",
                 R"({"cells": ["S"], "anchors": [[4294967296,0]], "handle": [1,1], "path": [[1,1]]})",

@@ -66,7 +66,13 @@ INSTANTIATE_TEST_SUITE_P(
                               [](Section& s) {
                                 s.choice("m", "real", {"real", "simulated"});
                               },
-                              "'fast' is not one of: real, simulated"}));
+                              "'fast' is not one of: real, simulated"},
+                      // Found by fuzz_config: arrays let nan and inf through to drivers and marker ids.
+                      BadCase{"[t]\nids = [1, nan]\n",
+                              [](Section& s) { s.requireSection("t")->numbers("ids", {}); },
+                              "bench.toml:2: key 't.ids': item 2 is nan, expected a finite number"},
+                      BadCase{"xs = [-inf]\n", [](Section& s) { s.numbers("xs", {}); },
+                              "key 'xs': item 1 is -inf, expected a finite number"}));
 
 TEST(BenchConfig, UnknownDeviceTableNeedsDriver) {
   auto root = Section::parse("[devices.gauge]\ncapacity_n = 5\n", "b.toml");
