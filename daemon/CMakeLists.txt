@@ -5,6 +5,7 @@ add_library(metabench_daemon
   executor.cpp
   plan.cpp
   record_bus.cpp
+  request_body.cpp
   run_state.cpp
   safety.cpp
   service.cpp

@@ -46,30 +46,6 @@ nlohmann::json specimenRow(Statement& q) {
           {"created_at", q.text(9)}};
 }
 
-std::string stringField(const nlohmann::json& body, const char* key, const std::string& fallback) {
-  if (!body.contains(key)) return fallback;
-  if (!body[key].is_string())
-    throw ApiError(400, "bad-request", std::string("'") + key + "' must be a string");
-  return body[key].get<std::string>();
-}
-
-sim::ParamValues numberMap(const nlohmann::json& body, const char* key) {
-  sim::ParamValues out;
-  if (!body.contains(key)) return out;
-  if (!body[key].is_object())
-    throw ApiError(400, "bad-request", std::string("'") + key + "' must be an object");
-  for (const auto& [k, v] : body[key].items()) {
-    if (v.is_boolean()) {
-      out[k] = v.get<bool>() ? 1.0 : 0.0;
-    } else if (v.is_number()) {
-      out[k] = v.get<double>();
-    } else {
-      throw ApiError(400, "bad-request", "parameter '" + k + "' must be a number");
-    }
-  }
-  return out;
-}
-
 void insertResults(sqlite3* db, std::int64_t run_id, const std::vector<ResultRow>& rows) {
   Statement ins(db, "INSERT OR REPLACE INTO results(run_id, name, source, value, unit) VALUES(?,?,?,?,?)");
   for (const auto& r : rows) {
@@ -191,26 +167,10 @@ nlohmann::json Service::methodsInfo() const {
 }
 
 nlohmann::json Service::addSpecimen(const nlohmann::json& body) {
-  if (!body.is_object()) throw ApiError(400, "bad-request", "expected a JSON object");
-  std::string type = stringField(body, "type", "bistable_spring");
-  if (type != "bistable_spring") {
-    throw ApiError(422, "unsupported",
-                   "cell type '" + type + "' is not supported (supported: bistable_spring)");
-  }
-  std::string model = stringField(body, "model", "bit-cell");
-  sim::ParamValues params;
-  try {
-    params = sim::resolveParams(sim::springParamSpecs(model), numberMap(body, "params"));
-    sim::makeSpringModel(model, params);  // validates combinations the ranges cannot
-  } catch (const sim::ParamError& e) {
-    throw ApiError(422, "bad-parameter", e.what());
-  }
-  nlohmann::json p = params;
-  std::string label = stringField(body, "label", "");
-  std::string material = stringField(body, "material", "");
-  std::string printer = stringField(body, "printer", "");
-  std::string batch = stringField(body, "batch", "");
-  std::string notes = stringField(body, "notes", "");
+  const SpecimenRequest req = parseSpecimenRequest(body);
+  nlohmann::json p = req.params;
+  const std::string &type = req.type, &model = req.model, &label = req.label, &material = req.material;
+  const std::string &printer = req.printer, &batch = req.batch, &notes = req.notes;
   auto id =
       storage_
           ->execute([=](sqlite3* db) {
@@ -273,19 +233,16 @@ SpecimenInfo Service::loadSpecimen(std::int64_t id) {
 }
 
 nlohmann::json Service::submitRun(const nlohmann::json& body) {
-  if (!body.is_object()) throw ApiError(400, "bad-request", "expected a JSON object");
-  std::string method_name = stringField(body, "method", "");
+  RunRequest req = parseRunRequest(body);
+  const std::string& method_name = req.method;
   const Method* method = findMethod(method_name);
   if (!method) {
     std::string names;
     for (const auto& m : methods()) names += (names.empty() ? "" : ", ") + m->name();
     throw ApiError(422, "unknown-method", "unknown method '" + method_name + "' (known: " + names + ")");
   }
-  if (!body.contains("specimen") || !body["specimen"].is_number_integer()) {
-    throw ApiError(400, "bad-request", "'specimen' must be a specimen id");
-  }
-  SpecimenInfo specimen = loadSpecimen(body["specimen"].get<std::int64_t>());
-  sim::ParamValues given = numberMap(body, "params");
+  SpecimenInfo specimen = loadSpecimen(req.specimen);
+  const sim::ParamValues& given = req.params;
   Prepared prepared;
   try {
     prepared = method->prepare(specimen, given, *bench_);

@@ -20,22 +20,11 @@
 #include "daemon/executor.h"
 #include "daemon/methods/method.h"
 #include "daemon/record_bus.h"
+#include "daemon/request_body.h"
 #include "daemon/run_state.h"
 #include "daemon/storage.h"
 
 namespace metabench::daemon {
-
-class ApiError : public std::runtime_error {
- public:
-  ApiError(int status, std::string code, const std::string& message)
-      : std::runtime_error(message), status_(status), code_(std::move(code)) {}
-  int status() const { return status_; }
-  const std::string& code() const { return code_; }
-
- private:
-  int status_;
-  std::string code_;
-};
 
 // Storage as a record subscriber: samples go to the writer queue, events into the events table.
 class StorageSubscriber final : public RecordSubscriber {

@@ -1,0 +1,67 @@
+// Request-body checks shared by the service and the fuzz target.
+#include "daemon/request_body.h"
+
+#include "sim/spring/spring_model.h"
+
+namespace metabench::daemon {
+
+std::string stringField(const nlohmann::json& body, const char* key, const std::string& fallback) {
+  if (!body.contains(key)) return fallback;
+  if (!body[key].is_string())
+    throw ApiError(400, "bad-request", std::string("'") + key + "' must be a string");
+  return body[key].get<std::string>();
+}
+
+sim::ParamValues numberMap(const nlohmann::json& body, const char* key) {
+  sim::ParamValues out;
+  if (!body.contains(key)) return out;
+  if (!body[key].is_object())
+    throw ApiError(400, "bad-request", std::string("'") + key + "' must be an object");
+  for (const auto& [k, v] : body[key].items()) {
+    if (v.is_boolean()) {
+      out[k] = v.get<bool>() ? 1.0 : 0.0;
+    } else if (v.is_number()) {
+      out[k] = v.get<double>();
+    } else {
+      throw ApiError(400, "bad-request", "parameter '" + k + "' must be a number");
+    }
+  }
+  return out;
+}
+
+SpecimenRequest parseSpecimenRequest(const nlohmann::json& body) {
+  if (!body.is_object()) throw ApiError(400, "bad-request", "expected a JSON object");
+  SpecimenRequest r;
+  r.type = stringField(body, "type", "bistable_spring");
+  if (r.type != "bistable_spring") {
+    throw ApiError(422, "unsupported",
+                   "cell type '" + r.type + "' is not supported (supported: bistable_spring)");
+  }
+  r.model = stringField(body, "model", "bit-cell");
+  try {
+    r.params = sim::resolveParams(sim::springParamSpecs(r.model), numberMap(body, "params"));
+    sim::makeSpringModel(r.model, r.params);  // validates combinations the ranges cannot
+  } catch (const sim::ParamError& e) {
+    throw ApiError(422, "bad-parameter", e.what());
+  }
+  r.label = stringField(body, "label", "");
+  r.material = stringField(body, "material", "");
+  r.printer = stringField(body, "printer", "");
+  r.batch = stringField(body, "batch", "");
+  r.notes = stringField(body, "notes", "");
+  return r;
+}
+
+RunRequest parseRunRequest(const nlohmann::json& body) {
+  if (!body.is_object()) throw ApiError(400, "bad-request", "expected a JSON object");
+  RunRequest r;
+  r.method = stringField(body, "method", "");
+  if (!body.contains("specimen") || !body["specimen"].is_number_integer()) {
+    throw ApiError(400, "bad-request", "'specimen' must be a specimen id");
+  }
+  r.specimen = body["specimen"].get<std::int64_t>();
+  r.params = numberMap(body, "params");
+  return r;
+}
+
+}  // namespace metabench::daemon

@@ -1,0 +1,49 @@
+// Checks of API request bodies that need neither storage nor the bench, so that they can be tested and fuzzed
+// on their own (tests/fuzz/fuzz_api_body.cpp). The service calls them before it touches the database.
+#pragma once
+
+#include <cstdint>
+#include <stdexcept>
+#include <string>
+
+#include <nlohmann/json.hpp>
+
+#include "sim/params.h"
+
+namespace metabench::daemon {
+
+class ApiError : public std::runtime_error {
+ public:
+  ApiError(int status, std::string code, const std::string& message)
+      : std::runtime_error(message), status_(status), code_(std::move(code)) {}
+  int status() const { return status_; }
+  const std::string& code() const { return code_; }
+
+ private:
+  int status_;
+  std::string code_;
+};
+
+// A string field of an object body, `fallback` when absent; throws ApiError 400 for a non-string.
+std::string stringField(const nlohmann::json& body, const char* key, const std::string& fallback);
+// An object of numbers (booleans count as 1/0); empty when absent; throws ApiError 400 otherwise.
+sim::ParamValues numberMap(const nlohmann::json& body, const char* key);
+
+// POST /specimens, checked whole: type, model and parameters resolved against the model's specs.
+struct SpecimenRequest {
+  std::string type, model, label, material, printer, batch, notes;
+  sim::ParamValues params;  // every parameter of the model, defaults filled in
+};
+// Throws ApiError 400 (shape) or 422 (unsupported type, bad parameter).
+SpecimenRequest parseSpecimenRequest(const nlohmann::json& body);
+
+// POST /runs, its shape: the method is looked up and the parameters checked by the service.
+struct RunRequest {
+  std::string method;
+  std::int64_t specimen = 0;
+  sim::ParamValues params;
+};
+// Throws ApiError 400.
+RunRequest parseRunRequest(const nlohmann::json& body);
+
+}  // namespace metabench::daemon
