@@ -33,23 +33,18 @@ target_link_libraries(hil_gauge PRIVATE metabench_drivers)
 add_executable(hil_stage hil/hil_stage.cpp)
 target_link_libraries(hil_stage PRIVATE metabench_drivers)
 
-# libFuzzer targets for the protocol parsers (clang only). Each links its parser source compiled with
-# coverage, nothing else. Build and run:
-#   CC=clang CXX=clang++ cmake -S . -B build-fuzz -DMETABENCH_FUZZ=ON && cmake --build build-fuzz --target fuzz_mark10
-#   build-fuzz/tests/fuzz_mark10 -max_total_time=60 tests/drivers/fuzz/corpus/mark10
-option(METABENCH_FUZZ "Build libFuzzer targets for the driver protocol parsers (needs clang)" OFF)
+# libFuzzer targets for the protocol parsers and the Modbus register decoding (clang only, METABENCH_FUZZ;
+# see tests/fuzz/README.md). Each links its parser source compiled with coverage, nothing else.
 if(METABENCH_FUZZ)
-  set(fuzz_sources_mark10 ${PROJECT_SOURCE_DIR}/drivers/mark10/mark10_protocol.cpp)
-  set(fuzz_sources_imada ${PROJECT_SOURCE_DIR}/drivers/imada/imada_protocol.cpp)
-  set(fuzz_sources_zaber ${PROJECT_SOURCE_DIR}/drivers/zaber/zaber_protocol.cpp)
-  set(fuzz_sources_grbl ${PROJECT_SOURCE_DIR}/drivers/grbl/grbl_protocol.cpp)
-  set(fuzz_sources_phidget ${PROJECT_SOURCE_DIR}/drivers/phidget_bridge/phidget_protocol.cpp)
-  foreach(target mark10 imada zaber grbl phidget)
-    add_executable(fuzz_${target} drivers/fuzz/fuzz_${target}.cpp ${fuzz_sources_${target}})
-    target_include_directories(fuzz_${target} PRIVATE ${PROJECT_SOURCE_DIR})
-    target_compile_options(fuzz_${target} PRIVATE -fsanitize=fuzzer,address,undefined)
-    target_link_options(fuzz_${target} PRIVATE -fsanitize=fuzzer,address,undefined)
-  endforeach()
+  metabench_fuzz(mark10 drivers/fuzz/fuzz_mark10.cpp ${PROJECT_SOURCE_DIR}/drivers/mark10/mark10_protocol.cpp)
+  metabench_fuzz(imada drivers/fuzz/fuzz_imada.cpp ${PROJECT_SOURCE_DIR}/drivers/imada/imada_protocol.cpp)
+  metabench_fuzz(zaber drivers/fuzz/fuzz_zaber.cpp ${PROJECT_SOURCE_DIR}/drivers/zaber/zaber_protocol.cpp)
+  metabench_fuzz(grbl drivers/fuzz/fuzz_grbl.cpp ${PROJECT_SOURCE_DIR}/drivers/grbl/grbl_protocol.cpp)
+  metabench_fuzz(phidget drivers/fuzz/fuzz_phidget.cpp
+    ${PROJECT_SOURCE_DIR}/drivers/phidget_bridge/phidget_protocol.cpp)
+  metabench_fuzz(modbus drivers/fuzz/fuzz_modbus.cpp
+    ${PROJECT_SOURCE_DIR}/drivers/modbus_indicator/indicator_protocol.cpp
+    ${PROJECT_SOURCE_DIR}/drivers/oriental_az/az_protocol.cpp)
 endif()
 
 # The bring-up CLI as a child process against the emulators.

@@ -1,0 +1,28 @@
+# libFuzzer targets for the parsers of outside input other than the serial protocols (those are in
+# drivers/tests.cmake): config files, mechanism files, specimen CSVs, API request bodies. See README.md here.
+if(METABENCH_FUZZ)
+  metabench_fuzz(config fuzz/fuzz_config.cpp
+    ${PROJECT_SOURCE_DIR}/config/section.cpp ${PROJECT_SOURCE_DIR}/config/bench_config.cpp)
+  target_link_libraries(fuzz_config PRIVATE tomlplusplus::tomlplusplus)
+
+  metabench_fuzz(mechanism fuzz/fuzz_mechanism.cpp
+    ${PROJECT_SOURCE_DIR}/sim/mechanism/mechanism.cpp
+    ${PROJECT_SOURCE_DIR}/sim/mechanism/constraint_graph.cpp
+    ${PROJECT_SOURCE_DIR}/sim/mechanism/size_bound.cpp)
+  target_link_libraries(fuzz_mechanism PRIVATE Eigen3::Eigen nlohmann_json::nlohmann_json)
+
+  metabench_fuzz(specimen_csv fuzz/fuzz_specimen_csv.cpp ${PROJECT_SOURCE_DIR}/daemon/cli/output.cpp)
+  target_link_libraries(fuzz_specimen_csv PRIVATE nlohmann_json::nlohmann_json CLI11::CLI11)
+
+  metabench_fuzz(api_body fuzz/fuzz_api_body.cpp
+    ${PROJECT_SOURCE_DIR}/daemon/request_body.cpp
+    ${PROJECT_SOURCE_DIR}/sim/params.cpp
+    ${PROJECT_SOURCE_DIR}/sim/spring/spring_model.cpp
+    ${PROJECT_SOURCE_DIR}/sim/spring/curved_beam.cpp
+    ${PROJECT_SOURCE_DIR}/sim/spring/bit_cell.cpp)
+  target_link_libraries(fuzz_api_body PRIVATE nlohmann_json::nlohmann_json)
+endif()
+
+# Regression tests for what the fuzzers found; part of the normal suite.
+metabench_test(test_fuzz_findings LABEL unit SOURCES fuzz/test_fuzz_findings.cpp
+  ${PROJECT_SOURCE_DIR}/daemon/cli/output.cpp LIBS nlohmann_json::nlohmann_json CLI11::CLI11)
