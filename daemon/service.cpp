@@ -49,30 +49,6 @@ nlohmann::json specimenRow(Statement& q) {
           {"created_at", q.text(9)}};
 }
 
-std::string stringField(const nlohmann::json& body, const char* key, const std::string& fallback) {
-  if (!body.contains(key)) return fallback;
-  if (!body[key].is_string())
-    throw ApiError(400, "bad-request", std::string("'") + key + "' must be a string");
-  return body[key].get<std::string>();
-}
-
-sim::ParamValues numberMap(const nlohmann::json& body, const char* key) {
-  sim::ParamValues out;
-  if (!body.contains(key)) return out;
-  if (!body[key].is_object())
-    throw ApiError(400, "bad-request", std::string("'") + key + "' must be an object");
-  for (const auto& [k, v] : body[key].items()) {
-    if (v.is_boolean()) {
-      out[k] = v.get<bool>() ? 1.0 : 0.0;
-    } else if (v.is_number()) {
-      out[k] = v.get<double>();
-    } else {
-      throw ApiError(400, "bad-request", "parameter '" + k + "' must be a number");
-    }
-  }
-  return out;
-}
-
 void insertResults(sqlite3* db, std::int64_t run_id, const std::vector<ResultRow>& rows) {
   Statement ins(db, "INSERT OR REPLACE INTO results(run_id, name, source, value, unit) VALUES(?,?,?,?,?)");
   for (const auto& r : rows) {
@@ -422,24 +398,21 @@ SpecimenInfo Service::loadSpecimen(std::int64_t id) {
 }
 
 nlohmann::json Service::submitRun(const nlohmann::json& body) {
-  if (!body.is_object()) throw ApiError(400, "bad-request", "expected a JSON object");
-  std::string method_name = stringField(body, "method", "");
+  RunRequest req = parseRunRequest(body);
+  const std::string& method_name = req.method;
   const Method* method = findMethod(method_name);
   if (!method) {
     std::string names;
     for (const auto& m : methods()) names += (names.empty() ? "" : ", ") + m->name();
     throw ApiError(422, "unknown-method", "unknown method '" + method_name + "' (known: " + names + ")");
   }
-  if (!body.contains("specimen") || !body["specimen"].is_number_integer()) {
-    throw ApiError(400, "bad-request", "'specimen' must be a specimen id");
-  }
-  SpecimenInfo specimen = loadSpecimen(body["specimen"].get<std::int64_t>());
+  SpecimenInfo specimen = loadSpecimen(req.specimen);
   if (bench_->safety().estopped()) {
     throw ApiError(409, "estop-latched",
                    "the emergency stop is latched (" + bench_->safety().estopReason() +
                        "); nothing was queued. Clear it with `metabench estop --reset` first");
   }
-  sim::ParamValues given = numberMap(body, "params");
+  const sim::ParamValues& given = req.params;
   try {
     sim::resolveParams(method->params(), given);  // an unknown or out-of-range parameter is bad input
   } catch (const sim::ParamError& e) {

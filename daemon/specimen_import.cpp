@@ -7,7 +7,7 @@
 #include <cstdio>
 #include <unordered_map>
 
-#include "daemon/service.h"
+#include "daemon/request_body.h"
 #include "sim/spring/spring_model.h"
 
 namespace metabench::daemon {

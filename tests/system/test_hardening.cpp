@@ -133,8 +133,8 @@ TEST(Hardening, AfterAForceTripTheStageIsRetractedThroughTheSupervisor) {
   auto towards = d.cli("jog 0.5 --json");
   EXPECT_EQ(towards.exit_code, 1) << towards.out;
   EXPECT_NE(towards.out.find("only moves that unload"), std::string::npos) << towards.out;
-  // Too fast is refused.
-  EXPECT_EQ(d.cli("retract --speed 50").exit_code, 1);
+  // Too fast is refused as bad input.
+  EXPECT_EQ(d.cli("retract --speed 50").exit_code, 2);
   // Retract: off the specimen, slowly, supervised.
   auto retracted = d.cli("retract --distance 3 --json");
   ASSERT_EQ(retracted.exit_code, 0) << retracted.out;

@@ -1,0 +1,44 @@
+// Request-body checks shared by the service and the fuzz target.
+#include "daemon/request_body.h"
+
+#include "sim/spring/spring_model.h"
+
+namespace metabench::daemon {
+
+std::string stringField(const nlohmann::json& body, const char* key, const std::string& fallback) {
+  if (!body.contains(key)) return fallback;
+  if (!body[key].is_string())
+    throw ApiError(400, "bad-request", std::string("'") + key + "' must be a string");
+  return body[key].get<std::string>();
+}
+
+sim::ParamValues numberMap(const nlohmann::json& body, const char* key) {
+  sim::ParamValues out;
+  if (!body.contains(key)) return out;
+  if (!body[key].is_object())
+    throw ApiError(400, "bad-request", std::string("'") + key + "' must be an object");
+  for (const auto& [k, v] : body[key].items()) {
+    if (v.is_boolean()) {
+      out[k] = v.get<bool>() ? 1.0 : 0.0;
+    } else if (v.is_number()) {
+      out[k] = v.get<double>();
+    } else {
+      throw ApiError(400, "bad-request", "parameter '" + k + "' must be a number");
+    }
+  }
+  return out;
+}
+
+RunRequest parseRunRequest(const nlohmann::json& body) {
+  if (!body.is_object()) throw ApiError(400, "bad-request", "expected a JSON object");
+  RunRequest r;
+  r.method = stringField(body, "method", "");
+  if (!body.contains("specimen") || !body["specimen"].is_number_integer()) {
+    throw ApiError(400, "bad-request", "'specimen' must be a specimen id");
+  }
+  r.specimen = body["specimen"].get<std::int64_t>();
+  r.params = numberMap(body, "params");
+  return r;
+}
+
+}  // namespace metabench::daemon
