@@ -799,6 +799,21 @@ std::string num(double v) {
 
 }  // namespace
 
+std::unique_lock<std::mutex> Service::claimBench(bool require_estop_clear) {
+  std::unique_lock dev(device_mutex_, std::try_to_lock);
+  {
+    std::lock_guard lock(mutex_);
+    if (!dev || active_run_) throw ApiError(409, "busy", "a run is using the bench; wait for it or abort it");
+  }
+  auto& safety = bench_->safety();
+  if (require_estop_clear && safety.estopped()) {
+    throw ApiError(409, "estop",
+                   "the emergency stop is latched (" + safety.estopReason() +
+                       "); clear it with `metabench estop --reset` first");
+  }
+  return dev;
+}
+
 nlohmann::json Service::runMaintenance(const Plan& plan, const std::string& what) {
   abort_motion_ = false;
   ExecutionResult r = executor_.execute(0, plan, abort_motion_);
@@ -826,17 +841,8 @@ nlohmann::json Service::jog(const nlohmann::json& body) {
                        "] mm/s ([safety] jog_speed_mm_s)");
   }
   if (std::abs(distance) < 1e-4) throw ApiError(422, "bad-parameter", "distance_mm must not be zero");
-  std::unique_lock dev(device_mutex_, std::try_to_lock);
-  {
-    std::lock_guard lock(mutex_);
-    if (!dev || active_run_) throw ApiError(409, "busy", "a run is using the bench; wait for it or abort it");
-  }
+  std::unique_lock dev = claimBench(true);
   auto& safety = bench_->safety();
-  if (safety.estopped()) {
-    throw ApiError(409, "estop",
-                   "the emergency stop is latched (" + safety.estopReason() +
-                       "); clear it with `metabench estop --reset` first");
-  }
   LiveReading now = readNow();
   double cap = bench_->gauge().capacityN();
   bool loaded = now.overload || std::abs(now.force_n) > cfg.jog_force_n;
@@ -896,12 +902,7 @@ nlohmann::json Service::retract(const nlohmann::json& body) {
   if (!(distance > 0)) throw ApiError(422, "bad-parameter", "distance_mm must be positive");
   LiveReading now;
   {
-    std::unique_lock dev(device_mutex_, std::try_to_lock);
-    {
-      std::lock_guard lock(mutex_);
-      if (!dev || active_run_)
-        throw ApiError(409, "busy", "a run is using the bench; wait for it or abort it");
-    }
+    std::unique_lock dev = claimBench(false);
     now = readNow();
   }
   bool loaded = now.overload || std::abs(now.force_n) > cfg.jog_force_n;
@@ -920,17 +921,8 @@ nlohmann::json Service::retract(const nlohmann::json& body) {
 
 nlohmann::json Service::home() {
   const auto& cfg = bench_->config().safety;
-  std::unique_lock dev(device_mutex_, std::try_to_lock);
-  {
-    std::lock_guard lock(mutex_);
-    if (!dev || active_run_) throw ApiError(409, "busy", "a run is using the bench; wait for it or abort it");
-  }
+  std::unique_lock dev = claimBench(true);
   auto& safety = bench_->safety();
-  if (safety.estopped()) {
-    throw ApiError(409, "estop",
-                   "the emergency stop is latched (" + safety.estopReason() +
-                       "); clear it with `metabench estop --reset` first");
-  }
   LiveReading now = readNow();
   if (now.overload || std::abs(now.force_n) > cfg.jog_force_n) {
     throw ApiError(409, "loaded",

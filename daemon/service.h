@@ -112,6 +112,9 @@ class Service {
   // A fresh reading under the device lock (held by the caller); throws ApiError 503 when a device fails.
   LiveReading readNow();
   nlohmann::json runMaintenance(const Plan& plan, const std::string& what);
+  // The device lock for a recovery move: 409 while a run holds the bench (or, if asked, the e-stop is
+  // latched).
+  std::unique_lock<std::mutex> claimBench(bool require_estop_clear);
   // Why a run may not start now (empty when it may): e-stop latched, a device faulted, a loaded specimen
   // (|force| near max_force_n; 0 skips that check).
   std::string notReadyReason(double max_force_n, bool check_devices);

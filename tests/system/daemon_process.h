@@ -1,9 +1,14 @@
 // Test helper: runs metabenchd as a child process on a free loopback port, and runs the metabench CLI.
 #pragma once
 
+#include <arpa/inet.h>
+#include <netinet/in.h>
 #include <signal.h>
+#include <sys/socket.h>
 #include <sys/wait.h>
 #include <unistd.h>
+
+#include <sqlite3.h>
 
 #include <chrono>
 #include <cstdio>
@@ -34,6 +39,60 @@ inline std::string readFile(const std::filesystem::path& path) {
   std::stringstream s;
   s << in.rdbuf();
   return s.str();
+}
+
+// The simulated bench's config in `time` ("simulated" or "real"), with `extra` appended.
+inline std::string simConfig(const std::string& time = "simulated", const std::string& extra = "") {
+  std::string text = readFile(std::string(METABENCH_SOURCE_DIR) + "/config/bench.sim.toml");
+  auto pos = text.find("time = \"real\"");
+  text.replace(pos, 13, "time = \"" + time + "\"");
+  return text + extra;
+}
+
+// The token a daemon wrote, without its newline.
+inline std::string readToken(const std::filesystem::path& file) {
+  std::string t = readFile(file);
+  t.erase(t.find_last_not_of("\n") + 1);
+  return t;
+}
+
+// One value from the database, read-only (-1 / empty when there is none).
+inline std::int64_t scalar(const std::string& db_path, const std::string& sql) {
+  sqlite3* db = nullptr;
+  sqlite3_open_v2(db_path.c_str(), &db, SQLITE_OPEN_READONLY, nullptr);
+  sqlite3_stmt* st = nullptr;
+  sqlite3_prepare_v2(db, sql.c_str(), -1, &st, nullptr);
+  std::int64_t v = -1;
+  if (st && sqlite3_step(st) == SQLITE_ROW) v = sqlite3_column_int64(st, 0);
+  sqlite3_finalize(st);
+  sqlite3_close(db);
+  return v;
+}
+
+inline std::string text(const std::string& db_path, const std::string& sql) {
+  sqlite3* db = nullptr;
+  sqlite3_open_v2(db_path.c_str(), &db, SQLITE_OPEN_READONLY, nullptr);
+  sqlite3_stmt* st = nullptr;
+  sqlite3_prepare_v2(db, sql.c_str(), -1, &st, nullptr);
+  std::string v;
+  if (st && sqlite3_step(st) == SQLITE_ROW) v = reinterpret_cast<const char*>(sqlite3_column_text(st, 0));
+  sqlite3_finalize(st);
+  sqlite3_close(db);
+  return v;
+}
+
+// A TCP connection to 127.0.0.1:port, or -1.
+inline int connectLoopback(int port) {
+  int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in addr{};
+  addr.sin_family = AF_INET;
+  addr.sin_port = htons(static_cast<std::uint16_t>(port));
+  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  if (::connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr) != 0) {
+    ::close(fd);
+    return -1;
+  }
+  return fd;
 }
 
 struct CommandResult {

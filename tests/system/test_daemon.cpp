@@ -12,18 +12,14 @@
 
 using metabench::testing::DaemonProcess;
 using metabench::testing::readFile;
+using metabench::testing::scalar;
+using metabench::testing::simConfig;
 using metabench::testing::tempDir;
+using metabench::testing::text;
 using metabench::testing::writeFile;
 using nlohmann::json;
 
 namespace {
-
-std::string simConfig(const std::string& time = "simulated", const std::string& extra_world = "") {
-  std::string text = readFile(std::string(METABENCH_SOURCE_DIR) + "/config/bench.sim.toml");
-  auto pos = text.find("time = \"real\"");
-  text.replace(pos, 13, "time = \"" + time + "\"");
-  return text + extra_world;
-}
 
 struct Api {
   httplib::Client http;
@@ -46,30 +42,6 @@ struct Api {
     return {r->status, json::parse(r->body, nullptr, false)};
   }
 };
-
-std::int64_t scalar(const std::string& db_path, const std::string& sql) {
-  sqlite3* db = nullptr;
-  sqlite3_open_v2(db_path.c_str(), &db, SQLITE_OPEN_READONLY, nullptr);
-  sqlite3_stmt* st = nullptr;
-  sqlite3_prepare_v2(db, sql.c_str(), -1, &st, nullptr);
-  std::int64_t v = -1;
-  if (st && sqlite3_step(st) == SQLITE_ROW) v = sqlite3_column_int64(st, 0);
-  sqlite3_finalize(st);
-  sqlite3_close(db);
-  return v;
-}
-
-std::string text(const std::string& db_path, const std::string& sql) {
-  sqlite3* db = nullptr;
-  sqlite3_open_v2(db_path.c_str(), &db, SQLITE_OPEN_READONLY, nullptr);
-  sqlite3_stmt* st = nullptr;
-  sqlite3_prepare_v2(db, sql.c_str(), -1, &st, nullptr);
-  std::string v;
-  if (st && sqlite3_step(st) == SQLITE_ROW) v = reinterpret_cast<const char*>(sqlite3_column_text(st, 0));
-  sqlite3_finalize(st);
-  sqlite3_close(db);
-  return v;
-}
 
 }  // namespace
 

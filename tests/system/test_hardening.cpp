@@ -2,48 +2,21 @@
 // through the supervisor, and an API that answers e-stop and status whatever other clients do.
 #include <gtest/gtest.h>
 
-#include <arpa/inet.h>
-#include <netinet/in.h>
-#include <sys/socket.h>
-
-#include <sqlite3.h>
-
 #include <httplib.h>
 #include <nlohmann/json.hpp>
 
 #include "tests/system/daemon_process.h"
 
+using metabench::testing::connectLoopback;
 using metabench::testing::DaemonProcess;
 using metabench::testing::readFile;
+using metabench::testing::readToken;
+using metabench::testing::simConfig;
 using metabench::testing::tempDir;
 using metabench::testing::writeFile;
 using nlohmann::json;
 
 namespace {
-
-std::string simBench(const std::string& extra = "") {
-  std::string text = readFile(std::string(METABENCH_SOURCE_DIR) + "/config/bench.sim.toml");
-  text.replace(text.find("time = \"real\""), 13, "time = \"simulated\"");
-  return text + extra;
-}
-
-std::string tokenOf(const std::filesystem::path& file) {
-  std::string t = readFile(file);
-  return t.substr(0, t.find_last_not_of("\n") + 1);
-}
-
-int connectTo(int port) {
-  int fd = ::socket(AF_INET, SOCK_STREAM, 0);
-  sockaddr_in addr{};
-  addr.sin_family = AF_INET;
-  addr.sin_port = htons(static_cast<std::uint16_t>(port));
-  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  if (::connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr) != 0) {
-    ::close(fd);
-    return -1;
-  }
-  return fd;
-}
 
 double seconds(std::chrono::steady_clock::time_point since) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - since).count();
@@ -53,10 +26,10 @@ double seconds(std::chrono::steady_clock::time_point since) {
 
 TEST(Hardening, ASecondDaemonOnTheSamePortIsRefusedAndTheFirstKeepsWorking) {
   auto dir = tempDir("two-ports");
-  writeFile(dir / "bench.toml", simBench());
+  writeFile(dir / "bench.toml", simConfig());
   DaemonProcess first(dir, (dir / "bench.toml").string(), (dir / "a.db").string());
   ASSERT_TRUE(first.running()) << first.stderrText();
-  std::string token = tokenOf(dir / "a.db.token");
+  std::string token = readToken(dir / "a.db.token");
   auto listen = "127.0.0.1:" + std::to_string(first.port());
   DaemonProcess second(dir, (dir / "bench.toml").string(), (dir / "b.db").string(), {"--listen", listen});
   EXPECT_FALSE(second.running());
@@ -75,11 +48,11 @@ TEST(Hardening, ASecondDaemonOnTheSamePortIsRefusedAndTheFirstKeepsWorking) {
 
 TEST(Hardening, ASecondDaemonOnTheSameDatabaseIsRefusedAndTouchesNothing) {
   auto dir = tempDir("two-dbs");
-  writeFile(dir / "bench.toml", simBench());
+  writeFile(dir / "bench.toml", simConfig());
   std::string db = (dir / "bench.db").string();
   DaemonProcess first(dir, (dir / "bench.toml").string(), db);
   ASSERT_TRUE(first.running()) << first.stderrText();
-  std::string token = tokenOf(dir / "bench.db.token");
+  std::string token = readToken(dir / "bench.db.token");
   auto add = first.cli("specimen add --type bistable_spring --json");
   ASSERT_EQ(add.exit_code, 0) << add.out;
   auto id = json::parse(add.out)["id"].get<int>();
@@ -92,7 +65,7 @@ TEST(Hardening, ASecondDaemonOnTheSameDatabaseIsRefusedAndTouchesNothing) {
   EXPECT_EQ(second.exitCode(), 3);
   EXPECT_NE(second.stderrText().find("in use by another metabenchd"), std::string::npos)
       << second.stderrText();
-  EXPECT_EQ(tokenOf(dir / "bench.db.token"), token) << "the running daemon's token is untouched";
+  EXPECT_EQ(readToken(dir / "bench.db.token"), token) << "the running daemon's token is untouched";
   // The first daemon's run is not marked interrupted; it completes.
   auto waited = first.cli("show " + std::to_string(run) + " --json");
   for (int i = 0; i < 200 && json::parse(waited.out)["state"] == "running"; ++i) {
@@ -108,7 +81,7 @@ TEST(Hardening, AfterAForceTripTheStageIsRetractedThroughTheSupervisor) {
   auto dir = tempDir("recover");
   // The printed part is three times as stiff as its design: the run's limit (twice the predicted peak)
   // trips with the stage pressed into it.
-  std::string text = simBench();
+  std::string text = simConfig();
   text.replace(text.find("youngs_modulus_factor = 1.15"), 28, "youngs_modulus_factor = 3.00");
   writeFile(dir / "bench.toml", text);
   DaemonProcess d(dir, (dir / "bench.toml").string(), (dir / "bench.db").string());
@@ -154,14 +127,14 @@ TEST(Hardening, AfterAForceTripTheStageIsRetractedThroughTheSupervisor) {
 
 TEST(Hardening, EstopAndStatusAnswerDespiteIdleAndHalfSentConnections) {
   auto dir = tempDir("starve");
-  writeFile(dir / "bench.toml", simBench());
+  writeFile(dir / "bench.toml", simConfig());
   DaemonProcess d(dir, (dir / "bench.toml").string(), (dir / "bench.db").string());
   ASSERT_TRUE(d.running()) << d.stderrText();
-  std::string token = tokenOf(dir / "bench.db.token");
+  std::string token = readToken(dir / "bench.db.token");
   std::vector<int> held;
-  for (int i = 0; i < 32; ++i) held.push_back(connectTo(d.port()));  // idle
-  for (int i = 0; i < 100; ++i) {                                    // half-sent requests
-    int fd = connectTo(d.port());
+  for (int i = 0; i < 32; ++i) held.push_back(connectLoopback(d.port()));  // idle
+  for (int i = 0; i < 100; ++i) {                                          // half-sent requests
+    int fd = connectLoopback(d.port());
     std::string partial = "POST /api/v1/runs HTTP/1.1\r\nHost: x\r\nContent-Length: 100\r\n\r\n{\"meth";
     ASSERT_EQ(::send(fd, partial.data(), partial.size(), 0), static_cast<ssize_t>(partial.size()));
     held.push_back(fd);

@@ -15,41 +15,19 @@
 using metabench::testing::CommandResult;
 using metabench::testing::DaemonProcess;
 using metabench::testing::readFile;
+using metabench::testing::readToken;
+using metabench::testing::scalar;
+using metabench::testing::simConfig;
 using metabench::testing::tempDir;
 using metabench::testing::writeFile;
 using nlohmann::json;
 
 namespace {
 
-std::string simConfig(const std::string& time = "simulated") {
-  std::string text = readFile(std::string(METABENCH_SOURCE_DIR) + "/config/bench.sim.toml");
-  auto pos = text.find("time = \"real\"");
-  text.replace(pos, 13, "time = \"" + time + "\"");
-  return text;
-}
-
 std::string replaced(std::string text, const std::string& from, const std::string& to) {
   auto pos = text.find(from);
   if (pos == std::string::npos) throw std::runtime_error("no '" + from + "' in the config");
   return text.replace(pos, from.size(), to);
-}
-
-std::int64_t scalar(const std::string& db_path, const std::string& sql) {
-  sqlite3* db = nullptr;
-  sqlite3_open_v2(db_path.c_str(), &db, SQLITE_OPEN_READONLY, nullptr);
-  sqlite3_stmt* st = nullptr;
-  sqlite3_prepare_v2(db, sql.c_str(), -1, &st, nullptr);
-  std::int64_t v = -1;
-  if (st && sqlite3_step(st) == SQLITE_ROW) v = sqlite3_column_int64(st, 0);
-  sqlite3_finalize(st);
-  sqlite3_close(db);
-  return v;
-}
-
-std::string token(const std::filesystem::path& file) {
-  std::string t = readFile(file);
-  t.erase(t.find_last_not_of("\n") + 1);
-  return t;
 }
 
 struct Reply {
@@ -71,7 +49,7 @@ struct Api {
   Api(int port, const std::filesystem::path& token_file) : http("127.0.0.1", port) {
     http.set_read_timeout(120, 0);
     http.set_write_timeout(120, 0);
-    bearer = "Bearer " + token(token_file);
+    bearer = "Bearer " + readToken(token_file);
   }
   static Reply reply(const httplib::Result& r) {
     Reply out;
