@@ -167,30 +167,24 @@ std::optional<Trip> SafetySupervisor::check(const drivers::ForceSample& force, d
   // Hot path: compare first, build strings only when tripping.
   const RunLimits& l = limits_;  // written only between runs (arm), read only by the sampler during one
   Trip trip;
-  if (l.recovery_ceiling_n > 0) {
-    // Recovery off a loaded specimen: the force may start above the run limits; it must not rise.
-    if (std::abs(force.force_n) > l.recovery_ceiling_n) {
-      trip = {"force-limit", "force " + fmt(force.force_n) + " N rose above " + fmt(l.recovery_ceiling_n) +
-                                 " N during a recovery move"};
-    } else if (position_mm < l.min_position_mm - 1e-6 || position_mm > l.max_position_mm + 1e-6) {
-      trip = {"travel-limit", "position " + fmt(position_mm) + " mm left the recovery move's window [" +
-                                  fmt(l.min_position_mm) + ", " + fmt(l.max_position_mm) + "] mm"};
-    } else if (estopped_.load(std::memory_order_relaxed)) {
-      stage_.stop();
-      return Trip{"estop", estopReason(), 0};
-    } else {
-      return std::nullopt;
-    }
-  } else if (age_s * 1e3 > config_.max_reading_age_ms) {
+  const bool recovery = l.recovery_ceiling_n > 0;
+  const bool outside = position_mm < l.min_position_mm - 1e-6 || position_mm > l.max_position_mm + 1e-6;
+  if (recovery && std::abs(force.force_n) > l.recovery_ceiling_n) {
+    // Recovery off a loaded specimen: the force may start above the run limits (stale-reading and overload
+    // included, the gauge is saturated); it must not rise.
+    trip = {"force-limit", "force " + fmt(force.force_n) + " N rose above " + fmt(l.recovery_ceiling_n) +
+                               " N during a recovery move"};
+  } else if (!recovery && age_s * 1e3 > config_.max_reading_age_ms) {
     trip = {"stale-reading", "gauge '" + gauge_.name() + "' reading is " + fmt(age_s * 1e3) +
                                  " ms old when checked (limit " + fmt(config_.max_reading_age_ms) + " ms)"};
-  } else if (force.overload) {
+  } else if (!recovery && force.overload) {
     trip = {"overload", "gauge '" + gauge_.name() + "' reports overload at " + fmt(force.force_n) + " N"};
-  } else if (std::abs(force.force_n) > l.max_force_n) {
+  } else if (!recovery && std::abs(force.force_n) > l.max_force_n) {
     trip = {"force-limit",
             "force " + fmt(force.force_n) + " N exceeds max_force_n " + fmt(l.max_force_n) + " N"};
-  } else if (position_mm < l.min_position_mm - 1e-6 || position_mm > l.max_position_mm + 1e-6) {
-    trip = {"travel-limit", "position " + fmt(position_mm) + " mm is outside the run's travel window [" +
+  } else if (outside) {
+    trip = {"travel-limit", "position " + fmt(position_mm) + " mm is outside the " +
+                                (recovery ? "recovery move's" : "run's") + " travel window [" +
                                 fmt(l.min_position_mm) + ", " + fmt(l.max_position_mm) + "] mm"};
   } else if (estopped_.load(std::memory_order_relaxed)) {
     stage_.stop();
