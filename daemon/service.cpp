@@ -116,6 +116,7 @@ Service::Service(std::unique_ptr<Bench> bench, std::unique_ptr<Storage> storage)
   bus_.subscribe(&storage_subscriber_);
   bus_.subscribe(&live_);
   for (auto id : storage_->recoveredRuns()) spdlog::warn("storage: run {} was interrupted by a restart", id);
+  requeueStoredRuns();
   worker_ = std::thread([this] { workerLoop(); });
   monitor_ = std::thread([this] { monitorLoop(); });
 }
@@ -132,6 +133,42 @@ Service::~Service() {
   if (worker_.joinable()) worker_.join();
   if (monitor_.joinable()) monitor_.join();
   if (!storage_->flush(10.0)) spdlog::error("storage: stopping with unwritten data: {}", storage_->fault());
+}
+
+void Service::requeueStoredRuns() {
+  struct Stored {
+    std::int64_t id = 0, specimen = 0;
+    std::string method;
+    nlohmann::json params;
+  };
+  auto stored = storage_->read([](sqlite3* db) {
+    std::vector<Stored> out;
+    Statement q(db,
+                "SELECT id, specimen_id, method, method_params FROM runs WHERE state='queued' ORDER BY id");
+    while (q.step())
+      out.push_back(
+          {q.integer(0), q.integer(1), q.text(2), nlohmann::json::parse(q.text(3), nullptr, false)});
+    return out;
+  });
+  for (auto& r : stored) {
+    try {
+      const Method* method = findMethod(r.method);
+      if (!method) throw MethodError("method '" + r.method + "' is not known to this metabench");
+      if (!r.params.is_object()) throw MethodError("its stored parameters cannot be read");
+      sim::ParamValues given;
+      for (const auto& [k, v] : r.params.items())
+        if (v.is_number()) given[k] = v.get<double>();
+      SpecimenInfo specimen = loadSpecimen(r.specimen);
+      // Planned again against this bench: its config may have changed while the daemon was down.
+      Prepared prepared = method->prepare(specimen, given, *bench_);
+      queue_.push_back(Job{r.id, method, std::move(specimen), std::move(prepared)});
+      spdlog::info("run {} is queued again after the restart", r.id);
+    } catch (const std::exception& e) {
+      spdlog::warn("run {} cannot be queued again: {}", r.id, e.what());
+      transition(r.id, RunEvent::kFail,
+                 std::string("could not be planned again after a restart: ") + e.what());
+    }
+  }
 }
 
 void Service::monitorLoop() {

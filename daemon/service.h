@@ -108,6 +108,8 @@ class Service {
   nlohmann::json request(std::function<nlohmann::json(sqlite3*)> work);
   void workerLoop();
   void monitorLoop();
+  // At start: runs the database still holds as queued are planned again and queued in their order.
+  void requeueStoredRuns();
   void execute(Job& job);
   // A fresh reading under the device lock (held by the caller); throws ApiError 503 when a device fails.
   LiveReading readNow();

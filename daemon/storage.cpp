@@ -14,6 +14,7 @@
 
 #include <spdlog/spdlog.h>
 
+#include "daemon/run_state.h"
 #include "daemon/schema.sql.h"
 
 namespace metabench::daemon {
@@ -242,15 +243,22 @@ Storage::Storage(const std::string& path, StorageOptions options) : path_(path),
                    std::to_string(kSchemaVersion) + "')")
                       .c_str());
     {
-      Statement find(writer_, "SELECT id FROM runs WHERE state IN ('running', 'queued') ORDER BY id");
-      while (find.step()) recovered_.push_back(find.integer(0));
-      exec(writer_,
-           "UPDATE runs SET state='interrupted', error=CASE WHEN state='running' THEN "
-           "'the daemon stopped while the run was in progress' ELSE 'the daemon stopped before the run "
-           "started' "
-           "END, ended_at=strftime('%Y-%m-%dT%H:%M:%fZ','now'), "
-           "sample_count=(SELECT count(*) FROM samples WHERE samples.run_id=runs.id) "
-           "WHERE state IN ('running', 'queued')");
+      // A run that was running when the daemon died is interrupted, through the transition table; queued
+      // runs stay queued (the service re-plans and queues them again).
+      Statement find(writer_, "SELECT id, state FROM runs WHERE state='running' ORDER BY id");
+      Statement mark(writer_,
+                     "UPDATE runs SET state=?, error='the daemon stopped while the run was in progress', "
+                     "ended_at=strftime('%Y-%m-%dT%H:%M:%fZ','now'), "
+                     "sample_count=(SELECT count(*) FROM samples WHERE samples.run_id=runs.id) WHERE id=?");
+      while (find.step()) {
+        auto from = parseRunState(find.text(1));
+        auto to = from ? nextRunState(*from, RunEvent::kRecover) : std::nullopt;
+        if (!to) continue;
+        mark.bind(1, std::string(runStateName(*to))).bind(2, find.integer(0));
+        mark.step();
+        mark.reset();
+        recovered_.push_back(find.integer(0));
+      }
     }
     exec(writer_, "COMMIT");
     reader_ = openDb(path, false);

@@ -162,3 +162,45 @@ TEST(Hardening, EstopAndStatusAnswerDespiteIdleAndHalfSentConnections) {
   EXPECT_TRUE(json::parse(cli.out)["estop"]["latched"].get<bool>());
   for (int fd : held) ::close(fd);
 }
+
+TEST(Hardening, QueuedRunsSurviveARestartAndRunAfterIt) {
+  auto dir = tempDir("requeue");
+  writeFile(dir / "bench.toml", simConfig());
+  std::string db = (dir / "bench.db").string();
+  std::vector<int> runs;
+  {
+    DaemonProcess d(dir, (dir / "bench.toml").string(), db);
+    ASSERT_TRUE(d.running()) << d.stderrText();
+    auto add = d.cli("specimen add --type bistable_spring --json");
+    auto id = std::to_string(json::parse(add.out)["id"].get<int>());
+    // A slow first run (a few seconds of wall time even in simulated time), two behind it.
+    for (const char* speed : {"0.002", "1", "1"}) {
+      auto queued = d.cli("run spring --specimen " + id + " --set speed_mm_s=" + speed + " --json");
+      ASSERT_EQ(queued.exit_code, 0) << queued.out;
+      runs.push_back(json::parse(queued.out)["id"].get<int>());
+    }
+    for (int i = 0; i < 400; ++i) {
+      auto s = json::parse(d.cli("status --json").out);
+      if (s["active_run"] == runs[0] && s["queued"] == 2) break;
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    }
+    d.stop(SIGKILL);
+  }
+  DaemonProcess again(dir, (dir / "bench.toml").string(), db);
+  ASSERT_TRUE(again.running()) << again.stderrText();
+  auto first = json::parse(again.cli("show " + std::to_string(runs[0]) + " --json").out);
+  EXPECT_EQ(first["state"], "interrupted");
+  // The two queued runs were queued again, in order, and complete.
+  for (int r : {runs[1], runs[2]}) {
+    json run;
+    for (int i = 0; i < 600; ++i) {
+      run = json::parse(again.cli("show " + std::to_string(r) + " --json").out);
+      if (run["state"] != "queued" && run["state"] != "running") break;
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    }
+    EXPECT_EQ(run["state"], "completed") << run.dump();
+  }
+  auto a = json::parse(again.cli("show " + std::to_string(runs[1]) + " --json").out);
+  auto b = json::parse(again.cli("show " + std::to_string(runs[2]) + " --json").out);
+  EXPECT_LT(a["started_at"].get<std::string>(), b["started_at"].get<std::string>());
+}

@@ -136,7 +136,7 @@ TEST(Storage, JobsSeeEverySampleSubmittedBeforeThem) {
   EXPECT_EQ(seen.get<int>(), 500);
 }
 
-TEST(Storage, ReopeningMarksUnfinishedRunsInterrupted) {
+TEST(Storage, ReopeningMarksRunningRunsInterruptedAndKeepsTheQueue) {
   auto path = tempDb("recover.db");
   {
     Storage s(path);
@@ -148,8 +148,9 @@ TEST(Storage, ReopeningMarksUnfinishedRunsInterrupted) {
     s.flush();
   }
   Storage again(path);
-  EXPECT_EQ(again.recoveredRuns(), (std::vector<std::int64_t>{1, 2}));
-  EXPECT_EQ(scalar(again, "SELECT count(*) FROM runs WHERE state='interrupted'"), 2);
+  EXPECT_EQ(again.recoveredRuns(), (std::vector<std::int64_t>{1}));
+  EXPECT_EQ(scalar(again, "SELECT count(*) FROM runs WHERE state='interrupted'"), 1);
+  EXPECT_EQ(scalar(again, "SELECT state='queued' FROM runs WHERE id=2"), 1) << "queued runs stay queued";
   EXPECT_EQ(scalar(again, "SELECT sample_count FROM runs WHERE id=1"), 1);
   EXPECT_EQ(scalar(again, "SELECT count(*) FROM runs WHERE state='completed'"), 1);
 }
