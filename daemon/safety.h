@@ -94,7 +94,7 @@ class SafetySupervisor {
   // `age_s` is how old the reading is on the bench clock when checked; older than max_reading_age_ms trips.
   std::optional<Trip> check(const drivers::ForceSample& force, double position_mm,
                             std::chrono::steady_clock::time_point read_time, double age_s = 0);
-  // Records the newest reading for status() (called by check() and by the idle monitor).
+  // Records the newest reading for status() (the sampler calls it once per chunk, the idle monitor per read).
   void observe(const drivers::ForceSample& force, const drivers::StageStatus& stage) noexcept;
   LiveReading live() const;
   // A device error during a run: stop and latch.

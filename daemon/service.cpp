@@ -581,7 +581,7 @@ void Service::execute(Job& job) {
   if (job.method && bench_->world()) job.method->mount(job.specimen, job.prepared, *bench_);
   try {
     readNow();
-  } catch (const ApiError& e) {
+  } catch (const ApiError&) {
     // Not fatal here: the executor's first reading fails the same way and marks the device.
   }
   if (std::string why = notReadyReason(job.prepared.plan.limits.max_force_n, true); !why.empty()) {
@@ -818,13 +818,9 @@ double numberField(const nlohmann::json& body, const char* key, std::optional<do
   return body[key].get<double>();
 }
 
-void onlyKeys(const nlohmann::json& body, std::initializer_list<const char*> keys) {
+// Keys are checked where the request is parsed (the API's route table); only the shape is checked here.
+void requireObject(const nlohmann::json& body) {
   if (!body.is_object()) throw ApiError(400, "bad-request", "expected a JSON object");
-  for (const auto& [k, v] : body.items()) {
-    bool known = false;
-    for (const char* key : keys) known = known || k == key;
-    if (!known) throw ApiError(400, "bad-request", "unknown key '" + k + "'");
-  }
 }
 
 std::string num(double v) {
@@ -868,7 +864,7 @@ nlohmann::json Service::runMaintenance(const Plan& plan, const std::string& what
 }
 
 nlohmann::json Service::jog(const nlohmann::json& body) {
-  onlyKeys(body, {"distance_mm", "speed_mm_s"});
+  requireObject(body);
   const auto& cfg = bench_->config().safety;
   double distance = numberField(body, "distance_mm", std::nullopt);
   double speed = numberField(body, "speed_mm_s", cfg.jog_speed_mm_s);
@@ -933,7 +929,7 @@ nlohmann::json Service::jog(const nlohmann::json& body) {
 }
 
 nlohmann::json Service::retract(const nlohmann::json& body) {
-  onlyKeys(body, {"distance_mm", "speed_mm_s"});
+  requireObject(body);
   const auto& cfg = bench_->config().safety;
   double distance = numberField(body, "distance_mm", 5.0);
   if (!(distance > 0)) throw ApiError(422, "bad-parameter", "distance_mm must be positive");

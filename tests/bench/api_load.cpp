@@ -22,6 +22,8 @@
 
 #include <httplib.h>
 
+#include "tests/system/loopback.h"
+
 namespace {
 
 std::string readFile(const std::filesystem::path& p) {
@@ -29,19 +31,6 @@ std::string readFile(const std::filesystem::path& p) {
   std::stringstream s;
   s << in.rdbuf();
   return s.str();
-}
-
-int connectTo(int port) {
-  int fd = ::socket(AF_INET, SOCK_STREAM, 0);
-  sockaddr_in addr{};
-  addr.sin_family = AF_INET;
-  addr.sin_port = htons(static_cast<std::uint16_t>(port));
-  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  if (::connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr) != 0) {
-    ::close(fd);
-    return -1;
-  }
-  return fd;
 }
 
 void summary(const char* what, std::vector<double> ms) {
@@ -85,9 +74,9 @@ int main(int argc, char** argv) {
   token.erase(token.find_last_not_of('\n') + 1);
 
   std::vector<int> held;
-  for (int i = 0; i < idle; ++i) held.push_back(connectTo(port));
+  for (int i = 0; i < idle; ++i) held.push_back(metabench::testing::connectLoopback(port));
   for (int i = 0; i < half; ++i) {
-    int fd = connectTo(port);
+    int fd = metabench::testing::connectLoopback(port);
     std::string partial = "POST /api/v1/runs HTTP/1.1\r\nHost: x\r\nContent-Length: 100\r\n\r\n{\"meth";
     if (fd >= 0) (void)::send(fd, partial.data(), partial.size(), 0);
     held.push_back(fd);
@@ -103,7 +92,7 @@ int main(int argc, char** argv) {
         char probe;
         if (fd < 0 || ::recv(fd, &probe, 1, MSG_PEEK | MSG_DONTWAIT) == 0) {
           if (fd >= 0) ::close(fd);
-          fd = connectTo(port);
+          fd = metabench::testing::connectLoopback(port);
         }
       }
     }
@@ -117,14 +106,7 @@ int main(int argc, char** argv) {
       std::fprintf(stderr, "request failed at trial %d\n", t);
       break;
     }
-    auto t3 = std::chrono::steady_clock::now();
     http.Post("/api/v1/estop/reset", auth, "{}", "application/json");
-    auto t4 = std::chrono::steady_clock::now();
-    if (std::getenv("DEBUG_LOAD"))
-      std::fprintf(stderr, "trial %d: status %.1f estop %.1f reset %.1f ms\n", t,
-                   std::chrono::duration<double, std::milli>(t1 - t0).count(),
-                   std::chrono::duration<double, std::milli>(t2 - t1).count(),
-                   std::chrono::duration<double, std::milli>(t4 - t3).count());
     status_ms.push_back(std::chrono::duration<double, std::milli>(t1 - t0).count());
     estop_ms.push_back(std::chrono::duration<double, std::milli>(t2 - t1).count());
   }

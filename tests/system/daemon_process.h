@@ -1,10 +1,7 @@
 // Test helper: runs metabenchd as a child process on a free loopback port, and runs the metabench CLI.
 #pragma once
 
-#include <arpa/inet.h>
-#include <netinet/in.h>
 #include <signal.h>
-#include <sys/socket.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -19,6 +16,8 @@
 #include <string>
 #include <thread>
 #include <vector>
+
+#include "tests/system/loopback.h"
 
 namespace metabench::testing {
 
@@ -79,20 +78,6 @@ inline std::string text(const std::string& db_path, const std::string& sql) {
   sqlite3_finalize(st);
   sqlite3_close(db);
   return v;
-}
-
-// A TCP connection to 127.0.0.1:port, or -1.
-inline int connectLoopback(int port) {
-  int fd = ::socket(AF_INET, SOCK_STREAM, 0);
-  sockaddr_in addr{};
-  addr.sin_family = AF_INET;
-  addr.sin_port = htons(static_cast<std::uint16_t>(port));
-  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  if (::connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr) != 0) {
-    ::close(fd);
-    return -1;
-  }
-  return fd;
 }
 
 struct CommandResult {
