@@ -13,6 +13,7 @@ add_library(metabench_daemon
   storage.cpp
   methods/methods.cpp
   methods/spring_method.cpp
+  methods/virtual_specimen.cpp
 )
 target_include_directories(metabench_daemon PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(metabench_daemon PUBLIC metabench_drivers metabench_analysis metabench_sim metabench_config

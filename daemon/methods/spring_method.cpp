@@ -6,7 +6,7 @@
 #include <sstream>
 
 #include "analysis/spring/spring_features.h"
-#include "sim/spring/virtual_spring.h"
+#include "daemon/methods/virtual_specimen.h"
 
 namespace metabench::daemon {
 
@@ -72,25 +72,6 @@ nlohmann::json predictionJson(const analysis::SpringPrediction& p) {
             {"valley_mm", k.valley_mm},
             {"valley_n", k.valley_n},
             {"return_unstable_mm", k.return_unstable_mm}}}};
-}
-
-// The batch's deviations from [world], then this print's own scatter around them.
-sim::SpringDeviation virtualDeviations(const WorldSettings& w, std::int64_t specimen_id) {
-  sim::SpringDeviation d;
-  d.youngs_factor = w.youngs_modulus_factor;
-  d.thickness_factor = w.thickness_factor;
-  d.hysteresis_eta = w.hysteresis;
-  d.viscous_n_s_per_mm = w.damping_n_s_per_mm;
-  return sim::scatterSpringDeviation(d, w.seed, specimen_id, w.specimen_scatter_pct);
-}
-
-std::shared_ptr<sim::VirtualSpring> virtualSpecimen(const SpecimenInfo& specimen, const WorldSettings& w) {
-  try {
-    return std::make_shared<sim::VirtualSpring>(specimen.model.empty() ? "bit-cell" : specimen.model,
-                                                specimen.params, virtualDeviations(w, specimen.id));
-  } catch (const sim::ParamError& e) {
-    throw MethodError(std::string("virtual specimen: ") + e.what());
-  }
 }
 
 }  // namespace
@@ -246,7 +227,7 @@ Prepared SpringMethod::prepare(const SpecimenInfo& specimen, const sim::ParamVal
   if (bench.world()) {
     // The hidden truth along the path this plan will take: hysteresis makes the return depend on where the
     // push turned, so the virtual specimen's own stop point is found with the same criterion.
-    auto virt = virtualSpecimen(specimen, bench.worldSettings());
+    auto virt = virtualSpring(specimen, bench.worldSettings());
     double turn_mm = travel_mm;
     if (stop_early) {
       bool virt_armed = false;
@@ -264,7 +245,7 @@ Prepared SpringMethod::prepare(const SpecimenInfo& specimen, const sim::ParamVal
 }
 
 void SpringMethod::mount(const SpecimenInfo& specimen, const Prepared&, Bench& bench) const {
-  bench.world()->mount(virtualSpecimen(specimen, bench.worldSettings()), bench.worldSettings().contact_mm);
+  bench.world()->mount(virtualSpring(specimen, bench.worldSettings()), bench.worldSettings().contact_mm);
 }
 
 std::vector<ResultRow> SpringMethod::analyse(const SpecimenInfo&, const Prepared&,
