@@ -34,6 +34,7 @@ BenchConfig parseBenchConfig(const std::shared_ptr<Section>& root) {
     cfg.sample_rate_hz = bench->number("sample_rate_hz", cfg.sample_rate_hz, 1, 100000);
     cfg.frame_compliance_mm_per_n =
         bench->number("frame_compliance_mm_per_n", cfg.frame_compliance_mm_per_n, 0, 10);
+    cfg.resume_interrupted = bench->boolean("resume_interrupted", cfg.resume_interrupted);
   }
   if (auto safety = root->section("safety")) {
     cfg.safety.watchdog_ms = safety->number("watchdog_ms", cfg.safety.watchdog_ms, 1, 60000);

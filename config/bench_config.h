@@ -52,6 +52,8 @@ struct BenchConfig {
   TimeBase time = TimeBase::kReal;
   double sample_rate_hz = 1000;          // gauge/stage sampling during runs
   double frame_compliance_mm_per_n = 0;  // load-frame compliance, subtracted from stage position
+  // Interrupted runs that can be resumed (durability cycling) are resumed by the daemon at start.
+  bool resume_interrupted = false;
   SafetyConfig safety;
   ApiConfig api;
   std::map<std::string, DeviceSpec> devices;  // by role

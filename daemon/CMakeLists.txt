@@ -11,6 +11,7 @@ add_library(metabench_daemon
   service.cpp
   specimen_import.cpp
   storage.cpp
+  methods/durability_method.cpp
   methods/methods.cpp
   methods/spring_method.cpp
   methods/virtual_specimen.cpp

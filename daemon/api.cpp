@@ -7,8 +7,8 @@
 
 #include <sys/socket.h>
 
-#include <condition_variable>
 #include <cctype>
+#include <condition_variable>
 #include <cstdio>
 #include <deque>
 #include <fstream>
@@ -209,7 +209,7 @@ struct ApiServer::Impl {
   std::string token;
   std::string token_file;
   httplib::Server server;
-  int listen_fd = -1;  // the listening socket, seen in the socket-options hook
+  int listen_fd = -1;            // the listening socket, seen in the socket-options hook
   bool token_for_reads = false;  // set for a non-loopback listen address
 
   bool authorised(const httplib::Request& req) const {
@@ -334,6 +334,14 @@ struct ApiServer::Impl {
     post(R"(/api/v1/runs/([^/]+)/abort)", [this](const httplib::Request& req, httplib::Response& res) {
       emptyBody(req);
       sendJson(res, service.abortRun(pathId(req)));
+    });
+    post(R"(/api/v1/runs/([^/]+)/resume)", [this](const httplib::Request& req, httplib::Response& res) {
+      emptyBody(req);
+      sendJson(res, service.resumeRun(pathId(req)));
+    });
+    get(R"(/api/v1/runs/([^/]+)/cycles)", [this](const httplib::Request& req, httplib::Response& res) {
+      sendJson(res, service.runCycles(pathId(req), queryInt(req, "after", -1, -1, INT64_MAX),
+                                      static_cast<int>(queryInt(req, "limit", 100000, 1, 1000000))));
     });
     post("/api/v1/estop", [this](const httplib::Request& req, httplib::Response& res) {
       // A malformed body still stops the bench: the e-stop never waits on a parse; the error follows.

@@ -1,8 +1,8 @@
 // Building the bench from its config.
 #include "daemon/bench.h"
 
-#include <sstream>
 #include <cmath>
+#include <sstream>
 
 #include <spdlog/spdlog.h>
 

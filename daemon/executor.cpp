@@ -7,6 +7,7 @@
 
 #include <chrono>
 #include <cmath>
+#include <deque>
 #include <sstream>
 #include <vector>
 
@@ -40,10 +41,20 @@ struct Executor::Loop {
   double record_next = 0;
   const Storage* storage = nullptr;
   std::int64_t seq = 0;
-  ExecutionResult result;
-  std::vector<SampleRecord> chunk;
+  ExecutionResult result{};
+  std::vector<SampleRecord> chunk{};
   double last_publish = 0;
   Capture* capture = nullptr;  // live tracking; pumped here in simulated time
+  RunObserver* observer = nullptr;
+  const ResumePoint* resume = nullptr;
+  // Cycling: the cycle the samples belong to (-1 outside), whether its raw samples are stored, the turning
+  // point found by the first cycle, and the ring of the latest cycles that are not stored (yet).
+  std::int32_t cycle = 0;
+  bool keep_raw = true;
+  std::optional<double> turn_mm{};
+  std::deque<std::vector<SampleRecord>> ring{};
+  std::size_t ring_cycles = 0;  // how many of ring's vectors are in use (the rest are kept for reuse)
+  std::string stop_detail{};
 
   void event(const std::string& kind, const std::string& detail) {
     if (run_id == 0) {  // bench maintenance (jog, retract, home): logged, not stored
@@ -62,6 +73,7 @@ struct Executor::Loop {
 
   bool fail(Outcome outcome, const std::string& error, const char* kind = nullptr) {
     bench.stage().stop();
+    flushRing();
     result.outcome = outcome;
     result.error = error;
     event(kind ? kind : outcome == Outcome::kAborted ? "abort" : "fault", error);
@@ -85,6 +97,7 @@ struct Executor::Loop {
     if (!st) {
       bench.safety().deviceFault("stage '" + bench.stage().name() + "': " + st.error().describe());
       bench.stage().markFaulted(st.error());
+      result.device_fault = true;
       return fail(Outcome::kFailed, "stage '" + bench.stage().name() + "': " + st.error().describe());
     }
     auto read_time = std::chrono::steady_clock::now();
@@ -92,6 +105,7 @@ struct Executor::Loop {
     if (!reading) {
       bench.safety().deviceFault("gauge '" + bench.gauge().name() + "': " + reading.error().describe());
       bench.gauge().markFaulted(reading.error());
+      result.device_fault = true;
       return fail(Outcome::kFailed, "gauge '" + bench.gauge().name() + "': " + reading.error().describe());
     }
     status = st.value();
@@ -110,7 +124,6 @@ struct Executor::Loop {
     if (step.record && due && run_id != 0) {
       SampleRecord s;
       s.run_id = run_id;
-      s.seq = seq++;
       s.t_s = reading.value().t.mono_s - t0;
       s.position_mm = status.position_mm;
       s.force_n = force_n;
@@ -118,7 +131,14 @@ struct Executor::Loop {
                                                    plan.frame_compliance_mm_per_n * force_n
                                              : 0.0;
       s.phase = step.phase;
-      chunk.push_back(s);
+      s.cycle = cycle;
+      if (observer) observer->onSample(s);
+      if (keep_raw) {
+        s.seq = seq++;
+        chunk.push_back(s);
+      } else if (ring_cycles > 0) {
+        ring[ring_cycles - 1].push_back(s);
+      }
     }
     if (chunk.size() >= kChunk || t_next - last_publish > 0.01) {
       bench.safety().observe(reading.value(), status);
@@ -133,6 +153,7 @@ struct Executor::Loop {
     if (capture && bench.simulatedTime()) capture->pump();
     if (status.alarm) {
       bench.safety().deviceFault("stage alarm: " + status.alarm_text);
+      result.device_fault = true;
       return fail(Outcome::kFailed, "stage '" + bench.stage().name() + "' alarm: " + status.alarm_text);
     }
     return true;
@@ -159,6 +180,7 @@ struct Executor::Loop {
         armed = armed || force < *step.arm_below_n;
         if (armed && force >= step.until_force_n) {
           bench.stage().stop();
+          if (step.sets_turn) turn_mm = status.position_mm - result.contact_mm;
           if (step.sets_contact) {
             result.contact_found = true;
             result.contact_mm = status.position_mm;
@@ -167,7 +189,9 @@ struct Executor::Loop {
             event("stop-condition",
                   step.label + ": " + fmt(force) + " N at " + fmt(status.position_mm) + " mm");
           }
-          return settle(step);
+          if (!settle(step)) return false;
+          if (step.sets_turn) turn_mm = lastPosition() - result.contact_mm;
+          return true;
         }
       }
       started = started || status.moving;
@@ -180,7 +204,10 @@ struct Executor::Loop {
           return fail(Outcome::kFailed, step.label + ": force never reached " + fmt(step.until_force_n) +
                                             " N up to " + fmt(status.position_mm) + " mm");
         }
-        if (at_target) return true;
+        if (at_target) {
+          if (step.sets_turn && !turn_mm) turn_mm = status.position_mm - result.contact_mm;
+          return true;
+        }
         if (settled) {
           return fail(Outcome::kFailed,
                       "stage stopped at " + fmt(status.position_mm) + " mm, short of " + fmt(target) + " mm");
@@ -230,22 +257,153 @@ struct Executor::Loop {
     return true;
   }
 
+  double lastPosition() {
+    auto st = bench.stage().status();
+    return st ? st.value().position_mm : 0.0;
+  }
+
+  // The raw samples of the cycles not stored by the policy, from the newest stored cycle on, go to storage
+  // when the cycles end (for any reason): the cycles just before a stop are kept.
+  void flushRing() {
+    for (std::size_t i = 0; i < ring_cycles; ++i) {
+      for (auto& s : ring[i]) {
+        s.seq = seq++;
+        chunk.push_back(s);
+        if (chunk.size() >= kChunk) flush();
+      }
+      ring[i].clear();
+    }
+    ring_cycles = 0;
+    flush();
+  }
+
+  void beginCycle(std::int32_t c) {
+    cycle = c;
+    keep_raw = plan.raw.keeps(c);
+    if (keep_raw) {
+      for (std::size_t i = 0; i < ring_cycles; ++i) ring[i].clear();  // stored ones come after these
+      ring_cycles = 0;
+      return;
+    }
+    std::size_t cap = static_cast<std::size_t>(std::max(plan.raw.keep_last, 0));
+    if (cap == 0) return;
+    if (ring_cycles == cap) {
+      // The oldest cycle leaves the ring; its vector is reused for this one.
+      ring.push_back(std::move(ring.front()));
+      ring.pop_front();
+      ring.back().clear();
+    } else {
+      if (ring.size() <= ring_cycles) ring.emplace_back();
+      ring[ring_cycles].clear();
+      ++ring_cycles;
+    }
+  }
+
+  std::string checkpoint(std::int32_t c, double t_s) const {
+    nlohmann::json j{
+        {"cycle", c},
+        {"next_seq", seq},
+        {"t_s", t_s},
+        {"wall_s",
+         std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count()}};
+    if (turn_mm) j["turn_mm"] = *turn_mm;
+    if (observer) j["observer"] = observer->state();
+    return j.dump();
+  }
+
+  bool runStep(const Step& step);
+
+  bool runCycles(const Step& step) {
+    std::int32_t first = resume ? resume->next_cycle : 0;
+    if (live) live->setCycles(first - 1, step.last_cycle);
+    for (std::int32_t c = first; c <= step.last_cycle; ++c) {
+      beginCycle(c);
+      for (const Step& b : step.body) {
+        if (!runStep(b)) return false;
+      }
+      double t_s = bench.clock().now_s() - t0;
+      CycleEnd end = observer ? observer->onCycleEnd(c, t_s) : CycleEnd{};
+      end.row.run_id = run_id;
+      end.row.cycle = c;
+      end.row.t_s = t_s;
+      end.row.checkpoint = checkpoint(c, t_s);
+      flush();  // the cycle's samples go before its summary
+      bus.publish(end.row);
+      if (end.fail) return fail(Outcome::kFailed, end.detail);
+      result.last_cycle = c;
+      if (!end.stop.empty()) {
+        result.stop_reason = end.stop;
+        stop_detail = end.detail;
+        break;
+      }
+      if (c == step.last_cycle) {
+        result.stop_reason = "cycles_done";
+        stop_detail = "all " + std::to_string(c) + " cycles completed";
+      }
+    }
+    cycle = -1;
+    keep_raw = true;
+    flushRing();
+    event("stop", result.stop_reason + " at cycle " + std::to_string(result.last_cycle) + ": " + stop_detail);
+    return true;
+  }
+
   std::size_t current_step = 0;
 };
+
+bool Executor::Loop::runStep(const Step& step) {
+  switch (step.kind) {
+    case StepKind::kTare: {
+      auto t = bench.gauge().tare();
+      if (!t) return fail(Outcome::kFailed, "tare failed: " + t.error().describe());
+      return true;
+    }
+    case StepKind::kHold: return runHold(step);
+    case StepKind::kHome: return runHome(step);
+    case StepKind::kCycle: return runCycles(step);
+    case StepKind::kMove:
+    case StepKind::kMoveUntil: {
+      if (step.relative_to_contact && !result.contact_found) {
+        return fail(Outcome::kFailed,
+                    "step '" + step.label + "' needs a contact position and none was found");
+      }
+      if (step.sets_turn && turn_mm) {
+        // The turning point is known: a plain move to it.
+        Step to_turn = step;
+        to_turn.kind = StepKind::kMove;
+        to_turn.sets_turn = false;
+        return runMove(to_turn, result.contact_mm + *turn_mm);
+      }
+      double target = step.target_mm + (step.relative_to_contact ? result.contact_mm : 0.0);
+      return runMove(step, target);
+    }
+  }
+  return fail(Outcome::kFailed, "unknown step kind");
+}
 
 Executor::Executor(Bench& bench, RecordBus& bus, LiveBuffer* live, const Storage* storage)
     : bench_(bench), bus_(bus), live_(live), storage_(storage) {}
 
-ExecutionResult Executor::execute(std::int64_t run_id, const Plan& plan, const std::atomic<bool>& abort) {
+ExecutionResult Executor::execute(std::int64_t run_id, const Plan& plan, const std::atomic<bool>& abort,
+                                  RunObserver* observer, const ResumePoint* resume) {
   // Run 0 is bench maintenance: nothing goes to the live view or storage.
   Loop loop{bench_, bus_, run_id != 0 ? live_ : nullptr, plan, run_id, abort};
   loop.chunk.reserve(kChunk);
-  loop.t0 = bench_.clock().now_s();
-  loop.t_next = loop.t0;
+  loop.observer = observer;
+  loop.resume = resume;
+  bool cycling = false;
+  for (const auto& s : plan.steps) cycling = cycling || s.kind == StepKind::kCycle;
+  loop.cycle = cycling ? -1 : 0;
+  loop.t0 = bench_.clock().now_s() - (resume ? resume->t_offset_s : 0.0);
+  if (resume) {
+    loop.seq = resume->next_seq;
+    loop.turn_mm = resume->turn_mm;
+  }
+  loop.t_next = bench_.clock().now_s();
   loop.dt = 1.0 / bench_.checkRateHz(plan.sample_rate_hz);
   loop.record_dt = 1.0 / plan.sample_rate_hz;
-  loop.record_next = loop.t0 + loop.dt;
-  loop.last_publish = loop.t0;
+  loop.record_next = loop.t_next + loop.dt;
+  loop.last_publish = loop.t_next;
   loop.storage = storage_;
   if (loop.live) loop.live->beginRun(run_id, plan.steps.size());
 
@@ -273,36 +431,16 @@ ExecutionResult Executor::execute(std::int64_t run_id, const Plan& plan, const s
   }
   bool ok = true;
   for (std::size_t i = 0; ok && i < plan.steps.size(); ++i) {
-    const Step& step = plan.steps[i];
     loop.current_step = i;
     if (loop.live) loop.live->setStep(i, 0);
-    switch (step.kind) {
-      case StepKind::kTare: {
-        auto t = bench_.gauge().tare();
-        if (!t) ok = loop.fail(Outcome::kFailed, "tare failed: " + t.error().describe());
-        break;
-      }
-      case StepKind::kHold: ok = loop.runHold(step); break;
-      case StepKind::kHome: ok = loop.runHome(step); break;
-      case StepKind::kMove:
-      case StepKind::kMoveUntil: {
-        if (step.relative_to_contact && !loop.result.contact_found) {
-          ok = loop.fail(Outcome::kFailed,
-                         "step '" + step.label + "' needs a contact position and none was found");
-          break;
-        }
-        double target = step.target_mm + (step.relative_to_contact ? loop.result.contact_mm : 0.0);
-        ok = loop.runMove(step, target);
-        break;
-      }
-    }
+    ok = loop.runStep(plan.steps[i]);
   }
   if (capture) {
     capture->stop();
     loop.event("tracking", std::to_string(capture->frames()) + " frames, " +
                                std::to_string(capture->observations()) + " marker observations");
   }
-  loop.flush();
+  loop.flushRing();
   bench_.safety().disarm();
   if (ok) loop.result.outcome = Outcome::kCompleted;
   loop.result.samples = loop.seq;

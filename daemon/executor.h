@@ -8,6 +8,7 @@
 #include <string>
 
 #include "daemon/bench.h"
+#include "daemon/observer.h"
 #include "daemon/plan.h"
 #include "daemon/record_bus.h"
 #include "daemon/storage.h"
@@ -24,6 +25,19 @@ struct ExecutionResult {
   std::int64_t samples = 0;    // recorded samples (seq runs 0 .. samples-1)
   std::optional<Trip> trip;    // the safety trip that ended it, if any
   bool storage_fault = false;  // ended because storage could not keep up or failed
+  bool device_fault = false;   // ended because a device failed (read error, alarm)
+  // Cycling plans: the last completed cycle (-1: none) and why the cycles ended (cycles_done, or the
+  // observer's reason); empty when the run ended otherwise (abort, trip, fault).
+  std::int32_t last_cycle = -1;
+  std::string stop_reason;
+};
+
+// Where a resumed cycling run continues: its clock, sample numbering, cycle and turning point.
+struct ResumePoint {
+  std::int32_t next_cycle = 0;
+  std::int64_t next_seq = 0;
+  double t_offset_s = 0;          // the run clock at the resumption
+  std::optional<double> turn_mm;  // relative to contact
 };
 
 // Not thread-safe: one execution at a time (the run engine's worker). abort may be set from any thread.
@@ -31,7 +45,10 @@ class Executor {
  public:
   // With `storage`, a storage fault stops the stage and ends the run (nothing moves that cannot be recorded).
   Executor(Bench& bench, RecordBus& bus, LiveBuffer* live = nullptr, const Storage* storage = nullptr);
-  ExecutionResult execute(std::int64_t run_id, const Plan& plan, const std::atomic<bool>& abort);
+  // `observer` (optional) sees every recorded sample and decides at cycle ends; `resume` continues a cycling
+  // run: the steps before the cycle step run again (re-approach, re-tare), then cycles from next_cycle.
+  ExecutionResult execute(std::int64_t run_id, const Plan& plan, const std::atomic<bool>& abort,
+                          RunObserver* observer = nullptr, const ResumePoint* resume = nullptr);
 
  private:
   struct Loop;

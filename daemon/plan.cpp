@@ -15,6 +15,7 @@ const char* stepKindName(StepKind kind) {
     case StepKind::kTare: return "tare";
     case StepKind::kHold: return "hold";
     case StepKind::kHome: return "home";
+    case StepKind::kCycle: return "cycle";
   }
   return "unknown";
 }
@@ -31,8 +32,15 @@ nlohmann::json Step::toJson() const {
     j["sets_contact"] = sets_contact;
     j["must_trigger"] = must_trigger;
     if (arm_below_n) j["arm_below_n"] = *arm_below_n;
+    if (sets_turn) j["sets_turn"] = true;
   }
   if (kind == StepKind::kHold) j["hold_s"] = hold_s;
+  if (kind == StepKind::kCycle) {
+    j["last_cycle"] = last_cycle;
+    nlohmann::json steps = nlohmann::json::array();
+    for (const auto& s : body) steps.push_back(s.toJson());
+    j["body"] = steps;
+  }
   j["record"] = record;
   return j;
 }
@@ -77,6 +85,34 @@ Step homeStep() {
   return s;
 }
 
+Step holdStep(Phase phase, double hold_s, std::string label) {
+  Step s;
+  s.kind = StepKind::kHold;
+  s.phase = phase;
+  s.hold_s = hold_s;
+  s.label = std::move(label);
+  return s;
+}
+
+Step cycleStep(std::vector<Step> body, std::int32_t last_cycle, std::string label) {
+  Step s;
+  s.kind = StepKind::kCycle;
+  s.phase = Phase::kCycle;
+  s.body = std::move(body);
+  s.last_cycle = last_cycle;
+  s.label = std::move(label);
+  return s;
+}
+
+bool RawPolicy::keeps(std::int32_t cycle) const {
+  if (cycle < 0) return true;
+  if (every > 0) return cycle % every == 0;
+  if (cycle <= 10) return true;
+  std::int32_t decade = 10;
+  while (decade <= cycle / 10) decade *= 10;  // the largest power of ten <= cycle
+  return cycle % decade == 0;
+}
+
 Step tareStep() {
   Step s;
   s.kind = StepKind::kTare;
@@ -92,6 +128,7 @@ nlohmann::json Plan::toJson() const {
           {"sample_rate_hz", sample_rate_hz},
           {"frame_compliance_mm_per_n", frame_compliance_mm_per_n},
           {"max_stiffness_n_per_mm", max_stiffness_n_per_mm},
+          {"raw", {{"every", raw.every}, {"keep_last", raw.keep_last}}},
           {"limits",
            {{"max_force_n", limits.max_force_n},
             {"min_position_mm", limits.min_position_mm},
@@ -102,6 +139,15 @@ nlohmann::json Plan::toJson() const {
 double Plan::pathLengthMm(double start_mm, double contact_mm) const {
   double x = start_mm, total = 0;
   for (const auto& s : steps) {
+    if (s.kind == StepKind::kCycle) {  // one cycle's worth
+      for (const auto& b : s.body) {
+        if (b.kind != StepKind::kMove && b.kind != StepKind::kMoveUntil) continue;
+        double target = b.target_mm + (b.relative_to_contact ? contact_mm : 0);
+        total += std::abs(target - x);
+        x = target;
+      }
+      continue;
+    }
     if (s.kind != StepKind::kMove && s.kind != StepKind::kMoveUntil) continue;
     double target = s.sets_contact ? contact_mm : s.target_mm + (s.relative_to_contact ? contact_mm : 0);
     total += std::abs(target - x);
@@ -122,12 +168,17 @@ std::string checkPlan(const Plan& plan, Bench& bench) {
   }
   if (plan.max_stiffness_n_per_mm <= 0) return "";
   double rate = bench.checkRateHz(plan.sample_rate_hz);
+  std::vector<const Step*> moving;
   for (const auto& step : plan.steps) {
-    if (step.kind != StepKind::kMove && step.kind != StepKind::kMoveUntil) continue;
-    if (std::string why = bench.safety().checkOvershoot(step.speed_mm_s, rate, plan.max_stiffness_n_per_mm,
+    moving.push_back(&step);
+    for (const auto& b : step.body) moving.push_back(&b);
+  }
+  for (const Step* step : moving) {
+    if (step->kind != StepKind::kMove && step->kind != StepKind::kMoveUntil) continue;
+    if (std::string why = bench.safety().checkOvershoot(step->speed_mm_s, rate, plan.max_stiffness_n_per_mm,
                                                         plan.limits.max_force_n);
         !why.empty()) {
-      return "dry run, step '" + step.label + "': " + why;
+      return "dry run, step '" + step->label + "': " + why;
     }
   }
   return "";

@@ -2,6 +2,7 @@
 // before anything moves. The run engine executes plans; methods only build them and analyse the result.
 #pragma once
 
+#include <cstdint>
 #include <optional>
 #include <string>
 #include <vector>
@@ -19,6 +20,7 @@ enum class StepKind {
   kTare,       // zero the gauge at the present load
   kHold,       // stay, sampling, for hold_s
   kHome,       // seek the stage's home reference, sampling, until it reports homed and at rest
+  kCycle,      // repeat `body` once per cycle, cycles first..last_cycle; the run's observer ends it early
 };
 const char* stepKindName(StepKind kind);
 
@@ -36,6 +38,14 @@ struct Step {
   bool sets_contact = false;          // the stop position becomes the contact position (approach)
   bool must_trigger = false;          // reaching the target without the condition fails the run
   std::optional<double> arm_below_n;  // the condition arms only once force < arm_below_n (e.g. past a snap)
+  // A turning point: the first time, the step moves until its condition and the stop position (relative to
+  // contact) becomes the run's turning point; once a turning point is known (later cycles, or a resumed run)
+  // the step is a plain move to it.
+  bool sets_turn = false;
+  // kCycle only: the steps of one cycle and the last cycle number (the first is 0, or where a resumed run
+  // continues).
+  std::vector<Step> body;
+  std::int32_t last_cycle = 0;
 
   nlohmann::json toJson() const;
 };
@@ -51,6 +61,16 @@ Step pushUntilStep(Phase phase, double target_mm, double speed_mm_s, double unti
                    std::string label);
 Step tareStep();
 Step homeStep();
+Step holdStep(Phase phase, double hold_s, std::string label);
+Step cycleStep(std::vector<Step> body, std::int32_t last_cycle, std::string label);
+
+// Which cycles of a cycling run keep their raw samples. The others are summarised by the observer only; the
+// last keep_last of them before the run ends (back to the newest kept cycle) are kept as well.
+struct RawPolicy {
+  std::int32_t every = 0;  // 0: logarithmic (cycles 0-10, 20, 30 .. 100, 200 .. 1000, 2000 ..); N: every Nth
+  std::int32_t keep_last = 20;
+  bool keeps(std::int32_t cycle) const;
+};
 
 struct Plan {
   std::vector<Step> steps;
@@ -61,6 +81,7 @@ struct Plan {
   // The steepest force–displacement slope the prediction expects along the plan (specimen in series with
   // the load frame), for the dry run's overshoot rule; 0 = not predicted (the rule is not applied).
   double max_stiffness_n_per_mm = 0;
+  RawPolicy raw;  // for kCycle steps
 
   nlohmann::json toJson() const;
   // Total stage travel of the plan assuming contact at `contact_mm` (for progress and time estimates).

@@ -26,8 +26,43 @@ void LiveBuffer::onEvent(const EventRecord& event) {
   changed_.notify_all();
 }
 
+namespace {
+double wallSeconds() {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
+}
+}  // namespace
+
+void LiveBuffer::onCycle(const CycleRecord& cycle) {
+  std::lock_guard lock(mutex_);
+  if (cycle.run_id != run_id_) return;
+  cycle_done_ = cycle.cycle;
+  charge_force_n_ = cycle.charge_force_n;
+  double now = wallSeconds();
+  if (rate_c0_ < 0) {
+    rate_c0_ = cycle.cycle;
+    rate_t0_ = now;
+  } else if (now - rate_t0_ >= 1.0) {
+    // The rate over the last second or more of wall time (the bench may run in simulated time).
+    cycles_per_s_ = (cycle.cycle - rate_c0_) / (now - rate_t0_);
+    rate_c0_ = cycle.cycle;
+    rate_t0_ = now;
+  }
+}
+
+void LiveBuffer::setCycles(std::int32_t done, std::int32_t total) {
+  std::lock_guard lock(mutex_);
+  cycling_ = true;
+  cycle_done_ = done;
+  cycle_total_ = total;
+  rate_c0_ = -1;
+  cycles_per_s_ = 0;
+}
+
 void LiveBuffer::beginRun(std::int64_t run_id, std::size_t step_count) {
   std::lock_guard lock(mutex_);
+  cycling_ = false;
+  cycle_done_ = -1;
+  cycle_total_ = 0;
   run_id_ = run_id;
   state_ = "running";
   step_ = 0;
@@ -78,6 +113,13 @@ nlohmann::json LiveBuffer::poll(std::int64_t run_id, std::int64_t after, std::si
   nlohmann::json events = nlohmann::json::array();
   for (const auto& e : events_) events.push_back({{"t_s", e.t_s}, {"kind", e.kind}, {"detail", e.detail}});
   out["events"] = std::move(events);
+  if (cycling_) {
+    nlohmann::json c{{"done", cycle_done_}, {"total", cycle_total_}, {"cycles_per_s", cycles_per_s_}};
+    c["charge_force_n"] = cycle_done_ >= 0 ? nlohmann::json(charge_force_n_) : nlohmann::json();
+    c["eta_s"] =
+        cycles_per_s_ > 0 ? nlohmann::json((cycle_total_ - cycle_done_) / cycles_per_s_) : nlohmann::json();
+    out["cycle"] = std::move(c);
+  }
   return out;
 }
 

@@ -21,6 +21,7 @@ class RecordSubscriber {
   // Marker observations; may come from the capture thread (real time), so implementations must be
   // thread-safe.
   virtual void onTracks(const TrackRecord* rows, std::size_t count) {}
+  virtual void onCycle(const CycleRecord& cycle) {}
 };
 
 // Subscribe before a run starts; the list is not changed while publishing.
@@ -36,6 +37,9 @@ class RecordBus {
   void publish(const TrackRecord* rows, std::size_t count) {
     for (auto* s : subscribers_) s->onTracks(rows, count);
   }
+  void publish(const CycleRecord& c) {
+    for (auto* s : subscribers_) s->onCycle(c);
+  }
 
  private:
   std::vector<RecordSubscriber*> subscribers_;
@@ -49,13 +53,17 @@ class LiveBuffer final : public RecordSubscriber {
 
   void onSamples(const SampleRecord* rows, std::size_t count) override;
   void onEvent(const EventRecord& event) override;
+  void onCycle(const CycleRecord& cycle) override;
   void beginRun(std::int64_t run_id, std::size_t step_count);
+  // A cycling run: cycles 0..total; `done` is the last completed one (-1: none yet).
+  void setCycles(std::int32_t done, std::int32_t total);
   void setStep(std::size_t index, double fraction);
   void endRun(const std::string& state);
 
   // Samples of `run_id` with seq > after (at most `limit`), waiting up to wait_ms for new ones.
   // Returns {"run": id, "state": .., "step": .., "steps": .., "progress": 0..1, "samples": [[seq, t_s,
-  // position_mm, force_n, phase], ...], "events": [...], "last_seq": n}.
+  // position_mm, force_n, phase], ...], "events": [...], "last_seq": n}, and for cycling runs "cycle":
+  // {"done", "total", "charge_force_n", "cycles_per_s", "eta_s"}.
   nlohmann::json poll(std::int64_t run_id, std::int64_t after, std::size_t limit, int wait_ms);
 
  private:
@@ -69,6 +77,13 @@ class LiveBuffer final : public RecordSubscriber {
   std::deque<SampleRecord> ring_;
   std::vector<EventRecord> events_;
   std::int64_t last_seq_ = -1;
+  // Cycling runs: progress and the rate over the last few seconds of wall time.
+  bool cycling_ = false;
+  std::int32_t cycle_done_ = -1, cycle_total_ = 0;
+  double charge_force_n_ = 0;
+  double rate_t0_ = 0;
+  std::int32_t rate_c0_ = -1;
+  double cycles_per_s_ = 0;
 };
 
 }  // namespace metabench::daemon

@@ -27,8 +27,24 @@ struct SampleRecord {
   double position_mm = 0;    // stage position as read back
   double force_n = 0;        // gauge force, compression positive
   double deflection_mm = 0;  // position minus contact position minus frame compliance * force
-  std::int32_t cycle = 0;
+  std::int32_t cycle = 0;    // cycling runs: the cycle number, -1 outside the cycles; single-stroke tests: 0
   Phase phase = Phase::kSetup;
+};
+
+// The summary of one completed cycle of a cycling run, computed online by the method's observer, with the
+// executor's checkpoint at that cycle boundary (stored with it in one transaction).
+struct CycleRecord {
+  std::int64_t run_id = 0;
+  std::int32_t cycle = 0;
+  double t_s = 0;  // run clock at the end of the cycle
+  double charge_force_n = 0;
+  double trigger_force_n = 0;  // NaN when not measured (no pull lobe)
+  double stroke_mm = 0;        // NaN when not measured
+  double energy_in_mj = 0;
+  double energy_out_mj = 0;
+  double hysteresis_mj = 0;
+  bool snapped = false;
+  std::string checkpoint;  // JSON: what a resumed run continues from
 };
 
 // One marker observation of a frame grabbed during a run, on the run's clock (t_s as in SampleRecord).
@@ -45,7 +61,7 @@ struct TrackRecord {
 struct EventRecord {
   std::int64_t run_id = 0;
   double t_s = 0;
-  std::string kind;  // contact, snap, limit, fault, estop, abort, checkpoint, info
+  std::string kind;  // contact, snap, limit, fault, estop, abort, stop, resume, info, ...
   std::string detail;
 };
 

@@ -37,7 +37,20 @@ RunRequest parseRunRequest(const nlohmann::json& body) {
     throw ApiError(400, "bad-request", "'specimen' must be a specimen id");
   }
   r.specimen = body["specimen"].get<std::int64_t>();
-  r.params = numberMap(body, "params");
+  if (body.contains("params") && body["params"].is_object()) {
+    // Words are passed on to the method; everything else must be a number.
+    nlohmann::json numbers = nlohmann::json::object();
+    for (const auto& [k, v] : body["params"].items()) {
+      if (v.is_string()) {
+        r.words[k] = v.get<std::string>();
+      } else {
+        numbers[k] = v;
+      }
+    }
+    r.params = numberMap(nlohmann::json{{"params", numbers}}, "params");
+  } else {
+    r.params = numberMap(body, "params");
+  }
   return r;
 }
 

@@ -4,6 +4,7 @@
 
 #include <cstdint>
 #include <stdexcept>
+#include <map>
 #include <string>
 
 #include <nlohmann/json.hpp>
@@ -36,6 +37,7 @@ struct RunRequest {
   std::string method;
   std::int64_t specimen = 0;
   sim::ParamValues params;
+  std::map<std::string, std::string> words;  // parameters given as words (e.g. raw_every: "log")
 };
 // Throws ApiError 400.
 RunRequest parseRunRequest(const nlohmann::json& body);

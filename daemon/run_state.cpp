@@ -20,6 +20,9 @@ constexpr Transition kTransitions[] = {
     {RunState::kRunning, RunEvent::kAbort, RunState::kAborted},
     {RunState::kRunning, RunEvent::kFail, RunState::kFailed},
     {RunState::kRunning, RunEvent::kRecover, RunState::kInterrupted},
+    {RunState::kRunning, RunEvent::kInterrupt, RunState::kInterrupted},
+    {RunState::kInterrupted, RunEvent::kResume, RunState::kQueued},
+    {RunState::kInterrupted, RunEvent::kAbort, RunState::kAborted},
 };
 
 constexpr const char* kStateNames[] = {"queued", "running", "completed", "aborted", "failed", "interrupted"};
@@ -37,6 +40,8 @@ const char* runEventName(RunEvent event) {
     case RunEvent::kAbort: return "abort";
     case RunEvent::kFail: return "fail";
     case RunEvent::kRecover: return "recover";
+    case RunEvent::kInterrupt: return "interrupt";
+    case RunEvent::kResume: return "resume";
   }
   return "unknown";
 }
@@ -56,7 +61,7 @@ std::optional<RunState> nextRunState(RunState state, RunEvent event) {
 }
 
 bool isFinal(RunState state) {
-  return state != RunState::kQueued && state != RunState::kRunning;
+  return state != RunState::kQueued && state != RunState::kRunning && state != RunState::kInterrupted;
 }
 
 }  // namespace metabench::daemon

@@ -106,11 +106,33 @@ CREATE TABLE IF NOT EXISTS predictions (
 );
 )SQL";
 
+// Version 3: cycling runs. The per-cycle summaries (the v1 cycles table was never written and is replaced),
+// each run's stop reason and checkpoint, and raw samples of a cycle discarded by a resume.
+inline constexpr const char* kMigrationV3 = R"SQL(
+DROP TABLE IF EXISTS cycles;
+CREATE TABLE cycles (
+  run_id          INTEGER NOT NULL,
+  cycle           INTEGER NOT NULL,         -- 0 (characterisation), 1, 2, ... without gaps or duplicates
+  t_s             REAL NOT NULL,            -- run clock at the end of the cycle
+  charge_force_n  REAL,                     -- largest push force of the cycle
+  trigger_force_n REAL,                     -- largest pull on the way back (NULL: no pull lobe)
+  stroke_mm       REAL,                     -- deflection of the second stable state (NULL: none)
+  energy_in_mj    REAL,                     -- work done on the specimen over the cycle
+  energy_out_mj   REAL,                     -- work the specimen gave back
+  hysteresis_mj   REAL,                     -- energy_in - energy_out (the loop's area)
+  snapped         INTEGER NOT NULL,         -- 1 when it snapped through on the push and back on the return
+  PRIMARY KEY (run_id, cycle)
+) WITHOUT ROWID;
+ALTER TABLE runs ADD COLUMN stop_reason TEXT;   -- why the run ended: cycles_done, force_drop, ... (NULL: running)
+ALTER TABLE runs ADD COLUMN checkpoint TEXT;    -- JSON: the executor's state at the last completed cycle
+ALTER TABLE samples ADD COLUMN discarded INTEGER NOT NULL DEFAULT 0;  -- 1: of a cycle a resume discarded
+)SQL";
+
 struct Migration {
   int to_version;
   const char* sql;
 };
 // Applied in order to a database whose schema_version is below `to_version`.
-inline constexpr Migration kMigrations[] = {{2, kMigrationV2}};
+inline constexpr Migration kMigrations[] = {{2, kMigrationV2}, {3, kMigrationV3}};
 
 }  // namespace metabench::daemon

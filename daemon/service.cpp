@@ -135,38 +135,141 @@ Service::~Service() {
   if (!storage_->flush(10.0)) spdlog::error("storage: stopping with unwritten data: {}", storage_->fault());
 }
 
-void Service::requeueStoredRuns() {
+Service::Job Service::planStoredRun(std::int64_t id) {
   struct Stored {
-    std::int64_t id = 0, specimen = 0;
+    std::int64_t specimen = 0;
     std::string method;
     nlohmann::json params;
   };
-  auto stored = storage_->read([](sqlite3* db) {
-    std::vector<Stored> out;
-    Statement q(db,
-                "SELECT id, specimen_id, method, method_params FROM runs WHERE state='queued' ORDER BY id");
-    while (q.step())
-      out.push_back(
-          {q.integer(0), q.integer(1), q.text(2), nlohmann::json::parse(q.text(3), nullptr, false)});
+  auto r = storage_->read([id](sqlite3* db) {
+    Statement q(db, "SELECT specimen_id, method, method_params FROM runs WHERE id=?");
+    q.bind(1, id);
+    if (!q.step()) throw MethodError("no run " + std::to_string(id));
+    return Stored{q.integer(0), q.text(1), nlohmann::json::parse(q.text(2), nullptr, false)};
+  });
+  const Method* method = findMethod(r.method);
+  if (!method) throw MethodError("method '" + r.method + "' is not known to this metabench");
+  if (!r.params.is_object()) throw MethodError("its stored parameters cannot be read");
+  sim::ParamValues given;
+  for (const auto& [k, v] : r.params.items())
+    if (v.is_number()) given[k] = v.get<double>();
+  SpecimenInfo specimen = loadSpecimen(r.specimen);
+  // Planned again against this bench: its config may have changed while the daemon was down.
+  Prepared prepared = method->prepare(specimen, given, *bench_);
+  return Job{id, method, std::move(specimen), std::move(prepared), std::nullopt, nlohmann::json()};
+}
+
+Service::StoredProgress Service::storedProgress(std::int64_t id) {
+  return storage_->read([id](sqlite3* db) {
+    StoredProgress out;
+    double t_s = 0;
+    Statement c(db, "SELECT max(cycle), max(t_s) FROM cycles WHERE run_id=?");
+    c.bind(1, id);
+    if (c.step() && !c.isNull(0)) {
+      out.last_cycle = static_cast<std::int32_t>(c.integer(0));
+      t_s = c.real(1);
+    }
+    Statement m(db, "SELECT max(seq), max(t_s) FROM samples WHERE run_id=?");
+    m.bind(1, id);
+    if (m.step() && !m.isNull(0)) {
+      out.point.next_seq = m.integer(0) + 1;
+      t_s = std::max(t_s, m.real(1));
+    }
+    Statement k(db, "SELECT checkpoint FROM runs WHERE id=?");
+    k.bind(1, id);
+    nlohmann::json checkpoint;
+    if (k.step() && !k.isNull(0)) checkpoint = nlohmann::json::parse(k.text(0), nullptr, false);
+    if (out.last_cycle >= 0) {
+      // The checkpoint is committed with its cycle's row: they agree unless the database was edited.
+      if (!checkpoint.is_object() || checkpoint.value("cycle", -2) != out.last_cycle)
+        throw MethodError("its checkpoint does not match its last stored cycle " +
+                          std::to_string(out.last_cycle));
+      if (checkpoint.contains("turn_mm") && checkpoint["turn_mm"].is_number())
+        out.point.turn_mm = checkpoint["turn_mm"].get<double>();
+      out.observer_state = checkpoint.value("observer", nlohmann::json());
+      double wall = checkpoint.value("wall_s", 0.0);
+      double now = std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
+      if (wall > 0 && now > wall) out.downtime_s = now - wall;
+    }
+    out.point.next_cycle = out.last_cycle + 1;
+    // The run clock goes on past everything stored, plus the time the bench stood still.
+    out.point.t_offset_s = t_s + out.downtime_s;
     return out;
   });
-  for (auto& r : stored) {
+}
+
+void Service::queueResume(Job job, const StoredProgress& progress, const std::string& why) {
+  std::int64_t id = job.run_id;
+  std::int32_t next = progress.point.next_cycle;
+  std::ostringstream detail;
+  detail.precision(4);
+  detail << why << "; continues at cycle " << next << " after " << progress.downtime_s << " s down";
+  double t_s = progress.point.t_offset_s;
+  request([=, text = detail.str()](sqlite3* db) {
+    // The cycle that was in progress is discarded as a cycle; its raw samples stay, marked.
+    Statement mark(db, "UPDATE samples SET discarded=1 WHERE run_id=? AND cycle>=?");
+    mark.bind(1, id).bind(2, static_cast<std::int64_t>(next));
+    mark.step();
+    std::string full = text;
+    if (sqlite3_changes(db) > 0)
+      full += "; " + std::to_string(sqlite3_changes(db)) +
+              " raw samples of the unfinished cycle kept, marked discarded";
+    Statement ins(db, "INSERT INTO events(run_id, t_s, kind, detail) VALUES(?,?,'resume',?)");
+    ins.bind(1, id).bind(2, t_s).bind(3, full);
+    ins.step();
+    return nlohmann::json();
+  });
+  transition(id, RunEvent::kResume);
+  job.resume = progress.point;
+  job.observer_state = progress.observer_state;
+  {
+    std::lock_guard lock(mutex_);
+    queue_.push_back(std::move(job));
+  }
+  queue_changed_.notify_all();
+  spdlog::info("run {} resumes at cycle {}", id, next);
+}
+
+void Service::requeueStoredRuns() {
+  // Runs interrupted by this restart go first (they were running), if the bench says so.
+  if (bench_->config().resume_interrupted) {
+    for (auto id : storage_->recoveredRuns()) {
+      try {
+        Job job = planStoredRun(id);
+        if (!job.method->resumable()) continue;
+        queueResume(std::move(job), storedProgress(id),
+                    "resumed by the daemon at start ([bench] resume_interrupted)");
+      } catch (const std::exception& e) {
+        spdlog::warn("run {} cannot be resumed: {}", id, e.what());
+      }
+    }
+  }
+  auto stored = storage_->read([](sqlite3* db) {
+    std::vector<std::int64_t> out;
+    Statement q(db, "SELECT id FROM runs WHERE state='queued' ORDER BY id");
+    while (q.step()) out.push_back(q.integer(0));
+    return out;
+  });
+  for (auto id : stored) {
+    {
+      std::lock_guard lock(mutex_);
+      bool queued = false;
+      for (const auto& j : queue_) queued = queued || j.run_id == id;
+      if (queued) continue;
+    }
     try {
-      const Method* method = findMethod(r.method);
-      if (!method) throw MethodError("method '" + r.method + "' is not known to this metabench");
-      if (!r.params.is_object()) throw MethodError("its stored parameters cannot be read");
-      sim::ParamValues given;
-      for (const auto& [k, v] : r.params.items())
-        if (v.is_number()) given[k] = v.get<double>();
-      SpecimenInfo specimen = loadSpecimen(r.specimen);
-      // Planned again against this bench: its config may have changed while the daemon was down.
-      Prepared prepared = method->prepare(specimen, given, *bench_);
-      queue_.push_back(Job{r.id, method, std::move(specimen), std::move(prepared)});
-      spdlog::info("run {} is queued again after the restart", r.id);
+      Job job = planStoredRun(id);
+      if (job.method->resumable()) {
+        // A resumed run that had not started again: it continues where it was.
+        StoredProgress progress = storedProgress(id);
+        job.resume = progress.point;
+        job.observer_state = progress.observer_state;
+      }
+      queue_.push_back(std::move(job));
+      spdlog::info("run {} is queued again after the restart", id);
     } catch (const std::exception& e) {
-      spdlog::warn("run {} cannot be queued again: {}", r.id, e.what());
-      transition(r.id, RunEvent::kFail,
-                 std::string("could not be planned again after a restart: ") + e.what());
+      spdlog::warn("run {} cannot be queued again: {}", id, e.what());
+      transition(id, RunEvent::kFail, std::string("could not be planned again after a restart: ") + e.what());
     }
   }
 }
@@ -449,7 +552,13 @@ nlohmann::json Service::submitRun(const nlohmann::json& body) {
                    "the emergency stop is latched (" + bench_->safety().estopReason() +
                        "); nothing was queued. Clear it with `metabench estop --reset` first");
   }
-  const sim::ParamValues& given = req.params;
+  sim::ParamValues given = req.params;
+  for (const auto& [key, word] : req.words) {
+    auto value = method->paramWord(key, word);
+    if (!value)
+      throw ApiError(422, "bad-parameter", "parameter '" + key + "': '" + word + "' is not a number");
+    given[key] = *value;
+  }
   try {
     sim::resolveParams(method->params(), given);  // an unknown or out-of-range parameter is bad input
   } catch (const sim::ParamError& e) {
@@ -500,13 +609,14 @@ nlohmann::json Service::submitRun(const nlohmann::json& body) {
       }).get<std::int64_t>();
   {
     std::lock_guard lock(mutex_);
-    queue_.push_back(Job{run_id, method, std::move(specimen), std::move(prepared)});
+    queue_.push_back(Job{run_id, method, std::move(specimen), std::move(prepared), std::nullopt, nullptr});
   }
   queue_changed_.notify_all();
   return getRun(run_id);
 }
 
-void Service::transition(std::int64_t run_id, RunEvent event, const std::string& error) {
+void Service::transition(std::int64_t run_id, RunEvent event, const std::string& error,
+                         const std::string& stop_reason) {
   storage_
       ->execute([=](sqlite3* db) {
         Statement q(db, "SELECT state FROM runs WHERE id=?");
@@ -520,12 +630,24 @@ void Service::transition(std::int64_t run_id, RunEvent event, const std::string&
         }
         const char* sql =
             *to == RunState::kRunning
-                ? "UPDATE runs SET state=?, error=?, started_at=? WHERE id=?"
+                ? "UPDATE runs SET state=?, error=?, started_at=coalesce(started_at, ?) WHERE id=?"
+            : *to == RunState::kQueued
+                ? "UPDATE runs SET state=?, error=?, ended_at=NULL, stop_reason=NULL WHERE id=?"
                 : "UPDATE runs SET state=?, error=?, ended_at=?, sample_count=(SELECT count(*) FROM "
                   "samples WHERE run_id=runs.id) WHERE id=?";
         Statement upd(db, sql);
-        upd.bind(1, std::string(runStateName(*to))).bind(2, error).bind(3, nowIso()).bind(4, run_id);
+        upd.bind(1, std::string(runStateName(*to))).bind(2, error);
+        if (*to == RunState::kQueued) {
+          upd.bind(3, run_id);
+        } else {
+          upd.bind(3, nowIso()).bind(4, run_id);
+        }
         upd.step();
+        if (!stop_reason.empty()) {
+          Statement reason(db, "UPDATE runs SET stop_reason=? WHERE id=?");
+          reason.bind(1, stop_reason).bind(2, run_id);
+          reason.step();
+        }
         return nlohmann::json();
       })
       .get();
@@ -590,48 +712,85 @@ void Service::execute(Job& job) {
     transition(job.run_id, RunEvent::kFail, "refused: " + why);
     return;
   }
-  ExecutionResult result = executor_.execute(job.run_id, job.prepared.plan, abort_active_);
+  std::unique_ptr<RunObserver> observer =
+      job.method ? job.method->observer(job.specimen, job.prepared) : nullptr;
+  if (observer && job.resume && !job.observer_state.is_null()) observer->restore(job.observer_state);
+  ExecutionResult result = executor_.execute(job.run_id, job.prepared.plan, abort_active_, observer.get(),
+                                             job.resume ? &*job.resume : nullptr);
   dev.unlock();
   // While storage is faulted this waits until it works again: the run's rows are kept, not dropped.
   storage_->flush();
+  std::int64_t id = job.run_id;
+  // Why the run ended, stored on it: the cycles' own reason, else how the execution ended.
+  std::string stop_reason = result.stop_reason;
+  if (stop_reason.empty()) {
+    if (result.outcome == Outcome::kCompleted) {
+      stop_reason = "completed";
+    } else if (result.outcome == Outcome::kAborted) {
+      stop_reason = result.trip && result.trip->kind == "estop" ? "estop" : "aborted";
+    } else {
+      stop_reason = result.storage_fault ? "storage" : result.trip ? "limit" : "fault";
+    }
+  }
+  if (observer) {
+    // Observed runs report what was observed, however they ended (every completed cycle counts).
+    std::vector<ResultRow> measured = observer->results();
+    storage_
+        ->execute([=](sqlite3* db) {
+          insertResults(db, id, measured);
+          return nlohmann::json();
+        })
+        .get();
+  }
   if (result.outcome != Outcome::kCompleted) {
-    live_.endRun(result.outcome == Outcome::kAborted ? "aborted" : "failed");
-    transition(job.run_id, result.outcome == Outcome::kAborted ? RunEvent::kAbort : RunEvent::kFail,
-               result.error);
+    // A resumable run stopped by a fault of a device or of storage is interrupted: `resume` continues it.
+    bool interrupt = job.method && job.method->resumable() && (result.storage_fault || result.device_fault);
+    if (result.last_cycle >= 0 || (job.method && job.method->resumable())) {
+      bus_.publish(EventRecord{
+          id, 0, "stop",
+          stop_reason + " after cycle " + std::to_string(result.last_cycle) + ": " + result.error});
+    }
+    live_.endRun(interrupt ? "interrupted" : result.outcome == Outcome::kAborted ? "aborted" : "failed");
+    transition(id,
+               interrupt                             ? RunEvent::kInterrupt
+               : result.outcome == Outcome::kAborted ? RunEvent::kAbort
+                                                     : RunEvent::kFail,
+               result.error, stop_reason);
     return;
   }
-  RunSamples samples = storage_->read([&](sqlite3* db) {
-    RunSamples s;
-    Statement q(db,
-                "SELECT deflection_mm, force_n, position_mm, phase FROM samples WHERE run_id=? ORDER BY seq");
-    q.bind(1, job.run_id);
-    while (q.step()) {
-      s.deflection_mm.push_back(q.real(0));
-      s.force_n.push_back(q.real(1));
-      s.position_mm.push_back(q.real(2));
-      s.phase.push_back(static_cast<int>(q.integer(3)));
-    }
-    return s;
-  });
-  std::vector<ResultRow> measured;
   std::string analysis_error;
-  try {
-    measured = job.method->analyse(job.specimen, job.prepared, samples);
-  } catch (const std::exception& e) {
-    analysis_error = e.what();
+  if (!observer) {
+    RunSamples samples = storage_->read([&](sqlite3* db) {
+      RunSamples s;
+      Statement q(
+          db, "SELECT deflection_mm, force_n, position_mm, phase FROM samples WHERE run_id=? ORDER BY seq");
+      q.bind(1, id);
+      while (q.step()) {
+        s.deflection_mm.push_back(q.real(0));
+        s.force_n.push_back(q.real(1));
+        s.position_mm.push_back(q.real(2));
+        s.phase.push_back(static_cast<int>(q.integer(3)));
+      }
+      return s;
+    });
+    std::vector<ResultRow> measured;
+    try {
+      measured = job.method->analyse(job.specimen, job.prepared, samples);
+    } catch (const std::exception& e) {
+      analysis_error = e.what();
+    }
+    storage_
+        ->execute([=](sqlite3* db) {
+          insertResults(db, id, measured);
+          return nlohmann::json();
+        })
+        .get();
   }
-  std::int64_t id = job.run_id;
-  storage_
-      ->execute([=](sqlite3* db) {
-        insertResults(db, id, measured);
-        return nlohmann::json();
-      })
-      .get();
   live_.endRun(analysis_error.empty() ? "completed" : "failed");
   if (!analysis_error.empty()) {
-    transition(id, RunEvent::kFail, "analysis failed: " + analysis_error);
+    transition(id, RunEvent::kFail, "analysis failed: " + analysis_error, "fault");
   } else {
-    transition(id, RunEvent::kFinish);
+    transition(id, RunEvent::kFinish, "", stop_reason);
   }
 }
 
@@ -640,7 +799,7 @@ nlohmann::json Service::runRecord(std::int64_t id) {
     Statement q(
         db,
         "SELECT id, specimen_id, method, method_params, state, error, created_at, started_at, ended_at, "
-        "sample_count, plan FROM runs WHERE id=?");
+        "sample_count, plan, stop_reason FROM runs WHERE id=?");
     q.bind(1, id);
     if (!q.step()) return nlohmann::json();
     nlohmann::json run{{"id", q.integer(0)},
@@ -652,7 +811,22 @@ nlohmann::json Service::runRecord(std::int64_t id) {
                        {"created_at", q.text(6)},
                        {"started_at", q.isNull(7) ? nlohmann::json() : nlohmann::json(q.text(7))},
                        {"ended_at", q.isNull(8) ? nlohmann::json() : nlohmann::json(q.text(8))},
-                       {"sample_count", q.integer(9)}};
+                       {"sample_count", q.integer(9)},
+                       {"stop_reason", q.isNull(11) ? nlohmann::json() : nlohmann::json(q.text(11))}};
+    // A cycling run: its progress, and whether it can be resumed.
+    nlohmann::json plan = nlohmann::json::parse(q.text(10), nullptr, false);
+    if (plan.is_object() && plan.contains("steps") && plan["steps"].is_array()) {
+      for (const auto& step : plan["steps"]) {
+        if (!step.is_object() || step.value("kind", "") != "cycle") continue;
+        Statement c(db, "SELECT max(cycle) FROM cycles WHERE run_id=?");
+        c.bind(1, id);
+        c.step();
+        run["cycles"] = {{"last_completed", c.isNull(0) ? nlohmann::json() : nlohmann::json(c.integer(0))},
+                         {"total", step.value("last_cycle", 0)}};
+        const Method* m = findMethod(run["method"].get<std::string>());
+        run["resumable"] = run["state"] == "interrupted" && m && m->resumable();
+      }
+    }
     if (run["state"] == "running" || run["state"] == "queued") {
       Statement c(db, "SELECT count(*) FROM samples WHERE run_id=?");
       c.bind(1, id);
@@ -719,7 +893,12 @@ nlohmann::json Service::listRuns(int limit, std::int64_t offset) {
 }
 
 nlohmann::json Service::abortRun(std::int64_t id) {
-  getRun(id);  // 404 if absent
+  auto run = getRun(id);  // 404 if absent
+  if (run["state"] == "interrupted") {
+    // Given up instead of resumed.
+    transition(id, RunEvent::kAbort, "interrupted run given up", "aborted");
+    return getRun(id);
+  }
   bool was_queued = false;
   {
     std::lock_guard lock(mutex_);
@@ -739,22 +918,79 @@ nlohmann::json Service::abortRun(std::int64_t id) {
   return getRun(id);
 }
 
+nlohmann::json Service::resumeRun(std::int64_t id) {
+  auto run = getRun(id);  // 404 if absent
+  const Method* method = findMethod(run["method"].get<std::string>());
+  std::string state = run["state"];
+  if (!method || !method->resumable()) {
+    throw ApiError(409, "not-resumable",
+                   "run " + std::to_string(id) + " is a " + run["method"].get<std::string>() +
+                       " run; only interrupted durability runs can be resumed");
+  }
+  if (state != "interrupted") {
+    throw ApiError(409, "not-resumable",
+                   "run " + std::to_string(id) + " is " + state + "; only an interrupted run can be resumed");
+  }
+  if (bench_->safety().estopped()) {
+    throw ApiError(409, "estop",
+                   "the emergency stop is latched (" + bench_->safety().estopReason() +
+                       "); clear it with `metabench estop --reset` before resuming");
+  }
+  Job job;
+  StoredProgress progress;
+  try {
+    job = planStoredRun(id);
+    progress = storedProgress(id);
+  } catch (const MethodError& e) {
+    throw ApiError(409, "not-resumable", "run " + std::to_string(id) + " cannot be resumed: " + e.what());
+  } catch (const sim::ParamError& e) {
+    throw ApiError(409, "not-resumable", "run " + std::to_string(id) + " cannot be resumed: " + e.what());
+  }
+  if (std::string why = notReadyReason(job.prepared.plan.limits.max_force_n, false); !why.empty()) {
+    throw ApiError(409, "not-ready", why);
+  }
+  queueResume(std::move(job), progress, "resumed by request");
+  return getRun(id);
+}
+
+nlohmann::json Service::runCycles(std::int64_t id, std::int64_t after, int limit) {
+  getRun(id);
+  return storage_->read([=](sqlite3* db) {
+    Statement q(db,
+                "SELECT cycle, t_s, charge_force_n, trigger_force_n, stroke_mm, energy_in_mj, energy_out_mj, "
+                "hysteresis_mj, snapped FROM cycles WHERE run_id=? AND cycle>? ORDER BY cycle LIMIT ?");
+    q.bind(1, id).bind(2, after).bind(3, static_cast<std::int64_t>(limit));
+    nlohmann::json rows = nlohmann::json::array();
+    auto value = [&](int col) { return q.isNull(col) ? nlohmann::json() : nlohmann::json(q.real(col)); };
+    while (q.step()) {
+      rows.push_back({q.integer(0), q.real(1), value(2), value(3), value(4), value(5), value(6), value(7),
+                      q.integer(8)});
+    }
+    return nlohmann::json{{"run", id},
+                          {"columns",
+                           {"cycle", "t_s", "charge_force_n", "trigger_force_n", "stroke_mm", "energy_in_mj",
+                            "energy_out_mj", "hysteresis_mj", "snapped"}},
+                          {"rows", rows}};
+  });
+}
+
 nlohmann::json Service::runSamples(std::int64_t id, std::int64_t after, int limit) {
   getRun(id);
   return storage_->read([=](sqlite3* db) {
     Statement q(
         db,
-        "SELECT seq, t_s, position_mm, force_n, deflection_mm, phase FROM samples WHERE run_id=? AND seq>? "
-        "ORDER BY seq LIMIT ?");
+        "SELECT seq, t_s, position_mm, force_n, deflection_mm, phase, cycle, discarded FROM samples WHERE "
+        "run_id=? AND seq>? ORDER BY seq LIMIT ?");
     q.bind(1, id).bind(2, after).bind(3, static_cast<std::int64_t>(limit));
     nlohmann::json rows = nlohmann::json::array();
     while (q.step()) {
       rows.push_back({q.integer(0), q.real(1), q.real(2), q.real(3), q.real(4),
-                      phaseName(static_cast<Phase>(q.integer(5)))});
+                      phaseName(static_cast<Phase>(q.integer(5))), q.integer(6), q.integer(7)});
     }
-    return nlohmann::json{{"run", id},
-                          {"columns", {"seq", "t_s", "position_mm", "force_n", "deflection_mm", "phase"}},
-                          {"samples", rows}};
+    return nlohmann::json{
+        {"run", id},
+        {"columns", {"seq", "t_s", "position_mm", "force_n", "deflection_mm", "phase", "cycle", "discarded"}},
+        {"samples", rows}};
   });
 }
 
@@ -763,14 +999,15 @@ std::string Service::runSamplesCsv(std::int64_t id) {
   return storage_->read([=](sqlite3* db) {
     std::ostringstream out;
     out.precision(9);
-    out << "seq,t_s,position_mm,force_n,deflection_mm,phase\n";
+    out << "seq,t_s,position_mm,force_n,deflection_mm,phase,cycle,discarded\n";
     Statement q(db,
-                "SELECT seq, t_s, position_mm, force_n, deflection_mm, phase FROM samples WHERE run_id=? "
-                "ORDER BY seq");
+                "SELECT seq, t_s, position_mm, force_n, deflection_mm, phase, cycle, discarded FROM samples "
+                "WHERE run_id=? ORDER BY seq");
     q.bind(1, id);
     while (q.step()) {
       out << q.integer(0) << ',' << q.real(1) << ',' << q.real(2) << ',' << q.real(3) << ',' << q.real(4)
-          << ',' << phaseName(static_cast<Phase>(q.integer(5))) << '\n';
+          << ',' << phaseName(static_cast<Phase>(q.integer(5))) << ',' << q.integer(6) << ',' << q.integer(7)
+          << '\n';
     }
     return out.str();
   });
@@ -980,7 +1217,8 @@ nlohmann::json Service::waitRun(std::int64_t id, double timeout_s) {
   for (;;) {
     auto run = getRun(id);
     auto state = parseRunState(run["state"]);
-    if ((state && isFinal(*state)) || std::chrono::steady_clock::now() >= deadline) return run;
+    bool ended = state && *state != RunState::kQueued && *state != RunState::kRunning;
+    if (ended || std::chrono::steady_clock::now() >= deadline) return run;
     std::unique_lock lock(mutex_);
     run_finished_.wait_for(lock, std::chrono::milliseconds(20));
   }
@@ -989,6 +1227,80 @@ nlohmann::json Service::waitRun(std::int64_t id, double timeout_s) {
 nlohmann::json Service::reportData(std::int64_t id) {
   auto run = getRun(id);
   auto specimen = getSpecimen(run["specimen"]);
+  if (run.contains("cycles")) {
+    // A cycling run: per-cycle summaries thinned for a log axis, and the raw curves of three kept cycles.
+    nlohmann::json out{{"kind", "durability"}, {"run", run}, {"specimen", specimen}};
+    out["stop_reason"] = run["stop_reason"];
+    auto data = storage_->read([id](sqlite3* db) {
+      nlohmann::json rows = nlohmann::json::array();
+      Statement n(db, "SELECT count(*), max(cycle) FROM cycles WHERE run_id=?");
+      n.bind(1, id);
+      n.step();
+      std::int64_t count = n.integer(0), last = n.isNull(1) ? -1 : n.integer(1);
+      Statement q(
+          db,
+          "SELECT cycle, t_s, charge_force_n, trigger_force_n, stroke_mm, energy_in_mj, energy_out_mj, "
+          "hysteresis_mj, snapped FROM cycles WHERE run_id=? ORDER BY cycle");
+      q.bind(1, id);
+      auto value = [&](int col) { return q.isNull(col) ? nlohmann::json() : nlohmann::json(q.real(col)); };
+      long last_bin = -1;
+      while (q.step()) {
+        std::int64_t c = q.integer(0);
+        // At most ~500 rows per decade of cycles (all of them for short runs), and always the last.
+        long bin = static_cast<long>(std::floor(500.0 * std::log10(static_cast<double>(c) + 1.0)));
+        if (count > 5000 && bin == last_bin && c != last) continue;
+        last_bin = bin;
+        rows.push_back(
+            {c, q.real(1), value(2), value(3), value(4), value(5), value(6), value(7), q.integer(8)});
+      }
+      // The cycles whose raw samples were kept: the first, a middle one and the last.
+      std::vector<std::int64_t> kept;
+      Statement k(
+          db,
+          "SELECT DISTINCT cycle FROM samples WHERE run_id=? AND cycle>=0 AND discarded=0 ORDER BY cycle");
+      k.bind(1, id);
+      while (k.step()) {
+        if (k.integer(0) <= last) kept.push_back(k.integer(0));
+      }
+      nlohmann::json raw = nlohmann::json::array();
+      std::vector<std::pair<std::int64_t, const char*>> pick;
+      if (!kept.empty()) {
+        pick.push_back({kept.front(), "first"});
+        if (kept.size() > 2) pick.push_back({kept[kept.size() / 2], "middle"});
+        if (kept.size() > 1) pick.push_back({kept.back(), "last"});
+      }
+      Statement r(
+          db,
+          "SELECT deflection_mm, force_n FROM samples WHERE run_id=? AND cycle=? AND discarded=0 ORDER BY "
+          "seq");
+      for (const auto& [c, label] : pick) {
+        std::vector<double> d, f;
+        r.bind(1, id).bind(2, c);
+        while (r.step()) {
+          d.push_back(r.real(0));
+          f.push_back(r.real(1));
+        }
+        r.reset();
+        raw.push_back({{"cycle", c}, {"label", label}, {"deflection_mm", d}, {"force_n", f}});
+      }
+      return nlohmann::json{{"rows", rows}, {"raw", raw}};
+    });
+    out["cycles"] = {{"columns",
+                      {"cycle", "t_s", "charge_force_n", "trigger_force_n", "stroke_mm", "energy_in_mj",
+                       "energy_out_mj", "hysteresis_mj", "snapped"}},
+                     {"rows", data["rows"]}};
+    out["raw"] = data["raw"];
+    nlohmann::json reference;
+    if (run["results"].contains("reference_charge_force_n"))
+      reference = run["results"]["reference_charge_force_n"].value("measured", nlohmann::json());
+    double pct = run["params"].value("stop_drop_pct", 0.0);
+    out["reference_charge_force_n"] = reference;
+    out["stop_drop_pct"] = pct;
+    out["stop_threshold_n"] = reference.is_number() && pct > 0
+                                  ? nlohmann::json((1 - pct / 100) * reference.get<double>())
+                                  : nlohmann::json();
+    return out;
+  }
   auto samples = runSamples(id, -1, 10000000);
   // The prediction stored at submission (null for a run stored before schema version 2).
   auto prediction = storage_->read([id](sqlite3* db) {

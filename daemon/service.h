@@ -11,6 +11,7 @@
 #include <map>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <stdexcept>
 #include <string>
 #include <thread>
@@ -69,6 +70,12 @@ class Service {
   // Newest first.
   nlohmann::json listRuns(int limit, std::int64_t offset = 0);
   nlohmann::json abortRun(std::int64_t id);
+  // Continues an interrupted run of a resumable method (durability): planned and checked again, then queued;
+  // it re-approaches, re-tares and goes on at the cycle after its last completed one. ApiError 409
+  // (not-resumable, estop, not-ready) when it cannot.
+  nlohmann::json resumeRun(std::int64_t id);
+  // Per-cycle summaries with cycle > after, in order: {"run", "columns", "rows"}.
+  nlohmann::json runCycles(std::int64_t id, std::int64_t after, int limit);
   // Samples from storage: [[seq, t_s, position_mm, force_n, deflection_mm, phase], ...] with seq > after.
   nlohmann::json runSamples(std::int64_t id, std::int64_t after, int limit);
   std::string runSamplesCsv(std::int64_t id);
@@ -98,12 +105,26 @@ class Service {
 
  private:
   struct Job {
-    std::int64_t run_id;
-    const Method* method;
+    std::int64_t run_id = 0;
+    const Method* method = nullptr;
     SpecimenInfo specimen;
     Prepared prepared;
+    std::optional<ResumePoint> resume;  // a resumed run: where it continues
+    nlohmann::json observer_state;      // and what its observer had seen
+  };
+  // Where a resumable run continues, from what storage holds.
+  struct StoredProgress {
+    ResumePoint point;
+    nlohmann::json observer_state;
+    std::int32_t last_cycle = -1;
+    double downtime_s = 0;
   };
   SpecimenInfo loadSpecimen(std::int64_t id);
+  // A stored run planned again against this bench from its frozen parameters (throws MethodError).
+  Job planStoredRun(std::int64_t id);
+  StoredProgress storedProgress(std::int64_t id);
+  // Queues an interrupted run again (the resume edge), marking the samples of its unfinished cycle.
+  void queueResume(Job job, const StoredProgress& progress, const std::string& why);
   // A user's write: fails fast (ApiError 503) while storage is faulted instead of waiting for it.
   nlohmann::json request(std::function<nlohmann::json(sqlite3*)> work);
   void workerLoop();
@@ -120,7 +141,8 @@ class Service {
   // Why a run may not start now (empty when it may): e-stop latched, a device faulted, a loaded specimen
   // (|force| near max_force_n; 0 skips that check).
   std::string notReadyReason(double max_force_n, bool check_devices);
-  void transition(std::int64_t run_id, RunEvent event, const std::string& error = "");
+  void transition(std::int64_t run_id, RunEvent event, const std::string& error = "",
+                  const std::string& stop_reason = "");
   nlohmann::json runRecord(std::int64_t id);
 
   std::unique_ptr<Bench> bench_;

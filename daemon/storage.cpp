@@ -9,6 +9,7 @@
 
 #include <cerrno>
 #include <chrono>
+#include <cmath>
 #include <cstring>
 #include <fstream>
 
@@ -247,7 +248,9 @@ Storage::Storage(const std::string& path, StorageOptions options) : path_(path),
       // runs stay queued (the service re-plans and queues them again).
       Statement find(writer_, "SELECT id, state FROM runs WHERE state='running' ORDER BY id");
       Statement mark(writer_,
-                     "UPDATE runs SET state=?, error='the daemon stopped while the run was in progress', "
+                     "UPDATE runs SET state=?, error='the daemon stopped while the run was in progress' || "
+                     "coalesce((SELECT ' (last completed cycle ' || max(cycle) || ')' FROM cycles WHERE "
+                     "cycles.run_id=runs.id), ''), "
                      "ended_at=strftime('%Y-%m-%dT%H:%M:%fZ','now'), "
                      "sample_count=(SELECT count(*) FROM samples WHERE samples.run_id=runs.id) WHERE id=?");
       while (find.step()) {
@@ -298,6 +301,14 @@ void Storage::submitSamples(const SampleRecord* rows, std::size_t count) {
   if (wake) wake_.notify_one();
 }
 
+void Storage::submitCycle(const CycleRecord& cycle) {
+  {
+    std::lock_guard lock(mutex_);
+    pending_cycles_.push_back(cycle);
+    ++submitted_seq_;
+  }
+}
+
 std::future<nlohmann::json> Storage::execute(std::function<nlohmann::json(sqlite3*)> work, JobKind kind) {
   std::promise<nlohmann::json> promise;
   auto future = promise.get_future();
@@ -338,7 +349,7 @@ bool Storage::flush(double timeout_s) {
 StorageStats Storage::stats() const {
   std::lock_guard lock(mutex_);
   StorageStats s = stats_;
-  s.pending = pending_.size() + retained_rows_;
+  s.pending = pending_.size() + pending_cycles_.size() + retained_rows_;
   s.fault = fault_;
   return s;
 }
@@ -379,16 +390,52 @@ void Storage::writeSamples(std::vector<SampleRecord>& rows) {
   }
 }
 
-void Storage::commitSamples(std::vector<SampleRecord>& rows) {
-  if (rows.empty()) return;
+void Storage::writeCycles(std::vector<CycleRecord>& cycles) {
+  if (cycles.empty()) return;
+  Statement insert(writer_,
+                   "INSERT INTO cycles(run_id, cycle, t_s, charge_force_n, trigger_force_n, stroke_mm, "
+                   "energy_in_mj, energy_out_mj, hysteresis_mj, snapped) VALUES(?,?,?,?,?,?,?,?,?,?)");
+  auto real = [&](int index, double v) {
+    if (std::isfinite(v)) {
+      insert.bind(index, v);
+    } else {
+      insert.bindNull(index);
+    }
+  };
+  for (const auto& c : cycles) {
+    insert.bind(1, c.run_id).bind(2, static_cast<std::int64_t>(c.cycle)).bind(3, c.t_s);
+    real(4, c.charge_force_n);
+    real(5, c.trigger_force_n);
+    real(6, c.stroke_mm);
+    real(7, c.energy_in_mj);
+    real(8, c.energy_out_mj);
+    real(9, c.hysteresis_mj);
+    insert.bind(10, static_cast<std::int64_t>(c.snapped ? 1 : 0));
+    insert.step();
+    insert.reset();
+  }
+  // Each run's checkpoint is that of its newest cycle in the batch.
+  Statement checkpoint(writer_, "UPDATE runs SET checkpoint=? WHERE id=?");
+  for (std::size_t i = 0; i < cycles.size(); ++i) {
+    bool newest = i + 1 == cycles.size() || cycles[i + 1].run_id != cycles[i].run_id;
+    if (!newest || cycles[i].checkpoint.empty()) continue;
+    checkpoint.bind(1, cycles[i].checkpoint).bind(2, cycles[i].run_id);
+    checkpoint.step();
+    checkpoint.reset();
+  }
+}
+
+void Storage::commitBatch(Batch& batch) {
+  if (batch.empty()) return;
   if (options_.inject_fault && options_.inject_fault())
     throw StorageError("injected I/O error", SQLITE_IOERR);
   exec(writer_, "BEGIN IMMEDIATE");
-  writeSamples(rows);
+  writeSamples(batch.rows);
+  writeCycles(batch.cycles);
   exec(writer_, "COMMIT");
 }
 
-bool Storage::attempt(std::vector<SampleRecord>& rows, std::vector<Job>& jobs) {
+bool Storage::attempt(Batch& batch, std::vector<Job>& jobs) {
   if (std::int64_t cap = max_page_count_.load(); cap != applied_page_count_) {
     // The writer's own setting (per connection); 0 lifts it to SQLite's maximum.
     std::string sql = "PRAGMA max_page_count=" + std::to_string(cap > 0 ? cap : 4294967294LL);
@@ -402,7 +449,7 @@ bool Storage::attempt(std::vector<SampleRecord>& rows, std::vector<Job>& jobs) {
   }
   // Samples first, then jobs: a job (e.g. "run completed") sees every sample submitted before it.
   try {
-    commitSamples(rows);
+    commitBatch(batch);
   } catch (const StorageError& e) {
     sqlite3_exec(writer_, "ROLLBACK", nullptr, nullptr, nullptr);
     last_error_ = e.what();
@@ -410,12 +457,14 @@ bool Storage::attempt(std::vector<SampleRecord>& rows, std::vector<Job>& jobs) {
     ++stats_.failed_commits;
     return false;
   }
-  if (!rows.empty()) {
+  if (!batch.empty()) {
     std::lock_guard lock(mutex_);
-    stats_.samples_written += rows.size();
+    stats_.samples_written += batch.rows.size();
+    stats_.cycles_written += batch.cycles.size();
     ++stats_.transactions;
   }
-  rows.clear();
+  batch.rows.clear();
+  batch.cycles.clear();
   retained_rows_ = 0;
   std::size_t done = 0;
   for (; done < jobs.size(); ++done) {
@@ -450,7 +499,8 @@ bool Storage::attempt(std::vector<SampleRecord>& rows, std::vector<Job>& jobs) {
 
 void Storage::writerLoop() {
   // Rows and jobs taken from the queues stay here until committed: a failed commit loses nothing.
-  std::vector<SampleRecord> rows;
+  Batch batch;
+  std::vector<SampleRecord>& rows = batch.rows;
   rows.reserve(options_.batch_rows);
   std::vector<Job> jobs;
   std::size_t retries = 0;
@@ -461,7 +511,7 @@ void Storage::writerLoop() {
     {
       std::unique_lock lock(mutex_);
       auto pause = std::chrono::duration<double>(wait_s);
-      if (!rows.empty() || !jobs.empty()) {
+      if (!batch.empty() || !jobs.empty()) {
         wake_.wait_for(lock, pause, [&] { return stopping_; });  // retrying: wait the pause out
       } else {
         wake_.wait_for(lock, pause, [&] {
@@ -475,13 +525,15 @@ void Storage::writerLoop() {
         rows.insert(rows.end(), pending_.begin(), pending_.end());
         pending_.clear();
       }
+      batch.cycles.insert(batch.cycles.end(), pending_cycles_.begin(), pending_cycles_.end());
+      pending_cycles_.clear();
       for (auto& j : jobs_) jobs.push_back(std::move(j));
       jobs_.clear();
-      retained_rows_ = rows.size();
+      retained_rows_ = rows.size() + batch.cycles.size();
       seq = submitted_seq_;
       stop = stopping_;
     }
-    bool written = (rows.empty() && jobs.empty()) || attempt(rows, jobs);
+    bool written = (batch.empty() && jobs.empty()) || attempt(batch, jobs);
     if (written) {
       if (faulted_) {
         {
@@ -517,11 +569,11 @@ void Storage::writerLoop() {
     }
     if (stop) {
       std::lock_guard lock(mutex_);
-      if (written && pending_.empty() && jobs_.empty()) break;
+      if (written && pending_.empty() && pending_cycles_.empty() && jobs_.empty()) break;
       if (!written && faulted_) {
         // Shutting down while the medium fails: say what is lost (the run is recovered as interrupted).
-        spdlog::error("storage: shutting down with {} samples and {} records unwritten: {}", rows.size(),
-                      jobs.size(), last_error_);
+        spdlog::error("storage: shutting down with {} samples, {} cycles and {} records unwritten: {}",
+                      rows.size(), batch.cycles.size(), jobs.size(), last_error_);
         for (auto& j : jobs)
           j.promise.set_exception(std::make_exception_ptr(StorageError("storage shut down: " + last_error_)));
         break;

@@ -45,7 +45,7 @@ class DatabaseInUse : public StorageError {
   using StorageError::StorageError;
 };
 
-inline constexpr int kSchemaVersion = 2;
+inline constexpr int kSchemaVersion = 3;
 
 // A prepared statement with RAII; bind by 1-based index.
 class Statement {
@@ -86,6 +86,7 @@ struct StorageOptions {
 
 struct StorageStats {
   std::uint64_t samples_written = 0;  // committed rows only
+  std::uint64_t cycles_written = 0;
   std::uint64_t transactions = 0;
   std::size_t pending = 0;  // submitted, not yet committed (kept in memory, retained ones included)
   std::uint64_t failed_commits = 0;
@@ -114,6 +115,9 @@ class Storage {
   // Queues samples for the writer; never blocks on disk. Thread-safe.
   void submitSamples(const SampleRecord* rows, std::size_t count);
   void submitSample(const SampleRecord& row) { submitSamples(&row, 1); }
+  // Queues a cycle summary; it is committed with the samples submitted before it, and its checkpoint becomes
+  // the run's (runs.checkpoint) in the same transaction. Thread-safe.
+  void submitCycle(const CycleRecord& cycle);
   // Runs `work` on the writer thread inside a transaction, after every sample submitted before it.
   std::future<nlohmann::json> execute(std::function<nlohmann::json(sqlite3*)> work,
                                       JobKind kind = JobKind::kRecord);
@@ -142,10 +146,16 @@ class Storage {
     JobKind kind;
   };
   void writerLoop();
+  struct Batch {
+    std::vector<SampleRecord> rows;
+    std::vector<CycleRecord> cycles;
+    bool empty() const { return rows.empty() && cycles.empty(); }
+  };
   void writeSamples(std::vector<SampleRecord>& rows);
-  void commitSamples(std::vector<SampleRecord>& rows);  // throws StorageError
+  void writeCycles(std::vector<CycleRecord>& cycles);
+  void commitBatch(Batch& batch);  // throws StorageError
   // One attempt to commit everything retained; true when all of it is written.
-  bool attempt(std::vector<SampleRecord>& rows, std::vector<Job>& jobs);
+  bool attempt(Batch& batch, std::vector<Job>& jobs);
   void setFault(const std::string& what);
 
   std::string path_;
@@ -160,6 +170,7 @@ class Storage {
   std::condition_variable wake_;
   std::condition_variable drained_;
   std::vector<SampleRecord> pending_;
+  std::vector<CycleRecord> pending_cycles_;
   std::vector<Job> jobs_;
   std::uint64_t submitted_seq_ = 0;  // bumps on every submit
   std::uint64_t committed_seq_ = 0;

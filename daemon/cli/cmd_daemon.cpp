@@ -30,7 +30,10 @@ nlohmann::json assignments(const std::vector<std::string>& sets) {
       auto [k, v] = sim::parseAssignment(s);
       out[k] = v;
     } catch (const std::exception& e) {
-      throw CliError(e.what(), 2);
+      // A word (e.g. raw_every=log) goes to the daemon as it is; the method knows its words.
+      auto eq = s.find('=');
+      if (eq == std::string::npos || eq == 0 || eq + 1 == s.size()) throw CliError(e.what(), 2);
+      out[s.substr(0, eq)] = s.substr(eq + 1);
     }
   }
   return out;

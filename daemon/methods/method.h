@@ -11,6 +11,7 @@
 #include <nlohmann/json.hpp>
 
 #include "daemon/bench.h"
+#include "daemon/observer.h"
 #include "daemon/plan.h"
 #include "sim/params.h"
 
@@ -31,13 +32,6 @@ struct SpecimenInfo {
   std::string model;
   sim::ParamValues params;
   std::string material;
-};
-
-struct ResultRow {
-  std::string name;
-  std::string source;  // measured, predicted, sim_truth
-  std::optional<double> value;
-  std::string unit;
 };
 
 struct Prepared {
@@ -62,15 +56,28 @@ class Method {
   virtual std::string name() const = 0;
   virtual std::string summary() const = 0;
   virtual const std::vector<sim::ParamSpec>& params() const = 0;
+  // A parameter given as a word rather than a number (e.g. raw_every=log): its number, or nullopt.
+  virtual std::optional<double> paramWord(const std::string& name, const std::string& word) const {
+    return std::nullopt;
+  }
   // Resolves parameters, builds the plan, checks it against the bench (dry run on the simulator).
   // Throws MethodError with the reason. Any thread; the bench is only read.
   virtual Prepared prepare(const SpecimenInfo& specimen, const sim::ParamValues& given,
                            Bench& bench) const = 0;
   // On a simulated bench, before execution: mount the virtual specimen for this specimen.
   virtual void mount(const SpecimenInfo& specimen, const Prepared& prepared, Bench& bench) const = 0;
-  // After a completed execution: measured results from the recorded samples.
+  // After a completed execution: measured results from the recorded samples (methods without an observer;
+  // their runs are short enough to be read back whole).
   virtual std::vector<ResultRow> analyse(const SpecimenInfo& specimen, const Prepared& prepared,
                                          const RunSamples& samples) const = 0;
+  // A method that watches its run online: a fresh observer per execution (nullptr: none). Its results
+  // replace analyse().
+  virtual std::unique_ptr<RunObserver> observer(const SpecimenInfo& specimen,
+                                                const Prepared& prepared) const {
+    return nullptr;
+  }
+  // Whether an interrupted run of this method can be resumed (it cycles and checkpoints).
+  virtual bool resumable() const { return false; }
 };
 
 // The method table.

@@ -1,4 +1,5 @@
 // The method table: one line per test method.
+#include "daemon/methods/durability_method.h"
 #include "daemon/methods/method.h"
 #include "daemon/methods/spring_method.h"
 
@@ -8,6 +9,7 @@ const std::vector<std::unique_ptr<Method>>& methods() {
   static const std::vector<std::unique_ptr<Method>> table = [] {
     std::vector<std::unique_ptr<Method>> t;
     t.push_back(std::make_unique<SpringMethod>());
+    t.push_back(std::make_unique<DurabilityMethod>());
     return t;
   }();
   return table;

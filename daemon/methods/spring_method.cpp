@@ -38,7 +38,9 @@ const std::vector<sim::ParamSpec> kSpringParams = {
      "recording rate; 0 = the bench's sample_rate_hz (safety always checks at least at the bench rate)"},
 };
 
-std::vector<ResultRow> rowsOf(const analysis::SpringQuantities& q, const std::string& source) {
+}  // namespace
+
+std::vector<ResultRow> springRows(const analysis::SpringQuantities& q, const std::string& source) {
   auto v = [](double x) -> std::optional<double> {
     if (!std::isfinite(x)) return std::nullopt;
     return x;
@@ -51,6 +53,8 @@ std::vector<ResultRow> rowsOf(const analysis::SpringQuantities& q, const std::st
           {"output_energy_mj", source, q.bistable ? v(q.output_energy_mj) : std::nullopt, "mJ"},
           {"bistable", source, q.bistable ? 1.0 : 0.0, ""}};
 }
+
+namespace {
 
 nlohmann::json curveJson(const std::vector<analysis::CurvePoint>& points) {
   nlohmann::json out = nlohmann::json::array();
@@ -91,6 +95,10 @@ const std::vector<sim::ParamSpec>& SpringMethod::params() const {
   return kSpringParams;
 }
 
+const std::vector<sim::ParamSpec>& springStrokeParams() {
+  return kSpringParams;
+}
+
 std::unique_ptr<sim::SpringModel> specimenSpringModel(const SpecimenInfo& specimen) {
   if (specimen.cell_type != "bistable_spring") {
     throw MethodError("the spring method needs a bistable_spring specimen; " + specimen.label + " is a " +
@@ -103,42 +111,36 @@ std::unique_ptr<sim::SpringModel> specimenSpringModel(const SpecimenInfo& specim
   }
 }
 
-Prepared SpringMethod::prepare(const SpecimenInfo& specimen, const sim::ParamValues& given,
-                               Bench& bench) const {
-  sim::ParamValues p;
-  try {
-    p = sim::resolveParams(kSpringParams, given);
-  } catch (const sim::ParamError& e) {
-    throw MethodError(e.what());
-  }
+SpringStroke planSpringStroke(const SpecimenInfo& specimen, sim::ParamValues& p, Bench& bench) {
   const auto& cfg = bench.config();
   drivers::TravelLimits travel = bench.safety().machineTravel();
   if (p["start_mm"] == -1e9) p["start_mm"] = travel.min_mm;
   if (p["contact_force_n"] == 0) p["contact_force_n"] = cfg.safety.contact_force_n;
   if (p["sample_rate_hz"] == 0) p["sample_rate_hz"] = cfg.sample_rate_hz;
 
+  SpringStroke out;
   // The prediction for the nominal specimen doubles as the dry run.
-  auto model = specimenSpringModel(specimen);
-  double travel_mm = p["travel_mm"] > 0 ? p["travel_mm"] : model->travelMm();
+  out.model = specimenSpringModel(specimen);
+  double travel_mm = p["travel_mm"] > 0 ? p["travel_mm"] : out.model->travelMm();
   p["travel_mm"] = travel_mm;
-  analysis::SpringPrediction prediction = analysis::predictSpring(*model, travel_mm, 800);
-  const auto& q = prediction.quantities;
+  out.prediction = analysis::predictSpring(*out.model, travel_mm, 800);
+  const auto& q = out.prediction.quantities;
   // Past the snap the curve climbs steeply into the second stable state's wall: push only until the force is
   // back up to stop_force_n, once it has been clearly negative (the pull valley).
-  bool stop_early = q.bistable && q.trigger_force_n > 0;
+  out.stop_early = q.bistable && q.trigger_force_n > 0;
   if (p["stop_force_n"] == 0) p["stop_force_n"] = 0.5 * q.charge_force_n;
-  double arm_below_n = -0.25 * q.trigger_force_n;
+  out.arm_below_n = -0.25 * q.trigger_force_n;
   double predicted_peak = 0, predicted_stop_mm = travel_mm;
   bool armed = false;
-  for (const auto& pt : prediction.forward) {
+  for (const auto& pt : out.prediction.forward) {
     predicted_peak = std::max(predicted_peak, std::abs(pt.f_n));
-    armed = armed || pt.f_n < arm_below_n;
-    if (stop_early && armed && pt.f_n >= p["stop_force_n"]) {
+    armed = armed || pt.f_n < out.arm_below_n;
+    if (out.stop_early && armed && pt.f_n >= p["stop_force_n"]) {
       predicted_stop_mm = pt.d_mm;
       break;
     }
   }
-  for (const auto& pt : prediction.back) {
+  for (const auto& pt : out.prediction.back) {
     if (pt.d_mm <= predicted_stop_mm) predicted_peak = std::max(predicted_peak, std::abs(pt.f_n));
   }
 
@@ -155,8 +157,8 @@ Prepared SpringMethod::prepare(const SpecimenInfo& specimen, const sim::ParamVal
         k_specimen = std::max(k_specimen, std::abs((curve[i].f_n - curve[i - 1].f_n) / dd));
     }
   };
-  slopes(prediction.forward);
-  slopes(prediction.back);
+  slopes(out.prediction.forward);
+  slopes(out.prediction.back);
   double k_series = cfg.frame_compliance_mm_per_n > 0 && k_specimen > 0
                         ? 1.0 / (1.0 / k_specimen + cfg.frame_compliance_mm_per_n)
                         : k_specimen;
@@ -169,16 +171,12 @@ Prepared SpringMethod::prepare(const SpecimenInfo& specimen, const sim::ParamVal
                       " mm/s; at least 100 are needed (raise sample_rate_hz or lower speed_mm_s)");
   }
 
-  Prepared out;
-  Plan& plan = out.plan;
-  plan.sample_rate_hz = p["sample_rate_hz"];
-  plan.frame_compliance_mm_per_n = cfg.frame_compliance_mm_per_n;
-  plan.limits.max_force_n = p["max_force_n"];
-  plan.limits.min_position_mm = bench.stage().travel().min_mm;
-  plan.limits.max_position_mm =
+  RunLimits& limits = out.limits;
+  limits.max_force_n = p["max_force_n"];
+  limits.min_position_mm = bench.stage().travel().min_mm;
+  limits.max_position_mm =
       std::max(p["start_mm"] + p["search_mm"] + travel_mm, bench.stage().travel().min_mm);
-  plan.limits.max_speed_mm_s = std::max(p["speed_mm_s"], p["approach_speed_mm_s"]);
-  plan.max_stiffness_n_per_mm = k_series;
+  limits.max_speed_mm_s = std::max(p["speed_mm_s"], p["approach_speed_mm_s"]);
   if (p["start_mm"] < travel.min_mm || p["start_mm"] > travel.max_mm) {
     throw MethodError("start_mm " + fmt(p["start_mm"]) + " mm is outside the stage travel");
   }
@@ -188,11 +186,69 @@ Prepared SpringMethod::prepare(const SpecimenInfo& specimen, const sim::ParamVal
   }
   if (p["contact_force_n"] >= p["max_force_n"])
     throw MethodError("contact_force_n must be below max_force_n");
+  out.predicted_stop_mm = predicted_stop_mm;
+  out.predicted_peak_n = predicted_peak;
+  out.k_series = k_series;
+  // What this run is predicted to record: the nominal model along the plan's path (push to the predicted
+  // stop, then back), as the hidden truth follows the virtual specimen's own path.
+  out.along = out.stop_early && predicted_stop_mm < travel_mm
+                  ? analysis::predictSpring(*out.model, predicted_stop_mm, 800)
+                  : out.prediction;
+  double rate = bench.checkRateHz(p["sample_rate_hz"]);
+  out.dry_run = {
+      {"predicted_peak_force_n", predicted_peak},
+      {"predicted_push_end_mm", predicted_stop_mm},
+      {"max_force_n", p["max_force_n"]},
+      {"bench_force_limit_n", bench.safety().machineMaxForceN()},
+      {"max_stiffness_n_per_mm", k_series},
+      {"check_rate_hz", rate},
+      {"worst_overshoot_n", k_series * bench.safety().stopDistance(limits.max_speed_mm_s, rate).total()},
+      {"travel_window_mm", {limits.min_position_mm, limits.max_position_mm}},
+      {"stage_travel_mm", {travel.min_mm, travel.max_mm}}};
+  return out;
+}
 
+std::vector<ResultRow> springTruthRows(const SpecimenInfo& specimen, const SpringStroke& stroke,
+                                       const sim::ParamValues& p, Bench& bench) {
+  if (!bench.world()) return {};
+  // The hidden truth along the path the plan will take: hysteresis makes the return depend on where the
+  // push turned, so the virtual specimen's own stop point is found with the same criterion.
+  auto virt = virtualSpring(specimen, bench.worldSettings());
+  double turn_mm = p.at("travel_mm");
+  if (stroke.stop_early) {
+    bool armed = false;
+    for (const auto& [d, f] : virt->quasiStaticStroke(p.at("travel_mm"), 4000).first) {
+      armed = armed || f < stroke.arm_below_n;
+      if (armed && f >= p.at("stop_force_n")) {
+        turn_mm = d;
+        break;
+      }
+    }
+  }
+  return springRows(analysis::virtualSpringTruth(*virt, turn_mm, 4000).quantities, "sim_truth");
+}
+
+Prepared SpringMethod::prepare(const SpecimenInfo& specimen, const sim::ParamValues& given,
+                               Bench& bench) const {
+  sim::ParamValues p;
+  try {
+    p = sim::resolveParams(kSpringParams, given);
+  } catch (const sim::ParamError& e) {
+    throw MethodError(e.what());
+  }
+  SpringStroke stroke = planSpringStroke(specimen, p, bench);
+  Prepared out;
+  Plan& plan = out.plan;
+  plan.sample_rate_hz = p["sample_rate_hz"];
+  plan.frame_compliance_mm_per_n = bench.config().frame_compliance_mm_per_n;
+  plan.limits = stroke.limits;
+  plan.max_stiffness_n_per_mm = stroke.k_series;
   double start = p["start_mm"];
-  Step push = stop_early ? pushUntilStep(Phase::kPush, travel_mm, p["speed_mm_s"], p["stop_force_n"],
-                                         arm_below_n, "push through the snap into the second stable state")
-                         : moveStep(Phase::kPush, travel_mm, true, p["speed_mm_s"], "push");
+  double travel_mm = p["travel_mm"];
+  Step push = stroke.stop_early
+                  ? pushUntilStep(Phase::kPush, travel_mm, p["speed_mm_s"], p["stop_force_n"],
+                                  stroke.arm_below_n, "push through the snap into the second stable state")
+                  : moveStep(Phase::kPush, travel_mm, true, p["speed_mm_s"], "push");
   plan.steps = {
       moveStep(Phase::kSetup, start, false, p["approach_speed_mm_s"], "go to start", false),
       tareStep(),
@@ -204,43 +260,11 @@ Prepared SpringMethod::prepare(const SpecimenInfo& specimen, const sim::ParamVal
   };
   if (std::string why = checkPlan(plan, bench); !why.empty()) throw MethodError(why);
   out.params = p;
-  // What this run is predicted to record: the nominal model along the plan's path (push to the predicted
-  // stop, then back), as the hidden truth below follows the virtual specimen's own path. Its quantities and
-  // its curve are stored with the run; reports draw them.
-  const analysis::SpringPrediction along = stop_early && predicted_stop_mm < travel_mm
-                                               ? analysis::predictSpring(*model, predicted_stop_mm, 800)
-                                               : prediction;
-  out.predicted = rowsOf(along.quantities, "predicted");
-  out.predicted_curve = predictionJson(along);
-  out.dry_run = {{"predicted_peak_force_n", predicted_peak},
-                 {"predicted_push_end_mm", predicted_stop_mm},
-                 {"max_force_n", p["max_force_n"]},
-                 {"bench_force_limit_n", bench.safety().machineMaxForceN()},
-                 {"max_stiffness_n_per_mm", k_series},
-                 {"check_rate_hz", bench.checkRateHz(plan.sample_rate_hz)},
-                 {"worst_overshoot_n", k_series * bench.safety()
-                                                      .stopDistance(plan.limits.max_speed_mm_s,
-                                                                    bench.checkRateHz(plan.sample_rate_hz))
-                                                      .total()},
-                 {"travel_window_mm", {plan.limits.min_position_mm, plan.limits.max_position_mm}},
-                 {"stage_travel_mm", {travel.min_mm, travel.max_mm}}};
-  if (bench.world()) {
-    // The hidden truth along the path this plan will take: hysteresis makes the return depend on where the
-    // push turned, so the virtual specimen's own stop point is found with the same criterion.
-    auto virt = virtualSpring(specimen, bench.worldSettings());
-    double turn_mm = travel_mm;
-    if (stop_early) {
-      bool virt_armed = false;
-      for (const auto& [d, f] : virt->quasiStaticStroke(travel_mm, 4000).first) {
-        virt_armed = virt_armed || f < arm_below_n;
-        if (virt_armed && f >= p["stop_force_n"]) {
-          turn_mm = d;
-          break;
-        }
-      }
-    }
-    out.truth = rowsOf(analysis::virtualSpringTruth(*virt, turn_mm, 4000).quantities, "sim_truth");
-  }
+  // Its quantities and its curve are stored with the run; reports draw them.
+  out.predicted = springRows(stroke.along.quantities, "predicted");
+  out.predicted_curve = predictionJson(stroke.along);
+  out.dry_run = stroke.dry_run;
+  out.truth = springTruthRows(specimen, stroke, p, bench);
   return out;
 }
 
@@ -259,7 +283,7 @@ std::vector<ResultRow> SpringMethod::analyse(const SpecimenInfo&, const Prepared
     throw std::runtime_error("too few samples on the stroke (" + std::to_string(forward.size()) + " push, " +
                              std::to_string(back.size()) + " return)");
   }
-  return rowsOf(analysis::springQuantities(forward, back), "measured");
+  return springRows(analysis::springQuantities(forward, back), "measured");
 }
 
 }  // namespace metabench::daemon

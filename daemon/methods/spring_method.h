@@ -2,6 +2,7 @@
 // of a bistable spring and back, with a force limit; results compared with the simulator's prediction.
 #pragma once
 
+#include "analysis/spring/spring_features.h"
 #include "daemon/methods/method.h"
 #include "sim/spring/spring_model.h"
 
@@ -22,6 +23,31 @@ class SpringMethod final : public Method {
 
 // The spring model of a specimen (bit-cell unless the specimen names another). Throws MethodError.
 std::unique_ptr<sim::SpringModel> specimenSpringModel(const SpecimenInfo& specimen);
+
+// The basis of every plan that strokes a bistable spring (the spring test, durability cycling): the
+// prediction, where the push turns, the run limits and what the dry run checked.
+struct SpringStroke {
+  std::unique_ptr<sim::SpringModel> model;
+  analysis::SpringPrediction prediction;  // to travel_mm and back
+  analysis::SpringPrediction along;       // to the predicted turn and back: what the run should record
+  bool stop_early = false;  // the push stops past the snap (pushUntilStep) rather than at travel
+  double arm_below_n = 0;
+  double predicted_stop_mm = 0;  // where the push is predicted to turn (relative to contact)
+  double predicted_peak_n = 0;
+  double k_series = 0;  // steepest predicted slope in series with the frame (overshoot rule)
+  RunLimits limits;
+  nlohmann::json dry_run;
+};
+// `p` holds the stroke parameters of the spring method (speed_mm_s, approach_speed_mm_s, max_force_n,
+// travel_mm, stop_force_n, contact_force_n, start_mm, search_mm, sample_rate_hz), resolved; their automatic
+// values (0 / -1e9) are filled in. Throws MethodError.
+SpringStroke planSpringStroke(const SpecimenInfo& specimen, sim::ParamValues& p, Bench& bench);
+// Simulated bench only (else empty): the virtual specimen's hidden truth along the stroke.
+std::vector<ResultRow> springTruthRows(const SpecimenInfo& specimen, const SpringStroke& stroke,
+                                       const sim::ParamValues& p, Bench& bench);
+std::vector<ResultRow> springRows(const analysis::SpringQuantities& q, const std::string& source);
+// The spring method's parameters that describe one stroke (shared with durability cycling).
+const std::vector<sim::ParamSpec>& springStrokeParams();
 
 // Result names and units of a spring test, in display order.
 struct SpringQuantity {

@@ -12,27 +12,28 @@ namespace {
 
 constexpr RunState kStates[] = {RunState::kQueued,  RunState::kRunning, RunState::kCompleted,
                                 RunState::kAborted, RunState::kFailed,  RunState::kInterrupted};
-constexpr RunEvent kEvents[] = {RunEvent::kStart, RunEvent::kFinish, RunEvent::kAbort, RunEvent::kFail,
-                                RunEvent::kRecover};
+constexpr RunEvent kEvents[] = {RunEvent::kStart,   RunEvent::kFinish,    RunEvent::kAbort, RunEvent::kFail,
+                                RunEvent::kRecover, RunEvent::kInterrupt, RunEvent::kResume};
+constexpr std::optional<RunState> kNo = std::nullopt;
 
 // The documented table (daemon/run_state.h, README "How a run works"): rows are states in kStates order,
 // columns events in kEvents order; nullopt = refused.
-const std::optional<RunState> kExpected[6][5] = {
-    // start               finish                 abort               fail               recover
-    {RunState::kRunning, std::nullopt, RunState::kAborted, RunState::kFailed,
-     RunState::kInterrupted},  // queued
-    {std::nullopt, RunState::kCompleted, RunState::kAborted, RunState::kFailed,
-     RunState::kInterrupted},                                                // running
-    {std::nullopt, std::nullopt, std::nullopt, std::nullopt, std::nullopt},  // completed
-    {std::nullopt, std::nullopt, std::nullopt, std::nullopt, std::nullopt},  // aborted
-    {std::nullopt, std::nullopt, std::nullopt, std::nullopt, std::nullopt},  // failed
-    {std::nullopt, std::nullopt, std::nullopt, std::nullopt, std::nullopt},  // interrupted
+const std::optional<RunState> kExpected[6][7] = {
+    // start, finish, abort, fail, recover, interrupt, resume
+    {RunState::kRunning, kNo, RunState::kAborted, RunState::kFailed, RunState::kInterrupted, kNo,
+     kNo},  // queued
+    {kNo, RunState::kCompleted, RunState::kAborted, RunState::kFailed, RunState::kInterrupted,
+     RunState::kInterrupted, kNo},                                     // running
+    {kNo, kNo, kNo, kNo, kNo, kNo, kNo},                               // completed
+    {kNo, kNo, kNo, kNo, kNo, kNo, kNo},                               // aborted
+    {kNo, kNo, kNo, kNo, kNo, kNo, kNo},                               // failed
+    {kNo, kNo, RunState::kAborted, kNo, kNo, kNo, RunState::kQueued},  // interrupted
 };
 
 }  // namespace
 
 TEST(RunState, EveryStateAndEventPairFollowsTheTable) {
-  static_assert(std::size(kStates) == 6 && std::size(kEvents) == 5, "the test covers every state and event");
+  static_assert(std::size(kStates) == 6 && std::size(kEvents) == 7, "the test covers every state and event");
   int allowed = 0;
   for (std::size_t s = 0; s < std::size(kStates); ++s) {
     for (std::size_t e = 0; e < std::size(kEvents); ++e) {
@@ -44,7 +45,7 @@ TEST(RunState, EveryStateAndEventPairFollowsTheTable) {
       allowed += want.has_value();
     }
   }
-  EXPECT_EQ(allowed, 8);  // the table's eight transitions
+  EXPECT_EQ(allowed, 11);  // the table's eleven transitions
 }
 
 TEST(RunState, FinalStatesAreExactlyThoseWithoutWayOut) {

@@ -1,0 +1,326 @@
+// The durability test method and its online observer.
+#include "daemon/methods/durability_method.h"
+
+#include <algorithm>
+#include <cmath>
+#include <sstream>
+
+#include "daemon/methods/virtual_specimen.h"
+
+namespace metabench::daemon {
+
+namespace {
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+
+std::string fmt(double v) {
+  std::ostringstream out;
+  out.precision(4);
+  out << v;
+  return out.str();
+}
+
+std::vector<sim::ParamSpec> makeParams() {
+  std::vector<sim::ParamSpec> out = springStrokeParams();
+  for (auto& spec : out) {
+    if (spec.name == "speed_mm_s") {
+      spec.fallback = 5.0;
+      spec.help = "cycling speed (displacement control)";
+    }
+  }
+  std::vector<sim::ParamSpec> own = {
+      {"cycles", 0, 1, 1e7, "required: the number of cycles after the characterisation cycle 0"},
+      {"dwell_s", 0, 0, 3600, "pause at each turning point"},
+      {"stop_drop_pct", 0, 0, 100,
+       "stop when stop_consecutive cycles in a row have a charge force this far below the reference; 0 = "
+       "off"},
+      {"stop_consecutive", 3, 1, 1000, "cycles in a row below the drop threshold that stop the run"},
+      {"ref_cycles", 10, 1, 1000, "the reference charge force is the mean of cycles 1..ref_cycles"},
+      {"stop_on_no_snap", 1, 0, 1, "stop at the first cycle that does not snap both ways (1 = on)"},
+      {"break_force_n", 0, 0, 1e6,
+       "a cycle whose charge force stays below this counts as broken and stops the run; 0 = 20 % of the "
+       "predicted charge force"},
+      {"max_duration_h", 0, 0, 1e5, "stop at the end of the cycle that passes this run time; 0 = no limit"},
+      {"raw_every", 0, 0, 1e7,
+       "cycles whose raw samples are kept: 0 or 'log' = cycles 0-10, 20, 30 .. 100, 200 .. 1000, 2000 ..; "
+       "N = every Nth cycle"},
+      {"raw_keep_last", 20, 0, 1000, "also keep the raw samples of this many cycles before the run ends"},
+  };
+  out.insert(out.end(), own.begin(), own.end());
+  return out;
+}
+
+const std::vector<sim::ParamSpec>& durabilityParams() {
+  static const std::vector<sim::ParamSpec> params = makeParams();
+  return params;
+}
+
+std::optional<double> number(const nlohmann::json& j, const char* key) {
+  if (!j.contains(key) || !j[key].is_number()) return std::nullopt;
+  return j[key].get<double>();
+}
+
+}  // namespace
+
+const std::vector<sim::ParamSpec>& DurabilityMethod::params() const {
+  return durabilityParams();
+}
+
+std::optional<double> DurabilityMethod::paramWord(const std::string& name, const std::string& word) const {
+  if (name == "raw_every" && word == "log") return 0.0;
+  if (name == "stop_on_no_snap" && (word == "on" || word == "off")) return word == "on" ? 1.0 : 0.0;
+  return std::nullopt;
+}
+
+Prepared DurabilityMethod::prepare(const SpecimenInfo& specimen, const sim::ParamValues& given,
+                                   Bench& bench) const {
+  sim::ParamValues p;
+  try {
+    p = sim::resolveParams(durabilityParams(), given);
+  } catch (const sim::ParamError& e) {
+    throw MethodError(e.what());
+  }
+  if (!given.count("cycles")) throw MethodError("parameter 'cycles' is required (1 .. 10000000)");
+  if (p["cycles"] != std::floor(p["cycles"])) throw MethodError("parameter 'cycles' must be a whole number");
+  SpringStroke stroke = planSpringStroke(specimen, p, bench);
+  const auto& q = stroke.along.quantities;
+  if (!stroke.stop_early) {
+    throw MethodError("durability cycles a bistable spring through both snaps; the model predicts that " +
+                      specimen.label + " does not snap (not bistable)");
+  }
+  if (p["break_force_n"] == 0) p["break_force_n"] = 0.2 * q.charge_force_n;
+
+  Prepared out;
+  Plan& plan = out.plan;
+  plan.sample_rate_hz = p["sample_rate_hz"];
+  plan.frame_compliance_mm_per_n = bench.config().frame_compliance_mm_per_n;
+  plan.limits = stroke.limits;
+  plan.max_stiffness_n_per_mm = stroke.k_series;
+  plan.raw.every = static_cast<std::int32_t>(p["raw_every"]);
+  plan.raw.keep_last = static_cast<std::int32_t>(p["raw_keep_last"]);
+  const double start = p["start_mm"];
+  Step push = pushUntilStep(Phase::kPush, p["travel_mm"], p["speed_mm_s"], p["stop_force_n"],
+                            stroke.arm_below_n, "push through the snap to the turning point");
+  push.sets_turn = true;
+  std::vector<Step> body{push};
+  if (p["dwell_s"] > 0)
+    body.push_back(holdStep(Phase::kHold, p["dwell_s"], "dwell in the second stable state"));
+  body.push_back(moveStep(Phase::kReturn, 0, true, p["speed_mm_s"], "pull back through the snap to contact"));
+  if (p["dwell_s"] > 0)
+    body.push_back(holdStep(Phase::kHold, p["dwell_s"], "dwell in the first stable state"));
+  plan.steps = {
+      moveStep(Phase::kSetup, start, false, p["approach_speed_mm_s"], "go to start", false),
+      tareStep(),
+      approachStep(start + p["search_mm"], p["approach_speed_mm_s"], p["contact_force_n"],
+                   "approach to contact"),
+      cycleStep(std::move(body), static_cast<std::int32_t>(p["cycles"]), "cycles"),
+      moveStep(Phase::kRetract, start, false, p["approach_speed_mm_s"], "retract"),
+  };
+  if (std::string why = checkPlan(plan, bench); !why.empty()) throw MethodError(why);
+  out.params = p;
+  auto keep = [](const std::vector<ResultRow>& rows) {
+    std::vector<ResultRow> kept;
+    for (const auto& r : rows) {
+      if (r.name == "charge_force_n" || r.name == "trigger_force_n" || r.name == "stroke_mm")
+        kept.push_back(r);
+    }
+    return kept;
+  };
+  out.predicted = keep(springRows(q, "predicted"));
+  out.truth = keep(springTruthRows(specimen, stroke, p, bench));
+  double cycle_s = 2 * stroke.predicted_stop_mm / p["speed_mm_s"] + 2 * p["dwell_s"];
+  out.dry_run = stroke.dry_run;
+  out.dry_run["predicted_cycle_s"] = cycle_s;
+  out.dry_run["predicted_duration_h"] = cycle_s * (p["cycles"] + 1) / 3600.0;
+  return out;
+}
+
+void DurabilityMethod::mount(const SpecimenInfo& specimen, const Prepared&, Bench& bench) const {
+  bench.world()->mount(virtualSpring(specimen, bench.worldSettings()), bench.worldSettings().contact_mm);
+}
+
+std::vector<ResultRow> DurabilityMethod::analyse(const SpecimenInfo&, const Prepared&,
+                                                 const RunSamples&) const {
+  throw std::logic_error("durability results come from its observer");
+}
+
+std::unique_ptr<RunObserver> DurabilityMethod::observer(const SpecimenInfo&, const Prepared& prepared) const {
+  const auto& p = prepared.params;
+  DurabilityCriteria c;
+  c.stop_drop_pct = p["stop_drop_pct"];
+  c.stop_consecutive = p["stop_consecutive"].get<int>();
+  c.ref_cycles = p["ref_cycles"].get<int>();
+  c.stop_on_no_snap = p["stop_on_no_snap"].get<double>() != 0;
+  c.break_force_n = p["break_force_n"];
+  c.max_duration_s = p["max_duration_h"].get<double>() * 3600.0;
+  double charge = 0;
+  for (const auto& r : prepared.predicted) {
+    if (r.name == "charge_force_n" && r.value) charge = *r.value;
+  }
+  c.snap_band_n = std::max(0.05 * charge, 0.01);
+  c.predicted_turn_mm = prepared.dry_run.value("predicted_push_end_mm", 0.0);
+  return std::make_unique<DurabilityObserver>(c);
+}
+
+// The observer.
+
+void DurabilityObserver::resetCycle() {
+  charge_ = -std::numeric_limits<double>::infinity();
+  pull_ = -std::numeric_limits<double>::infinity();
+  e_in_ = e_out_ = 0;
+  stroke_ = kNaN;
+  max_push_d_ = 0;
+  push_peak_ = push_snap_ = ret_pull_ = ret_snap_ = pulled_on_push_ = false;
+}
+
+void DurabilityObserver::onSample(const SampleRecord& s) {
+  const double d = s.deflection_mm, f = s.force_n;
+  if (s.cycle >= 0) {
+    if (s.cycle != cycle_) {
+      resetCycle();
+      cycle_ = s.cycle;
+    }
+    if (have_prev_) {
+      const double w = 0.5 * (f + prev_f_) * (d - prev_d_);
+      (w > 0 ? e_in_ : e_out_) += std::abs(w);
+    }
+    const double band = c_.snap_band_n;
+    if (s.phase == Phase::kPush) {
+      charge_ = std::max(charge_, f);
+      max_push_d_ = std::max(max_push_d_, d);
+      push_peak_ = push_peak_ || f > band;
+      if (push_peak_ && f < -band) push_snap_ = pulled_on_push_ = true;
+      if (pulled_on_push_ && std::isnan(stroke_) && have_prev_ && prev_f_ < 0 && f >= 0 && f != prev_f_) {
+        stroke_ = prev_d_ + (0 - prev_f_) * (d - prev_d_) / (f - prev_f_);
+      }
+    } else if (s.phase == Phase::kReturn) {
+      pull_ = std::max(pull_, -f);
+      ret_pull_ = ret_pull_ || f < -band;
+      ret_snap_ = ret_snap_ || (ret_pull_ && f > band);
+    }
+  }
+  prev_d_ = d;
+  prev_f_ = f;
+  have_prev_ = true;
+}
+
+CycleEnd DurabilityObserver::onCycleEnd(std::int32_t cycle, double t_s) {
+  CycleEnd out;
+  if (cycle_ != cycle) resetCycle();  // no sample in this cycle (not expected, but then nothing was measured)
+  CycleRecord& r = out.row;
+  r.charge_force_n = std::isfinite(charge_) ? charge_ : kNaN;
+  r.trigger_force_n = ret_pull_ ? pull_ : kNaN;
+  r.stroke_mm = stroke_;
+  r.energy_in_mj = e_in_;
+  r.energy_out_mj = e_out_;
+  r.hysteresis_mj = e_in_ - e_out_;
+  r.snapped = push_snap_ && ret_snap_;
+  const double charge = std::isfinite(charge_) ? charge_ : 0.0;
+  last_cycle_ = cycle;
+  last_charge_ = charge;
+  cycle_ = -1;  // the next sample starts the next cycle afresh
+
+  if (cycle == 0) {
+    first_charge_ = charge;
+    first_row_ = r;
+    // The characterisation cycle found the turning point; it must be where the model expects it.
+    if (c_.predicted_turn_mm > 0 &&
+        std::abs(max_push_d_ - c_.predicted_turn_mm) > c_.turn_tolerance * c_.predicted_turn_mm) {
+      out.fail = true;
+      out.detail = "characterisation cycle: the push turned at " + fmt(max_push_d_) +
+                   " mm from contact, the model expects " + fmt(c_.predicted_turn_mm) + " mm (± " +
+                   fmt(c_.turn_tolerance * 100) + " %); check the specimen and its parameters";
+      return out;
+    }
+  } else if (ref_n_ < c_.ref_cycles) {
+    ref_sum_ += charge;
+    ++ref_n_;
+    early_.push_back(charge);
+    if (ref_n_ == c_.ref_cycles) {
+      reference_ = ref_sum_ / ref_n_;
+      // Cycles 1..ref_cycles are judged now that the reference is known: the trailing run below it counts.
+      const double threshold = (1 - c_.stop_drop_pct / 100) * reference_;
+      consecutive_ = 0;
+      for (auto it = early_.rbegin(); it != early_.rend() && *it < threshold; ++it) ++consecutive_;
+      early_.clear();
+      early_.shrink_to_fit();
+    }
+  } else {
+    const double threshold = (1 - c_.stop_drop_pct / 100) * reference_;
+    consecutive_ = charge < threshold ? consecutive_ + 1 : 0;
+  }
+
+  if (charge < c_.break_force_n) {
+    out.stop = "break";
+    out.detail =
+        "charge force " + fmt(charge) + " N stayed below break_force_n " + fmt(c_.break_force_n) + " N";
+  } else if (c_.stop_on_no_snap && !r.snapped) {
+    out.stop = "no_snap";
+    out.detail = std::string("the spring did not snap ") +
+                 (!push_snap_ ? "through on the push" : "back on the return") + " (charge force " +
+                 fmt(charge) + " N)";
+  } else if (c_.stop_drop_pct > 0 && std::isfinite(reference_) && consecutive_ >= c_.stop_consecutive) {
+    out.stop = "force_drop";
+    out.detail = std::to_string(consecutive_) + " cycles in a row below " + fmt(100 - c_.stop_drop_pct) +
+                 " % of the reference " + fmt(reference_) + " N (this cycle " + fmt(charge) + " N)";
+  } else if (c_.max_duration_s > 0 && t_s >= c_.max_duration_s) {
+    out.stop = "duration";
+    out.detail = "run time " + fmt(t_s / 3600) + " h reached max_duration_h " + fmt(c_.max_duration_s / 3600);
+  }
+  return out;
+}
+
+nlohmann::json DurabilityObserver::state() const {
+  nlohmann::json j{{"last_cycle", last_cycle_},
+                   {"first_charge_n", first_charge_},
+                   {"last_charge_n", last_charge_},
+                   {"ref_sum_n", ref_sum_},
+                   {"ref_n", ref_n_},
+                   {"consecutive", consecutive_}};
+  j["reference_n"] = std::isfinite(reference_) ? nlohmann::json(reference_) : nlohmann::json();
+  if (!early_.empty()) j["early_n"] = early_;
+  auto value = [](double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(); };
+  j["first"] = {value(first_row_.charge_force_n), value(first_row_.trigger_force_n),
+                value(first_row_.stroke_mm)};
+  return j;
+}
+
+void DurabilityObserver::restore(const nlohmann::json& j) {
+  if (!j.is_object()) throw std::runtime_error("durability checkpoint: not an object");
+  last_cycle_ = j.value("last_cycle", -1);
+  first_charge_ = j.value("first_charge_n", 0.0);
+  last_charge_ = j.value("last_charge_n", 0.0);
+  ref_sum_ = j.value("ref_sum_n", 0.0);
+  ref_n_ = j.value("ref_n", 0);
+  consecutive_ = j.value("consecutive", 0);
+  reference_ = number(j, "reference_n").value_or(kNaN);
+  early_.clear();
+  if (j.contains("early_n")) early_ = j["early_n"].get<std::vector<double>>();
+  if (j.contains("first") && j["first"].is_array() && j["first"].size() == 3) {
+    auto at = [&](int i) { return j["first"][i].is_number() ? j["first"][i].get<double>() : kNaN; };
+    first_row_.charge_force_n = at(0);
+    first_row_.trigger_force_n = at(1);
+    first_row_.stroke_mm = at(2);
+  }
+}
+
+std::vector<ResultRow> DurabilityObserver::results() const {
+  auto v = [](double x) -> std::optional<double> {
+    if (!std::isfinite(x)) return std::nullopt;
+    return x;
+  };
+  double reference = std::isfinite(reference_) ? reference_ : ref_n_ > 0 ? ref_sum_ / ref_n_ : kNaN;
+  double drop = std::isfinite(reference) && reference > 0 && last_cycle_ >= 1
+                    ? (reference - last_charge_) / reference * 100.0
+                    : kNaN;
+  return {{"charge_force_n", "measured", v(first_row_.charge_force_n), "N"},
+          {"trigger_force_n", "measured", v(first_row_.trigger_force_n), "N"},
+          {"stroke_mm", "measured", v(first_row_.stroke_mm), "mm"},
+          {"cycles_completed", "measured",
+           last_cycle_ >= 0 ? std::optional<double>(last_cycle_) : std::nullopt, "cycles"},
+          {"reference_charge_force_n", "measured", v(reference), "N"},
+          {"last_charge_force_n", "measured", last_cycle_ >= 1 ? v(last_charge_) : std::nullopt, "N"},
+          {"charge_force_drop_pct", "measured", v(drop), "%"}};
+}
+
+}  // namespace metabench::daemon
