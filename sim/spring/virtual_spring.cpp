@@ -1,4 +1,5 @@
-// The virtual bistable spring: as-printed parameters, hysteresis and damping on top of a spring model.
+// The virtual bistable spring: as-printed parameters, hysteresis, damping and fatigue on top of a spring
+// model.
 #include "sim/spring/virtual_spring.h"
 
 #include <algorithm>
@@ -57,6 +58,35 @@ SpringDeviation scatterSpringDeviation(const SpringDeviation& batch, std::uint64
   return d;
 }
 
+SpringDeviation scatterFatigueLife(const SpringDeviation& batch, std::uint64_t seed, std::int64_t specimen_id,
+                                   double scatter_pct) {
+  if (!(scatter_pct >= 0 && scatter_pct <= 100))
+    throw ParamError("fatigue scatter must be 0..100 %, got " + std::to_string(scatter_pct));
+  if (scatter_pct == 0 || batch.fatigue_life_cycles == 0) return batch;
+  // A stream of its own (the seed mixed with a fixed tag), so adding it left the stiffness and geometry
+  // draws of every specimen as they were.
+  std::uint64_t state = seed ^ 0x6661746967756521ULL;
+  state = splitMix64(state) ^ static_cast<std::uint64_t>(specimen_id);
+  splitMix64(state);
+  const double r = std::sqrt(-2.0 * std::log(unitOpen(state)));
+  const double z = std::clamp(r * std::cos(2.0 * M_PI * unitOpen(state)), -3.0, 3.0);
+  SpringDeviation d = batch;
+  d.fatigue_life_cycles *= std::exp(scatter_pct / 100.0 * z);
+  return d;
+}
+
+namespace {
+
+void require(bool ok, const std::string& message) {
+  if (!ok) throw ParamError("spring deviation: " + message);
+}
+
+std::string str(double v) {
+  return std::to_string(v);
+}
+
+}  // namespace
+
 VirtualSpring::VirtualSpring(const std::string& model, const ParamValues& nominal,
                              const SpringDeviation& deviation)
     : model_name_(model), deviation_(deviation) {
@@ -66,16 +96,106 @@ VirtualSpring::VirtualSpring(const std::string& model, const ParamValues& nomina
       deviation.viscous_n_s_per_mm < 0) {
     throw ParamError("spring deviation out of range (factors > 0, 0 <= eta < 1, width > 0, viscous >= 0)");
   }
+  require(
+      deviation.fatigue_life_cycles >= 0 && std::isfinite(deviation.fatigue_life_cycles),
+      "fatigue_life_cycles must be >= 0 cycles (0 = no fatigue), got " + str(deviation.fatigue_life_cycles));
+  require(deviation.fatigue_exponent > 0 && deviation.fatigue_exponent <= 50,
+          "fatigue_exponent must be in (0, 50], got " + str(deviation.fatigue_exponent));
+  require(deviation.fatigue_stiffness_loss >= 0 && deviation.fatigue_stiffness_loss < 1,
+          "fatigue_stiffness_loss must be in [0, 1), got " + str(deviation.fatigue_stiffness_loss));
+  require(deviation.fatigue_set >= 0 && deviation.fatigue_set <= 10,
+          "fatigue_set must be in [0, 10], got " + str(deviation.fatigue_set));
   ParamValues printed = nominal_;
   printed["youngs_modulus_mpa"] *= deviation.youngs_factor;
   printed["thickness_mm"] *= deviation.thickness_factor;
   // Throws ParamError (naming the key) if a deviation pushes a value out of the model's range.
   model_ = makeSpringModel(model, printed);
+
+  // The fatigue references from the undamaged elastic curve along a push to travelMm(): the charge peak
+  // (k_ref = its force / its deflection) and the second stable state (a_ref), where the force comes back up
+  // through zero after the pull lobe.
+  const double travel_mm = model_->travelMm();
+  constexpr int kScan = 4000;
+  SpringState state;
+  double peak_n = 0, peak_mm = 0, prev_n = model_->forceN(0, state), stable_mm = 0;
+  bool pulled = false;
+  for (int i = 1; i <= kScan; ++i) {
+    const double d = travel_mm * i / kScan;
+    const double f = model_->forceN(d, state);
+    if (!pulled && f > peak_n) {
+      peak_n = f;
+      peak_mm = d;
+    }
+    pulled = pulled || f < 0;
+    if (pulled && f >= 0) {
+      stable_mm = d - travel_mm / kScan * f / (f - prev_n);
+      break;
+    }
+    prev_n = f;
+  }
+  reference_mm_ = stable_mm > 0 ? stable_mm : travel_mm;
+  reference_slope_n_per_mm_ = peak_mm > 0 ? peak_n / peak_mm : 0;
+  reversal_mm_ = kReversalFraction * reference_mm_;
   reset();
 }
 
+void VirtualSpring::applyDamage() {
+  const double loss = deviation_.fatigue_stiffness_loss;
+  const double set = deviation_.fatigue_set * reference_slope_n_per_mm_;
+  if (damage_ < 1) {
+    elastic_scale_ = 1 - loss * damage_;
+    set_n_per_mm_ = damage_ * set;
+  } else {
+    elastic_scale_ = kCrackedFraction * (1 - loss);
+    set_n_per_mm_ = kCrackedFraction * set;
+  }
+}
+
+void VirtualSpring::setDamage(double damage) {
+  if (!(damage >= 0) || !std::isfinite(damage))
+    throw ParamError("fatigue damage must be >= 0, got " + str(damage));
+  damage_ = damage;
+  applyDamage();
+}
+
+void VirtualSpring::addHalfCycle(double amplitude_mm) {
+  damage_ += 0.5 * std::pow(amplitude_mm / reference_mm_, deviation_.fatigue_exponent) /
+             deviation_.fatigue_life_cycles;
+  applyDamage();
+}
+
+void VirtualSpring::trackReversal(double d) {
+  // A turning point counts once the motion has gone reversal_mm_ back from it, so the sub-micrometre wiggles
+  // of a stop or a settling load frame never count as cycles. Loading and unloading need one comparison per
+  // call; pow() runs only at a counted reversal.
+  Reversals& r = reversals_;
+  if (r.direction > 0) {
+    if (d > r.extreme_mm) {
+      r.extreme_mm = d;
+    } else if (r.extreme_mm - d >= reversal_mm_) {
+      addHalfCycle(r.extreme_mm - r.turn_mm);
+      r.turn_mm = r.extreme_mm;
+      r.extreme_mm = d;
+      r.direction = -1;
+    }
+  } else if (r.direction < 0) {
+    if (d < r.extreme_mm) {
+      r.extreme_mm = d;
+    } else if (d - r.extreme_mm >= reversal_mm_) {
+      addHalfCycle(r.turn_mm - r.extreme_mm);
+      r.turn_mm = r.extreme_mm;
+      r.extreme_mm = d;
+      r.direction = 1;
+    }
+  } else if (std::abs(d - r.turn_mm) >= reversal_mm_) {
+    r.direction = d > r.turn_mm ? 1 : -1;
+    r.extreme_mm = d;
+  }
+}
+
 double VirtualSpring::evaluate(double d, double v, Memory& m) const {
-  const double elastic = model_->forceN(d, m.spring);
+  // Undamaged (scale 1, set 0) this is the model's force exactly.
+  const double elastic = elastic_scale_ * model_->forceN(d, m.spring) + set_n_per_mm_ * d;
   // The hysteretic state relaxes exponentially towards the direction of motion with travel.
   const double step = d - m.last_mm;
   if (step != 0) {
@@ -89,6 +209,7 @@ double VirtualSpring::evaluate(double d, double v, Memory& m) const {
 }
 
 double VirtualSpring::force(double deflection_mm, double velocity_mm_s) {
+  if (deviation_.fatigue_life_cycles > 0) trackReversal(deflection_mm);
   return evaluate(deflection_mm, velocity_mm_s, memory_);
 }
 
@@ -99,6 +220,9 @@ double VirtualSpring::peekForce(double deflection_mm, double velocity_mm_s) cons
 
 void VirtualSpring::reset() {
   memory_ = Memory{};
+  reversals_ = Reversals{};
+  damage_ = 0;
+  applyDamage();
 }
 
 std::map<std::string, double> VirtualSpring::truth() const {
@@ -108,6 +232,12 @@ std::map<std::string, double> VirtualSpring::truth() const {
   out["hysteresis_eta"] = deviation_.hysteresis_eta;
   out["hysteresis_width_mm"] = deviation_.hysteresis_width_mm;
   out["viscous_n_s_per_mm"] = deviation_.viscous_n_s_per_mm;
+  out["fatigue_life_cycles"] = deviation_.fatigue_life_cycles;
+  out["fatigue_exponent"] = deviation_.fatigue_exponent;
+  out["fatigue_stiffness_loss"] = deviation_.fatigue_stiffness_loss;
+  out["fatigue_set"] = deviation_.fatigue_set;
+  out["fatigue_reference_mm"] = reference_mm_;
+  out["fatigue_damage"] = damage_;
   return out;
 }
 
