@@ -1,8 +1,8 @@
 // Building the bench from its config.
 #include "daemon/bench.h"
 
-#include <sstream>
 #include <cmath>
+#include <sstream>
 
 #include <spdlog/spdlog.h>
 
@@ -20,6 +20,11 @@ WorldSettings readWorld(config::Section& w) {
   s.hysteresis = w.number("hysteresis", s.hysteresis, 0, 0.9);
   s.damping_n_s_per_mm = w.number("damping_n_s_per_mm", s.damping_n_s_per_mm, 0, 10);
   s.specimen_scatter_pct = w.number("specimen_scatter_pct", s.specimen_scatter_pct, 0, 10);
+  s.fatigue_life_cycles = w.number("fatigue_life_cycles", s.fatigue_life_cycles, 0, 1e12);
+  s.fatigue_exponent = w.number("fatigue_exponent", s.fatigue_exponent, 1, 20);
+  s.fatigue_stiffness_loss = w.number("fatigue_stiffness_loss", s.fatigue_stiffness_loss, 0, 0.95);
+  s.fatigue_set = w.number("fatigue_set", s.fatigue_set, 0, 1);
+  s.fatigue_scatter_pct = w.number("fatigue_scatter_pct", s.fatigue_scatter_pct, 0, 100);
   return s;
 }
 

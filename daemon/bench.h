@@ -29,6 +29,15 @@ struct WorldSettings {
   // factors get their own draw (seed, specimen id) with this relative standard deviation; 0 = every print
   // of a design is identical.
   double specimen_scatter_pct = 1.0;
+  // Fatigue of the virtual springs (law in sim/spring/README.md): cycles to crack at the reference amplitude
+  // (0 = no fatigue), the exponent of the amplitude law, the share of stiffness lost by the crack, the
+  // bistability-loss (set) coefficient, and each print's lognormal scatter of its life (drawn from seed and
+  // specimen id).
+  double fatigue_life_cycles = 20000;
+  double fatigue_exponent = 3;
+  double fatigue_stiffness_loss = 0.3;
+  double fatigue_set = 0.005;
+  double fatigue_scatter_pct = 20;
 };
 
 // Live marker tracking during runs, from [tracking]; needs a camera device.

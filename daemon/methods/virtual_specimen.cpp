@@ -9,7 +9,12 @@ sim::SpringDeviation virtualSpringDeviation(const WorldSettings& w, std::int64_t
   d.thickness_factor = w.thickness_factor;
   d.hysteresis_eta = w.hysteresis;
   d.viscous_n_s_per_mm = w.damping_n_s_per_mm;
-  return sim::scatterSpringDeviation(d, w.seed, specimen_id, w.specimen_scatter_pct);
+  d.fatigue_life_cycles = w.fatigue_life_cycles;
+  d.fatigue_exponent = w.fatigue_exponent;
+  d.fatigue_stiffness_loss = w.fatigue_stiffness_loss;
+  d.fatigue_set = w.fatigue_set;
+  d = sim::scatterSpringDeviation(d, w.seed, specimen_id, w.specimen_scatter_pct);
+  return sim::scatterFatigueLife(d, w.seed, specimen_id, w.fatigue_scatter_pct);
 }
 
 std::shared_ptr<sim::VirtualSpring> virtualSpring(const SpecimenInfo& specimen, const WorldSettings& w) {
