@@ -38,6 +38,7 @@ class StorageSubscriber final : public RecordSubscriber {
   }
   void onEvent(const EventRecord& event) override;
   void onTracks(const TrackRecord* rows, std::size_t count) override;
+  void onCycle(const CycleRecord& cycle) override { storage_.submitCycle(cycle); }
 
  private:
   Storage& storage_;

@@ -136,18 +136,38 @@ double World::forceAt(double t_s) {
     last_deflection_mm_ = 0;
     return 0;
   }
-  // Solve d + c * F(d) = total for the specimen deflection d (monotone while F' > -1/c).
+  // Solve g(d) = d + c * F(d) - total = 0 for the specimen deflection d (g increases while F' > -1/c).
+  // Safeguarded secant from the previous solution (readings come in time order, so it is close): a few force
+  // evaluations instead of a bisection's thirty-odd; bisection inside the bracket whenever a step leaves it.
   const double c = config_.frame_compliance_mm_per_n;
   double d = total;
   if (c > 0) {
+    auto g = [&](double x) { return x + c * specimen_->peekForce(x, k.velocity_mm_s) - total; };
     double lo = total - c * 1e4, hi = total + c * 1e4;
-    for (int i = 0; i < 60; ++i) {
-      double mid = 0.5 * (lo + hi);
-      double g = mid + c * specimen_->peekForce(mid, k.velocity_mm_s) - total;
-      (g > 0 ? hi : lo) = mid;
-      if (hi - lo < 1e-9) break;
+    double x0 = std::clamp(last_deflection_mm_ > 0 ? last_deflection_mm_ : total, lo, hi);
+    double g0 = g(x0);
+    (g0 > 0 ? hi : lo) = x0;
+    double x1 = std::clamp(x0 - g0, lo, hi);  // slope ~1: the frame is stiff next to the specimen
+    d = x0;
+    for (int i = 0; i < 60 && g0 != 0; ++i) {
+      double g1 = g(x1);
+      d = x1;
+      if (g1 == 0) break;
+      (g1 > 0 ? hi : lo) = x1;
+      if (hi - lo < 1e-9) {
+        d = 0.5 * (lo + hi);
+        break;
+      }
+      double next = g1 != g0 ? x1 - g1 * (x1 - x0) / (g1 - g0) : 0.5 * (lo + hi);
+      if (!(next > lo && next < hi)) next = 0.5 * (lo + hi);
+      if (std::abs(next - x1) < 1e-10) {
+        d = next;
+        break;
+      }
+      x0 = x1;
+      g0 = g1;
+      x1 = next;
     }
-    d = 0.5 * (lo + hi);
   }
   last_deflection_mm_ = d;
   return specimen_->force(d, k.velocity_mm_s);
