@@ -32,14 +32,6 @@ struct ExecutionResult {
   std::string stop_reason;
 };
 
-// Where a resumed cycling run continues: its clock, sample numbering, cycle and turning point.
-struct ResumePoint {
-  std::int32_t next_cycle = 0;
-  std::int64_t next_seq = 0;
-  double t_offset_s = 0;          // the run clock at the resumption
-  std::optional<double> turn_mm;  // relative to contact
-};
-
 // Not thread-safe: one execution at a time (the run engine's worker). abort may be set from any thread.
 class Executor {
  public:

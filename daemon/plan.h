@@ -88,6 +88,14 @@ struct Plan {
   double pathLengthMm(double start_mm, double contact_mm) const;
 };
 
+// Where a resumed cycling run continues: its clock, sample numbering, cycle and turning point.
+struct ResumePoint {
+  std::int32_t next_cycle = 0;
+  std::int64_t next_seq = 0;
+  double t_offset_s = 0;          // the run clock at the resumption
+  std::optional<double> turn_mm;  // relative to contact
+};
+
 class Bench;
 
 // The checks every plan passes before anything moves (at submission and again at execution): the run limits

@@ -700,7 +700,8 @@ void Service::execute(Job& job) {
       return;
     }
   }
-  if (job.method && bench_->world()) job.method->mount(job.specimen, job.prepared, *bench_);
+  if (job.method && bench_->world())
+    job.method->mount(job.specimen, job.prepared, *bench_, job.resume ? &*job.resume : nullptr);
   try {
     readNow();
   } catch (const ApiError&) {

@@ -23,7 +23,8 @@ class DurabilityMethod final : public Method {
   const std::vector<sim::ParamSpec>& params() const override;
   std::optional<double> paramWord(const std::string& name, const std::string& word) const override;
   Prepared prepare(const SpecimenInfo& specimen, const sim::ParamValues& given, Bench& bench) const override;
-  void mount(const SpecimenInfo& specimen, const Prepared& prepared, Bench& bench) const override;
+  void mount(const SpecimenInfo& specimen, const Prepared& prepared, Bench& bench,
+             const ResumePoint* resume) const override;
   std::vector<ResultRow> analyse(const SpecimenInfo& specimen, const Prepared& prepared,
                                  const RunSamples& samples) const override;
   std::unique_ptr<RunObserver> observer(const SpecimenInfo& specimen,

@@ -64,8 +64,10 @@ class Method {
   // Throws MethodError with the reason. Any thread; the bench is only read.
   virtual Prepared prepare(const SpecimenInfo& specimen, const sim::ParamValues& given,
                            Bench& bench) const = 0;
-  // On a simulated bench, before execution: mount the virtual specimen for this specimen.
-  virtual void mount(const SpecimenInfo& specimen, const Prepared& prepared, Bench& bench) const = 0;
+  // On a simulated bench, before execution: mount the virtual specimen for this specimen (`resume`: a resumed
+  // run, whose specimen has already been through resume->next_cycle cycles).
+  virtual void mount(const SpecimenInfo& specimen, const Prepared& prepared, Bench& bench,
+                     const ResumePoint* resume) const = 0;
   // After a completed execution: measured results from the recorded samples (methods without an observer;
   // their runs are short enough to be read back whole).
   virtual std::vector<ResultRow> analyse(const SpecimenInfo& specimen, const Prepared& prepared,

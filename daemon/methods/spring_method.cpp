@@ -268,7 +268,8 @@ Prepared SpringMethod::prepare(const SpecimenInfo& specimen, const sim::ParamVal
   return out;
 }
 
-void SpringMethod::mount(const SpecimenInfo& specimen, const Prepared&, Bench& bench) const {
+void SpringMethod::mount(const SpecimenInfo& specimen, const Prepared&, Bench& bench,
+                         const ResumePoint*) const {
   bench.world()->mount(virtualSpring(specimen, bench.worldSettings()), bench.worldSettings().contact_mm);
 }
 

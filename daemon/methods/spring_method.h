@@ -16,7 +16,8 @@ class SpringMethod final : public Method {
   }
   const std::vector<sim::ParamSpec>& params() const override;
   Prepared prepare(const SpecimenInfo& specimen, const sim::ParamValues& given, Bench& bench) const override;
-  void mount(const SpecimenInfo& specimen, const Prepared& prepared, Bench& bench) const override;
+  void mount(const SpecimenInfo& specimen, const Prepared& prepared, Bench& bench,
+             const ResumePoint* resume) const override;
   std::vector<ResultRow> analyse(const SpecimenInfo& specimen, const Prepared& prepared,
                                  const RunSamples& samples) const override;
 };

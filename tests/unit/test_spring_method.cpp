@@ -129,12 +129,12 @@ TEST(SpringMethod, TheSameSpecimenAlwaysHasTheSameTruthAndIsTheOneMounted) {
   batch.youngs_factor = 1.15;
   batch.thickness_factor = 1.02;
   const auto expected = sim::scatterSpringDeviation(batch, 42, 2, 1.0);
-  spring().mount(print(2), first, *bench);
+  spring().mount(print(2), first, *bench, nullptr);
   auto mounted = bench->world()->specimenTruth();
   EXPECT_EQ(mounted.at("youngs_factor"), expected.youngs_factor);
   EXPECT_EQ(mounted.at("thickness_factor"), expected.thickness_factor);
   EXPECT_NE(mounted.at("youngs_factor"), 1.15);
-  spring().mount(print(3), spring().prepare(print(3), {}, *bench), *bench);
+  spring().mount(print(3), spring().prepare(print(3), {}, *bench), *bench, nullptr);
   EXPECT_NE(bench->world()->specimenTruth().at("youngs_factor"), expected.youngs_factor);
 }
 
@@ -143,7 +143,7 @@ TEST(SpringMethod, ZeroScatterMakesEveryPrintOfADesignIdentical) {
   const double f1 = truth(spring().prepare(print(1), {}, *bench), "charge_force_n");
   EXPECT_EQ(truth(spring().prepare(print(2), {}, *bench), "charge_force_n"), f1);
   EXPECT_EQ(truth(spring().prepare(print(3), {}, *bench), "charge_force_n"), f1);
-  spring().mount(print(3), spring().prepare(print(3), {}, *bench), *bench);
+  spring().mount(print(3), spring().prepare(print(3), {}, *bench), *bench, nullptr);
   EXPECT_EQ(bench->world()->specimenTruth().at("youngs_factor"), 1.15);
   EXPECT_EQ(bench->world()->specimenTruth().at("thickness_factor"), 1.02);
 }

@@ -9,3 +9,4 @@ metabench_test(test_storage_faults LABEL unit SOURCES unit/test_storage_faults.c
 metabench_test(test_spring_method LABEL unit SOURCES unit/test_spring_method.cpp LIBS metabench_daemon)
 metabench_test(test_input_checks LABEL unit SOURCES unit/test_input_checks.cpp LIBS metabench_daemon)
 metabench_test(test_fatigue LABEL unit SOURCES unit/test_fatigue.cpp LIBS metabench_daemon)
+metabench_test(test_durability LABEL unit SOURCES unit/test_durability.cpp LIBS metabench_daemon)
