@@ -10,3 +10,4 @@ metabench_test(test_spring_method LABEL unit SOURCES unit/test_spring_method.cpp
 metabench_test(test_input_checks LABEL unit SOURCES unit/test_input_checks.cpp LIBS metabench_daemon)
 metabench_test(test_fatigue LABEL unit SOURCES unit/test_fatigue.cpp LIBS metabench_daemon)
 metabench_test(test_durability LABEL unit SOURCES unit/test_durability.cpp LIBS metabench_daemon)
+metabench_test(test_durability_service LABEL unit SOURCES unit/test_durability_service.cpp LIBS metabench_daemon)
