@@ -10,3 +10,7 @@ metabench_test(test_system_input LABEL system SOURCES system/test_input.cpp LIBS
 target_compile_definitions(test_system_input PRIVATE METABENCHD_PATH="$<TARGET_FILE:metabenchd>"
   METABENCH_CLI_PATH="$<TARGET_FILE:metabench>" METABENCH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(test_system_input metabenchd metabench)
+metabench_test(test_system_durability LABEL system SOURCES system/test_durability.cpp LIBS SQLite::SQLite3 nlohmann_json::nlohmann_json PkgConfig::HTTPLIB Threads::Threads)
+target_compile_definitions(test_system_durability PRIVATE METABENCHD_PATH="$<TARGET_FILE:metabenchd>"
+  METABENCH_CLI_PATH="$<TARGET_FILE:metabench>" METABENCH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+add_dependencies(test_system_durability metabenchd metabench)
