@@ -114,7 +114,7 @@ TEST(System, SpringRunMeasuresTheHiddenTruthAndStoresEverything) {
   auto exported = d.cli("export " + run_id + " --format csv -o " + (dir / "s.csv").string());
   ASSERT_EQ(exported.exit_code, 0);
   std::string csv = readFile(dir / "s.csv");
-  EXPECT_EQ(csv.rfind("seq,t_s,position_mm,force_n,deflection_mm,phase\n", 0), 0u);
+  EXPECT_EQ(csv.rfind("seq,t_s,position_mm,force_n,deflection_mm,phase,cycle,discarded\n", 0), 0u);
   EXPECT_EQ(std::count(csv.begin(), csv.end(), '\n'), n + 1);
 }
 
@@ -135,8 +135,8 @@ TEST(System, ReportDrawsThePredictionStoredWithTheRun) {
   ASSERT_EQ(show.exit_code, 0);
   const json shown = json::parse(show.out)["results"];
 
-  // The curve was stored once, at submission, in the predictions table (schema version 2).
-  EXPECT_EQ(text(db, "SELECT value FROM meta WHERE key='schema_version'"), "2");
+  // The curve was stored once, at submission, in the predictions table (schema version 2 on).
+  EXPECT_EQ(text(db, "SELECT value FROM meta WHERE key='schema_version'"), "3");
   EXPECT_EQ(scalar(db, "SELECT count(*) FROM predictions WHERE run_id=" + id), 1);
   auto [status, data] = api.get("/runs/" + id + "/report-data");
   ASSERT_EQ(status, 200);
