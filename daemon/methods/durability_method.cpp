@@ -176,58 +176,34 @@ std::unique_ptr<RunObserver> DurabilityMethod::observer(const SpecimenInfo&, con
 
 // The observer.
 
-void DurabilityObserver::resetCycle() {
-  charge_ = -std::numeric_limits<double>::infinity();
-  pull_ = -std::numeric_limits<double>::infinity();
-  e_in_ = e_out_ = 0;
-  stroke_ = kNaN;
-  max_push_d_ = 0;
-  push_peak_ = push_snap_ = ret_pull_ = ret_snap_ = pulled_on_push_ = false;
-}
-
 void DurabilityObserver::onSample(const SampleRecord& s) {
-  const double d = s.deflection_mm, f = s.force_n;
+  // Samples outside the cycles (the approach) only carry the work integral up to cycle 0.
+  analysis::Stroke stroke = analysis::Stroke::kOther;
   if (s.cycle >= 0) {
     if (s.cycle != cycle_) {
-      resetCycle();
+      cycle_acc_.begin();
       cycle_ = s.cycle;
     }
-    if (have_prev_) {
-      const double w = 0.5 * (f + prev_f_) * (d - prev_d_);
-      (w > 0 ? e_in_ : e_out_) += std::abs(w);
-    }
-    const double band = c_.snap_band_n;
-    if (s.phase == Phase::kPush) {
-      charge_ = std::max(charge_, f);
-      max_push_d_ = std::max(max_push_d_, d);
-      push_peak_ = push_peak_ || f > band;
-      if (push_peak_ && f < -band) push_snap_ = pulled_on_push_ = true;
-      if (pulled_on_push_ && std::isnan(stroke_) && have_prev_ && prev_f_ < 0 && f >= 0 && f != prev_f_) {
-        stroke_ = prev_d_ + (0 - prev_f_) * (d - prev_d_) / (f - prev_f_);
-      }
-    } else if (s.phase == Phase::kReturn) {
-      pull_ = std::max(pull_, -f);
-      ret_pull_ = ret_pull_ || f < -band;
-      ret_snap_ = ret_snap_ || (ret_pull_ && f > band);
-    }
+    if (s.phase == Phase::kPush) stroke = analysis::Stroke::kPush;
+    if (s.phase == Phase::kReturn) stroke = analysis::Stroke::kReturn;
   }
-  prev_d_ = d;
-  prev_f_ = f;
-  have_prev_ = true;
+  cycle_acc_.add(s.deflection_mm, s.force_n, stroke);
 }
 
 CycleEnd DurabilityObserver::onCycleEnd(std::int32_t cycle, double t_s) {
   CycleEnd out;
-  if (cycle_ != cycle) resetCycle();  // no sample in this cycle (not expected, but then nothing was measured)
+  if (cycle_ != cycle) cycle_acc_.begin();  // no sample in this cycle: nothing was measured
+  const analysis::CycleSummary sum = cycle_acc_.summary();
   CycleRecord& r = out.row;
-  r.charge_force_n = std::isfinite(charge_) ? charge_ : kNaN;
-  r.trigger_force_n = ret_pull_ ? pull_ : kNaN;
-  r.stroke_mm = stroke_;
-  r.energy_in_mj = e_in_;
-  r.energy_out_mj = e_out_;
-  r.hysteresis_mj = e_in_ - e_out_;
-  r.snapped = push_snap_ && ret_snap_;
-  const double charge = std::isfinite(charge_) ? charge_ : 0.0;
+  r.charge_force_n = sum.charge_force_n;
+  r.trigger_force_n = sum.trigger_force_n;
+  r.stroke_mm = sum.stroke_mm;
+  r.energy_in_mj = sum.energy_in_mj;
+  r.energy_out_mj = sum.energy_out_mj;
+  r.hysteresis_mj = sum.hysteresis_mj;
+  r.snapped = sum.snapped();
+  const double charge = std::isfinite(sum.charge_force_n) ? sum.charge_force_n : 0.0;
+  const double max_push_mm = sum.max_push_mm;
   last_cycle_ = cycle;
   last_charge_ = charge;
   cycle_ = -1;  // the next sample starts the next cycle afresh
@@ -237,9 +213,9 @@ CycleEnd DurabilityObserver::onCycleEnd(std::int32_t cycle, double t_s) {
     first_row_ = r;
     // The characterisation cycle found the turning point; it must be where the model expects it.
     if (c_.predicted_turn_mm > 0 &&
-        std::abs(max_push_d_ - c_.predicted_turn_mm) > c_.turn_tolerance * c_.predicted_turn_mm) {
+        std::abs(max_push_mm - c_.predicted_turn_mm) > c_.turn_tolerance * c_.predicted_turn_mm) {
       out.fail = true;
-      out.detail = "characterisation cycle: the push turned at " + fmt(max_push_d_) +
+      out.detail = "characterisation cycle: the push turned at " + fmt(max_push_mm) +
                    " mm from contact, the model expects " + fmt(c_.predicted_turn_mm) + " mm (± " +
                    fmt(c_.turn_tolerance * 100) + " %); check the specimen and its parameters";
       return out;
@@ -269,7 +245,7 @@ CycleEnd DurabilityObserver::onCycleEnd(std::int32_t cycle, double t_s) {
   } else if (c_.stop_on_no_snap && !r.snapped) {
     out.stop = "no_snap";
     out.detail = std::string("the spring did not snap ") +
-                 (!push_snap_ ? "through on the push" : "back on the return") + " (charge force " +
+                 (!sum.snapped_through ? "through on the push" : "back on the return") + " (charge force " +
                  fmt(charge) + " N)";
   } else if (c_.stop_drop_pct > 0 && std::isfinite(reference_) && consecutive_ >= c_.stop_consecutive) {
     out.stop = "force_drop";

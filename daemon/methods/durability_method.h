@@ -9,6 +9,7 @@
 #include <limits>
 #include <vector>
 
+#include "analysis/cycles/cycle_summary.h"
 #include "daemon/methods/method.h"
 #include "daemon/methods/spring_method.h"
 
@@ -53,7 +54,7 @@ struct DurabilityCriteria {
 // peak and the return went below -band and back above +band.
 class DurabilityObserver final : public RunObserver {
  public:
-  explicit DurabilityObserver(DurabilityCriteria criteria) : c_(criteria) {}
+  explicit DurabilityObserver(DurabilityCriteria criteria) : c_(criteria), cycle_acc_(criteria.snap_band_n) {}
   void onSample(const SampleRecord& s) override;
   CycleEnd onCycleEnd(std::int32_t cycle, double t_s) override;
   nlohmann::json state() const override;
@@ -64,15 +65,10 @@ class DurabilityObserver final : public RunObserver {
   double reference() const { return reference_; }
 
  private:
-  void resetCycle();
-
   DurabilityCriteria c_;
   // The cycle in progress.
   std::int32_t cycle_ = -1;
-  double charge_ = 0, pull_ = 0, e_in_ = 0, e_out_ = 0, stroke_ = 0, max_push_d_ = 0;
-  bool have_prev_ = false, push_peak_ = false, push_snap_ = false, ret_pull_ = false, ret_snap_ = false;
-  bool pulled_on_push_ = false;
-  double prev_d_ = 0, prev_f_ = 0;
+  analysis::CycleAccumulator cycle_acc_;
   // Across cycles (checkpointed).
   std::int32_t last_cycle_ = -1;
   double first_charge_ = 0, last_charge_ = 0;
