@@ -1,8 +1,10 @@
 // SVG and OpenCV back ends of the report drawing surface.
 #include "analysis/report/canvas.h"
 
+#include <cctype>
 #include <cmath>
 #include <cstdio>
+#include <fstream>
 #include <sstream>
 #include <stdexcept>
 
@@ -23,20 +25,11 @@ std::string escape(const std::string& s) {
   std::string out;
   for (char ch : s) {
     switch (ch) {
-      case '&':
-        out += "&amp;";
-        break;
-      case '<':
-        out += "&lt;";
-        break;
-      case '>':
-        out += "&gt;";
-        break;
-      case '"':
-        out += "&quot;";
-        break;
-      default:
-        out += ch;
+      case '&': out += "&amp;"; break;
+      case '<': out += "&lt;"; break;
+      case '>': out += "&gt;"; break;
+      case '"': out += "&quot;"; break;
+      default: out += ch;
     }
   }
   return out;
@@ -133,27 +126,29 @@ class ImageCanvas final : public Canvas {
       cv::polylines(roi, pts, false, bgr(s.color), thick, cv::LINE_AA, 4);
       return;
     }
-    // Dashes along the arc length.
+    // Dashes along the arc length. The position within the dash period is carried from segment to segment
+    // and every step moves on by at least kEps: a period position recomputed from a growing sum (fmod) can
+    // fall a rounding error short of a dash end and never get past it.
     const double on = (4 * s.width + 2) * scale_ * 16, off = (3 * s.width + 2) * scale_ * 16;
-    double phase = 0;
+    constexpr double kEps = 1e-6;
+    double pos = 0;  // within the period [0, on + off): dash first, then gap
     for (std::size_t i = 1; i < p.size(); ++i) {
       cv::Point2d a(p[i - 1].x * scale_ * 16, p[i - 1].y * scale_ * 16),
           b(p[i].x * scale_ * 16, p[i].y * scale_ * 16);
       const double len = std::hypot(b.x - a.x, b.y - a.y);
       double t = 0;
-      while (t < len) {
-        const double period_pos = std::fmod(phase + t, on + off);
-        const bool drawing = period_pos < on;
-        const double remaining = drawing ? on - period_pos : on + off - period_pos;
-        const double t1 = std::min(len, t + remaining);
-        if (drawing && len > 0) {
-          cv::Point2d u = a + (b - a) * (t / len), v = a + (b - a) * (t1 / len);
+      while (len - t > kEps) {
+        if (pos >= on + off - kEps) pos = 0;
+        const bool drawing = pos < on - kEps;
+        const double step = std::min((drawing ? on : on + off) - pos, len - t);
+        if (drawing) {
+          cv::Point2d u = a + (b - a) * (t / len), v = a + (b - a) * ((t + step) / len);
           cv::line(roi, cv::Point(u) - offset * 16, cv::Point(v) - offset * 16, bgr(s.color), thick,
                    cv::LINE_AA, 4);
         }
-        t = t1;
+        t += step;
+        pos += step;
       }
-      phase += len;
     }
   }
   void rect(double x, double y, double w, double h, const Color* fill, const Stroke* stroke) override {
@@ -255,6 +250,32 @@ std::unique_ptr<Canvas> makeImageCanvas(double w, double h, double scale) {
 }
 std::vector<unsigned char> pngBytes(Canvas& c) {
   return dynamic_cast<ImageCanvas&>(c).png();
+}
+
+void writePicture(const std::string& path, double width, double height,
+                  const std::function<void(Canvas&)>& paint, double png_scale) {
+  std::string lower = path;
+  for (char& ch : lower) ch = static_cast<char>(std::tolower(static_cast<unsigned char>(ch)));
+  auto ends = [&](const std::string& ext) {
+    return lower.size() >= ext.size() && lower.compare(lower.size() - ext.size(), ext.size(), ext) == 0;
+  };
+  std::string bytes;
+  if (ends(".svg")) {
+    auto c = makeSvgCanvas(width, height);
+    paint(*c);
+    bytes = svgText(*c);
+  } else if (ends(".png")) {
+    auto c = makeImageCanvas(width, height, png_scale);
+    paint(*c);
+    auto png = pngBytes(*c);
+    bytes.assign(png.begin(), png.end());
+  } else {
+    throw std::invalid_argument("report file '" + path + "' must end in .svg or .png");
+  }
+  std::ofstream out(path, std::ios::binary);
+  if (!out) throw std::runtime_error("cannot write report file '" + path + "'");
+  out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
+  if (!out) throw std::runtime_error("writing report file '" + path + "' failed");
 }
 
 }  // namespace metabench::analysis::draw

@@ -2,6 +2,7 @@
 // produces both report formats.
 #pragma once
 
+#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
@@ -47,5 +48,11 @@ std::string svgText(Canvas& svg_canvas);  // the document of a canvas from makeS
 
 std::unique_ptr<Canvas> makeImageCanvas(double width, double height, double scale);
 std::vector<unsigned char> pngBytes(Canvas& image_canvas);  // of a canvas from makeImageCanvas()
+
+// Draws a `width` × `height` picture with `paint` and writes it as SVG or as PNG (rendered at `png_scale`),
+// chosen by the extension of `path` (.svg / .png, case-insensitive). Throws std::invalid_argument for another
+// extension and std::runtime_error when the file cannot be written.
+void writePicture(const std::string& path, double width, double height,
+                  const std::function<void(Canvas&)>& paint, double png_scale = 1.5);
 
 }  // namespace metabench::analysis::draw

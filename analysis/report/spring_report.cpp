@@ -2,14 +2,11 @@
 #include "analysis/report/spring_report.h"
 
 #include <algorithm>
-#include <cctype>
 #include <cmath>
 #include <cstdio>
-#include <fstream>
 #include <limits>
 #include <map>
 #include <sstream>
-#include <stdexcept>
 #include <tuple>
 
 #include "analysis/report/canvas.h"
@@ -434,11 +431,6 @@ void drawReport(Canvas& c, const ReportData& r) {
   }
 }
 
-std::string lower(std::string s) {
-  for (char& ch : s) ch = static_cast<char>(std::tolower(static_cast<unsigned char>(ch)));
-  return s;
-}
-
 }  // namespace
 
 std::vector<QuantityRow> springQuantityRows(const SpringQuantities* m, const SpringQuantities* p) {
@@ -505,23 +497,7 @@ std::vector<unsigned char> forceDisplacementPng(const ReportData& report, double
 }
 
 void writeForceDisplacementReport(const ReportData& report, const std::string& path) {
-  const std::string l = lower(path);
-  auto ends = [&](const std::string& ext) {
-    return l.size() >= ext.size() && l.substr(l.size() - ext.size()) == ext;
-  };
-  std::string bytes;
-  if (ends(".svg")) {
-    bytes = forceDisplacementSvg(report);
-  } else if (ends(".png")) {
-    auto png = forceDisplacementPng(report);
-    bytes.assign(png.begin(), png.end());
-  } else {
-    throw std::invalid_argument("report file '" + path + "' must end in .svg or .png");
-  }
-  std::ofstream out(path, std::ios::binary);
-  if (!out) throw std::runtime_error("cannot write report file '" + path + "'");
-  out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
-  if (!out) throw std::runtime_error("writing report file '" + path + "' failed");
+  draw::writePicture(path, kWidth, kHeight, [&](Canvas& c) { drawReport(c, report); });
 }
 
 }  // namespace metabench::analysis
