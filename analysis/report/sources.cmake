@@ -1,6 +1,8 @@
-# Plots and reports (SVG, PNG): force-displacement, parameter-grid pictures.
+# Plots and reports (SVG, PNG): force-displacement, parameter-grid and durability pictures.
 target_sources(metabench_analysis PRIVATE
   report/canvas.cpp
+  report/plot.cpp
+  report/durability_report.cpp
   report/spring_report.cpp
   report/sweep_report.cpp
 )

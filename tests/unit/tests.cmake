@@ -11,3 +11,5 @@ metabench_test(test_input_checks LABEL unit SOURCES unit/test_input_checks.cpp L
 metabench_test(test_fatigue LABEL unit SOURCES unit/test_fatigue.cpp LIBS metabench_daemon)
 metabench_test(test_durability LABEL unit SOURCES unit/test_durability.cpp LIBS metabench_daemon)
 metabench_test(test_durability_service LABEL unit SOURCES unit/test_durability_service.cpp LIBS metabench_daemon)
+metabench_test(test_durability_report LABEL unit SOURCES unit/test_durability_report.cpp
+  LIBS metabench_analysis opencv_core opencv_imgcodecs)

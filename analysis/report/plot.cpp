@@ -1,0 +1,245 @@
+// Axes, ticks, grids, broken lines, legends and number formats of report pictures.
+#include "analysis/report/plot.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+
+namespace metabench::analysis::plot {
+
+namespace {
+
+using draw::Anchor;
+using draw::Point;
+using draw::Stroke;
+
+std::string format(const char* f, double v) {
+  char buf[64];
+  std::snprintf(buf, sizeof buf, f, v);
+  return buf;
+}
+
+// Tick step: 1, 2 or 5 × 10^k giving about `target` intervals.
+double niceStep(double range, int target) {
+  if (!(range > 0)) return 1;
+  const double raw = range / target;
+  const double mag = std::pow(10, std::floor(std::log10(raw)));
+  const double f = raw / mag;
+  return (f < 1.5 ? 1 : f < 3.5 ? 2 : f < 7.5 ? 5 : 10) * mag;
+}
+
+std::string linearLabel(double v, double step) {
+  if (std::abs(v) < step * 1e-6) v = 0;
+  const int decimals = std::max(0, static_cast<int>(-std::floor(std::log10(step) + 1e-9)));
+  return format(("%." + std::to_string(decimals) + "f").c_str(), v);
+}
+
+// 1, 20, 500, 1k, 20k, 1M, ... for the values of a log axis (whole numbers from 1 up, or decimals below).
+std::string logLabel(double v) {
+  if (v < 1) return format("%g", v);
+  if (v < 1e3) return format("%.0f", v);
+  if (v < 1e6) return format("%gk", v / 1e3);
+  if (v < 1e9) return format("%gM", v / 1e6);
+  return format("%gG", v / 1e9);
+}
+
+}  // namespace
+
+double Axis::map(double v) const {
+  if (!std::isfinite(v)) return NAN;
+  if (log) {
+    if (v <= 0) return NAN;
+    return px_lo + (std::log10(v) - std::log10(lo)) / (std::log10(hi) - std::log10(lo)) * (px_hi - px_lo);
+  }
+  return px_lo + (v - lo) / (hi - lo) * (px_hi - px_lo);
+}
+
+Axis linearAxis(const std::vector<double>& values, double px_lo, double px_hi, bool from_zero, double pad) {
+  double lo = INFINITY, hi = -INFINITY;
+  for (double v : values) {
+    if (!std::isfinite(v)) continue;
+    lo = std::min(lo, v);
+    hi = std::max(hi, v);
+  }
+  if (!(lo <= hi)) lo = hi = 0;
+  if (from_zero) {
+    lo = std::min(lo, 0.0);
+    hi = std::max(hi, 0.0);
+  }
+  if (hi - lo <= 0) {
+    // One value (or none; with `from_zero`, only zeros): a unit range on the positive side of zero, or half
+    // the value's size around it.
+    const double half = lo != 0 ? 0.5 * std::abs(lo) : 0.5;
+    if (from_zero) {
+      hi = 1;
+    } else {
+      lo -= half;
+      hi += half;
+    }
+  }
+  const double r = hi - lo;
+  // A bound at zero stays there: a quantity that is never negative starts at the axis.
+  if (!(from_zero && lo == 0)) lo -= pad * r;
+  if (!(from_zero && hi == 0)) hi += pad * r;
+  return {lo, hi, px_lo, px_hi, false};
+}
+
+Axis logAxisFromOne(double max_value, double px_lo, double px_hi) {
+  double hi = 10;
+  if (std::isfinite(max_value) && max_value > 10) {
+    const double mag = std::pow(10, std::floor(std::log10(max_value)));
+    hi = mag;
+    for (double f : {1.0, 2.0, 5.0, 10.0}) {
+      if (f * mag >= max_value * (1 - 1e-12)) {
+        hi = f * mag;
+        break;
+      }
+    }
+  }
+  return {1, hi, px_lo, px_hi, true};
+}
+
+std::vector<Tick> ticks(const Axis& a, int target) {
+  std::vector<Tick> out;
+  if (!a.log) {
+    const double step = niceStep(a.hi - a.lo, target);
+    for (double v = std::ceil(a.lo / step - 1e-9) * step; v <= a.hi + 1e-9 * step; v += step)
+      out.push_back({v, linearLabel(v, step)});
+    return out;
+  }
+  const bool fine = std::log10(a.hi / a.lo) <= 2 + 1e-9;
+  for (double decade = std::pow(10, std::floor(std::log10(a.lo) + 1e-9)); decade <= a.hi * (1 + 1e-9);
+       decade *= 10) {
+    for (int k = 1; k <= 9; ++k) {
+      const double v = decade * k;
+      if (v < a.lo * (1 - 1e-9) || v > a.hi * (1 + 1e-9)) continue;
+      const bool labelled = k == 1 || (fine && (k == 2 || k == 5));
+      out.push_back({v, labelled ? logLabel(v) : std::string()});
+    }
+  }
+  return out;
+}
+
+void drawGrid(draw::Canvas& c, const Frame& f, const Axis& x, const Axis& y, const Style& s) {
+  for (const Tick& t : ticks(x)) {
+    const double px = x.map(t.value);
+    if (!(px >= f.x - 0.5 && px <= f.right() + 0.5)) continue;
+    const bool major = !t.label.empty();
+    c.polyline({{px, f.y}, {px, f.bottom()}}, {major ? s.grid : s.minor_grid, 1});
+    c.polyline({{px, f.bottom()}, {px, f.bottom() + (major ? 5 : 3)}}, {s.grey, 1});
+    if (major) c.text(px, f.bottom() + 8 + s.tick_size, t.label, s.tick_size, s.grey, Anchor::kMiddle);
+  }
+  for (const Tick& t : ticks(y, std::max(3, static_cast<int>(f.h / 40)))) {
+    const double py = y.map(t.value);
+    if (!(py >= f.y - 0.5 && py <= f.bottom() + 0.5)) continue;
+    const bool major = !t.label.empty();
+    c.polyline({{f.x, py}, {f.right(), py}}, {major ? s.grid : s.minor_grid, 1});
+    c.polyline({{f.x - (major ? 5 : 3), py}, {f.x, py}}, {s.grey, 1});
+    if (major) c.text(f.x - 9, py + 4, t.label, s.tick_size, s.grey, Anchor::kEnd);
+  }
+  if (!y.log && y.lo < 0 && y.hi > 0) {
+    const double zero = y.map(0);
+    c.polyline({{f.x, zero}, {f.right(), zero}}, {s.frame, 1.2});
+  }
+  const Stroke frame{s.frame, 1};
+  c.rect(f.x, f.y, f.w, f.h, nullptr, &frame);
+}
+
+void drawAxisTitles(draw::Canvas& c, const Frame& f, const std::string& x_title, const std::string& y_title,
+                    const Style& s) {
+  if (!x_title.empty())
+    c.text(f.x + f.w / 2, f.bottom() + 2 * s.tick_size + 20, x_title, s.title_size, s.ink, Anchor::kMiddle);
+  if (!y_title.empty())
+    c.text(f.x - 54, f.y + f.h / 2, y_title, s.title_size, s.ink, Anchor::kMiddle, false, true);
+}
+
+void drawBrokenLine(draw::Canvas& c, const std::vector<Point>& points, const Stroke& stroke) {
+  std::vector<Point> piece;
+  auto flush = [&] {
+    if (piece.size() == 1)
+      c.circle(piece[0].x, piece[0].y, std::max(3.0, 1.6 * stroke.width), stroke.color, nullptr);
+    if (piece.size() >= 2) c.polyline(piece, stroke);
+    piece.clear();
+  };
+  for (const Point& p : points) {
+    if (std::isfinite(p.x) && std::isfinite(p.y)) {
+      piece.push_back(p);
+    } else {
+      flush();
+    }
+  }
+  flush();
+}
+
+void drawMarker(draw::Canvas& c, double x, double y, const draw::Color& color) {
+  c.polyline({{x - 4, y - 3.5}, {x + 4, y - 3.5}, {x, y + 3.5}, {x - 4, y - 3.5}}, {color, 1.6});
+}
+
+namespace {
+
+void drawSample(draw::Canvas& c, double x, double y, const LegendEntry& e) {
+  if (e.marker) {
+    drawMarker(c, x + 14, y - 4, e.color);
+  } else {
+    c.polyline({{x, y - 4}, {x + 28, y - 4}}, {e.color, 2.2, e.dashed});
+  }
+}
+
+}  // namespace
+
+double drawLegendRow(draw::Canvas& c, double x, double y, const std::vector<LegendEntry>& entries,
+                     const Style& s) {
+  for (const auto& e : entries) {
+    drawSample(c, x, y, e);
+    c.text(x + 34, y, e.label, s.tick_size, s.ink, Anchor::kStart);
+    x += 34 + c.textWidth(e.label, s.tick_size) + 20;
+  }
+  return x;
+}
+
+double drawLegendColumn(draw::Canvas& c, double x, double y, const std::vector<LegendEntry>& entries,
+                        double line_h, const Style& s) {
+  for (const auto& e : entries) {
+    drawSample(c, x, y, e);
+    c.text(x + 34, y, e.label, s.tick_size, s.ink, Anchor::kStart);
+    y += line_h;
+  }
+  return y;
+}
+
+std::string sig3(double v) {
+  if (std::isnan(v)) return "-";
+  const double a = std::abs(v);
+  if (a == 0) return "0";
+  if (a >= 100) return format("%.0f", v);
+  if (a >= 10) return format("%.1f", v);
+  if (a >= 1) return format("%.2f", v);
+  return format("%#.3g", v);
+}
+
+std::string grouped(long long n) {
+  std::string digits = std::to_string(n < 0 ? -n : n), out;
+  for (std::size_t i = 0; i < digits.size(); ++i) {
+    if (i > 0 && (digits.size() - i) % 3 == 0) out += ' ';
+    out += digits[i];
+  }
+  return n < 0 ? "-" + out : out;
+}
+
+std::string duration(double seconds) {
+  if (!(seconds >= 0) || !std::isfinite(seconds)) return "-";
+  char buf[48];
+  const long long s = std::llround(seconds);
+  if (s < 60) {
+    std::snprintf(buf, sizeof buf, "%lld s", s);
+  } else if (s < 3600) {
+    std::snprintf(buf, sizeof buf, "%lld min %02lld s", s / 60, s % 60);
+  } else if (s < 86400) {
+    std::snprintf(buf, sizeof buf, "%lld h %02lld min", s / 3600, s % 3600 / 60);
+  } else {
+    std::snprintf(buf, sizeof buf, "%lld d %02lld h", s / 86400, s % 86400 / 3600);
+  }
+  return buf;
+}
+
+}  // namespace metabench::analysis::plot

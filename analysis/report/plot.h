@@ -1,0 +1,84 @@
+// Plot building blocks for report pictures: linear and logarithmic axes with their ticks, grids, axis titles,
+// lines broken at missing values, legends and number formats, drawn on a draw::Canvas.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "analysis/report/canvas.h"
+
+namespace metabench::analysis::plot {
+
+// A plot frame in logical pixels (y down).
+struct Frame {
+  double x, y, w, h;
+  double right() const { return x + w; }
+  double bottom() const { return y + h; }
+};
+
+// A data interval [lo, hi] mapped onto the pixel interval [px_lo, px_hi] (px_hi < px_lo for a y axis that
+// grows upwards). A logarithmic axis (base 10) needs 0 < lo < hi.
+struct Axis {
+  double lo = 0, hi = 1;
+  double px_lo = 0, px_hi = 1;
+  bool log = false;
+  // The pixel of `v`; NaN for a non-finite value and, on a log axis, for v <= 0. Values outside [lo, hi]
+  // map outside the pixel interval (clip the drawing).
+  double map(double v) const;
+};
+
+// A linear axis over the finite values of `values`, padded by `pad` of the range on both
+// sides; `from_zero` keeps 0 inside it. An empty or constant set gives a unit range around its value.
+Axis linearAxis(const std::vector<double>& values, double px_lo, double px_hi, bool from_zero, double pad);
+// A log axis from 1 to the smallest 1, 2 or 5 × 10^k that is at least max(`max_value`, 10).
+Axis logAxisFromOne(double max_value, double px_lo, double px_hi);
+
+struct Tick {
+  double value;
+  std::string label;  // empty for an unlabelled (minor) tick
+};
+// Linear: steps of 1, 2 or 5 × 10^k, about `target` intervals. Log: every decade labelled ("1", "10", "100",
+// "1k", ...), minor ticks at 2..9 × 10^k, of which 2 and 5 are labelled when the axis spans at most two
+// decades.
+std::vector<Tick> ticks(const Axis& axis, int target = 8);
+
+struct Style {
+  draw::Color ink{33, 37, 41}, grey{108, 117, 125}, grid{226, 230, 234}, minor_grid{241, 243, 245},
+      frame{173, 181, 189};
+  double tick_size = 12, title_size = 14;
+};
+
+// Grid lines, tick marks and tick labels of both axes (x below the frame, y left of it), then the frame.
+void drawGrid(draw::Canvas& c, const Frame& f, const Axis& x, const Axis& y, const Style& s = {});
+// Axis titles: `x_title` centred under the tick labels, `y_title` upright left of them.
+void drawAxisTitles(draw::Canvas& c, const Frame& f, const std::string& x_title, const std::string& y_title,
+                    const Style& s = {});
+
+// Points in pixels; a point with a NaN coordinate ends one piece of the line and starts the next (a
+// missing value is a gap, not a jump). A single point between gaps is drawn as a dot.
+void drawBrokenLine(draw::Canvas& c, const std::vector<draw::Point>& points, const draw::Stroke& stroke);
+
+// One legend entry: a short line sample (or a marker) and its label.
+struct LegendEntry {
+  std::string label;
+  draw::Color color;
+  bool dashed = false;
+  bool marker = false;  // a small triangle instead of a line sample
+};
+// Entries side by side from (x, baseline y); returns the x where the row ends.
+double drawLegendRow(draw::Canvas& c, double x, double y, const std::vector<LegendEntry>& entries,
+                     const Style& s = {});
+// Entries one under the other from (x, baseline y), `line_h` apart; returns the y below the last one.
+double drawLegendColumn(draw::Canvas& c, double x, double y, const std::vector<LegendEntry>& entries,
+                        double line_h = 20, const Style& s = {});
+// A downward triangle marker centred on (x, y).
+void drawMarker(draw::Canvas& c, double x, double y, const draw::Color& color);
+
+// 3 significant figures, "-" for NaN ("1.23", "12.3", "123", "0.900", "0.0123").
+std::string sig3(double v);
+// A count grouped in threes with spaces: 1234567 -> "1 234 567".
+std::string grouped(long long n);
+// A duration for people: "45 s", "12 min 05 s", "3 h 07 min", "2 d 04 h"; "-" for NaN or negative.
+std::string duration(double seconds);
+
+}  // namespace metabench::analysis::plot

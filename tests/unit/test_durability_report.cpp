@@ -1,0 +1,308 @@
+// Durability report picture: files, content, the log cycle axis, and runs with little or missing data.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <iterator>
+#include <regex>
+#include <set>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include <opencv2/imgcodecs.hpp>
+
+#include "analysis/report/durability_report.h"
+#include "analysis/report/plot.h"
+
+using namespace metabench;
+using analysis::DurabilityCycle;
+
+namespace {
+
+constexpr double kNaN = DurabilityCycle::kNone;
+
+// A bistable-spring-like force-deflection loop: up to a peak, through zero, a valley, and back, scaled by
+// `stiffness` (a fatigued spring is softer).
+std::vector<analysis::CurvePoint> loop(double stiffness) {
+  std::vector<analysis::CurvePoint> out;
+  auto f = [&](double d) { return stiffness * d * (d - 2) * (d - 4); };
+  for (int i = 0; i <= 100; ++i) out.push_back({0.05 * i, f(0.05 * i)});
+  for (int i = 100; i >= 0; --i) out.push_back({0.05 * i, 0.8 * f(0.05 * i)});
+  return out;
+}
+
+// A run of 12 345 cycles (of 100 000 planned), thinned log-spaced like the daemon's report data: the charge
+// force falls with log(cycle) until it crosses the threshold; in the last cycles the spring no longer snaps
+// back (no trigger force).
+analysis::DurabilityReportData degradingRun() {
+  analysis::DurabilityReportData r;
+  r.run_id = 17;
+  r.specimen = "S-0412";
+  r.subtitle = "completed, 2024-05-02 18:04 to 2024-05-03 06:10";
+  r.cycles_completed = 12345;
+  r.cycles_total = 100000;
+  r.stop_reason = "force_drop";
+  r.reference_charge_force_n = 2.4;
+  r.stop_drop_pct = 20;
+  r.stop_threshold_n = 2.4 * 0.8;
+  std::int64_t last = -1;
+  for (int i = 0; i <= 400; ++i) {
+    const auto cycle = static_cast<std::int64_t>(std::floor(std::pow(12345.0, i / 400.0))) - 1;
+    if (cycle <= last) continue;
+    last = cycle;
+    DurabilityCycle c;
+    c.cycle = cycle;
+    c.t_s = 3.5 * static_cast<double>(cycle);
+    const double wear = 0.05 * std::log10(1.0 + static_cast<double>(cycle));
+    c.charge_force_n = 2.4 * (1 - wear) - (cycle > 11000 ? 0.1 : 0);
+    c.snapped = cycle < 12000;
+    c.trigger_force_n = *c.snapped ? 0.9 * (1 - 1.5 * wear) : kNaN;
+    c.energy_in_mj = 4.0 * (1 - wear);
+    c.energy_out_mj = 3.1 * (1 - 2 * wear);
+    c.hysteresis_mj = c.energy_in_mj - c.energy_out_mj;
+    r.cycles.push_back(c);
+  }
+  r.raw = {{0, "first", loop(0.5)}, {6172, "middle", loop(0.45)}, {12344, "last", loop(0.39)}};
+  return r;
+}
+
+std::size_t count(const std::string& s, const std::string& what) {
+  std::size_t n = 0;
+  for (auto p = s.find(what); p != std::string::npos; p = s.find(what, p + 1)) ++n;
+  return n;
+}
+
+bool hasText(const std::string& svg, const std::string& text) {
+  return svg.find(">" + text + "<") != std::string::npos;
+}
+
+// Every element opened is closed in order (the document is well formed as far as its tags go).
+::testing::AssertionResult tagsBalanced(const std::string& svg) {
+  static const std::regex tag(R"(<(/?)([A-Za-z][A-Za-z0-9]*)[^>]*?(/?)>)");
+  std::vector<std::string> open;
+  for (auto it = std::sregex_iterator(svg.begin(), svg.end(), tag); it != std::sregex_iterator(); ++it) {
+    const auto& m = *it;
+    if (m[3].length() > 0) continue;  // <x ... />
+    if (m[1].length() == 0) {
+      open.push_back(m[2]);
+    } else if (open.empty() || open.back() != m[2]) {
+      return ::testing::AssertionFailure()
+             << "</" << m[2] << "> closes " << (open.empty() ? "nothing" : open.back());
+    } else {
+      open.pop_back();
+    }
+  }
+  if (!open.empty()) return ::testing::AssertionFailure() << "<" << open.back() << "> is never closed";
+  return ::testing::AssertionSuccess();
+}
+
+// The texts centred on the baseline `y` (as the SVG writes it): the x tick labels of one panel.
+std::set<std::string> labelsAt(const std::string& svg, const std::string& y) {
+  const std::regex text("<text x=\"[0-9.]+\" y=\"" + y + "\"[^>]*text-anchor=\"middle\"[^>]*>([^<]*)</text>");
+  std::set<std::string> out;
+  for (auto it = std::sregex_iterator(svg.begin(), svg.end(), text); it != std::sregex_iterator(); ++it)
+    out.insert((*it)[1]);
+  return out;
+}
+
+std::string readFile(const std::filesystem::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+}
+
+class DurabilityReportFiles : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = std::filesystem::temp_directory_path() /
+           ("durability_report_" + std::to_string(::testing::UnitTest::GetInstance()->random_seed()) + "_" +
+            ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    std::filesystem::remove_all(dir_);
+    std::filesystem::create_directories(dir_);
+  }
+  void TearDown() override { std::filesystem::remove_all(dir_); }
+  // Writes `r` as PNG and SVG and checks both files: the PNG signature and its decoded size, a well-formed
+  // SVG document. Returns the SVG text.
+  std::string writeBoth(const analysis::DurabilityReportData& r) {
+    const auto png = dir_ / "report.png", svg = dir_ / "report.SVG";
+    analysis::writeDurabilityReport(r, png.string());
+    analysis::writeDurabilityReport(r, svg.string());
+    const std::string bytes = readFile(png);
+    EXPECT_GT(bytes.size(), 8u);
+    EXPECT_EQ(bytes.substr(0, 8), std::string("\x89PNG\r\n\x1a\n", 8));
+    const cv::Mat img =
+        cv::imdecode(std::vector<unsigned char>(bytes.begin(), bytes.end()), cv::IMREAD_COLOR);
+    EXPECT_FALSE(img.empty());
+    if (!img.empty()) {
+      EXPECT_EQ(img.cols, 1650);  // 1100 × 1.5
+      EXPECT_EQ(img.rows, 1770);  // 1180 × 1.5
+    }
+    const std::string text = readFile(svg);
+    EXPECT_EQ(text.rfind("<?xml", 0), 0u);
+    EXPECT_NE(text.find("</svg>"), std::string::npos);
+    EXPECT_TRUE(tagsBalanced(text));
+    return text;
+  }
+  std::filesystem::path dir_;
+};
+
+}  // namespace
+
+TEST(DurabilityPlot, LogAxisFromOneEndsAtANiceValueAndLabelsDecades) {
+  const auto a = analysis::plot::logAxisFromOne(12344, 100, 900);
+  EXPECT_TRUE(a.log);
+  EXPECT_DOUBLE_EQ(a.lo, 1);
+  EXPECT_DOUBLE_EQ(a.hi, 20000);
+  EXPECT_DOUBLE_EQ(a.map(1), 100);
+  EXPECT_DOUBLE_EQ(a.map(20000), 900);
+  EXPECT_NEAR(a.map(100) - a.map(10), a.map(1000) - a.map(100), 1e-9);  // equal spacing per decade
+  EXPECT_TRUE(std::isnan(a.map(0)));
+  std::vector<std::string> labels;
+  for (const auto& t : analysis::plot::ticks(a))
+    if (!t.label.empty()) labels.push_back(t.label);
+  EXPECT_EQ(labels, (std::vector<std::string>{"1", "10", "100", "1k", "10k"}));
+  // Short axes get 2 and 5 labelled too; a run of a few cycles still has an axis to 10.
+  const auto shorter = analysis::plot::logAxisFromOne(3, 0, 1);
+  EXPECT_DOUBLE_EQ(shorter.hi, 10);
+  labels.clear();
+  for (const auto& t : analysis::plot::ticks(shorter))
+    if (!t.label.empty()) labels.push_back(t.label);
+  EXPECT_EQ(labels, (std::vector<std::string>{"1", "2", "5", "10"}));
+}
+
+TEST(DurabilityPlot, NumberFormats) {
+  EXPECT_EQ(analysis::plot::grouped(12345), "12 345");
+  EXPECT_EQ(analysis::plot::grouped(100000), "100 000");
+  EXPECT_EQ(analysis::plot::grouped(999), "999");
+  EXPECT_EQ(analysis::plot::duration(45), "45 s");
+  EXPECT_EQ(analysis::plot::duration(3725), "1 h 02 min");
+  EXPECT_EQ(analysis::plot::duration(2 * 86400 + 4 * 3600 + 10), "2 d 04 h");
+  EXPECT_EQ(analysis::plot::duration(kNaN), "-");
+}
+
+TEST(DurabilityReport, StopReasonTexts) {
+  EXPECT_EQ(analysis::durabilityStopReasonText("break"), "the specimen broke");
+  EXPECT_EQ(analysis::durabilityStopReasonText("force_drop"), "charge force fell below the stop threshold");
+  EXPECT_EQ(analysis::durabilityStopReasonText("something_new"), "something_new");
+  EXPECT_EQ(analysis::durabilityStopReasonText(""), "not stopped");
+}
+
+TEST_F(DurabilityReportFiles, DegradingRunHasPanelsLabelsAndTitle) {
+  const std::string svg = writeBoth(degradingRun());
+  // Title: run, specimen, cycles completed, the stop reason in words and as stored.
+  EXPECT_TRUE(hasText(svg, "Durability   run 17   S-0412"));
+  EXPECT_TRUE(hasText(svg, "12 345 of 100 000 cycles completed"));
+  EXPECT_TRUE(hasText(svg, "stopped: charge force fell below the stop threshold (force_drop)"));
+  // Axes with units; the cycle axis says how cycle 0 is drawn.
+  EXPECT_EQ(count(svg, ">force [N]<"), 1u);
+  EXPECT_EQ(count(svg, ">energy [mJ]<"), 1u);
+  EXPECT_EQ(count(svg, ">cycle number (log scale from 1; cycle 0 left of the break)<"), 2u);
+  EXPECT_TRUE(hasText(svg, "deflection d [mm]"));
+  EXPECT_TRUE(hasText(svg, "force F [N]  (push &gt; 0)"));
+  // The tick labels under both cycle panels: cycle 0 in its slot, then the decades.
+  const std::set<std::string> cycle_ticks{"0", "1", "10", "100", "1k", "10k"};
+  EXPECT_EQ(labelsAt(svg, "414.00"), cycle_ticks);
+  EXPECT_EQ(labelsAt(svg, "710.00"), cycle_ticks);
+  // Stop threshold and reference, labelled with their values.
+  EXPECT_TRUE(hasText(svg, "stop threshold"));
+  EXPECT_TRUE(hasText(svg, "1.92 N (-20 %)"));
+  EXPECT_TRUE(hasText(svg, "reference"));
+  EXPECT_TRUE(hasText(svg, "2.40 N charge force"));
+  // Legends: forces, the cycles that did not snap, energies, the raw cycles by number.
+  for (const char* label : {"charge force (peak push)", "trigger force (pull valley)", "did not snap",
+                            "energy in (push work)", "energy out (returned)", "hysteresis (lost)",
+                            "cycle 0 (first)", "cycle 6 172 (middle)", "cycle 12 344 (last)"}) {
+    EXPECT_TRUE(hasText(svg, label)) << label;
+  }
+  // Key figures: the last charge force against the reference.
+  EXPECT_TRUE(hasText(svg, "last vs reference"));
+  const auto r = degradingRun();
+  const double change = 100 * (r.cycles.back().charge_force_n - 2.4) / 2.4;
+  char expected[32];
+  std::snprintf(expected, sizeof expected, "%+.1f %%", change);
+  EXPECT_TRUE(hasText(svg, expected)) << expected;
+  // The threshold is the one dashed data line (the other dashes are the two axis breaks).
+  auto no_threshold = r;
+  no_threshold.stop_threshold_n = kNaN;
+  const std::string without = analysis::durabilityReportSvg(no_threshold);
+  EXPECT_EQ(count(svg, "stroke-dasharray") - count(without, "stroke-dasharray"), 1u);
+  EXPECT_EQ(count(svg, ">stop threshold<") - count(without, ">stop threshold<"), 1u);  // its margin label
+}
+
+TEST_F(DurabilityReportFiles, PngShowsTheChargeForceAndTheThreshold) {
+  const auto png = analysis::durabilityReportPng(degradingRun(), 1.0);
+  const cv::Mat img = cv::imdecode(png, cv::IMREAD_COLOR);
+  ASSERT_FALSE(img.empty());
+  // Pixels of the charge-force blue inside the force panel, and of the threshold red.
+  auto pixels = [&](int r, int g, int b, cv::Rect area) {
+    int n = 0;
+    for (int y = area.y; y < area.y + area.height; ++y) {
+      for (int x = area.x; x < area.x + area.width; ++x) {
+        const auto& p = img.at<cv::Vec3b>(y, x);
+        if (std::abs(p[2] - r) < 20 && std::abs(p[1] - g) < 20 && std::abs(p[0] - b) < 20) ++n;
+      }
+    }
+    return n;
+  };
+  const cv::Rect force_panel(90, 124, 840, 270);
+  EXPECT_GT(pixels(13, 71, 161, force_panel), 500);
+  EXPECT_GT(pixels(198, 40, 40, force_panel), 200);
+}
+
+TEST_F(DurabilityReportFiles, NoRawCyclesNoCycles) {
+  analysis::DurabilityReportData r;
+  r.run_id = 3;
+  r.cycles_total = 1000;
+  const std::string svg = writeBoth(r);
+  EXPECT_TRUE(hasText(svg, "0 of 1 000 cycles completed"));
+  EXPECT_TRUE(hasText(svg, "not stopped"));
+  EXPECT_EQ(count(svg, ">no completed cycles<"), 2u);
+  EXPECT_TRUE(hasText(svg, "no raw samples kept"));
+  EXPECT_TRUE(hasText(svg, "none kept"));
+  EXPECT_FALSE(hasText(svg, "charge force (peak push)"));
+}
+
+TEST_F(DurabilityReportFiles, OneCycleIsADotAtCycleZero) {
+  analysis::DurabilityReportData r;
+  r.run_id = 4;
+  r.cycles_completed = 1;
+  r.cycles_total = 0;  // not known
+  r.stop_reason = "break";
+  DurabilityCycle c;
+  c.cycle = 0;
+  c.charge_force_n = 2.1;
+  c.energy_in_mj = 3;
+  r.cycles = {c};
+  r.raw = {{0, "first", loop(0.5)}};
+  const std::string svg = writeBoth(r);
+  EXPECT_TRUE(hasText(svg, "1 cycle completed"));
+  EXPECT_TRUE(hasText(svg, "stopped: the specimen broke (break)"));
+  // The single value of each series is a dot in the colour of its series.
+  EXPECT_EQ(count(svg, "<circle"), 2u);
+  EXPECT_NE(svg.find("fill=\"#0d47a1\""), std::string::npos);
+  EXPECT_TRUE(hasText(svg, "cycle 0 (first)"));
+  EXPECT_TRUE(hasText(svg, "charge force (peak push)"));
+  EXPECT_FALSE(hasText(svg, "trigger force (pull valley)"));  // never measured
+}
+
+TEST_F(DurabilityReportFiles, MissingValuesBreakTheLines) {
+  auto r = degradingRun();
+  auto whole = analysis::durabilityReportSvg(r);
+  // A gap of missing charge forces in the middle: the charge line is drawn in two pieces.
+  for (std::size_t i = r.cycles.size() / 3; i < r.cycles.size() / 2; ++i) r.cycles[i].charge_force_n = kNaN;
+  const std::string svg = writeBoth(r);
+  const std::string charge_line = "stroke=\"#0d47a1\" stroke-width=\"1.80\"";
+  EXPECT_EQ(count(whole, charge_line), 1u);
+  EXPECT_EQ(count(svg, charge_line), 2u);
+  // Nothing but missing values: the series is left out of the legend.
+  for (auto& c : r.cycles) c.trigger_force_n = kNaN;
+  EXPECT_FALSE(hasText(analysis::durabilityReportSvg(r), "trigger force (pull valley)"));
+}
+
+TEST_F(DurabilityReportFiles, OtherExtensionsAreRefused) {
+  EXPECT_THROW(analysis::writeDurabilityReport(degradingRun(), (dir_ / "report.pdf").string()),
+               std::invalid_argument);
+  EXPECT_THROW(analysis::writeDurabilityReport(degradingRun(), (dir_ / "missing" / "report.svg").string()),
+               std::runtime_error);
+}
