@@ -1,5 +1,5 @@
 // CLI commands that talk to metabenchd: status, devices, methods, specimen, run, runs, show, export, report,
-// abort, estop, batch.
+// resume, abort, estop, batch.
 #include <unistd.h>
 
 #include <csignal>
@@ -9,11 +9,15 @@
 #include <climits>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <fstream>
 #include <iomanip>
 #include <iostream>
+#include <optional>
 #include <sstream>
 
+#include "analysis/report/durability_report.h"
+#include "analysis/report/plot.h"
 #include "daemon/cli/client.h"
 #include "daemon/cli/commands.h"
 #include "daemon/cli/output.h"
@@ -59,12 +63,37 @@ std::string fixed(double v, int digits = 4) {
   return out.str();
 }
 
+// "1235 of 100000" cycles from a run record's "cycles" ({"last_completed": k or null, "total": N}): how many
+// ended, numbered from 0, so the last completed cycle k makes k + 1.
+std::string cyclesDone(const nlohmann::json& cycles) {
+  const auto& last = cycles.contains("last_completed") ? cycles["last_completed"] : nlohmann::json();
+  std::string out = std::to_string(last.is_number_integer() ? last.get<std::int64_t>() + 1 : 0);
+  if (cycles.contains("total") && cycles["total"].is_number_integer())
+    out += " of " + std::to_string(cycles["total"].get<std::int64_t>());
+  return out;
+}
+
 void printRun(const nlohmann::json& run) {
   std::cout << "run " << run["id"] << "  " << run["method"].get<std::string>() << "  specimen "
             << run["specimen"] << "  state " << run["state"].get<std::string>() << "  samples "
             << run["sample_count"] << "\n";
   if (!run["error"].get<std::string>().empty())
     std::cout << "  error: " << run["error"].get<std::string>() << "\n";
+  if (run.contains("cycles") && run["cycles"].is_object()) {
+    const auto& last = run["cycles"].value("last_completed", nlohmann::json());
+    std::cout << "  cycles " << cyclesDone(run["cycles"]) << " ("
+              << (last.is_number_integer() ? "last completed cycle " + last.dump()
+                                           : std::string("none completed"))
+              << ", numbered from 0)\n";
+  }
+  if (run.contains("stop_reason") && run["stop_reason"].is_string()) {
+    const std::string reason = run["stop_reason"];
+    std::cout << "  stop reason: " << reason << " (" << analysis::durabilityStopReasonText(reason) << ")\n";
+  }
+  if (run.contains("resumable") && run["resumable"].is_boolean() && run["resumable"].get<bool>()) {
+    std::cout << "  resumable: `metabench resume " << run["id"]
+              << "` continues after the last completed cycle\n";
+  }
   if (run["results"].empty()) return;
   bool truth = false;
   for (const auto& [name, r] : run["results"].items()) truth = truth || r.contains("sim_truth");
@@ -97,21 +126,77 @@ void printRun(const nlohmann::json& run) {
   }
 }
 
-// A progress bar on a terminal; on a pipe or a log file, one line per step instead.
+// The progress line of a cycling run from the live answer's "cycle" ({"done": last completed cycle or -1,
+// "total", "charge_force_n", "cycles_per_s", "eta_s"}): "cycle 1235 of 100000 (1.2 %)  3.21 cycles/s
+// 8 h 34 min left  charge 2.345 N", where cycle k of N means the k-th cycle has ended. `percent` is set to
+// the whole per cent done (-1 when the total is not known).
+std::string cycleLine(const nlohmann::json& cycle, int& percent) {
+  auto number = [&](const char* key) {
+    return cycle.contains(key) && cycle[key].is_number() ? cycle[key].get<double>() : NAN;
+  };
+  const double done = number("done"), total = number("total"), rate = number("cycles_per_s"),
+               eta = number("eta_s"), charge = number("charge_force_n");
+  const long long completed = std::isfinite(done) ? std::max(0LL, std::llround(done) + 1) : 0;
+  char buf[160];
+  std::string line = "cycle " + std::to_string(completed);
+  percent = -1;
+  if (std::isfinite(total) && total > 0) {
+    const double pct = std::clamp(100.0 * static_cast<double>(completed) / total, 0.0, 100.0);
+    percent = static_cast<int>(pct);
+    std::snprintf(buf, sizeof buf, " of %.0f (%.1f %%)", total, pct);
+    line += buf;
+  }
+  if (std::isfinite(rate)) {
+    std::snprintf(buf, sizeof buf, "  %.3g cycles/s", rate);
+    line += buf;
+  }
+  line += std::isfinite(eta) ? "  " + analysis::plot::duration(eta) + " left" : std::string("  time left -");
+  if (std::isfinite(charge)) {
+    std::snprintf(buf, sizeof buf, "  charge %.3f N", charge);
+    line += buf;
+  } else {
+    line += "  charge -";
+  }
+  return line;
+}
+
+// A progress bar on a terminal; on a pipe or a log file, one line per step instead. A cycling run shows its
+// cycle line instead of the bar (on a pipe: one line per step and per whole per cent of the cycles).
 void progressBar(const nlohmann::json& live, double force_n, double position_mm) {
-  static int last_step = -1;
+  static int last_step = -1, last_percent = -2;
+  static std::size_t last_width = 0;  // of the line on the terminal, to blank what a shorter one leaves
+  const bool tty = isatty(STDERR_FILENO);
   int step = live.value("step", 0), steps = std::max(1, live.value("steps", 1));
+  if (live.contains("cycle") && live["cycle"].is_object()) {
+    int percent = -1;
+    const std::string line = cycleLine(live["cycle"], percent);
+    if (!tty) {
+      if (step != last_step || percent != last_percent) std::fprintf(stderr, "%s\n", line.c_str());
+      last_step = step;
+      last_percent = percent;
+      return;
+    }
+    std::fprintf(stderr, "\r%s%s", line.c_str(),
+                 std::string(last_width > line.size() ? last_width - line.size() : 0, ' ').c_str());
+    last_width = line.size();
+    std::fflush(stderr);
+    return;
+  }
   double fraction = std::clamp((step + live.value("progress", 0.0)) / steps, 0.0, 1.0);
-  if (!isatty(STDERR_FILENO)) {
+  if (!tty) {
     if (step != last_step)
       std::fprintf(stderr, "step %d/%d  %8.3f mm  %8.3f N\n", step + 1, steps, position_mm, force_n);
     last_step = step;
     return;
   }
   int width = 30, filled = static_cast<int>(fraction * width);
-  std::fprintf(stderr, "\r[%s%s] %3.0f%%  step %d/%d  %8.3f mm  %8.3f N ", std::string(filled, '#').c_str(),
-               std::string(width - filled, '.').c_str(), fraction * 100, step + 1, steps, position_mm,
-               force_n);
+  char line[160];
+  std::snprintf(line, sizeof line, "[%s%s] %3.0f%%  step %d/%d  %8.3f mm  %8.3f N ",
+                std::string(filled, '#').c_str(), std::string(width - filled, '.').c_str(), fraction * 100,
+                step + 1, steps, position_mm, force_n);
+  const std::size_t len = std::strlen(line);
+  std::fprintf(stderr, "\r%s%s", line, std::string(last_width > len ? last_width - len : 0, ' ').c_str());
+  last_width = len;
   std::fflush(stderr);
 }
 
@@ -177,6 +262,124 @@ nlohmann::json waitForRun(Client& client, std::int64_t id, bool show_progress) {
     usleep(50000);
   }
   return client.get("/runs/" + std::to_string(id));
+}
+
+// Waits for run `id` to end, with the progress line unless --json (`run --wait`, `resume --wait`), and
+// returns its final record. Ctrl-C does not stop the bench: on a terminal the user is asked whether to abort
+// the run (then it waits for the abort to end it); otherwise, or on "no", the run is left on the bench, the
+// command's exit code becomes 130 and the answer is nullopt.
+std::optional<nlohmann::json> followRun(Context& ctx, Client& client, std::int64_t id) {
+  InterruptGuard guard;
+  for (bool aborting = false;;) {
+    try {
+      return waitForRun(client, id, !ctx.json && !aborting);
+    } catch (const RunInterrupted&) {
+    } catch (const CliError&) {
+      if (!g_interrupted) throw;  // a request cut short by Ctrl-C is the interruption, not a fault
+    }
+    std::fprintf(stderr, "\n");
+    const std::string ids = std::to_string(id);
+    bool abort = false;
+    if (isatty(STDIN_FILENO)) {
+      guard.defaultAction();
+      std::fprintf(stderr, "run %s continues on the bench. Abort the run? [y/N] ", ids.c_str());
+      std::fflush(stderr);
+      std::string answer;
+      std::getline(std::cin, answer);
+      abort = answer == "y" || answer == "Y" || answer == "yes";
+    }
+    if (!abort) {
+      std::fprintf(stderr, "run %s continues on the bench; abort it with `metabench abort %s`\n", ids.c_str(),
+                   ids.c_str());
+      if (ctx.json) std::cout << nlohmann::json{{"id", id}, {"detached", true}}.dump() << std::endl;
+      ctx.exit_code = 130;  // interrupted (128 + SIGINT)
+      return std::nullopt;
+    }
+    client.post("/runs/" + ids + "/abort", nlohmann::json::object());
+    std::fprintf(stderr, "aborting run %s\n", ids.c_str());
+    g_interrupted = 0;
+    aborting = true;
+  }
+}
+
+// Writes what `write` produces to `path` through PATH.part, renamed when complete (a reader never sees half
+// a file), or to stdout when `path` is empty. Throws CliError when the file cannot be written.
+template <class F>
+void writeOutput(const std::string& path, F&& write) {
+  if (path.empty()) {
+    write(std::cout);
+    std::cout.flush();
+    return;
+  }
+  std::string tmp = path + ".part";
+  try {
+    std::ofstream f(tmp, std::ios::binary);
+    if (!f) throw CliError("cannot write '" + path + "'");
+    write(f);
+    f.flush();
+    if (!f) throw CliError("cannot write '" + path + "'");
+  } catch (...) {
+    std::remove(tmp.c_str());
+    throw;
+  }
+  if (std::rename(tmp.c_str(), path.c_str()) != 0) throw CliError("cannot write '" + path + "'");
+}
+
+// One CSV field of a cycle row: empty for null, 1/0 for a flag, a number as JSON writes it (shortest exact
+// form), text quoted when it needs it.
+std::string csvField(const nlohmann::json& v) {
+  if (v.is_null()) return "";
+  if (v.is_boolean()) return v.get<bool>() ? "1" : "0";
+  if (!v.is_string()) return v.dump();
+  const std::string text = v.get<std::string>();
+  if (text.find_first_of(",\"\r\n") == std::string::npos) return text;
+  std::string out = "\"";
+  for (char ch : text) out += ch == '"' ? std::string("\"\"") : std::string(1, ch);
+  return out + "\"";
+}
+
+// Pages through GET /runs/{id}/cycles (rows with cycle > after, ascending, until an empty page) and writes
+// the table as CSV (header first) or as one JSON document {"run", "columns", "rows"} of the same shape as a
+// page. Rows are written as they arrive, so a run of millions of cycles never sits in memory whole.
+void exportCycles(Client& client, std::int64_t id, bool csv, std::ostream& out) {
+  constexpr std::int64_t kPage = 100000;  // the API's default page
+  const std::string path = "/runs/" + std::to_string(id) + "/cycles?limit=" + std::to_string(kPage);
+  std::int64_t after = -1;
+  std::size_t cycle_column = 0, rows_written = 0;
+  for (bool first = true;; first = false) {
+    auto page = client.get(path + "&after=" + std::to_string(after), 120);
+    if (first) {
+      const auto& columns = page.at("columns");
+      auto it = std::find(columns.begin(), columns.end(), "cycle");
+      if (it == columns.end()) throw CliError("the daemon's cycle table has no 'cycle' column");
+      cycle_column = static_cast<std::size_t>(it - columns.begin());
+      if (csv) {
+        for (std::size_t i = 0; i < columns.size(); ++i)
+          out << (i ? "," : "") << columns[i].get<std::string>();
+        out << "\n";
+      } else {
+        out << "{\"run\": " << id << ", \"columns\": " << columns.dump() << ", \"rows\": [";
+      }
+    }
+    const auto& rows = page.at("rows");
+    if (rows.empty()) break;
+    for (const auto& row : rows) {
+      if (csv) {
+        for (std::size_t i = 0; i < row.size(); ++i) out << (i ? "," : "") << csvField(row[i]);
+        out << "\n";
+      } else {
+        out << (rows_written ? ",\n" : "\n") << row.dump();
+      }
+      ++rows_written;
+    }
+    const std::int64_t last = rows.back().at(cycle_column).get<std::int64_t>();
+    if (last <= after) {
+      throw CliError("the daemon sent cycle " + std::to_string(last) + " after asking for cycles after " +
+                     std::to_string(after));
+    }
+    after = last;
+  }
+  if (!csv) out << (rows_written ? "\n" : "") << "]}\n";
 }
 
 std::string urlEncode(const std::string& text) {
@@ -457,38 +660,9 @@ void registerDaemonCommands(CLI::App& app, Context& ctx) {
       std::int64_t id = r["id"];
       if (*wait) {
         if (!ctx.json) std::cout << "run " << id << " queued" << std::endl;
-        InterruptGuard guard;
-        for (bool aborting = false;;) {
-          try {
-            r = waitForRun(client, id, !ctx.json && !aborting);
-            break;
-          } catch (const RunInterrupted&) {
-          } catch (const CliError&) {
-            if (!g_interrupted) throw;  // a request cut short by Ctrl-C is the interruption, not a fault
-          }
-          std::fprintf(stderr, "\n");
-          const std::string ids = std::to_string(id);
-          bool abort = false;
-          if (isatty(STDIN_FILENO)) {
-            guard.defaultAction();
-            std::fprintf(stderr, "run %s continues on the bench. Abort the run? [y/N] ", ids.c_str());
-            std::fflush(stderr);
-            std::string answer;
-            std::getline(std::cin, answer);
-            abort = answer == "y" || answer == "Y" || answer == "yes";
-          }
-          if (!abort) {
-            std::fprintf(stderr, "run %s continues on the bench; abort it with `metabench abort %s`\n",
-                         ids.c_str(), ids.c_str());
-            if (ctx.json) std::cout << nlohmann::json{{"id", id}, {"detached", true}}.dump() << std::endl;
-            ctx.exit_code = 130;  // interrupted (128 + SIGINT)
-            return;
-          }
-          client.post("/runs/" + ids + "/abort", nlohmann::json::object());
-          std::fprintf(stderr, "aborting run %s\n", ids.c_str());
-          g_interrupted = 0;
-          aborting = true;
-        }
+        auto final_run = followRun(ctx, client, id);
+        if (!final_run) return;
+        r = std::move(*final_run);
       }
       if (ctx.json) {
         std::cout << r.dump(2) << std::endl;
@@ -552,32 +726,28 @@ void registerDaemonCommands(CLI::App& app, Context& ctx) {
 }
 
 {
-  auto* exp = app.add_subcommand("export", "raw samples of a run");
+  auto* exp = app.add_subcommand("export", "raw samples or per-cycle summaries of a run");
   auto id = std::make_shared<std::int64_t>(0);
+  auto what = std::make_shared<std::string>("samples");
   auto format = std::make_shared<std::string>("csv");
   auto out = std::make_shared<std::string>();
   exp->add_option("RUN", *id, "run id")->required()->check(CLI::PositiveNumber);
+  exp->add_option("--what", *what, "samples (default) or cycles (a cycling run's per-cycle summaries)")
+      ->check(CLI::IsMember({"samples", "cycles"}));
   exp->add_option("--format", *format, "csv or json")->check(CLI::IsMember({"csv", "json"}));
   exp->add_option("-o,--output", *out, "output file (default stdout)");
-  exp->callback([&ctx, id, format, out] {
+  exp->callback([&ctx, id, what, format, out] {
     guarded(ctx, [&] {
       Client client(ctx);
-      std::string path =
-          "/runs/" + std::to_string(*id) + "/samples" + (*format == "csv" ? "?format=csv" : "");
-      std::string body = client.getText(path);
-      if (out->empty()) {
-        std::cout << body;
-        return;
+      if (*what == "cycles") {
+        writeOutput(*out, [&](std::ostream& f) { exportCycles(client, *id, *format == "csv", f); });
+      } else {
+        std::string path =
+            "/runs/" + std::to_string(*id) + "/samples" + (*format == "csv" ? "?format=csv" : "");
+        std::string body = client.getText(path);
+        writeOutput(*out, [&](std::ostream& f) { f << body; });
       }
-      std::string tmp = *out + ".part";
-      {
-        std::ofstream f(tmp, std::ios::binary);
-        if (!f) throw CliError("cannot write '" + *out + "'");
-        f << body;
-        if (!f) throw CliError("cannot write '" + *out + "'");
-      }
-      if (std::rename(tmp.c_str(), out->c_str()) != 0) throw CliError("cannot write '" + *out + "'");
-      if (!ctx.json) std::cerr << "wrote " << *out << "\n";
+      if (!out->empty() && !ctx.json) std::cerr << "wrote " << *out << "\n";
     });
   });
 }
@@ -594,6 +764,11 @@ void registerDaemonCommands(CLI::App& app, Context& ctx) {
     guarded(ctx, [&] {
       Client client(ctx);
       auto data = client.get("/runs/" + std::to_string(*id) + "/report-data", 120);
+      // The specimen's label goes into the title; report data that does not carry the specimen names its id.
+      if (!data.contains("specimen") && data.contains("run") && data["run"].contains("specimen") &&
+          data["run"]["specimen"].is_number_integer()) {
+        data["specimen"] = client.get("/specimens/" + data["run"]["specimen"].dump());
+      }
       writeRunReport(data, *out);
       if (ctx.json) {
         std::cout << nlohmann::json{{"run", *id}, {"report", *out}}.dump() << std::endl;
@@ -618,6 +793,40 @@ void registerDaemonCommands(CLI::App& app, Context& ctx) {
       } else {
         std::cout << "run " << *id << ": " << r["state"].get<std::string>() << "\n";
       }
+    });
+  });
+}
+
+{
+  auto* resume = app.add_subcommand(
+      "resume", "continue an interrupted durability run after its last completed cycle (it is queued again)");
+  auto id = std::make_shared<std::int64_t>(0);
+  auto wait = std::make_shared<bool>(false);
+  resume->add_option("RUN", *id, "run id")->required()->check(CLI::PositiveNumber);
+  resume->add_flag("--wait", *wait, "wait for the run to end, with its progress line");
+  json_flag(resume);
+  resume->callback([&ctx, id, wait] {
+    guarded(ctx, [&] {
+      Client client(ctx);
+      // Refused (409 not-resumable, with the daemon's reason) or unknown (404): exit 1 with the message.
+      auto r = client.post("/runs/" + std::to_string(*id) + "/resume", nlohmann::json::object());
+      if (!ctx.json) {
+        std::cout << "run " << *id << " " << r["state"].get<std::string>() << " to resume";
+        if (r.contains("cycles") && r["cycles"].is_object())
+          std::cout << " (" << cyclesDone(r["cycles"]) << " cycles done)";
+        std::cout << std::endl;
+      }
+      if (*wait) {
+        auto final_run = followRun(ctx, client, *id);
+        if (!final_run) return;
+        r = std::move(*final_run);
+      }
+      if (ctx.json) {
+        std::cout << r.dump(2) << std::endl;
+      } else if (*wait) {
+        printRun(r);
+      }
+      if (*wait && r["state"] != "completed") ctx.exit_code = 1;
     });
   });
 }

@@ -1,8 +1,11 @@
 // Report pictures and batch tables from the daemon's run data (rendered by analysis/report).
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <map>
 
+#include "analysis/report/durability_report.h"
 #include "analysis/report/spring_report.h"
 #include "analysis/spring/spring_features.h"
 #include "daemon/cli/client.h"
@@ -55,15 +58,89 @@ analysis::SpringKeyPoints keyPointsFrom(const nlohmann::json& k) {
           get("stable_mm"), get("valley_mm"),      get("valley_n"),      get("return_unstable_mm")};
 }
 
-void writeText(const std::filesystem::path& path, const std::string& text) {
-  std::ofstream out(path, std::ios::binary);
-  out << text;
-  if (!out) throw CliError("cannot write '" + path.string() + "'");
+// A number of a JSON object, NaN when the key is absent, null or not a number.
+double numberOr(const nlohmann::json& object, const char* key) {
+  if (!object.is_object() || !object.contains(key) || !object[key].is_number()) return NAN;
+  return object[key].get<double>();
 }
 
-}  // namespace
+std::string textOr(const nlohmann::json& object, const char* key) {
+  if (!object.is_object() || !object.contains(key) || !object[key].is_string()) return "";
+  return object[key].get<std::string>();
+}
 
-void writeRunReport(const nlohmann::json& data, const std::string& path) {
+// The durability report from /runs/{id}/report-data of a durability run: the per-cycle table by column name
+// (a column the daemon does not send stays empty), the raw curves, and the stop criterion.
+analysis::DurabilityReportData durabilityReportFrom(const nlohmann::json& data) {
+  const auto& run = data.at("run");
+  analysis::DurabilityReportData r;
+  r.run_id = run.at("id").get<std::int64_t>();
+  if (data.contains("specimen")) r.specimen = textOr(data["specimen"], "label");
+  if (run.contains("cycles") && run["cycles"].is_object()) {
+    const auto& c = run["cycles"];
+    if (c.contains("last_completed") && c["last_completed"].is_number_integer())
+      r.cycles_completed = c["last_completed"].get<std::int64_t>() + 1;
+    if (c.contains("total") && c["total"].is_number_integer())
+      r.cycles_total = c["total"].get<std::int64_t>();
+  }
+  r.stop_reason = textOr(data, "stop_reason");
+  if (r.stop_reason.empty()) r.stop_reason = textOr(run, "stop_reason");
+  r.reference_charge_force_n = numberOr(data, "reference_charge_force_n");
+  r.stop_threshold_n = numberOr(data, "stop_threshold_n");
+  r.stop_drop_pct = numberOr(data, "stop_drop_pct");
+
+  const auto& cycles = data.at("cycles");
+  std::map<std::string, std::size_t> column;
+  const auto& columns = cycles.at("columns");
+  for (std::size_t i = 0; i < columns.size(); ++i) column[columns.at(i).get<std::string>()] = i;
+  if (!column.count("cycle")) throw CliError("the daemon's cycle table has no 'cycle' column");
+  auto value = [&](const nlohmann::json& row, const char* name) -> const nlohmann::json* {
+    auto it = column.find(name);
+    return it == column.end() || it->second >= row.size() ? nullptr : &row[it->second];
+  };
+  auto number = [&](const nlohmann::json& row, const char* name) {
+    const nlohmann::json* v = value(row, name);
+    return v && v->is_number() ? v->get<double>() : NAN;
+  };
+  for (const auto& row : cycles.at("rows")) {
+    analysis::DurabilityCycle c;
+    c.cycle = row.at(column["cycle"]).get<std::int64_t>();
+    c.t_s = number(row, "t_s");
+    c.charge_force_n = number(row, "charge_force_n");
+    c.trigger_force_n = number(row, "trigger_force_n");
+    c.energy_in_mj = number(row, "energy_in_mj");
+    c.energy_out_mj = number(row, "energy_out_mj");
+    c.hysteresis_mj = number(row, "hysteresis_mj");
+    if (const nlohmann::json* snapped = value(row, "snapped")) {
+      if (snapped->is_boolean()) c.snapped = snapped->get<bool>();
+      if (snapped->is_number()) c.snapped = snapped->get<double>() != 0;
+    }
+    r.cycles.push_back(c);
+  }
+  std::sort(r.cycles.begin(), r.cycles.end(), [](auto& a, auto& b) { return a.cycle < b.cycle; });
+
+  if (data.contains("raw") && data["raw"].is_array()) {
+    for (const auto& raw : data["raw"]) {
+      analysis::DurabilityRawCycle curve;
+      curve.cycle = raw.at("cycle").get<std::int64_t>();
+      curve.label = textOr(raw, "label");
+      const auto& d = raw.at("deflection_mm");
+      const auto& f = raw.at("force_n");
+      for (std::size_t i = 0; i < std::min(d.size(), f.size()); ++i)
+        curve.points.push_back(
+            {d[i].is_number() ? d[i].get<double>() : NAN, f[i].is_number() ? f[i].get<double>() : NAN});
+      r.raw.push_back(std::move(curve));
+    }
+  }
+
+  r.subtitle = textOr(run, "state");
+  if (!textOr(run, "started_at").empty()) r.subtitle += ", started " + textOr(run, "started_at");
+  if (!textOr(run, "ended_at").empty()) r.subtitle += ", ended " + textOr(run, "ended_at");
+  if (!textOr(run, "error").empty()) r.note = "error: " + textOr(run, "error");
+  return r;
+}
+
+void writeSpringReport(const nlohmann::json& data, const std::string& path) {
   const auto& run = data["run"];
   const auto& specimen = data["specimen"];
   if (run["method"] != "spring")
@@ -111,6 +188,30 @@ void writeRunReport(const nlohmann::json& data, const std::string& path) {
     report.note += "; no predicted curve stored with this run (recorded before schema version 2)";
   try {
     analysis::writeForceDisplacementReport(report, path);
+  } catch (const std::exception& e) {
+    throw CliError(e.what(), 2);
+  }
+}
+
+void writeText(const std::filesystem::path& path, const std::string& text) {
+  std::ofstream out(path, std::ios::binary);
+  out << text;
+  if (!out) throw CliError("cannot write '" + path.string() + "'");
+}
+
+}  // namespace
+
+void writeRunReport(const nlohmann::json& data, const std::string& path) {
+  // The daemon says which picture the data is for; data without "kind" is a spring run's.
+  const std::string kind = data.contains("kind") && data["kind"].is_string() ? data["kind"].get<std::string>()
+                                                                             : std::string("spring");
+  if (kind == "spring") return writeSpringReport(data, path);
+  if (kind != "durability")
+    throw CliError("no report picture for '" + kind +
+                   "' runs (this metabench draws spring and durability runs)");
+  auto report = durabilityReportFrom(data);
+  try {
+    analysis::writeDurabilityReport(report, path);
   } catch (const std::exception& e) {
     throw CliError(e.what(), 2);
   }

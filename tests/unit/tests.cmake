@@ -13,3 +13,7 @@ metabench_test(test_durability LABEL unit SOURCES unit/test_durability.cpp LIBS 
 metabench_test(test_durability_service LABEL unit SOURCES unit/test_durability_service.cpp LIBS metabench_daemon)
 metabench_test(test_durability_report LABEL unit SOURCES unit/test_durability_report.cpp
   LIBS metabench_analysis opencv_core opencv_imgcodecs)
+metabench_test(test_durability_cli LABEL unit SOURCES unit/test_durability_cli.cpp
+  LIBS nlohmann_json::nlohmann_json PkgConfig::HTTPLIB Threads::Threads)
+target_compile_definitions(test_durability_cli PRIVATE METABENCH_CLI="$<TARGET_FILE:metabench>")
+add_dependencies(test_durability_cli metabench)
