@@ -36,7 +36,7 @@ const Color kInk{33, 37, 41}, kGrey{108, 117, 125}, kFrameColor{173, 181, 189}, 
 const Color kCharge{13, 71, 161}, kTrigger{0, 137, 123};
 const Color kThreshold{198, 40, 40}, kReference{84, 91, 98};
 const Color kEnergyIn{13, 71, 161}, kEnergyOut{46, 125, 50}, kHysteresis{239, 108, 0};
-const Color kNoSnap{198, 40, 40};
+const Color kNoSnap{198, 40, 40}, kResumed{106, 27, 154};
 const Color kRawColors[] = {{30, 136, 229}, {245, 124, 0}, {183, 28, 28}, {106, 27, 154}, {0, 121, 107}};
 const Color kGood{46, 125, 50}, kBad{198, 40, 40};
 
@@ -81,6 +81,18 @@ void drawCycleGrid(Canvas& c, const Frame& f, const CycleAxis& cx, const plot::A
   }
 }
 
+// A line across a cycle panel at each cycle where the run continued after an interruption (a specimen that
+// rested, or a simulated one restarted, may step there); labelled in the force panel.
+void drawResumes(Canvas& c, const Frame& f, const CycleAxis& cx, const DurabilityReportData& r, bool label) {
+  for (std::int64_t cycle : r.resumed_at) {
+    const double x = cx.x(cycle);
+    if (!(x >= f.x && x <= f.right())) continue;
+    c.polyline({{x, f.y}, {x, f.bottom()}}, {kResumed, 1.2});
+    if (label)
+      c.text(x + 4, f.y + 14, "resumed", 11, kResumed, x + 60 < f.right() ? Anchor::kStart : Anchor::kEnd);
+  }
+}
+
 std::vector<Point> cycleSeries(const DurabilityReportData& r, const CycleAxis& cx, const plot::Axis& y,
                                double DurabilityCycle::*field) {
   std::vector<Point> out;
@@ -102,7 +114,8 @@ void heading(Canvas& c, const Frame& f, const std::string& text) {
   c.text(f.x - 56, f.y - 12, text, 15, kInk, Anchor::kStart, true);
 }
 
-constexpr const char* kCycleTitle = "cycle number (log scale from 1; cycle 0 left of the break)";
+constexpr const char* kCycleTitle =
+    "cycle (log scale from 1; cycle 0, the characterisation cycle, left of the break)";
 
 // Labels of horizontal reference lines in the right margin, at their height, kept apart.
 struct MarginLabel {
@@ -112,7 +125,7 @@ struct MarginLabel {
 };
 
 void drawMarginLabels(Canvas& c, const Frame& f, std::vector<MarginLabel> labels) {
-  constexpr double kGap = 30;
+  constexpr double kGap = 34;
   std::sort(labels.begin(), labels.end(), [](auto& a, auto& b) { return a.y < b.y; });
   // Push apart from the top down, then pull back inside the frame from the bottom up.
   for (std::size_t i = 1; i < labels.size(); ++i) labels[i].y = std::max(labels[i].y, labels[i - 1].y + kGap);
@@ -153,6 +166,7 @@ void drawForcePanel(Canvas& c, const DurabilityReportData& r, const CycleAxis& c
     if (std::isfinite(r.stop_drop_pct)) value += format(" (-%g %%)", r.stop_drop_pct);
     labels.push_back({py, "stop threshold", value, kThreshold});
   }
+  drawResumes(c, f, cx, r, true);
   plot::drawBrokenLine(c, cycleSeries(r, cx, y, &DurabilityCycle::trigger_force_n), {kTrigger, 1.6});
   plot::drawBrokenLine(c, cycleSeries(r, cx, y, &DurabilityCycle::charge_force_n), {kCharge, 1.8});
   bool no_snap = false;
@@ -194,6 +208,7 @@ void drawEnergyPanel(Canvas& c, const DurabilityReportData& r, const CycleAxis& 
                            {&DurabilityCycle::energy_out_mj, "energy out (returned)", kEnergyOut},
                            {&DurabilityCycle::hysteresis_mj, "hysteresis (lost)", kHysteresis}};
   c.clip(f.x, f.y, f.w, f.h);
+  drawResumes(c, f, cx, r, false);
   for (const auto& s : series) plot::drawBrokenLine(c, cycleSeries(r, cx, y, s.field), {s.color, 1.7});
   c.clearClip();
   std::vector<plot::LegendEntry> legend;
@@ -251,8 +266,9 @@ std::string valueAt(const DurabilityCycle* row, double DurabilityCycle::*field, 
   return plot::sig3(row->*field) + " " + unit + "  (cycle " + plot::grouped(row->cycle) + ")";
 }
 
+// "12 345 of 100 000": test cycles completed of those planned.
 std::string cyclesText(const DurabilityReportData& r) {
-  return plot::grouped(r.cycles_completed) +
+  return plot::grouped(std::max<std::int64_t>(r.last_cycle, 0)) +
          (r.cycles_total > 0 ? " of " + plot::grouped(r.cycles_total) : std::string());
 }
 
@@ -280,13 +296,13 @@ void drawSideColumn(Canvas& c, const DurabilityReportData& r) {
     change = format("%+.1f %%", 100 * (charge_last->charge_force_n - r.reference_charge_force_n) /
                                     std::abs(r.reference_charge_force_n));
   }
-  std::string threshold = "-";
+  std::string threshold = r.stop_drop_pct == 0 ? "off" : "-";
   if (std::isfinite(r.stop_threshold_n)) {
     threshold = plot::sig3(r.stop_threshold_n) + " N";
     if (std::isfinite(r.stop_drop_pct)) threshold += format("  (-%g %% of reference)", r.stop_drop_pct);
   }
   const double last_t = r.cycles.empty() ? kNaN : r.cycles.back().t_s;
-  const std::vector<std::pair<std::string, std::string>> rows = {
+  std::vector<std::pair<std::string, std::string>> rows = {
       {"cycles completed", cyclesText(r)},
       {"stop reason", r.stop_reason.empty() ? "-" : r.stop_reason},
       {"reference charge force", std::isfinite(r.reference_charge_force_n)
@@ -300,7 +316,21 @@ void drawSideColumn(Canvas& c, const DurabilityReportData& r) {
       {"hysteresis, last", valueAt(hyst_last, &DurabilityCycle::hysteresis_mj, "mJ")},
       {"time at the last cycle", plot::duration(last_t)},
   };
-  constexpr double kRow = 23;
+  if (!r.resumed_at.empty()) {
+    // In thinned cycles the first row after a resume may lie a few cycles past it: "~" when the row before
+    // it is not the cycle before.
+    auto listed = [&](std::int64_t cycle) {
+      return std::any_of(r.cycles.begin(), r.cycles.end(), [&](auto& c) { return c.cycle == cycle; });
+    };
+    std::string at = r.resumed_at.size() == 1 ? "at cycle " : "at cycles ";
+    for (std::size_t i = 0; i < std::min<std::size_t>(3, r.resumed_at.size()); ++i) {
+      const std::int64_t c = r.resumed_at[i];
+      at += (i ? ", " : "") + std::string(c > 0 && !listed(c - 1) ? "~" : "") + plot::grouped(c);
+    }
+    if (r.resumed_at.size() > 3) at += " and " + std::to_string(r.resumed_at.size() - 3) + " more";
+    rows.push_back({"resumed", at});
+  }
+  constexpr double kRow = 22;
   const Stroke border{kFrameColor, 1};
   const double top = y;
   for (std::size_t i = 0; i < rows.size(); ++i) {
@@ -324,7 +354,7 @@ void drawReport(Canvas& c, const DurabilityReportData& r) {
   if (!r.specimen.empty()) title += "   " + r.specimen;
   c.text(x0, 34, title, 20, kInk, Anchor::kStart, true);
   const std::string cycles =
-      cyclesText(r) + (r.cycles_total > 0 || r.cycles_completed != 1 ? " cycles" : " cycle") + " completed";
+      cyclesText(r) + (r.cycles_total > 0 || r.last_cycle != 1 ? " cycles" : " cycle") + " completed";
   c.text(x0, 58, cycles, 15, kInk, Anchor::kStart, true);
   const double after = x0 + c.textWidth(cycles, 15, true) + 24;
   const std::string stop = r.stop_reason.empty() ? std::string("not stopped")
@@ -339,10 +369,13 @@ void drawReport(Canvas& c, const DurabilityReportData& r) {
   drawRawPanel(c, r);
   drawSideColumn(c, r);
 
-  std::string foot = "Cycles are numbered from 0. " + plot::grouped(static_cast<long long>(r.cycles.size())) +
+  // Cycles 0..last are stored; fewer rows than that were thinned by the daemon.
+  const std::int64_t stored = r.cycles.empty() ? 0 : r.cycles.back().cycle + 1;
+  std::string foot = "Cycle 0 characterises the specimen; the test cycles 1, 2, ... follow. " +
+                     plot::grouped(static_cast<long long>(r.cycles.size())) +
                      (r.cycles.size() == 1 ? " cycle summary drawn" : " cycle summaries drawn");
-  if (r.cycles_completed > static_cast<std::int64_t>(r.cycles.size()))
-    foot += " of " + plot::grouped(r.cycles_completed) + " (thinned, log-spaced)";
+  if (stored > static_cast<std::int64_t>(r.cycles.size()))
+    foot += " of " + plot::grouped(stored) + " (thinned, log-spaced)";
   foot += ". Energies in mJ = N mm.";
   c.text(x0, kHeight - 34, foot, 11, kGrey, Anchor::kStart);
   if (!r.note.empty()) c.text(x0, kHeight - 18, r.note, 11, kGrey, Anchor::kStart);

@@ -36,16 +36,19 @@ struct DurabilityRawCycle {
 // Everything a durability report shows. Any list may be empty.
 struct DurabilityReportData {
   std::int64_t run_id = 0;
-  std::string specimen;               // label, e.g. "S-0412"
-  std::string subtitle;               // e.g. state, start and end time, parameters
-  std::int64_t cycles_completed = 0;  // how many cycles ended (the last completed cycle + 1)
-  std::int64_t cycles_total = 0;      // planned; 0 = not known
-  std::string stop_reason;            // as stored: force_drop, no_snap, break, cycles_done, ...; "" = none
+  std::string specimen;  // label, e.g. "S-0412"
+  std::string subtitle;  // e.g. state, start and end time, parameters
+  // Cycle 0 characterises the specimen; the test cycles 1..N follow. The last completed cycle is therefore
+  // also the number of test cycles completed.
+  std::int64_t last_cycle = -1;   // the last completed cycle; -1 = none
+  std::int64_t cycles_total = 0;  // N, the planned test cycles (the last planned cycle); 0 = not known
+  std::string stop_reason;        // as stored: force_drop, no_snap, break, cycles_done, ...; "" = none
   double reference_charge_force_n = DurabilityCycle::kNone;
   double stop_threshold_n = DurabilityCycle::kNone;  // the charge force that ends the run
   double stop_drop_pct = DurabilityCycle::kNone;     // the threshold as a drop from the reference, in %
   std::vector<DurabilityCycle> cycles;               // in ascending cycle order; may be thinned
   std::vector<DurabilityRawCycle> raw;               // at most a few curves
+  std::vector<std::int64_t> resumed_at;              // the first listed cycle after each resume of the run
   std::string note;                                  // footer line
 };
 
@@ -54,8 +57,9 @@ struct DurabilityReportData {
 std::string durabilityStopReasonText(const std::string& stop_reason);
 
 // The picture (1100 × 1180 px): charge and trigger force over the cycle number (log axis from cycle 1,
-// cycle 0 left of an axis break) with the reference level and the dashed stop threshold; energy in, out and
-// hysteresis over the cycle number; the raw curves overlaid beside a table of key figures.
+// the characterisation cycle 0 left of an axis break) with the reference level and the dashed stop threshold;
+// energy in, out and hysteresis over the cycle number; both with a line where the run was resumed; the raw
+// curves overlaid beside a table of key figures.
 std::string durabilityReportSvg(const DurabilityReportData& report);
 std::vector<unsigned char> durabilityReportPng(const DurabilityReportData& report, double scale = 1.5);
 // Writes SVG or PNG, chosen by the extension of `path` (.svg / .png, case-insensitive). Throws

@@ -63,11 +63,13 @@ std::string fixed(double v, int digits = 4) {
   return out.str();
 }
 
-// "1235 of 100000" cycles from a run record's "cycles" ({"last_completed": k or null, "total": N}): how many
-// ended, numbered from 0, so the last completed cycle k makes k + 1.
+// "1234 of 100000" from a run record's "cycles" ({"last_completed": k or null, "total": N}). Cycle 0
+// characterises the specimen and the test cycles 1..N follow, so the last completed cycle k is also the
+// number of test cycles done.
 std::string cyclesDone(const nlohmann::json& cycles) {
   const auto& last = cycles.contains("last_completed") ? cycles["last_completed"] : nlohmann::json();
-  std::string out = std::to_string(last.is_number_integer() ? last.get<std::int64_t>() + 1 : 0);
+  std::string out =
+      std::to_string(last.is_number_integer() ? std::max<std::int64_t>(0, last.get<std::int64_t>()) : 0);
   if (cycles.contains("total") && cycles["total"].is_number_integer())
     out += " of " + std::to_string(cycles["total"].get<std::int64_t>());
   return out;
@@ -81,14 +83,14 @@ void printRun(const nlohmann::json& run) {
     std::cout << "  error: " << run["error"].get<std::string>() << "\n";
   if (run.contains("cycles") && run["cycles"].is_object()) {
     const auto& last = run["cycles"].value("last_completed", nlohmann::json());
-    std::cout << "  cycles " << cyclesDone(run["cycles"]) << " ("
-              << (last.is_number_integer() ? "last completed cycle " + last.dump()
-                                           : std::string("none completed"))
-              << ", numbered from 0)\n";
+    std::cout << "  cycles " << cyclesDone(run["cycles"]) << " completed ("
+              << (last.is_number_integer() ? "after the characterisation cycle 0"
+                                           : "the characterisation cycle 0 has not ended")
+              << ")\n";
   }
   if (run.contains("stop_reason") && run["stop_reason"].is_string()) {
-    const std::string reason = run["stop_reason"];
-    std::cout << "  stop reason: " << reason << " (" << analysis::durabilityStopReasonText(reason) << ")\n";
+    const std::string reason = run["stop_reason"], text = analysis::durabilityStopReasonText(reason);
+    std::cout << "  stop reason: " << reason << (text != reason ? " (" + text + ")" : std::string()) << "\n";
   }
   if (run.contains("resumable") && run["resumable"].is_boolean() && run["resumable"].get<bool>()) {
     std::cout << "  resumable: `metabench resume " << run["id"]
@@ -96,9 +98,13 @@ void printRun(const nlohmann::json& run) {
   }
   if (run["results"].empty()) return;
   bool truth = false;
-  for (const auto& [name, r] : run["results"].items()) truth = truth || r.contains("sim_truth");
-  std::cout << "\n  " << std::left << std::setw(20) << "quantity" << std::right << std::setw(12) << "measured"
-            << std::setw(12) << "predicted" << std::setw(10) << "error";
+  int name_width = 20;  // the longest name and two spaces (durability names are longer than the spring's)
+  for (const auto& [name, r] : run["results"].items()) {
+    truth = truth || r.contains("sim_truth");
+    name_width = std::max(name_width, static_cast<int>(name.size()) + 2);
+  }
+  std::cout << "\n  " << std::left << std::setw(name_width) << "quantity" << std::right << std::setw(12)
+            << "measured" << std::setw(12) << "predicted" << std::setw(10) << "error";
   if (truth) std::cout << std::setw(14) << "hidden truth";
   std::cout << "  unit\n";
   auto cell = [](const nlohmann::json& r, const char* key, const std::string& unit) -> std::string {
@@ -106,6 +112,8 @@ void printRun(const nlohmann::json& run) {
     if (r[key].is_null()) return "n/a";
     double v = r[key];
     if (unit.empty()) return v != 0 ? "yes" : "no";
+    // A whole number (a count of cycles) in full, not as 1.106e+04.
+    if (v == std::floor(v) && std::abs(v) < 1e15) return std::to_string(static_cast<long long>(v));
     return fixed(v);
   };
   // Spring quantities in their reading order first, then anything else.
@@ -118,7 +126,7 @@ void printRun(const nlohmann::json& run) {
     if (!run["results"].contains(name)) continue;
     const auto& r = run["results"][name];
     std::string unit = r.value("unit", "");
-    std::cout << "  " << std::left << std::setw(20) << name << std::right << std::setw(12)
+    std::cout << "  " << std::left << std::setw(name_width) << name << std::right << std::setw(12)
               << cell(r, "measured", unit) << std::setw(12) << cell(r, "predicted", unit) << std::setw(10)
               << (r.contains("error_pct") ? fixed(r["error_pct"].get<double>(), 3) + " %" : std::string("-"));
     if (truth) std::cout << std::setw(14) << cell(r, "sim_truth", unit);
@@ -127,28 +135,37 @@ void printRun(const nlohmann::json& run) {
 }
 
 // The progress line of a cycling run from the live answer's "cycle" ({"done": last completed cycle or -1,
-// "total", "charge_force_n", "cycles_per_s", "eta_s"}): "cycle 1235 of 100000 (1.2 %)  3.21 cycles/s
-// 8 h 34 min left  charge 2.345 N", where cycle k of N means the k-th cycle has ended. `percent` is set to
-// the whole per cent done (-1 when the total is not known).
+// "total": the last planned cycle N, "charge_force_n", "cycles_per_s", "eta_s"}): "cycle 1234 of 100000
+// (1.2 %)  3.21 cycles/s  8 h 34 min left  charge 2.345 N", where cycle k is the last completed one (cycle 0
+// characterises the specimen, the test cycles 1..N follow). `percent` is set to the whole per cent done
+// (-1 when the total is not known).
 std::string cycleLine(const nlohmann::json& cycle, int& percent) {
   auto number = [&](const char* key) {
     return cycle.contains(key) && cycle[key].is_number() ? cycle[key].get<double>() : NAN;
   };
   const double done = number("done"), total = number("total"), rate = number("cycles_per_s"),
                eta = number("eta_s"), charge = number("charge_force_n");
-  const long long completed = std::isfinite(done) ? std::max(0LL, std::llround(done) + 1) : 0;
+  const long long completed = std::isfinite(done) ? std::max(0LL, std::llround(done)) : 0;
   char buf[160];
   std::string line = "cycle " + std::to_string(completed);
   percent = -1;
   if (std::isfinite(total) && total > 0) {
     const double pct = std::clamp(100.0 * static_cast<double>(completed) / total, 0.0, 100.0);
     percent = static_cast<int>(pct);
-    std::snprintf(buf, sizeof buf, " of %.0f (%.1f %%)", total, pct);
+    std::snprintf(buf, sizeof buf, " of %.0f", total);
     line += buf;
+    if (!(done >= 0)) {
+      line += " (characterising)";  // cycle 0 runs
+    } else {
+      std::snprintf(buf, sizeof buf, " (%.1f %%)", pct);
+      line += buf;
+    }
   }
-  if (std::isfinite(rate)) {
+  if (rate > 0) {
     std::snprintf(buf, sizeof buf, "  %.3g cycles/s", rate);
     line += buf;
+  } else {
+    line += "  - cycles/s";  // the daemon measures the rate over a second or more
   }
   line += std::isfinite(eta) ? "  " + analysis::plot::duration(eta) + " left" : std::string("  time left -");
   if (std::isfinite(charge)) {
@@ -171,7 +188,11 @@ void progressBar(const nlohmann::json& live, double force_n, double position_mm)
     int percent = -1;
     const std::string line = cycleLine(live["cycle"], percent);
     if (!tty) {
-      if (step != last_step || percent != last_percent) std::fprintf(stderr, "%s\n", line.c_str());
+      static std::string last_line;
+      if ((step != last_step || percent != last_percent) && line != last_line) {
+        std::fprintf(stderr, "%s\n", line.c_str());
+        last_line = line;
+      }
       last_step = step;
       last_percent = percent;
       return;
@@ -764,11 +785,6 @@ void registerDaemonCommands(CLI::App& app, Context& ctx) {
     guarded(ctx, [&] {
       Client client(ctx);
       auto data = client.get("/runs/" + std::to_string(*id) + "/report-data", 120);
-      // The specimen's label goes into the title; report data that does not carry the specimen names its id.
-      if (!data.contains("specimen") && data.contains("run") && data["run"].contains("specimen") &&
-          data["run"]["specimen"].is_number_integer()) {
-        data["specimen"] = client.get("/specimens/" + data["run"]["specimen"].dump());
-      }
       writeRunReport(data, *out);
       if (ctx.json) {
         std::cout << nlohmann::json{{"run", *id}, {"report", *out}}.dump() << std::endl;
@@ -813,7 +829,7 @@ void registerDaemonCommands(CLI::App& app, Context& ctx) {
       if (!ctx.json) {
         std::cout << "run " << *id << " " << r["state"].get<std::string>() << " to resume";
         if (r.contains("cycles") && r["cycles"].is_object())
-          std::cout << " (" << cyclesDone(r["cycles"]) << " cycles done)";
+          std::cout << " after cycle " << cyclesDone(r["cycles"]);
         std::cout << std::endl;
       }
       if (*wait) {

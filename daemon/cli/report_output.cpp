@@ -79,7 +79,7 @@ analysis::DurabilityReportData durabilityReportFrom(const nlohmann::json& data) 
   if (run.contains("cycles") && run["cycles"].is_object()) {
     const auto& c = run["cycles"];
     if (c.contains("last_completed") && c["last_completed"].is_number_integer())
-      r.cycles_completed = c["last_completed"].get<std::int64_t>() + 1;
+      r.last_cycle = c["last_completed"].get<std::int64_t>();
     if (c.contains("total") && c["total"].is_number_integer())
       r.cycles_total = c["total"].get<std::int64_t>();
   }
@@ -130,6 +130,16 @@ analysis::DurabilityReportData durabilityReportFrom(const nlohmann::json& data) 
         curve.points.push_back(
             {d[i].is_number() ? d[i].get<double>() : NAN, f[i].is_number() ? f[i].get<double>() : NAN});
       r.raw.push_back(std::move(curve));
+    }
+  }
+
+  // Where the run was resumed: the first cycle that ended after each resume event.
+  if (run.contains("events") && run["events"].is_array()) {
+    for (const auto& e : run["events"]) {
+      if (textOr(e, "kind") != "resume" || !std::isfinite(numberOr(e, "t_s"))) continue;
+      const double t = numberOr(e, "t_s");
+      auto it = std::find_if(r.cycles.begin(), r.cycles.end(), [&](auto& c) { return c.t_s >= t; });
+      if (it != r.cycles.end()) r.resumed_at.push_back(it->cycle);
     }
   }
 

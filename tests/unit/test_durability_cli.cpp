@@ -54,6 +54,14 @@ json runRecord(int id, const std::string& state, json stop_reason, json last_com
           {"resumable", resumable}};
 }
 
+// Run 5 was interrupted once and resumed: its resume event comes after cycle 12 ended (t = 30 s).
+json run5Record() {
+  json run = runRecord(5, "completed", "force_drop", 12344, 100000, false);
+  run["events"] = {
+      {{"t_s", 30.5}, {"kind", "resume"}, {"detail", "resumed by request; continues at cycle 13"}}};
+  return run;
+}
+
 void sendJson(httplib::Response& res, const json& body, int status = 200) {
   res.status = status;
   res.set_content(body.dump(), "application/json");
@@ -63,8 +71,9 @@ void sendError(httplib::Response& res, int status, const std::string& code, cons
   sendJson(res, {{"error", {{"code", code}, {"message", message}}}}, status);
 }
 
-// The daemon's side of the contract, with fixed runs:
-//   5  completed durability run, stopped on force_drop after 12 345 of 100 000 cycles; 25 cycle rows
+// The daemon's side of the contract, with fixed runs (cycle 0 characterises, the test cycles 1..N follow;
+// "total" is N):
+//   5  completed durability run, stopped on force_drop after cycle 12 344 of 100 000; 25 cycle rows
 //   6  report data of a kind this client does not draw
 //   7  interrupted and resumable;  8  a run that is not resumable;  9  no such run
 //   11 resumed with --wait, 12 started by `run --wait`: their live answers count cycles up to 100 of 100.
@@ -74,15 +83,12 @@ class FakeDaemon {
     server_.Get("/api/v1/status", [](const httplib::Request&, httplib::Response& res) {
       sendJson(res, {{"bench", "fake"}});
     });
-    server_.Get("/api/v1/specimens/3", [](const httplib::Request&, httplib::Response& res) {
-      sendJson(res, {{"id", 3}, {"label", "S-0412"}, {"model", "bit-cell"}});
-    });
     server_.Get(R"(/api/v1/runs/(\d+))", [this](const httplib::Request& req, httplib::Response& res) {
       const int id = std::stoi(req.matches[1]);
-      if (id == 5) return sendJson(res, run5());
+      if (id == 5) return sendJson(res, run5Record());
       if (id == 7) return sendJson(res, runRecord(7, "interrupted", nullptr, 1234, 100000, true));
       if (id == 11 || id == 12)
-        return sendJson(res, runRecord(id, "completed", "cycles_done", 99, 100, false));
+        return sendJson(res, runRecord(id, "completed", "cycles_done", 100, 100, false));
       sendError(res, 404, "not-found", "no run " + std::to_string(id));
     });
     server_.Get(R"(/api/v1/runs/5/cycles)", [this](const httplib::Request& req, httplib::Response& res) {
@@ -124,7 +130,8 @@ class FakeDaemon {
         raw.push_back({{"cycle", cycle}, {"label", label}, {"deflection_mm", d}, {"force_n", f}});
       }
       sendJson(res, {{"kind", "durability"},
-                     {"run", run5()},
+                     {"run", run5Record()},
+                     {"specimen", {{"id", 3}, {"label", "S-0412"}, {"model", "bit-cell"}}},
                      {"cycles", {{"columns", kColumns}, {"rows", rows}}},
                      {"reference_charge_force_n", 2.4},
                      {"stop_threshold_n", 1.92},
@@ -152,20 +159,20 @@ class FakeDaemon {
     });
     server_.Get(R"(/api/v1/runs/(\d+)/live)", [this](const httplib::Request& req, httplib::Response& res) {
       const int id = std::stoi(req.matches[1]);
-      // Poll 0: no cycle done yet (no rate, time left or charge force); then 25, 50, 75 and 100 cycles done.
-      // The answer after the end, as the live buffer keeps it, still has the last step and cycle.
+      // Poll 0: cycle 0 runs (no rate, time left or charge force yet); then cycles 25, 50, 75 and 100 are
+      // done. The answer after the end, as the live buffer keeps it, still has the last step and cycle.
       const int poll = std::min(polls_++, 5);
-      const int done = std::min(25 * poll - 1, 99);
+      const int done = poll == 0 ? -1 : std::min(25 * poll, 100);
       json cycle = {{"done", done}, {"total", 100}};
       if (poll == 0) {
         cycle.update({{"charge_force_n", nullptr}, {"cycles_per_s", 0}, {"eta_s", nullptr}});
       } else {
-        cycle.update({{"charge_force_n", 2.3}, {"cycles_per_s", 4.0}, {"eta_s", (99 - done) / 4.0}});
+        cycle.update({{"charge_force_n", 2.3}, {"cycles_per_s", 4.0}, {"eta_s", (100 - done) / 4.0}});
       }
       sendJson(res, {{"run", id},
                      {"active", true},
                      {"state", poll < 5 ? "running" : "completed"},
-                     {"step", 2},
+                     {"step", poll < 5 ? 2 : 3},  // the retract step follows the cycles
                      {"steps", 4},
                      {"progress", 0.25 * poll},
                      {"samples", {{poll + 1, 0.1 * poll, 3.0, 1.5, "push"}}},
@@ -191,8 +198,6 @@ class FakeDaemon {
       "seq,t_s,position_mm,force_n,deflection_mm,phase,cycle\n1,0.001,3,0.5,0.1,push,0\n";
 
  private:
-  static json run5() { return runRecord(5, "completed", "force_drop", 12344, 100000, false); }
-
   httplib::Server server_;
   std::thread thread_;
   int port_ = 0;
@@ -309,7 +314,7 @@ TEST_F(DurabilityCli, ExportSamplesStaysTheDefault) {
 TEST_F(DurabilityCli, ResumeQueuesOrSaysWhyNot) {
   auto r = run("resume 7");
   ASSERT_EQ(r.status, 0) << r.err;
-  EXPECT_NE(r.out.find("run 7 queued to resume (1235 of 100000 cycles done)"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("run 7 queued to resume after cycle 1234 of 100000"), std::string::npos) << r.out;
   r = run("resume 7 --json");
   ASSERT_EQ(r.status, 0) << r.err;
   EXPECT_EQ(json::parse(r.out).at("state"), "queued");
@@ -327,15 +332,16 @@ TEST_F(DurabilityCli, ResumeQueuesOrSaysWhyNot) {
 TEST_F(DurabilityCli, ResumeWaitShowsTheCycleProgress) {
   const auto r = run("resume 11 --wait");
   ASSERT_EQ(r.status, 0) << r.err;
-  // Not a terminal: one line per whole per cent of the cycles, with rate, time left and charge force.
+  // Not a terminal: one line per whole per cent of the cycles, with rate, time left and charge force; the
+  // step that follows the cycles repeats nothing.
   const auto progress = lines(r.err);
   ASSERT_EQ(progress.size(), 5u) << r.err;
-  EXPECT_EQ(progress[0], "cycle 0 of 100 (0.0 %)  0 cycles/s  time left -  charge -");
+  EXPECT_EQ(progress[0], "cycle 0 of 100 (characterising)  - cycles/s  time left -  charge -");
   EXPECT_EQ(progress[1], "cycle 25 of 100 (25.0 %)  4 cycles/s  19 s left  charge 2.300 N");
   EXPECT_EQ(progress[4], "cycle 100 of 100 (100.0 %)  4 cycles/s  0 s left  charge 2.300 N");
   // Then the final record.
   EXPECT_NE(r.out.find("state completed"), std::string::npos) << r.out;
-  EXPECT_NE(r.out.find("cycles 100 of 100 (last completed cycle 99, numbered from 0)"), std::string::npos)
+  EXPECT_NE(r.out.find("cycles 100 of 100 completed (after the characterisation cycle 0)"), std::string::npos)
       << r.out;
   EXPECT_NE(r.out.find("stop reason: cycles_done (all planned cycles done)"), std::string::npos) << r.out;
 }
@@ -352,7 +358,7 @@ TEST_F(DurabilityCli, RunWaitShowsTheCycleProgress) {
 TEST_F(DurabilityCli, ShowPrintsStopReasonCyclesAndResumability) {
   auto r = run("show 5");
   ASSERT_EQ(r.status, 0) << r.err;
-  EXPECT_NE(r.out.find("cycles 12345 of 100000 (last completed cycle 12344, numbered from 0)"),
+  EXPECT_NE(r.out.find("cycles 12344 of 100000 completed (after the characterisation cycle 0)"),
             std::string::npos)
       << r.out;
   EXPECT_NE(r.out.find("stop reason: force_drop (charge force fell below the stop threshold)"),
@@ -365,7 +371,7 @@ TEST_F(DurabilityCli, ShowPrintsStopReasonCyclesAndResumability) {
   EXPECT_EQ(r.out.find("stop reason"), std::string::npos);  // null: not stopped yet
   r = run("show 5 --json");
   ASSERT_EQ(r.status, 0) << r.err;
-  EXPECT_EQ(json::parse(r.out), runRecord(5, "completed", "force_drop", 12344, 100000, false));
+  EXPECT_EQ(json::parse(r.out), run5Record());
 }
 
 TEST_F(DurabilityCli, ReportDrawsDurabilityData) {
@@ -376,12 +382,14 @@ TEST_F(DurabilityCli, ReportDrawsDurabilityData) {
   r = run("report 5 -o " + svg.string());
   ASSERT_EQ(r.status, 0) << r.err;
   const std::string text = readFile(svg);
-  // The title names the run, the specimen (its label fetched by id) and the stop; the raw cycles are listed.
+  // The title names the run, the specimen and the stop; the raw cycles are listed.
   EXPECT_NE(text.find(">Durability   run 5   S-0412<"), std::string::npos);
-  EXPECT_NE(text.find(">12 345 of 100 000 cycles completed<"), std::string::npos);
+  EXPECT_NE(text.find(">12 344 of 100 000 cycles completed<"), std::string::npos);
   EXPECT_NE(text.find("(force_drop)<"), std::string::npos);
   EXPECT_NE(text.find(">cycle 12 (middle)<"), std::string::npos);
   EXPECT_NE(text.find(">1.92 N (-20 %)<"), std::string::npos);
+  // The resume event lies between cycles 12 and 13 (t = 30 s and 32.5 s): the run continued at cycle 13.
+  EXPECT_NE(text.find(">at cycle 13<"), std::string::npos);
   // A kind this client does not know is refused, and nothing is written.
   r = run("report 6 -o " + (dir_ / "run6.svg").string());
   EXPECT_EQ(r.status, 1);

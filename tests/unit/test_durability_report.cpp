@@ -1,6 +1,7 @@
 // Durability report picture: files, content, the log cycle axis, and runs with little or missing data.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -33,7 +34,7 @@ std::vector<analysis::CurvePoint> loop(double stiffness) {
   return out;
 }
 
-// A run of 12 345 cycles (of 100 000 planned), thinned log-spaced like the daemon's report data: the charge
+// A run stopped after cycle 12 345 (of 100 000), thinned log-spaced like the daemon's report data: the charge
 // force falls with log(cycle) until it crosses the threshold; in the last cycles the spring no longer snaps
 // back (no trigger force).
 analysis::DurabilityReportData degradingRun() {
@@ -41,7 +42,7 @@ analysis::DurabilityReportData degradingRun() {
   r.run_id = 17;
   r.specimen = "S-0412";
   r.subtitle = "completed, 2024-05-02 18:04 to 2024-05-03 06:10";
-  r.cycles_completed = 12345;
+  r.last_cycle = 12345;
   r.cycles_total = 100000;
   r.stop_reason = "force_drop";
   r.reference_charge_force_n = 2.4;
@@ -49,7 +50,7 @@ analysis::DurabilityReportData degradingRun() {
   r.stop_threshold_n = 2.4 * 0.8;
   std::int64_t last = -1;
   for (int i = 0; i <= 400; ++i) {
-    const auto cycle = static_cast<std::int64_t>(std::floor(std::pow(12345.0, i / 400.0))) - 1;
+    const auto cycle = static_cast<std::int64_t>(std::floor(std::pow(12346.0, i / 400.0))) - 1;
     if (cycle <= last) continue;
     last = cycle;
     DurabilityCycle c;
@@ -64,7 +65,7 @@ analysis::DurabilityReportData degradingRun() {
     c.hysteresis_mj = c.energy_in_mj - c.energy_out_mj;
     r.cycles.push_back(c);
   }
-  r.raw = {{0, "first", loop(0.5)}, {6172, "middle", loop(0.45)}, {12344, "last", loop(0.39)}};
+  r.raw = {{0, "first", loop(0.5)}, {6172, "middle", loop(0.45)}, {12345, "last", loop(0.39)}};
   return r;
 }
 
@@ -197,7 +198,8 @@ TEST_F(DurabilityReportFiles, DegradingRunHasPanelsLabelsAndTitle) {
   // Axes with units; the cycle axis says how cycle 0 is drawn.
   EXPECT_EQ(count(svg, ">force [N]<"), 1u);
   EXPECT_EQ(count(svg, ">energy [mJ]<"), 1u);
-  EXPECT_EQ(count(svg, ">cycle number (log scale from 1; cycle 0 left of the break)<"), 2u);
+  EXPECT_EQ(count(svg, ">cycle (log scale from 1; cycle 0, the characterisation cycle, left of the break)<"),
+            2u);
   EXPECT_TRUE(hasText(svg, "deflection d [mm]"));
   EXPECT_TRUE(hasText(svg, "force F [N]  (push &gt; 0)"));
   // The tick labels under both cycle panels: cycle 0 in its slot, then the decades.
@@ -212,9 +214,10 @@ TEST_F(DurabilityReportFiles, DegradingRunHasPanelsLabelsAndTitle) {
   // Legends: forces, the cycles that did not snap, energies, the raw cycles by number.
   for (const char* label : {"charge force (peak push)", "trigger force (pull valley)", "did not snap",
                             "energy in (push work)", "energy out (returned)", "hysteresis (lost)",
-                            "cycle 0 (first)", "cycle 6 172 (middle)", "cycle 12 344 (last)"}) {
+                            "cycle 0 (first)", "cycle 6 172 (middle)", "cycle 12 345 (last)"}) {
     EXPECT_TRUE(hasText(svg, label)) << label;
   }
+  EXPECT_NE(svg.find(" (thinned, log-spaced). Energies in mJ = N mm.<"), std::string::npos);
   // Key figures: the last charge force against the reference.
   EXPECT_TRUE(hasText(svg, "last vs reference"));
   const auto r = degradingRun();
@@ -266,7 +269,7 @@ TEST_F(DurabilityReportFiles, NoRawCyclesNoCycles) {
 TEST_F(DurabilityReportFiles, OneCycleIsADotAtCycleZero) {
   analysis::DurabilityReportData r;
   r.run_id = 4;
-  r.cycles_completed = 1;
+  r.last_cycle = 0;
   r.cycles_total = 0;  // not known
   r.stop_reason = "break";
   DurabilityCycle c;
@@ -276,13 +279,14 @@ TEST_F(DurabilityReportFiles, OneCycleIsADotAtCycleZero) {
   r.cycles = {c};
   r.raw = {{0, "first", loop(0.5)}};
   const std::string svg = writeBoth(r);
-  EXPECT_TRUE(hasText(svg, "1 cycle completed"));
+  EXPECT_TRUE(hasText(svg, "0 cycles completed"));  // cycle 0 characterises: no test cycle yet
   EXPECT_TRUE(hasText(svg, "stopped: the specimen broke (break)"));
   // The single value of each series is a dot in the colour of its series.
   EXPECT_EQ(count(svg, "<circle"), 2u);
   EXPECT_NE(svg.find("fill=\"#0d47a1\""), std::string::npos);
   EXPECT_TRUE(hasText(svg, "cycle 0 (first)"));
   EXPECT_TRUE(hasText(svg, "charge force (peak push)"));
+  EXPECT_EQ(svg.find("thinned"), std::string::npos);
   EXPECT_FALSE(hasText(svg, "trigger force (pull valley)"));  // never measured
 }
 
@@ -298,6 +302,28 @@ TEST_F(DurabilityReportFiles, MissingValuesBreakTheLines) {
   // Nothing but missing values: the series is left out of the legend.
   for (auto& c : r.cycles) c.trigger_force_n = kNaN;
   EXPECT_FALSE(hasText(analysis::durabilityReportSvg(r), "trigger force (pull valley)"));
+}
+
+TEST_F(DurabilityReportFiles, ResumesAreMarkedOnBothCyclePanels) {
+  auto r = degradingRun();
+  const std::string resume_line = "stroke=\"#6a1b9a\" stroke-width=\"1.20\"";
+  const std::string plain = analysis::durabilityReportSvg(r);
+  EXPECT_EQ(count(plain, resume_line), 0u);
+  EXPECT_FALSE(hasText(plain, "resumed"));
+  // Cycles 10 and 11 are both listed; around 4 000 the rows are thinned, so the resume is only known to
+  // within the gap before the first row after it.
+  ASSERT_TRUE(std::any_of(r.cycles.begin(), r.cycles.end(), [](auto& c) { return c.cycle == 11; }));
+  auto after = std::find_if(r.cycles.begin(), r.cycles.end(), [](auto& c) { return c.cycle >= 4000; });
+  ASSERT_NE(after, r.cycles.end());
+  ASSERT_GT(after->cycle - std::prev(after)->cycle, 1);
+  r.resumed_at = {11};
+  const std::string svg = writeBoth(r);
+  EXPECT_EQ(count(svg, resume_line), 2u);  // force and energy panels
+  EXPECT_EQ(count(svg, ">resumed<"), 2u);  // the label in the force panel and the key figure
+  EXPECT_TRUE(hasText(svg, "at cycle 11"));
+  r.resumed_at = {11, after->cycle, 9000, 10000};
+  EXPECT_TRUE(hasText(analysis::durabilityReportSvg(r),
+                      "at cycles 11, ~" + analysis::plot::grouped(after->cycle) + ", ~9 000 and 1 more"));
 }
 
 TEST_F(DurabilityReportFiles, OtherExtensionsAreRefused) {
