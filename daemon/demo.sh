@@ -35,5 +35,25 @@ echo
 "$mb" report "$run" -o "$out/spring-report.png"
 "$mb" export "$run" --format csv -o "$out/spring-samples.csv"
 echo
+echo "== durability: cycle a second print until it wears out (a second daemon, in simulated time)"
+rm -f "$out"/durability.db "$out"/durability.db-wal "$out"/durability.db-shm "$out"/durability.db.token
+"$bin/metabenchd" --config config/bench.sim.toml --time simulated --db "$out/durability.db" \
+  --listen 127.0.0.1:0 >"$out/durability.out" 2>"$out/durability.log" &
+cycler=$!
+trap 'kill $daemon $cycler 2>/dev/null; wait $daemon $cycler 2>/dev/null || true' EXIT
+for _ in $(seq 100); do
+  grep -q '^listening on' "$out/durability.out" 2>/dev/null && break
+  kill -0 $cycler 2>/dev/null || { cat "$out/durability.log"; exit 1; }
+  sleep 0.1
+done
+export METABENCH_SERVER=$(sed -n 's/^listening on //p' "$out/durability.out")
+id=$("$mb" specimen add --type bistable_spring --label DEMO-2 --material PLA --batch demo --json |
+  sed -n 's/^  "id": \([0-9]*\),*/\1/p')
+"$mb" run durability --specimen "$id" --set cycles=100000 --set stop_drop_pct=10 --wait
+run=$("$mb" runs --limit 1 --json | sed -n 's/^ *"id": \([0-9]*\),*/\1/p' | head -1)
+"$mb" report "$run" -o "$out/durability-report.png"
+"$mb" export "$run" --what cycles -o "$out/durability-cycles.csv"
+echo
 echo "Results are in $out/: spring-report.svg, spring-report.png (the picture), spring-samples.csv (raw samples),"
-echo "demo.db (SQLite; see README 'Database schema')."
+echo "durability-report.png and durability-cycles.csv (per-cycle table), demo.db and durability.db (SQLite; see"
+echo "README 'Database schema')."

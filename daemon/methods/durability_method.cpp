@@ -138,17 +138,20 @@ Prepared DurabilityMethod::prepare(const SpecimenInfo& specimen, const sim::Para
 void DurabilityMethod::mount(const SpecimenInfo& specimen, const Prepared& prepared, Bench& bench,
                              const ResumePoint* resume) const {
   auto spring = virtualSpring(specimen, bench.worldSettings());
+  bench.world()->mount(spring, bench.worldSettings().contact_mm);  // a fresh print (mounting resets it)
   if (resume && resume->next_cycle > 0) {
     // The simulated world does not outlive the daemon, but the print does: a resumed run meets the specimen
     // with the wear of the cycles it has been through (the fatigue law's damage for full cycles between
-    // contact and the turning point).
+    // contact and the turning point). Set once mounted, before anything moves.
     auto truth = spring->truth();
     double life = truth["fatigue_life_cycles"], m = truth["fatigue_exponent"],
            a_ref = truth["fatigue_reference_mm"];
     double amplitude = resume->turn_mm.value_or(prepared.dry_run.value("predicted_push_end_mm", a_ref));
-    if (life > 0 && a_ref > 0) spring->setDamage(resume->next_cycle * std::pow(amplitude / a_ref, m) / life);
+    if (life > 0 && a_ref > 0) {
+      std::lock_guard lock(bench.world()->mutex());
+      spring->setDamage(resume->next_cycle * std::pow(amplitude / a_ref, m) / life);
+    }
   }
-  bench.world()->mount(spring, bench.worldSettings().contact_mm);
 }
 
 std::vector<ResultRow> DurabilityMethod::analyse(const SpecimenInfo&, const Prepared&,
