@@ -95,10 +95,10 @@ int main(int argc, char** argv) {
 
   auto service = startService(db);
   auto specimen = service->addSpecimen({{"label", "B1"}, {"type", "bistable_spring"}});
-  auto run =
-      service->submitRun({{"method", "durability"},
-                          {"specimen", specimen["id"]},
-                          {"params", {{"cycles", cycles}, {"speed_mm_s", 10}, {"sample_rate_hz", 250}, {"max_force_n", 40}}}});
+  auto run = service->submitRun(
+      {{"method", "durability"},
+       {"specimen", specimen["id"]},
+       {"params", {{"cycles", cycles}, {"speed_mm_s", 10}, {"sample_rate_hz", 250}, {"max_force_n", 40}}}});
   std::int64_t id = run["id"];
   auto t0 = Clock::now();
   long rss_1000 = -1, rss_max = 0;

@@ -174,8 +174,8 @@ TEST(Hardening, QueuedRunsSurviveARestartAndRunAfterIt) {
     auto add = d.cli("specimen add --type bistable_spring --json");
     auto id = std::to_string(json::parse(add.out)["id"].get<int>());
     // A slow first run (tens of seconds of wall time even in simulated time), two behind it.
-    for (const char* sets : {"--set speed_mm_s=0.001 --set sample_rate_hz=5000", "--set speed_mm_s=1",
-                             "--set speed_mm_s=1"}) {
+    for (const char* sets :
+         {"--set speed_mm_s=0.001 --set sample_rate_hz=5000", "--set speed_mm_s=1", "--set speed_mm_s=1"}) {
       auto queued = d.cli("run spring --specimen " + id + " " + sets + " --json");
       ASSERT_EQ(queued.exit_code, 0) << queued.out;
       runs.push_back(json::parse(queued.out)["id"].get<int>());

@@ -91,8 +91,9 @@ TEST(Storage, MigratesAVersion1DatabaseKeepingItsRuns) {
     EXPECT_EQ(scalar(s, "SELECT count(*) FROM sqlite_master WHERE type='table' AND name='predictions'"), 1);
     // Version 3: the durability cycles table and the run's stop reason and checkpoint.
     EXPECT_EQ(scalar(s, "SELECT count(*) FROM pragma_table_info('cycles') WHERE name='charge_force_n'"), 1);
-    EXPECT_EQ(scalar(s, "SELECT count(*) FROM pragma_table_info('runs') WHERE name IN ('stop_reason', "
-                        "'checkpoint')"),
+    EXPECT_EQ(scalar(s,
+                     "SELECT count(*) FROM pragma_table_info('runs') WHERE name IN ('stop_reason', "
+                     "'checkpoint')"),
               2);
     EXPECT_EQ(scalar(s, "SELECT count(*) FROM pragma_table_info('samples') WHERE name='discarded'"), 1);
     EXPECT_EQ(scalar(s, "SELECT count(*) FROM runs WHERE state='completed'"), 1);
