@@ -1286,6 +1286,17 @@ nlohmann::json Service::reportData(std::int64_t id) {
       }
       return nlohmann::json{{"rows", rows}, {"raw", raw}};
     });
+    // Where it was resumed: the cycle each resume continued at (from the resume events this service writes).
+    nlohmann::json resumes = nlohmann::json::array();
+    for (const auto& e : run["events"]) {
+      if (e["kind"] != "resume") continue;
+      const std::string detail = e["detail"];
+      const std::string marker = "continues at cycle ";
+      auto pos = detail.find(marker);
+      if (pos == std::string::npos) continue;
+      resumes.push_back({{"cycle", std::atoll(detail.c_str() + pos + marker.size())}, {"t_s", e["t_s"]}});
+    }
+    out["resumes"] = resumes;
     out["cycles"] = {{"columns",
                       {"cycle", "t_s", "charge_force_n", "trigger_force_n", "stroke_mm", "energy_in_mj",
                        "energy_out_mj", "hysteresis_mj", "snapped"}},

@@ -325,7 +325,8 @@ void drawSideColumn(Canvas& c, const DurabilityReportData& r) {
     std::string at = r.resumed_at.size() == 1 ? "at cycle " : "at cycles ";
     for (std::size_t i = 0; i < std::min<std::size_t>(3, r.resumed_at.size()); ++i) {
       const std::int64_t c = r.resumed_at[i];
-      at += (i ? ", " : "") + std::string(c > 0 && !listed(c - 1) ? "~" : "") + plot::grouped(c);
+      at += (i ? ", " : "") + std::string(!r.resumed_exact && c > 0 && !listed(c - 1) ? "~" : "") +
+            plot::grouped(c);
     }
     if (r.resumed_at.size() > 3) at += " and " + std::to_string(r.resumed_at.size() - 3) + " more";
     rows.push_back({"resumed", at});

@@ -49,7 +49,8 @@ struct DurabilityReportData {
   std::vector<DurabilityCycle> cycles;               // in ascending cycle order; may be thinned
   std::vector<DurabilityRawCycle> raw;               // at most a few curves
   std::vector<std::int64_t> resumed_at;              // the first listed cycle after each resume of the run
-  std::string note;                                  // footer line
+  bool resumed_exact = false;  // resumed_at names the cycles resumed at (else: estimated)
+  std::string note;            // footer line
 };
 
 // A short explanation of a stop reason for people ("the specimen broke"); an unknown code is returned as it

@@ -133,8 +133,14 @@ analysis::DurabilityReportData durabilityReportFrom(const nlohmann::json& data) 
     }
   }
 
-  // Where the run was resumed: the first cycle that ended after each resume event.
-  if (run.contains("events") && run["events"].is_array()) {
+  // Where the run was resumed: the cycle the daemon names, else the first cycle that ended after each resume
+  // event.
+  if (data.contains("resumes") && data["resumes"].is_array()) {
+    r.resumed_exact = true;
+    for (const auto& e : data["resumes"])
+      if (e.contains("cycle") && e["cycle"].is_number_integer())
+        r.resumed_at.push_back(e["cycle"].get<std::int64_t>());
+  } else if (run.contains("events") && run["events"].is_array()) {
     for (const auto& e : run["events"]) {
       if (textOr(e, "kind") != "resume" || !std::isfinite(numberOr(e, "t_s"))) continue;
       const double t = numberOr(e, "t_s");
