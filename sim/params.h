@@ -17,6 +17,8 @@ struct ParamSpec {
 };
 
 using ParamValues = std::map<std::string, double>;
+// Parameters with one value per element (a fold row's hinge thickness per cell), in order.
+using ParamLists = std::map<std::string, std::vector<double>>;
 
 // Thrown for unknown names, unparsable values and values outside [min, max]; the message names the key.
 class ParamError : public std::invalid_argument {
@@ -28,5 +30,8 @@ class ParamError : public std::invalid_argument {
 ParamValues resolveParams(const std::vector<ParamSpec>& specs, const ParamValues& given);
 // Parses "key=value" (value a number, or true/false); throws ParamError.
 std::pair<std::string, double> parseAssignment(const std::string& text);
+// Parses "key=v1,v2,..." (numbers, comma-separated, at least one); throws ParamError naming the key and the
+// value that is not a number.
+std::pair<std::string, std::vector<double>> parseListAssignment(const std::string& text);
 
 }  // namespace metabench::sim

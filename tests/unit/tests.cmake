@@ -17,3 +17,4 @@ metabench_test(test_durability_cli LABEL unit SOURCES unit/test_durability_cli.c
   LIBS nlohmann_json::nlohmann_json PkgConfig::HTTPLIB Threads::Threads)
 target_compile_definitions(test_durability_cli PRIVATE METABENCH_CLI="$<TARGET_FILE:metabench>")
 add_dependencies(test_durability_cli metabench)
+metabench_test(test_fold_model LABEL unit SOURCES unit/test_fold_model.cpp LIBS metabench_sim)
