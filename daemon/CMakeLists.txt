@@ -31,6 +31,7 @@ add_executable(metabench
   cli/report_output.cpp
   cli/cmd_daemon.cpp
   cli/cmd_sim_spring.cpp
+  cli/cmd_sim_fold.cpp
   cli/cmd_sim_mechanism.cpp
   cli/cmd_track.cpp
   cli/cmd_device.cpp

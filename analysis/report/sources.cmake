@@ -1,8 +1,9 @@
-# Plots and reports (SVG, PNG): force-displacement, parameter-grid and durability pictures.
+# Plots and reports (SVG, PNG): force-displacement, parameter-grid, durability and fold-row pictures.
 target_sources(metabench_analysis PRIVATE
   report/canvas.cpp
   report/plot.cpp
   report/durability_report.cpp
+  report/fold_report.cpp
   report/spring_report.cpp
   report/sweep_report.cpp
 )

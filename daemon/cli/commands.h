@@ -18,6 +18,7 @@ struct Context {
 // Each group adds its subcommands to `app` (or to `sim`, the `metabench sim ...` group).
 void registerDaemonCommands(CLI::App& app, Context& ctx);  // status, specimen, run, runs, show, export, ...
 void registerSimSpringCommands(CLI::App& sim, Context& ctx);     // sim spring
+void registerSimFoldCommands(CLI::App& sim, Context& ctx);       // sim fold
 void registerSimMechanismCommands(CLI::App& sim, Context& ctx);  // sim mechanism, sim mechanisms
 void registerTrackCommands(CLI::App& app, Context& ctx);         // track
 void registerDeviceCommands(CLI::App& app, Context& ctx);        // devices, device read|move|home

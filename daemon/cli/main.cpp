@@ -24,6 +24,7 @@ int main(int argc, char** argv) {
   sim->require_subcommand(1);
   metabench::cli::registerDaemonCommands(app, ctx);
   metabench::cli::registerSimSpringCommands(*sim, ctx);
+  metabench::cli::registerSimFoldCommands(*sim, ctx);
   metabench::cli::registerSimMechanismCommands(*sim, ctx);
   metabench::cli::registerTrackCommands(app, ctx);
   metabench::cli::registerDeviceCommands(app, ctx);

@@ -231,7 +231,9 @@ FoldRowPrediction FoldRowModel::predict(double step_mm) const {
     const bool done = next == cells.size();
     const double x_stop =
         done ? std::max(x, out.max_compression_mm) : rowCompressionMm(cells, cells[next].fold_force_n);
-    for (double xs = x + step_mm; xs < x_stop - 1e-6 * step_mm; xs += step_mm) {
+    for (int i = 1;; ++i) {
+      const double xs = x + i * step_mm;
+      if (xs >= x_stop - 1e-6 * step_mm) break;
       out.curve.push_back({xs, rowForceN(cells, xs)});
     }
     if (done) {
