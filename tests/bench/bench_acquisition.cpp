@@ -62,7 +62,7 @@ daemon::Plan longPlan(double seconds, double rate_hz) {
   plan.sample_rate_hz = rate_hz;
   plan.limits = {45, 0, 99, 20};
   double speed = 30.0 / seconds;
-  plan.steps = {{daemon::StepKind::kMove, daemon::Phase::kPush, 36.0, false, speed, 0, 0, true, "slow push"}};
+  plan.steps = {daemon::moveStep(daemon::Phase::kPush, 36.0, false, speed, "slow push")};
   return plan;
 }
 
@@ -162,8 +162,7 @@ void stopLatency(int trips) {
     daemon::Plan plan;
     plan.sample_rate_hz = 5000;
     plan.limits = {10, 0, 99, 20};  // 4 N/mm: trips 2.5 mm past contact
-    plan.steps = {
-        {daemon::StepKind::kMove, daemon::Phase::kPush, 9.0, false, 10, 0, 0, false, "push into limit"}};
+    plan.steps = {daemon::moveStep(daemon::Phase::kPush, 9.0, false, 10, "push into limit", false)};
     auto r = ex.execute(i + 1, plan, abort);
     if (!r.trip || r.trip->kind != "force-limit") {
       std::fprintf(stderr, "trial %d did not trip the force limit: %s\n", i, r.error.c_str());
