@@ -231,6 +231,27 @@ void Service::queueResume(Job job, const StoredProgress& progress, const std::st
 }
 
 void Service::requeueStoredRuns() {
+  // Runs this restart interrupted report what their observer had seen up to the last stored cycle (restored
+  // from the checkpoint), as a run interrupted by a fault does.
+  for (auto id : storage_->recoveredRuns()) {
+    try {
+      Job job = planStoredRun(id);
+      auto observer = job.method->observer(job.specimen, job.prepared);
+      if (!observer) continue;
+      StoredProgress progress = storedProgress(id);
+      if (progress.observer_state.is_null()) continue;
+      observer->restore(progress.observer_state);
+      std::vector<ResultRow> measured = observer->results();
+      storage_
+          ->execute([=](sqlite3* db) {
+            insertResults(db, id, measured);
+            return nlohmann::json();
+          })
+          .get();
+    } catch (const std::exception& e) {
+      spdlog::warn("run {}: no results from its checkpoint: {}", id, e.what());
+    }
+  }
   // Runs interrupted by this restart go first (they were running), if the bench says so.
   if (bench_->config().resume_interrupted) {
     for (auto id : storage_->recoveredRuns()) {

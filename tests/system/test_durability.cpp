@@ -169,6 +169,9 @@ TEST(Durability, AKilledRunResumesWithoutAGapOrADuplicateCycle) {
     EXPECT_EQ(r["state"], "interrupted");
     EXPECT_TRUE(r["resumable"].get<bool>());
     resumed_from = r["cycles"]["last_completed"];
+    // What was observed up to the last stored cycle is reported (restored from its checkpoint).
+    EXPECT_EQ(r["results"]["cycles_completed"]["measured"], resumed_from);
+    EXPECT_TRUE(r["results"]["reference_charge_force_n"]["measured"].is_number());
     EXPECT_GE(resumed_from, killed_at);  // what was committed before the kill
     EXPECT_NE(r["error"].get<std::string>().find("last completed cycle " + std::to_string(resumed_from)),
               std::string::npos)
