@@ -358,9 +358,11 @@ void drawReport(Canvas& c, const DurabilityReportData& r) {
       cyclesText(r) + (r.cycles_total > 0 || r.last_cycle != 1 ? " cycles" : " cycle") + " completed";
   c.text(x0, 58, cycles, 15, kInk, Anchor::kStart, true);
   const double after = x0 + c.textWidth(cycles, 15, true) + 24;
-  const std::string stop = r.stop_reason.empty() ? std::string("not stopped")
-                                                 : "stopped: " + durabilityStopReasonText(r.stop_reason) +
-                                                       " (" + r.stop_reason + ")";
+  // The reason in words, with its code where the words differ from it ("aborted" needs no "(aborted)").
+  const std::string words = durabilityStopReasonText(r.stop_reason);
+  const std::string stop = r.stop_reason.empty()    ? std::string("not stopped")
+                           : words == r.stop_reason ? "stopped: " + words
+                                                    : "stopped: " + words + " (" + r.stop_reason + ")";
   c.text(after, 58, stop, 15, stopColor(r.stop_reason), Anchor::kStart, true);
   if (!r.subtitle.empty()) c.text(x0, 78, r.subtitle, 12, kGrey, Anchor::kStart);
 
