@@ -8,7 +8,8 @@ function(metabench_test name)
   add_executable(${name} ${T_SOURCES})
   target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR})
   target_link_libraries(${name} PRIVATE ${T_LIBS} GTest::gtest GTest::gmock GTest::gtest_main)
-  gtest_discover_tests(${name} PROPERTIES LABELS ${T_LABEL} DISCOVERY_TIMEOUT 60
+  # Every test case ends within 300 s or fails (a hang must not stall the suite).
+  gtest_discover_tests(${name} PROPERTIES LABELS ${T_LABEL} TIMEOUT 300 DISCOVERY_TIMEOUT 60
     WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
 endfunction()
 
