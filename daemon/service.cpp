@@ -231,38 +231,31 @@ void Service::queueResume(Job job, const StoredProgress& progress, const std::st
 }
 
 void Service::requeueStoredRuns() {
-  // Runs this restart interrupted report what their observer had seen up to the last stored cycle (restored
-  // from the checkpoint), as a run interrupted by a fault does.
+  // Each run this restart interrupted is planned once: it reports what its observer had seen up to the last
+  // stored cycle (restored from the checkpoint), as a run interrupted by a fault does, and, if the bench says
+  // so, it is resumed ahead of the queued runs (it was running).
   for (auto id : storage_->recoveredRuns()) {
     try {
       Job job = planStoredRun(id);
       auto observer = job.method->observer(job.specimen, job.prepared);
-      if (!observer) continue;
+      if (!observer && !job.method->resumable()) continue;
       StoredProgress progress = storedProgress(id);
-      if (progress.observer_state.is_null()) continue;
-      observer->restore(progress.observer_state);
-      std::vector<ResultRow> measured = observer->results();
-      storage_
-          ->execute([=](sqlite3* db) {
-            insertResults(db, id, measured);
-            return nlohmann::json();
-          })
-          .get();
-    } catch (const std::exception& e) {
-      spdlog::warn("run {}: no results from its checkpoint: {}", id, e.what());
-    }
-  }
-  // Runs interrupted by this restart go first (they were running), if the bench says so.
-  if (bench_->config().resume_interrupted) {
-    for (auto id : storage_->recoveredRuns()) {
-      try {
-        Job job = planStoredRun(id);
-        if (!job.method->resumable()) continue;
-        queueResume(std::move(job), storedProgress(id),
-                    "resumed by the daemon at start ([bench] resume_interrupted)");
-      } catch (const std::exception& e) {
-        spdlog::warn("run {} cannot be resumed: {}", id, e.what());
+      if (observer && !progress.observer_state.is_null()) {
+        observer->restore(progress.observer_state);
+        std::vector<ResultRow> measured = observer->results();
+        storage_
+            ->execute([=](sqlite3* db) {
+              insertResults(db, id, measured);
+              return nlohmann::json();
+            })
+            .get();
       }
+      if (bench_->config().resume_interrupted && job.method->resumable()) {
+        queueResume(std::move(job), progress, "resumed by the daemon at start ([bench] resume_interrupted)");
+      }
+    } catch (const std::exception& e) {
+      spdlog::warn("run {} interrupted by the restart: no results from its checkpoint, not resumed: {}", id,
+                   e.what());
     }
   }
   auto stored = storage_->read([](sqlite3* db) {
