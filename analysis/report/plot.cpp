@@ -19,6 +19,17 @@ std::string format(const char* f, double v) {
   return buf;
 }
 
+// 1, 20, 500, 1k, 20k, 1M, ... for the values of a log axis (whole numbers from 1 up, or decimals below).
+std::string logLabel(double v) {
+  if (v < 1) return format("%g", v);
+  if (v < 1e3) return format("%.0f", v);
+  if (v < 1e6) return format("%gk", v / 1e3);
+  if (v < 1e9) return format("%gM", v / 1e6);
+  return format("%gG", v / 1e9);
+}
+
+}  // namespace
+
 // Tick step: 1, 2 or 5 × 10^k giving about `target` intervals.
 double niceStep(double range, int target) {
   if (!(range > 0)) return 1;
@@ -33,17 +44,6 @@ std::string linearLabel(double v, double step) {
   const int decimals = std::max(0, static_cast<int>(-std::floor(std::log10(step) + 1e-9)));
   return format(("%." + std::to_string(decimals) + "f").c_str(), v);
 }
-
-// 1, 20, 500, 1k, 20k, 1M, ... for the values of a log axis (whole numbers from 1 up, or decimals below).
-std::string logLabel(double v) {
-  if (v < 1) return format("%g", v);
-  if (v < 1e3) return format("%.0f", v);
-  if (v < 1e6) return format("%gk", v / 1e3);
-  if (v < 1e9) return format("%gM", v / 1e6);
-  return format("%gG", v / 1e9);
-}
-
-}  // namespace
 
 double Axis::map(double v) const {
   if (!std::isfinite(v)) return NAN;

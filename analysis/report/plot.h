@@ -75,6 +75,10 @@ double drawLegendColumn(draw::Canvas& c, double x, double y, const std::vector<L
 void drawMarker(draw::Canvas& c, double x, double y, const draw::Color& color);
 
 // 3 significant figures, "-" for NaN ("1.23", "12.3", "123", "0.900", "0.0123").
+// Tick step: 1, 2 or 5 × 10^k giving about `target` intervals over `range`.
+double niceStep(double range, int target);
+// A tick value with as many decimals as the step needs.
+std::string linearLabel(double v, double step);
 std::string sig3(double v);
 // A count grouped in threes with spaces: 1234567 -> "1 234 567".
 std::string grouped(long long n);

@@ -1,6 +1,8 @@
 // Force-displacement report pictures and spring-sweep tables and heat maps.
 #include "analysis/report/spring_report.h"
 
+#include "analysis/report/plot.h"
+
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -47,21 +49,6 @@ std::string sig3(double v) {
   if (a >= 10) return fmt("%.1f", v);
   if (a >= 1) return fmt("%.2f", v);
   return fmt("%.3f", v);
-}
-
-// Tick step: 1, 2 or 5 × 10^k giving about `target` intervals.
-double niceStep(double range, int target) {
-  if (!(range > 0)) return 1;
-  const double raw = range / target;
-  const double mag = std::pow(10, std::floor(std::log10(raw)));
-  const double f = raw / mag;
-  return (f < 1.5 ? 1 : f < 3.5 ? 2 : f < 7.5 ? 5 : 10) * mag;
-}
-
-std::string tickLabel(double v, double step) {
-  if (std::abs(v) < step * 1e-6) v = 0;
-  const int decimals = std::max(0, static_cast<int>(-std::floor(std::log10(step) + 1e-9)));
-  return fmt(("%." + std::to_string(decimals) + "f").c_str(), v);
 }
 
 struct Axes {
@@ -207,19 +194,19 @@ struct KeyMark {
 void drawPlot(Canvas& c, const ReportData& r) {
   Axes a = fitAxes(r);
   focusAxes(a, r);
-  const double xs = niceStep(a.x1 - a.x0, 8), ys = niceStep(a.y1 - a.y0, 8);
+  const double xs = plot::niceStep(a.x1 - a.x0, 8), ys = plot::niceStep(a.y1 - a.y0, 8);
   // Grid and ticks.
   for (double x = std::ceil(a.x0 / xs) * xs; x <= a.x1 + 1e-9; x += xs) {
     const Point p = a.map(x, a.y0);
     c.polyline({{p.x, kPlotY}, {p.x, kPlotY + kPlotH}}, {kGrid, 1});
     c.polyline({{p.x, kPlotY + kPlotH}, {p.x, kPlotY + kPlotH + 5}}, {kGrey, 1});
-    c.text(p.x, kPlotY + kPlotH + 20, tickLabel(x, xs), 12, kGrey, Anchor::kMiddle);
+    c.text(p.x, kPlotY + kPlotH + 20, plot::linearLabel(x, xs), 12, kGrey, Anchor::kMiddle);
   }
   for (double y = std::ceil(a.y0 / ys) * ys; y <= a.y1 + 1e-9; y += ys) {
     const Point p = a.map(a.x0, y);
     c.polyline({{kPlotX, p.y}, {kPlotX + kPlotW, p.y}}, {kGrid, 1});
     c.polyline({{kPlotX - 5, p.y}, {kPlotX, p.y}}, {kGrey, 1});
-    c.text(kPlotX - 9, p.y + 4, tickLabel(y, ys), 12, kGrey, Anchor::kEnd);
+    c.text(kPlotX - 9, p.y + 4, plot::linearLabel(y, ys), 12, kGrey, Anchor::kEnd);
   }
   // Zero-force line.
   if (a.y0 < 0 && a.y1 > 0) {
