@@ -252,6 +252,19 @@ std::vector<unsigned char> pngBytes(Canvas& c) {
   return dynamic_cast<ImageCanvas&>(c).png();
 }
 
+std::string svgPicture(double width, double height, const std::function<void(Canvas&)>& paint) {
+  auto c = makeSvgCanvas(width, height);
+  paint(*c);
+  return svgText(*c);
+}
+
+std::vector<unsigned char> pngPicture(double width, double height, const std::function<void(Canvas&)>& paint,
+                                      double scale) {
+  auto c = makeImageCanvas(width, height, scale);
+  paint(*c);
+  return pngBytes(*c);
+}
+
 void writePicture(const std::string& path, double width, double height,
                   const std::function<void(Canvas&)>& paint, double png_scale) {
   std::string lower = path;
@@ -261,13 +274,9 @@ void writePicture(const std::string& path, double width, double height,
   };
   std::string bytes;
   if (ends(".svg")) {
-    auto c = makeSvgCanvas(width, height);
-    paint(*c);
-    bytes = svgText(*c);
+    bytes = svgPicture(width, height, paint);
   } else if (ends(".png")) {
-    auto c = makeImageCanvas(width, height, png_scale);
-    paint(*c);
-    auto png = pngBytes(*c);
+    const auto png = pngPicture(width, height, paint, png_scale);
     bytes.assign(png.begin(), png.end());
   } else {
     throw std::invalid_argument("report file '" + path + "' must end in .svg or .png");

@@ -49,6 +49,12 @@ std::string svgText(Canvas& svg_canvas);  // the document of a canvas from makeS
 std::unique_ptr<Canvas> makeImageCanvas(double width, double height, double scale);
 std::vector<unsigned char> pngBytes(Canvas& image_canvas);  // of a canvas from makeImageCanvas()
 
+// A `width` × `height` picture drawn with `paint`: as an SVG document, or as PNG bytes rendered at `scale`.
+// Every report's SVG, PNG and file output goes through these, so a report only says how to paint itself.
+std::string svgPicture(double width, double height, const std::function<void(Canvas&)>& paint);
+std::vector<unsigned char> pngPicture(double width, double height, const std::function<void(Canvas&)>& paint,
+                                      double scale = 1.5);
+
 // Draws a `width` × `height` picture with `paint` and writes it as SVG or as PNG (rendered at `png_scale`),
 // chosen by the extension of `path` (.svg / .png, case-insensitive). Throws std::invalid_argument for another
 // extension and std::runtime_error when the file cannot be written.

@@ -412,15 +412,12 @@ std::string durabilityStopReasonText(const std::string& reason) {
 }
 
 std::string durabilityReportSvg(const DurabilityReportData& report) {
-  auto c = draw::makeSvgCanvas(kWidth, kHeight);
-  drawReport(*c, report);
-  return draw::svgText(*c);
+  return draw::svgPicture(kWidth, kHeight, [&](Canvas& c) { drawReport(c, report); });
 }
 
 std::vector<unsigned char> durabilityReportPng(const DurabilityReportData& report, double scale) {
-  auto c = draw::makeImageCanvas(kWidth, kHeight, scale);
-  drawReport(*c, report);
-  return draw::pngBytes(*c);
+  return draw::pngPicture(
+      kWidth, kHeight, [&](Canvas& c) { drawReport(c, report); }, scale);
 }
 
 void writeDurabilityReport(const DurabilityReportData& report, const std::string& path) {

@@ -98,9 +98,7 @@ void drawReport(Canvas& c, const FoldReportData& r) {
 }  // namespace
 
 std::string foldReportSvg(const FoldReportData& report) {
-  auto c = draw::makeSvgCanvas(kWidth, kHeight);
-  drawReport(*c, report);
-  return draw::svgText(*c);
+  return draw::svgPicture(kWidth, kHeight, [&](Canvas& c) { drawReport(c, report); });
 }
 
 void writeFoldReport(const FoldReportData& report, const std::string& path) {

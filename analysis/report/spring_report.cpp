@@ -472,15 +472,12 @@ ReportData springReport(const std::string& title, const std::string& subtitle,
 }
 
 std::string forceDisplacementSvg(const ReportData& report) {
-  auto c = draw::makeSvgCanvas(kWidth, kHeight);
-  drawReport(*c, report);
-  return draw::svgText(*c);
+  return draw::svgPicture(kWidth, kHeight, [&](Canvas& c) { drawReport(c, report); });
 }
 
 std::vector<unsigned char> forceDisplacementPng(const ReportData& report, double scale) {
-  auto c = draw::makeImageCanvas(kWidth, kHeight, scale);
-  drawReport(*c, report);
-  return draw::pngBytes(*c);
+  return draw::pngPicture(
+      kWidth, kHeight, [&](Canvas& c) { drawReport(c, report); }, scale);
 }
 
 void writeForceDisplacementReport(const ReportData& report, const std::string& path) {

@@ -170,17 +170,15 @@ void drawSweep(draw::Canvas& canvas, const std::vector<SweepResult>& results, bo
 
 std::string sweepGridSvg(const std::vector<SweepResult>& results, bool measured, const std::string& title) {
   const GridLayout l = sweepLayout(results);
-  auto c = draw::makeSvgCanvas(l.width, l.height);
-  drawSweep(*c, results, measured, title);
-  return draw::svgText(*c);
+  return draw::svgPicture(l.width, l.height,
+                          [&](draw::Canvas& c) { drawSweep(c, results, measured, title); });
 }
 
 std::vector<unsigned char> sweepGridPng(const std::vector<SweepResult>& results, bool measured,
                                         const std::string& title, double scale) {
   const GridLayout l = sweepLayout(results);
-  auto c = draw::makeImageCanvas(l.width, l.height, scale);
-  drawSweep(*c, results, measured, title);
-  return draw::pngBytes(*c);
+  return draw::pngPicture(
+      l.width, l.height, [&](draw::Canvas& c) { drawSweep(c, results, measured, title); }, scale);
 }
 
 namespace {
