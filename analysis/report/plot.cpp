@@ -1,4 +1,4 @@
-// Axes, ticks, grids, broken lines, legends and number formats of report pictures.
+// Axes, ticks, grids, broken lines, legends, label layout and number formats of report pictures.
 #include "analysis/report/plot.h"
 
 #include <algorithm>
@@ -205,6 +205,58 @@ double drawLegendColumn(draw::Canvas& c, double x, double y, const std::vector<L
     y += line_h;
   }
   return y;
+}
+
+bool Box::overlaps(const Box& o, double pad) const {
+  return x0 < o.x1 + pad && o.x0 < x1 + pad && y0 < o.y1 + pad && o.y0 < y1 + pad;
+}
+
+double Box::overlapArea(const Box& o) const {
+  return std::max(0.0, std::min(x1, o.x1) - std::max(x0, o.x0)) *
+         std::max(0.0, std::min(y1, o.y1) - std::max(y0, o.y0));
+}
+
+Box LabelLayout::boxOf(const LabelSpot& k, const std::string& label, double size, bool bold) const {
+  const double w = c_.textWidth(label, size, bold);
+  const double x0 = k.anchor == Anchor::kStart ? k.x : k.anchor == Anchor::kMiddle ? k.x - w / 2 : k.x - w;
+  return {x0, k.y - 0.8 * size, x0 + w, k.y + 0.25 * size};
+}
+
+std::optional<LabelSpot> LabelLayout::place(draw::Canvas& c, const std::vector<LabelSpot>& candidates,
+                                            const std::string& label, double size, const draw::Color& color,
+                                            bool bold) {
+  const LabelSpot* best = nullptr;
+  double best_cost = INFINITY;
+  for (const auto& k : candidates) {
+    const Box b = boxOf(k, label, size, bold);
+    double cost = 0;
+    if (b.x0 < bounds_.x0 || b.x1 > bounds_.x1 || b.y0 < bounds_.y0 || b.y1 > bounds_.y1) cost += 1e6;
+    for (const auto& t : taken_) {
+      if (b.overlaps(t, 2)) cost += 1 + t.overlapArea(b);
+    }
+    if (cost < best_cost) {
+      best_cost = cost;
+      best = &k;
+    }
+    if (cost == 0) break;
+  }
+  if (!best) return std::nullopt;
+  c.text(best->x, best->y, label, size, color, best->anchor, bold);
+  claim(boxOf(*best, label, size, bold));
+  return *best;
+}
+
+std::vector<LabelSpot> spotsAround(const Point& p, bool above_first, bool right_first) {
+  std::vector<LabelSpot> out;
+  for (double lift : {0.0, 16.0, 32.0, 48.0}) {
+    for (int i = 0; i < 4; ++i) {
+      const bool above = (i < 2) == above_first;
+      const bool right = (i % 2 == 0) == right_first;
+      const double y = above ? p.y - 8 - lift : p.y + 16 + lift;
+      out.push_back({right ? p.x + 7 : p.x - 7, y, right ? Anchor::kStart : Anchor::kEnd});
+    }
+  }
+  return out;
 }
 
 std::string sig3(double v) {

@@ -1,7 +1,9 @@
 // Plot building blocks for report pictures: linear and logarithmic axes with their ticks, grids, axis titles,
-// lines broken at missing values, legends and number formats, drawn on a draw::Canvas.
+// lines broken at missing values, legends, labels laid out without overlaps and number formats, drawn on a
+// draw::Canvas.
 #pragma once
 
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -73,6 +75,44 @@ double drawLegendColumn(draw::Canvas& c, double x, double y, const std::vector<L
                         double line_h = 20, const Style& s = {});
 // A downward triangle marker centred on (x, y).
 void drawMarker(draw::Canvas& c, double x, double y, const draw::Color& color);
+
+// A rectangle in logical pixels (x0 < x1, y0 < y1; y down).
+struct Box {
+  double x0, y0, x1, y1;
+  bool overlaps(const Box& o, double pad) const;
+  double overlapArea(const Box& o) const;
+};
+
+// Where a label may go: its anchor point on the baseline and how it is anchored there.
+struct LabelSpot {
+  double x, y;
+  draw::Anchor anchor;
+};
+
+// Labels without overlaps: every label, marker and line drawn claims a box; a label takes the first of its
+// candidate spots that stays inside `bounds` and clear of every box claimed before it, else the least crowded
+// one. Labels placed earlier win, so place the important ones first.
+class LabelLayout {
+ public:
+  LabelLayout(const draw::Canvas& c, const Box& bounds) : c_(c), bounds_(bounds) {}
+  void claim(const Box& b) { taken_.push_back(b); }
+  const std::vector<Box>& taken() const { return taken_; }
+  // The box of `label` drawn at `k` (cap height above the baseline, descenders below).
+  Box boxOf(const LabelSpot& k, const std::string& label, double size, bool bold = false) const;
+  // Draws `label` at the best of `candidates`, claims its box and returns the spot taken (none without
+  // candidates).
+  std::optional<LabelSpot> place(draw::Canvas& c, const std::vector<LabelSpot>& candidates,
+                                 const std::string& label, double size, const draw::Color& color,
+                                 bool bold = false);
+
+ private:
+  const draw::Canvas& c_;
+  Box bounds_;
+  std::vector<Box> taken_;
+};
+
+// Candidate spots around a point: the preferred side first, then the others, then further out.
+std::vector<LabelSpot> spotsAround(const draw::Point& p, bool above_first, bool right_first);
 
 // 3 significant figures, "-" for NaN ("1.23", "12.3", "123", "0.900", "0.0123").
 // Tick step: 1, 2 or 5 × 10^k giving about `target` intervals over `range`.

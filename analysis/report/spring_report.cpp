@@ -110,80 +110,6 @@ void drawSeries(Canvas& c, const Axes& a, const PlotSeries& s, const Color& colo
   c.polyline(pts, {color, width, dashed});
 }
 
-// Label layout: every label, marker and dimension line of the plot claims a box; a label takes the first of
-// its candidate positions that stays inside the plot and clear of every box claimed before it.
-struct Box {
-  double x0, y0, x1, y1;
-  bool overlaps(const Box& o, double pad) const {
-    return x0 < o.x1 + pad && o.x0 < x1 + pad && y0 < o.y1 + pad && o.y0 < y1 + pad;
-  }
-  double overlapArea(const Box& o) const {
-    return std::max(0.0, std::min(x1, o.x1) - std::max(x0, o.x0)) *
-           std::max(0.0, std::min(y1, o.y1) - std::max(y0, o.y0));
-  }
-};
-
-struct Candidate {
-  double x, y;  // text anchor point (baseline)
-  Anchor anchor;
-};
-
-class LabelLayout {
- public:
-  explicit LabelLayout(const Canvas& c) : c_(c) {}
-  void claim(const Box& b) { taken_.push_back(b); }
-  const std::vector<Box>& taken() const { return taken_; }
-
-  // The box of `label` drawn at `k` (cap height above the baseline, descenders below).
-  Box boxOf(const Candidate& k, const std::string& label, double size) const {
-    const double w = c_.textWidth(label, size);
-    const double x0 = k.anchor == Anchor::kStart ? k.x : k.anchor == Anchor::kMiddle ? k.x - w / 2 : k.x - w;
-    return {x0, k.y - 0.8 * size, x0 + w, k.y + 0.25 * size};
-  }
-
-  // Draws `label` at the first free candidate (else the least crowded one) and claims its box.
-  void place(Canvas& c, const std::vector<Candidate>& candidates, const std::string& label, double size,
-             const Color& color) {
-    const Box plot{kPlotX + 2, kPlotY + 2, kPlotX + kPlotW - 2, kPlotY + kPlotH - 2};
-    const Candidate* best = nullptr;
-    double best_cost = std::numeric_limits<double>::infinity();
-    for (const auto& k : candidates) {
-      const Box b = boxOf(k, label, size);
-      double cost = 0;
-      if (b.x0 < plot.x0 || b.x1 > plot.x1 || b.y0 < plot.y0 || b.y1 > plot.y1) cost += 1e6;
-      for (const auto& t : taken_) {
-        if (b.overlaps(t, 2)) cost += 1 + t.overlapArea(b);
-      }
-      if (cost < best_cost) {
-        best_cost = cost;
-        best = &k;
-      }
-      if (cost == 0) break;
-    }
-    if (!best) return;
-    c.text(best->x, best->y, label, size, color, best->anchor);
-    claim(boxOf(*best, label, size));
-  }
-
- private:
-  const Canvas& c_;
-  std::vector<Box> taken_;
-};
-
-// Candidate label positions around a point, the preferred side first, then the others, then further out.
-std::vector<Candidate> around(const Point& p, bool above_first, bool right_first) {
-  std::vector<Candidate> out;
-  for (double lift : {0.0, 16.0, 32.0, 48.0}) {
-    for (int i = 0; i < 4; ++i) {
-      const bool above = (i < 2) == above_first;
-      const bool right = (i % 2 == 0) == right_first;
-      const double y = above ? p.y - 8 - lift : p.y + 16 + lift;
-      out.push_back({right ? p.x + 7 : p.x - 7, y, right ? Anchor::kStart : Anchor::kEnd});
-    }
-  }
-  return out;
-}
-
 struct KeyMark {
   Point at;
   std::string label;
@@ -227,7 +153,7 @@ void drawPlot(Canvas& c, const ReportData& r) {
   drawSeries(c, a, r.measured_push, kMeasPush, false, 1.8);
   c.clearClip();
 
-  LabelLayout layout(c);
+  plot::LabelLayout layout(c, {kPlotX + 2, kPlotY + 2, kPlotX + kPlotW - 2, kPlotY + kPlotH - 2});
   // Legend (top right inside the plot).
   struct Entry {
     const PlotSeries* s;
@@ -272,7 +198,7 @@ void drawPlot(Canvas& c, const ReportData& r) {
     const double x = a.map(exit_d, a.y1).x;
     c.polyline({{x - 5, kPlotY + 8}, {x, kPlotY + 2}, {x + 5, kPlotY + 8}}, {e.color, 1.6});
     layout.claim({x - 6, kPlotY, x + 6, kPlotY + 9});
-    std::vector<Candidate> spots;
+    std::vector<plot::LabelSpot> spots;
     for (double dy = 14; dy < kPlotH / 2; dy += 16) {
       spots.push_back({x - 8, kPlotY + dy, Anchor::kEnd});
       spots.push_back({x + 8, kPlotY + dy, Anchor::kStart});
@@ -325,7 +251,8 @@ void drawPlot(Canvas& c, const ReportData& r) {
     layout.claim({std::min(p0.x, p1.x) - 1, yy - 5, std::max(p0.x, p1.x) + 1, yy + 5});
     dims.push_back({p0, p1, yy, "stroke" + tag, color});
   }
-  for (const auto& m : marks) layout.place(c, around(m.at, m.above, m.right), m.label, 12, m.color);
+  for (const auto& m : marks)
+    layout.place(c, plot::spotsAround(m.at, m.above, m.right), m.label, 12, m.color);
   for (const auto& d : dims) {
     const double mid = (d.p0.x + d.p1.x) / 2, right = std::max(d.p0.x, d.p1.x),
                  left = std::min(d.p0.x, d.p1.x);
