@@ -182,7 +182,7 @@ void drawForcePanel(Canvas& c, const DurabilityReportData& r, const CycleAxis& c
   std::vector<plot::LegendEntry> legend;
   if (any(r, &DurabilityCycle::charge_force_n)) legend.push_back({"charge force (peak push)", kCharge});
   if (any(r, &DurabilityCycle::trigger_force_n)) legend.push_back({"trigger force (pull valley)", kTrigger});
-  if (no_snap) legend.push_back({"did not snap", kNoSnap, false, true});
+  if (no_snap) legend.push_back({"did not snap", kNoSnap, false, plot::LegendSample::kTriangle});
   plot::drawLegendRow(c, f.x + 150, f.y - 12, legend);
   if (r.cycles.empty()) emptyNote(c, f, "no completed cycles");
 }

@@ -175,13 +175,25 @@ void drawMarker(draw::Canvas& c, double x, double y, const draw::Color& color) {
   c.polyline({{x - 4, y - 3.5}, {x + 4, y - 3.5}, {x, y + 3.5}, {x - 4, y - 3.5}}, {color, 1.6});
 }
 
+void drawDot(draw::Canvas& c, double x, double y, const draw::Color& color, bool filled, double r) {
+  const draw::Color white{255, 255, 255};
+  if (filled) {
+    const Stroke ring{white, 1.5};
+    c.circle(x, y, r, color, &ring);
+  } else {
+    const Stroke ring{color, 1.8};
+    c.circle(x, y, r, white, &ring);
+  }
+}
+
 namespace {
 
 void drawSample(draw::Canvas& c, double x, double y, const LegendEntry& e) {
-  if (e.marker) {
-    drawMarker(c, x + 14, y - 4, e.color);
-  } else {
-    c.polyline({{x, y - 4}, {x + 28, y - 4}}, {e.color, 2.2, e.dashed});
+  switch (e.sample) {
+    case LegendSample::kLine: c.polyline({{x, y - 4}, {x + 28, y - 4}}, {e.color, 2.2, e.dashed}); break;
+    case LegendSample::kTriangle: drawMarker(c, x + 14, y - 4, e.color); break;
+    case LegendSample::kDot: drawDot(c, x + 14, y - 4, e.color, true); break;
+    case LegendSample::kRing: drawDot(c, x + 14, y - 4, e.color, false); break;
   }
 }
 
@@ -222,9 +234,45 @@ Box LabelLayout::boxOf(const LabelSpot& k, const std::string& label, double size
   return {x0, k.y - 0.8 * size, x0 + w, k.y + 0.25 * size};
 }
 
+namespace {
+
+// The nearest point of `b` to `p` (`p` itself when inside).
+Point nearestOn(const Box& b, const Point& p) {
+  return {std::clamp(p.x, b.x0, b.x1), std::clamp(p.y, b.y0, b.y1)};
+}
+
+// Points every `step` px along a segment, from `gap` after its start to its end.
+std::vector<Point> along(const Point& a, const Point& b, double gap, double step) {
+  std::vector<Point> out;
+  const double len = std::hypot(b.x - a.x, b.y - a.y);
+  for (double t = gap; t <= len; t += step)
+    out.push_back({a.x + (b.x - a.x) * t / len, a.y + (b.y - a.y) * t / len});
+  return out;
+}
+
+}  // namespace
+
+void LabelLayout::claimLine(const std::vector<Point>& points) {
+  constexpr double kStep = 4, kHalf = 1.5;
+  auto finite = [](const Point& p) { return std::isfinite(p.x) && std::isfinite(p.y); };
+  for (std::size_t i = 0; i < points.size(); ++i) {
+    if (!finite(points[i])) continue;
+    // The point itself, and on a long segment from the one before, points between the two.
+    std::vector<Point> dots = {points[i]};
+    if (i > 0 && finite(points[i - 1])) {
+      for (const Point& d : along(points[i - 1], points[i], kStep, kStep)) dots.push_back(d);
+    }
+    for (const Point& d : dots) claim({d.x - kHalf, d.y - kHalf, d.x + kHalf, d.y + kHalf});
+  }
+}
+
 std::optional<LabelSpot> LabelLayout::place(draw::Canvas& c, const std::vector<LabelSpot>& candidates,
                                             const std::string& label, double size, const draw::Color& color,
-                                            bool bold) {
+                                            bool bold, const Leader* leader) {
+  auto needsLine = [&](const Box& b) {
+    return leader && std::hypot(nearestOn(b, leader->from).x - leader->from.x,
+                                nearestOn(b, leader->from).y - leader->from.y) > leader->min_len;
+  };
   const LabelSpot* best = nullptr;
   double best_cost = INFINITY;
   for (const auto& k : candidates) {
@@ -234,6 +282,13 @@ std::optional<LabelSpot> LabelLayout::place(draw::Canvas& c, const std::vector<L
     for (const auto& t : taken_) {
       if (b.overlaps(t, 2)) cost += 1 + t.overlapArea(b);
     }
+    if (needsLine(b)) {
+      for (const Point& q : along(leader->from, nearestOn(b, leader->from), leader->gap, 3)) {
+        for (const auto& t : taken_) {
+          if (t.overlaps({q.x, q.y, q.x, q.y}, 0)) cost += 1;
+        }
+      }
+    }
     if (cost < best_cost) {
       best_cost = cost;
       best = &k;
@@ -241,8 +296,17 @@ std::optional<LabelSpot> LabelLayout::place(draw::Canvas& c, const std::vector<L
     if (cost == 0) break;
   }
   if (!best) return std::nullopt;
+  const Box b = boxOf(*best, label, size, bold);
   c.text(best->x, best->y, label, size, color, best->anchor, bold);
-  claim(boxOf(*best, label, size, bold));
+  claim(b);
+  if (needsLine(b)) {
+    const Point end = nearestOn(b, leader->from);
+    const std::vector<Point> line = along(leader->from, end, leader->gap, 3);
+    if (!line.empty()) {
+      c.polyline({line.front(), end}, leader->stroke);
+      claimLine({line.front(), end});
+    }
+  }
   return *best;
 }
 
@@ -267,6 +331,11 @@ std::string sig3(double v) {
   if (a >= 10) return format("%.1f", v);
   if (a >= 1) return format("%.2f", v);
   return format("%#.3g", v);
+}
+
+std::string relativeErrorPct(double measured, double predicted) {
+  if (!std::isfinite(measured) || !std::isfinite(predicted) || measured == 0) return "-";
+  return format("%+.1f", 100 * (predicted - measured) / std::abs(measured));
 }
 
 std::string grouped(long long n) {

@@ -60,12 +60,14 @@ void drawAxisTitles(draw::Canvas& c, const Frame& f, const std::string& x_title,
 // missing value is a gap, not a jump). A single point between gaps is drawn as a dot.
 void drawBrokenLine(draw::Canvas& c, const std::vector<draw::Point>& points, const draw::Stroke& stroke);
 
-// One legend entry: a short line sample (or a marker) and its label.
+// What a legend entry shows before its label: a short line, or one of the point markers below.
+enum class LegendSample { kLine, kTriangle, kDot, kRing };
+// One legend entry: its sample and its label.
 struct LegendEntry {
   std::string label;
   draw::Color color;
-  bool dashed = false;
-  bool marker = false;  // a small triangle instead of a line sample
+  bool dashed = false;  // of a line sample
+  LegendSample sample = LegendSample::kLine;
 };
 // Entries side by side from (x, baseline y); returns the x where the row ends.
 double drawLegendRow(draw::Canvas& c, double x, double y, const std::vector<LegendEntry>& entries,
@@ -75,6 +77,9 @@ double drawLegendColumn(draw::Canvas& c, double x, double y, const std::vector<L
                         double line_h = 20, const Style& s = {});
 // A downward triangle marker centred on (x, y).
 void drawMarker(draw::Canvas& c, double x, double y, const draw::Color& color);
+// A round point marker of radius `r` centred on (x, y): filled (with a white ring that keeps it apart from a
+// line under it), or hollow (a ring on white) for a point that should read as secondary beside a filled one.
+void drawDot(draw::Canvas& c, double x, double y, const draw::Color& color, bool filled, double r = 4.5);
 
 // A rectangle in logical pixels (x0 < x1, y0 < y1; y down).
 struct Box {
@@ -89,6 +94,14 @@ struct LabelSpot {
   draw::Anchor anchor;
 };
 
+// A thin line from a label back to the point it names, for a label that had to move away from it.
+struct Leader {
+  draw::Point from;     // the point labelled
+  double gap = 0;       // the line starts this far from `from` (outside the point's marker)
+  double min_len = 12;  // a label nearer than this to `from` needs no line
+  draw::Stroke stroke{{108, 117, 125}, 0.8};
+};
+
 // Labels without overlaps: every label, marker and line drawn claims a box; a label takes the first of its
 // candidate spots that stays inside `bounds` and clear of every box claimed before it, else the least crowded
 // one. Labels placed earlier win, so place the important ones first.
@@ -96,14 +109,17 @@ class LabelLayout {
  public:
   LabelLayout(const draw::Canvas& c, const Box& bounds) : c_(c), bounds_(bounds) {}
   void claim(const Box& b) { taken_.push_back(b); }
+  // Claims small boxes along a line (points in pixels, NaN breaks it) so that labels keep off it.
+  void claimLine(const std::vector<draw::Point>& points);
   const std::vector<Box>& taken() const { return taken_; }
   // The box of `label` drawn at `k` (cap height above the baseline, descenders below).
   Box boxOf(const LabelSpot& k, const std::string& label, double size, bool bold = false) const;
   // Draws `label` at the best of `candidates`, claims its box and returns the spot taken (none without
-  // candidates).
+  // candidates). With a `leader`, a spot whose line back to the point would cross a claimed box counts as
+  // crowded too, and the line is drawn (and claimed) when the label ends up away from the point.
   std::optional<LabelSpot> place(draw::Canvas& c, const std::vector<LabelSpot>& candidates,
                                  const std::string& label, double size, const draw::Color& color,
-                                 bool bold = false);
+                                 bool bold = false, const Leader* leader = nullptr);
 
  private:
   const draw::Canvas& c_;
@@ -120,6 +136,10 @@ double niceStep(double range, int target);
 // A tick value with as many decimals as the step needs.
 std::string linearLabel(double v, double step);
 std::string sig3(double v);
+// The error of a prediction in % of the measurement, (predicted - measured) / |measured|, with its sign and
+// one decimal ("+3.3", "-1.6"); "-" when either value is not finite or the measured one is 0. Every report's
+// "error" column uses it, so they all mean the same thing.
+std::string relativeErrorPct(double measured, double predicted);
 // A count grouped in threes with spaces: 1234567 -> "1 234 567".
 std::string grouped(long long n);
 // A duration for people: "45 s", "12 min 05 s", "3 h 07 min", "2 d 04 h"; "-" for NaN or negative.

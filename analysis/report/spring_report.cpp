@@ -293,10 +293,8 @@ void drawTable(Canvas& c, const ReportData& r) {
     c.text(col1, y + 17, row.name + unit + (row.footnote.empty() ? "" : " *"), 12, kInk, Anchor::kStart);
     c.text(col2, y + 17, value(row.measured), 12, kInk, Anchor::kEnd);
     c.text(col3, y + 17, value(row.predicted), 12, kInk, Anchor::kEnd);
-    std::string err = "-";
-    if (!flag && std::isfinite(row.measured) && std::isfinite(row.predicted) && row.measured != 0) {
-      err = fmt("%+.1f %%", 100 * (row.predicted - row.measured) / std::abs(row.measured));
-    }
+    std::string err = flag ? "-" : plot::relativeErrorPct(row.measured, row.predicted);
+    if (err != "-") err += " %";
     c.text(col4, y + 17, err, 12, kGrey, Anchor::kEnd);
     y += rh;
   }
