@@ -1,4 +1,5 @@
-// Fold-row report picture: the force–compression curve with its folds and a table of them.
+// Fold-row report picture: the force–compression curve with its folds and a table of them, for a prediction
+// alone or for a measured test over its prediction.
 #include "analysis/report/fold_report.h"
 
 #include <algorithm>
@@ -23,7 +24,7 @@ const Frame kPlot{84, 84, 680, 460};
 constexpr double kTableX = 810;
 const Color kInk{33, 37, 41}, kGrey{108, 117, 125}, kCurve{216, 67, 21}, kFold{13, 71, 161};
 
-void drawPlot(Canvas& c, const FoldReportData& r) {
+void drawPredictionPlot(Canvas& c, const FoldReportData& r) {
   std::vector<double> x, f;
   for (const auto& p : r.curve) {
     x.push_back(p.d_mm);
@@ -60,7 +61,7 @@ void drawPlot(Canvas& c, const FoldReportData& r) {
     c.text(kPlot.x + kPlot.w / 2, kPlot.y + kPlot.h / 2, "no curve", 14, kGrey, Anchor::kMiddle);
 }
 
-void drawTable(Canvas& c, const FoldReportData& r) {
+void drawPredictionTable(Canvas& c, const FoldReportData& r) {
   double y = kPlot.y + 4;
   c.text(kTableX, y, "folds in order", 14, kInk, Anchor::kStart, true);
   y += 24;
@@ -85,13 +86,210 @@ void drawTable(Canvas& c, const FoldReportData& r) {
   if (r.folds.empty()) c.text(kTableX, y, "no folds", 12, kGrey, Anchor::kStart);
 }
 
+// The comparison of a measured test with its prediction. The plot narrows so that the wider table fits.
+const Frame kComparePlot{84, 84, 600, 460};
+constexpr double kCompareTableX = 714, kCompareTableW = 376;
+const Color kMeasured{13, 71, 161}, kPredicted{232, 123, 74}, kFrameLine{173, 181, 189},
+    kHeadFill{233, 236, 239}, kRowShade{246, 248, 250}, kMismatch{183, 28, 28}, kMismatchFill{255, 226, 222};
+constexpr double kMeasuredDotR = 4.5, kPredictedRingR = 6.5;
+
+bool comparing(const FoldReportData& r) {
+  return !r.measured.empty() || !r.measured_folds.empty();
+}
+
+std::vector<Point> pixels(const std::vector<CurvePoint>& curve, const plot::Axis& ax, const plot::Axis& ay) {
+  std::vector<Point> out;
+  out.reserve(curve.size());
+  for (const auto& p : curve) out.push_back({ax.map(p.d_mm), ay.map(p.f_n)});
+  return out;
+}
+
+// Where a fold's label may go: above its marker (centred, then to either side), higher and higher, and as a
+// last resort below it to the right, where the force has dropped after the fold.
+std::vector<plot::LabelSpot> foldLabelSpots(const Point& p) {
+  std::vector<plot::LabelSpot> out;
+  for (double lift = 0; lift <= 126; lift += 14) {
+    out.push_back({p.x, p.y - kPredictedRingR - 5 - lift, Anchor::kMiddle});
+    out.push_back({p.x - 5, p.y - kPredictedRingR - 3 - lift, Anchor::kEnd});
+    out.push_back({p.x + 5, p.y - kPredictedRingR - 3 - lift, Anchor::kStart});
+  }
+  for (double drop = 0; drop <= 56; drop += 14) out.push_back({p.x + 9, p.y + 18 + drop, Anchor::kStart});
+  return out;
+}
+
+void drawComparisonPlot(Canvas& c, const FoldReportData& r) {
+  const Frame& f = kComparePlot;
+  std::vector<double> x, y;
+  for (const auto* curve : {&r.measured, &r.curve}) {
+    for (const auto& p : *curve) {
+      x.push_back(p.d_mm);
+      y.push_back(p.f_n);
+    }
+  }
+  for (const auto* folds : {&r.measured_folds, &r.folds}) {
+    for (const auto& m : *folds) {
+      x.push_back(m.position_mm);
+      y.push_back(m.force_n);
+    }
+  }
+  const plot::Axis ax = plot::linearAxis(x, f.x, f.right(), true, 0.02);
+  // Head room above the highest fold for its label.
+  plot::Axis ay = plot::linearAxis(y, f.bottom(), f.y, true, 0.04);
+  ay.hi += 0.12 * (ay.hi - ay.lo);
+  plot::drawGrid(c, f, ax, ay);
+  plot::drawAxisTitles(c, f, "compression from contact [mm]", "force F [N]");
+
+  // The prediction under the measurement: dashed and lighter, so the measured curve reads first.
+  const std::vector<Point> predicted = pixels(r.curve, ax, ay), measured = pixels(r.measured, ax, ay);
+  c.clip(f.x, f.y, f.w, f.h);
+  plot::drawBrokenLine(c, predicted, {kPredicted, 1.6, true});
+  plot::drawBrokenLine(c, measured, {kMeasured, 2.0});
+  c.clearClip();
+
+  plot::LabelLayout layout(c, {f.x + 2, f.y + 2, f.right() - 2, f.bottom() - 2});
+  std::vector<plot::LegendEntry> legend;
+  if (!r.measured.empty()) legend.push_back({r.measured_label, kMeasured});
+  if (!r.curve.empty()) legend.push_back({r.predicted_label, kPredicted, true});
+  if (!r.measured_folds.empty())
+    legend.push_back({r.measured_label + " fold", kMeasured, false, plot::LegendSample::kDot});
+  if (!r.folds.empty())
+    legend.push_back({r.predicted_label + " fold", kPredicted, false, plot::LegendSample::kRing});
+  if (!legend.empty()) {
+    // Top left: a fold row's force grows with compression, so that corner stays clear of the curves.
+    double text_w = 0;
+    for (const auto& e : legend) text_w = std::max(text_w, c.textWidth(e.label, 12));
+    const double lx = f.x + 10, ly = f.y + 10, lw = 10 + 34 + text_w + 10, lh = 8 + 20.0 * legend.size();
+    const Color white{255, 255, 255};
+    const draw::Stroke border{kFrameLine, 1};
+    c.rect(lx, ly, lw, lh, &white, &border);
+    plot::drawLegendColumn(c, lx + 10, ly + 18, legend);
+    layout.claim({lx, ly, lx + lw, ly + lh});
+  }
+  layout.claimLine(measured);
+  layout.claimLine(predicted);
+
+  // Markers before labels, so that no label covers a marker: the predicted folds as rings a little larger
+  // than the measured dots, which keeps a ring visible round a dot drawn on top of it.
+  std::vector<Point> dots;
+  for (const auto& m : r.folds) {
+    const Point p{ax.map(m.position_mm), ay.map(m.force_n)};
+    plot::drawDot(c, p.x, p.y, kPredicted, false, kPredictedRingR);
+    layout.claim({p.x - kPredictedRingR - 1, p.y - kPredictedRingR - 1, p.x + kPredictedRingR + 1,
+                  p.y + kPredictedRingR + 1});
+  }
+  for (const auto& m : r.measured_folds) {
+    const Point p{ax.map(m.position_mm), ay.map(m.force_n)};
+    plot::drawDot(c, p.x, p.y, kMeasured, true, kMeasuredDotR);
+    layout.claim(
+        {p.x - kMeasuredDotR - 1, p.y - kMeasuredDotR - 1, p.x + kMeasuredDotR + 1, p.y + kMeasuredDotR + 1});
+    dots.push_back(p);
+  }
+  // Labels in fold order; one pushed away from its dot by a neighbour gets a leader line back to it.
+  for (std::size_t k = 0; k < r.measured_folds.size(); ++k) {
+    const std::string label = std::to_string(k + 1) + ": cell " + std::to_string(r.measured_folds[k].cell);
+    const plot::Leader leader{dots[k], kPredictedRingR + 2, kPredictedRingR + 10, {kMeasured, 0.8}};
+    layout.place(c, foldLabelSpots(dots[k]), label, 12, kMeasured, true, &leader);
+  }
+  if (r.measured.empty() && r.curve.empty())
+    c.text(f.x + f.w / 2, f.y + f.h / 2, "no curve", 14, kGrey, Anchor::kMiddle);
+}
+
+void drawComparisonTable(Canvas& c, const FoldReportData& r) {
+  const double x = kCompareTableX, w = kCompareTableW;
+  double y = kComparePlot.y + 4;
+  c.text(x, y, "folds, measured vs predicted", 14, kInk, Anchor::kStart, true);
+  y += 14;
+  // Right edges of the columns: K, then measured / predicted pairs, the force pair with its error.
+  const double k_end = x + 18, cell_m = x + 64, cell_p = x + 100, force_m = x + 150, force_p = x + 194,
+               err = x + 252, at_m = x + 310, at_p = x + w - 10;
+  constexpr double kHeadH = 40, kRowH = 22;
+  c.rect(x, y, w, kHeadH, &kHeadFill, nullptr);
+  auto group = [&](double from, double to, const char* name) {
+    c.text((from + to) / 2, y + 16, name, 12, kInk, Anchor::kMiddle, true);
+  };
+  group(k_end + 6, cell_p, "cell");
+  group(cell_p + 10, err, "force [N]");
+  group(err + 6, at_p, "compression [mm]");
+  c.text(k_end, y + 33, "K", 12, kInk, Anchor::kEnd, true);
+  for (double col : {cell_m, force_m, at_m}) c.text(col, y + 33, "meas.", 11, kMeasured, Anchor::kEnd, true);
+  for (double col : {cell_p, force_p, at_p}) c.text(col, y + 33, "pred.", 11, kPredicted, Anchor::kEnd, true);
+  c.text(err, y + 33, "error %", 11, kGrey, Anchor::kEnd, true);
+  y += kHeadH;
+
+  const std::size_t rows = std::max(r.measured_folds.size(), r.folds.size());
+  const double bottom = kComparePlot.bottom() - 60;  // room for the notes under the table
+  std::size_t shown = 0, mismatched = 0;
+  double abs_err_sum = 0;
+  std::size_t err_count = 0;
+  for (std::size_t k = 0; k < rows; ++k) {
+    const FoldMark* m = k < r.measured_folds.size() ? &r.measured_folds[k] : nullptr;
+    const FoldMark* p = k < r.folds.size() ? &r.folds[k] : nullptr;
+    const bool differ = m && p && m->cell != p->cell;
+    if (differ) ++mismatched;
+    if (m && p && std::isfinite(m->force_n) && std::isfinite(p->force_n) && m->force_n != 0) {
+      abs_err_sum += std::abs(100 * (p->force_n - m->force_n) / m->force_n);
+      ++err_count;
+    }
+    if (y + kRowH > bottom) continue;  // counted above, listed as "more" below
+    ++shown;
+    if (k % 2 == 1) c.rect(x, y, w, kRowH, &kRowShade, nullptr);
+    if (differ) c.rect(k_end + 6, y + 2, cell_p - k_end - 2, kRowH - 4, &kMismatchFill, nullptr);
+    const double base = y + 15;
+    auto cell = [](const FoldMark* f) { return f ? std::to_string(f->cell) : std::string("-"); };
+    auto value = [](const FoldMark* f, double FoldMark::*field) { return f ? plot::sig3(f->*field) : "-"; };
+    c.text(k_end, base, std::to_string(k + 1), 12, kInk, Anchor::kEnd);
+    c.text(cell_m, base, cell(m), 12, differ ? kMismatch : kInk, Anchor::kEnd, differ);
+    c.text(cell_p, base, cell(p), 12, differ ? kMismatch : kInk, Anchor::kEnd, differ);
+    c.text(force_m, base, value(m, &FoldMark::force_n), 12, kInk, Anchor::kEnd);
+    c.text(force_p, base, value(p, &FoldMark::force_n), 12, kInk, Anchor::kEnd);
+    c.text(err, base, plot::relativeErrorPct(m ? m->force_n : NAN, p ? p->force_n : NAN), 12, kGrey,
+           Anchor::kEnd);
+    c.text(at_m, base, value(m, &FoldMark::position_mm), 12, kInk, Anchor::kEnd);
+    c.text(at_p, base, value(p, &FoldMark::position_mm), 12, kInk, Anchor::kEnd);
+    y += kRowH;
+  }
+  const draw::Stroke line{kFrameLine, 1};
+  c.rect(x, kComparePlot.y + 18, w, y - kComparePlot.y - 18, nullptr, &line);
+  if (rows == 0) {
+    c.text(x + 8, y + 16, "no folds", 12, kGrey, Anchor::kStart);
+    y += 22;
+  } else if (shown < rows) {
+    c.text(x + 8, y + 16, std::to_string(rows - shown) + " more not listed", 12, kGrey, Anchor::kStart);
+    y += 22;
+  }
+  // What the numbers say in one line each, then how the error is defined.
+  y += 20;
+  if (rows > 0) {
+    const std::size_t both = std::min(r.measured_folds.size(), r.folds.size());
+    std::string order =
+        "cell as predicted: " + std::to_string(both - mismatched) + " of " + std::to_string(both) + " folds";
+    if (r.measured_folds.size() != r.folds.size()) {
+      order += "; " + std::to_string(r.measured_folds.size()) + " measured, " +
+               std::to_string(r.folds.size()) + " predicted";
+    }
+    c.text(x, y, order, 12, mismatched > 0 ? kMismatch : kInk, Anchor::kStart);
+    y += 18;
+    if (err_count > 0) {
+      c.text(x, y, "mean |force error| " + plot::sig3(abs_err_sum / err_count) + " %", 12, kInk,
+             Anchor::kStart);
+      y += 18;
+    }
+  }
+  c.text(x, y + 4, "error = (predicted - measured) / |measured|", 11, kGrey, Anchor::kStart);
+}
+
 void drawReport(Canvas& c, const FoldReportData& r) {
   const Color white{255, 255, 255};
   c.rect(0, 0, kWidth, kHeight, &white, nullptr);
   c.text(kPlot.x - 56, 32, r.title, 18, kInk, Anchor::kStart, true);
   c.text(kPlot.x - 56, 54, r.subtitle, 13, kGrey, Anchor::kStart);
-  drawPlot(c, r);
-  drawTable(c, r);
+  if (comparing(r)) {
+    drawComparisonPlot(c, r);
+    drawComparisonTable(c, r);
+  } else {
+    drawPredictionPlot(c, r);
+    drawPredictionTable(c, r);
+  }
   c.text(kPlot.x - 56, kHeight - 18, r.note, 12, kGrey, Anchor::kStart);
 }
 
@@ -99,6 +297,11 @@ void drawReport(Canvas& c, const FoldReportData& r) {
 
 std::string foldReportSvg(const FoldReportData& report) {
   return draw::svgPicture(kWidth, kHeight, [&](Canvas& c) { drawReport(c, report); });
+}
+
+std::vector<unsigned char> foldReportPng(const FoldReportData& report, double scale) {
+  return draw::pngPicture(
+      kWidth, kHeight, [&](Canvas& c) { drawReport(c, report); }, scale);
 }
 
 void writeFoldReport(const FoldReportData& report, const std::string& path) {
