@@ -1,4 +1,4 @@
-// Axes, ticks, grids, broken lines, legends and number formats of report pictures.
+// Axes, ticks, grids, broken lines, legends, label layout and number formats of report pictures.
 #include "analysis/report/plot.h"
 
 #include <algorithm>
@@ -175,13 +175,25 @@ void drawMarker(draw::Canvas& c, double x, double y, const draw::Color& color) {
   c.polyline({{x - 4, y - 3.5}, {x + 4, y - 3.5}, {x, y + 3.5}, {x - 4, y - 3.5}}, {color, 1.6});
 }
 
+void drawDot(draw::Canvas& c, double x, double y, const draw::Color& color, bool filled, double r) {
+  const draw::Color white{255, 255, 255};
+  if (filled) {
+    const Stroke ring{white, 1.5};
+    c.circle(x, y, r, color, &ring);
+  } else {
+    const Stroke ring{color, 1.8};
+    c.circle(x, y, r, white, &ring);
+  }
+}
+
 namespace {
 
 void drawSample(draw::Canvas& c, double x, double y, const LegendEntry& e) {
-  if (e.marker) {
-    drawMarker(c, x + 14, y - 4, e.color);
-  } else {
-    c.polyline({{x, y - 4}, {x + 28, y - 4}}, {e.color, 2.2, e.dashed});
+  switch (e.sample) {
+    case LegendSample::kLine: c.polyline({{x, y - 4}, {x + 28, y - 4}}, {e.color, 2.2, e.dashed}); break;
+    case LegendSample::kTriangle: drawMarker(c, x + 14, y - 4, e.color); break;
+    case LegendSample::kDot: drawDot(c, x + 14, y - 4, e.color, true); break;
+    case LegendSample::kRing: drawDot(c, x + 14, y - 4, e.color, false); break;
   }
 }
 
@@ -207,6 +219,110 @@ double drawLegendColumn(draw::Canvas& c, double x, double y, const std::vector<L
   return y;
 }
 
+bool Box::overlaps(const Box& o, double pad) const {
+  return x0 < o.x1 + pad && o.x0 < x1 + pad && y0 < o.y1 + pad && o.y0 < y1 + pad;
+}
+
+double Box::overlapArea(const Box& o) const {
+  return std::max(0.0, std::min(x1, o.x1) - std::max(x0, o.x0)) *
+         std::max(0.0, std::min(y1, o.y1) - std::max(y0, o.y0));
+}
+
+Box LabelLayout::boxOf(const LabelSpot& k, const std::string& label, double size, bool bold) const {
+  const double w = c_.textWidth(label, size, bold);
+  const double x0 = k.anchor == Anchor::kStart ? k.x : k.anchor == Anchor::kMiddle ? k.x - w / 2 : k.x - w;
+  return {x0, k.y - 0.8 * size, x0 + w, k.y + 0.25 * size};
+}
+
+namespace {
+
+// The nearest point of `b` to `p` (`p` itself when inside).
+Point nearestOn(const Box& b, const Point& p) {
+  return {std::clamp(p.x, b.x0, b.x1), std::clamp(p.y, b.y0, b.y1)};
+}
+
+// Points every `step` px along a segment, from `gap` after its start to its end.
+std::vector<Point> along(const Point& a, const Point& b, double gap, double step) {
+  std::vector<Point> out;
+  const double len = std::hypot(b.x - a.x, b.y - a.y);
+  for (double t = gap; t <= len; t += step)
+    out.push_back({a.x + (b.x - a.x) * t / len, a.y + (b.y - a.y) * t / len});
+  return out;
+}
+
+}  // namespace
+
+void LabelLayout::claimLine(const std::vector<Point>& points) {
+  constexpr double kStep = 4, kHalf = 1.5;
+  auto finite = [](const Point& p) { return std::isfinite(p.x) && std::isfinite(p.y); };
+  for (std::size_t i = 0; i < points.size(); ++i) {
+    if (!finite(points[i])) continue;
+    // The point itself, and on a long segment from the one before, points between the two.
+    std::vector<Point> dots = {points[i]};
+    if (i > 0 && finite(points[i - 1])) {
+      for (const Point& d : along(points[i - 1], points[i], kStep, kStep)) dots.push_back(d);
+    }
+    for (const Point& d : dots) claim({d.x - kHalf, d.y - kHalf, d.x + kHalf, d.y + kHalf});
+  }
+}
+
+std::optional<LabelSpot> LabelLayout::place(draw::Canvas& c, const std::vector<LabelSpot>& candidates,
+                                            const std::string& label, double size, const draw::Color& color,
+                                            bool bold, const Leader* leader) {
+  auto needsLine = [&](const Box& b) {
+    return leader && std::hypot(nearestOn(b, leader->from).x - leader->from.x,
+                                nearestOn(b, leader->from).y - leader->from.y) > leader->min_len;
+  };
+  const LabelSpot* best = nullptr;
+  double best_cost = INFINITY;
+  for (const auto& k : candidates) {
+    const Box b = boxOf(k, label, size, bold);
+    double cost = 0;
+    if (b.x0 < bounds_.x0 || b.x1 > bounds_.x1 || b.y0 < bounds_.y0 || b.y1 > bounds_.y1) cost += 1e6;
+    for (const auto& t : taken_) {
+      if (b.overlaps(t, 2)) cost += 1 + t.overlapArea(b);
+    }
+    if (needsLine(b)) {
+      for (const Point& q : along(leader->from, nearestOn(b, leader->from), leader->gap, 3)) {
+        for (const auto& t : taken_) {
+          if (t.overlaps({q.x, q.y, q.x, q.y}, 0)) cost += 1;
+        }
+      }
+    }
+    if (cost < best_cost) {
+      best_cost = cost;
+      best = &k;
+    }
+    if (cost == 0) break;
+  }
+  if (!best) return std::nullopt;
+  const Box b = boxOf(*best, label, size, bold);
+  c.text(best->x, best->y, label, size, color, best->anchor, bold);
+  claim(b);
+  if (needsLine(b)) {
+    const Point end = nearestOn(b, leader->from);
+    const std::vector<Point> line = along(leader->from, end, leader->gap, 3);
+    if (!line.empty()) {
+      c.polyline({line.front(), end}, leader->stroke);
+      claimLine({line.front(), end});
+    }
+  }
+  return *best;
+}
+
+std::vector<LabelSpot> spotsAround(const Point& p, bool above_first, bool right_first) {
+  std::vector<LabelSpot> out;
+  for (double lift : {0.0, 16.0, 32.0, 48.0}) {
+    for (int i = 0; i < 4; ++i) {
+      const bool above = (i < 2) == above_first;
+      const bool right = (i % 2 == 0) == right_first;
+      const double y = above ? p.y - 8 - lift : p.y + 16 + lift;
+      out.push_back({right ? p.x + 7 : p.x - 7, y, right ? Anchor::kStart : Anchor::kEnd});
+    }
+  }
+  return out;
+}
+
 std::string sig3(double v) {
   if (std::isnan(v)) return "-";
   const double a = std::abs(v);
@@ -215,6 +331,11 @@ std::string sig3(double v) {
   if (a >= 10) return format("%.1f", v);
   if (a >= 1) return format("%.2f", v);
   return format("%#.3g", v);
+}
+
+std::string relativeErrorPct(double measured, double predicted) {
+  if (!std::isfinite(measured) || !std::isfinite(predicted) || measured == 0) return "-";
+  return format("%+.1f", 100 * (predicted - measured) / std::abs(measured));
 }
 
 std::string grouped(long long n) {
