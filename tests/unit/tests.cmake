@@ -19,6 +19,7 @@ target_compile_definitions(test_durability_cli PRIVATE METABENCH_CLI="$<TARGET_F
 add_dependencies(test_durability_cli metabench)
 metabench_test(test_fold_model LABEL unit SOURCES unit/test_fold_model.cpp LIBS metabench_sim)
 metabench_test(test_recording_csv LABEL unit SOURCES unit/test_recording_csv.cpp LIBS metabench_analysis)
+metabench_test(test_fold_detector LABEL unit SOURCES unit/test_fold_detector.cpp LIBS metabench_analysis)
 metabench_test(test_sim_fold_cli LABEL unit SOURCES unit/test_sim_fold_cli.cpp LIBS nlohmann_json::nlohmann_json)
 target_compile_definitions(test_sim_fold_cli PRIVATE METABENCH_CLI="$<TARGET_FILE:metabench>")
 add_dependencies(test_sim_fold_cli metabench)
