@@ -7,6 +7,8 @@
 #include <random>
 #include <string>
 
+#include "sim/seeded_random.h"
+
 namespace metabench::sim {
 
 SpringDeviation springDeviationFromSeed(std::uint64_t seed) {
@@ -20,24 +22,6 @@ SpringDeviation springDeviationFromSeed(std::uint64_t seed) {
   d.viscous_n_s_per_mm = uniform(0.001, 0.004);
   return d;
 }
-
-namespace {
-
-// SplitMix64: a portable, well-mixed sequence from one 64-bit state (std:: distributions differ between
-// standard libraries, so the draw is done here).
-std::uint64_t splitMix64(std::uint64_t& state) {
-  std::uint64_t z = (state += 0x9e3779b97f4a7c15ULL);
-  z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
-  z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
-  return z ^ (z >> 31);
-}
-
-// Uniform in (0, 1): 53 random bits, never 0.
-double unitOpen(std::uint64_t& state) {
-  return (static_cast<double>(splitMix64(state) >> 11) + 0.5) * 0x1.0p-53;
-}
-
-}  // namespace
 
 SpringDeviation scatterSpringDeviation(const SpringDeviation& batch, std::uint64_t seed,
                                        std::int64_t specimen_id, double scatter_pct) {
