@@ -32,44 +32,40 @@ std::string num(double v) {
   return s.str();
 }
 
-// One cell's compression u as a function of the common force F on its present branch: before the fold a
-// line through 0 with the pre-fold stiffness; after it the folded branch, which carries r F_fold at the
-// fold compression and rises with the post-fold stiffness until the fold is complete, then with the solid
-// stiffness. Every branch is increasing, so the row's total compression is an increasing function of F.
-struct CellLaw {
-  double fold_force_n;
-  double k_pre, k_post, k_solid;  // N/mm
-  double u_fold_mm, u_full_mm;    // compression at the fold and fully folded
-  double residual_n;              // force on the folded branch at u_fold
-  bool folded = false;
+}  // namespace
 
-  double compressionMm(double f) const {
-    if (!folded) return f / k_pre;
-    const double f_full = residual_n + k_post * (u_full_mm - u_fold_mm);
-    if (f <= f_full) return u_fold_mm + (f - residual_n) / k_post;
-    return u_full_mm + (f - f_full) / k_solid;
-  }
-};
+double FoldCellLaw::compressionMm(double f) const {
+  if (!folded) return f / k_pre_n_per_mm;
+  // Below the residual force only the walls unload (the fold stays); in a monotonic compression the force
+  // never comes down there (each drop ends above the residual force of every cell folded before).
+  if (f <= residual_n) return u_fold_mm + (f - residual_n) / k_pre_n_per_mm;
+  const double f_full = residual_n + k_post_n_per_mm * (u_full_mm - u_fold_mm);
+  if (f <= f_full) return u_fold_mm + (f - residual_n) / k_post_n_per_mm;
+  return u_full_mm + (f - f_full) / k_solid_n_per_mm;
+}
 
-double rowCompressionMm(const std::vector<CellLaw>& cells, double f) {
+double FoldCellLaw::foldCompressionMm(double f) const {
+  if (!folded) return 0;
+  const double f_full = residual_n + k_post_n_per_mm * (u_full_mm - u_fold_mm);
+  return std::max(0.0, compressionMm(f) - std::min(f, f_full) / k_pre_n_per_mm);
+}
+
+double foldRowCompressionMm(const std::vector<FoldCellLaw>& cells, double f) {
   double u = 0;
   for (const auto& c : cells) u += c.compressionMm(f);
   return u;
 }
 
-// The common force at row compression x (bisection on the increasing total compression).
-double rowForceN(const std::vector<CellLaw>& cells, double x_mm) {
+double foldRowForceN(const std::vector<FoldCellLaw>& cells, double x_mm) {
+  if (x_mm <= foldRowCompressionMm(cells, 0)) return 0;
   double lo = 0, hi = 1;
-  while (rowCompressionMm(cells, hi) < x_mm) hi *= 2;
-  // The folded branch may reach below zero force at small compression; the row never goes there.
+  while (foldRowCompressionMm(cells, hi) < x_mm) hi *= 2;
   for (int i = 0; i < 200 && hi - lo > 1e-12 * std::max(1.0, hi); ++i) {
     const double mid = 0.5 * (lo + hi);
-    (rowCompressionMm(cells, mid) < x_mm ? lo : hi) = mid;
+    (foldRowCompressionMm(cells, mid) < x_mm ? lo : hi) = mid;
   }
   return 0.5 * (lo + hi);
 }
-
-}  // namespace
 
 const std::vector<FoldMaterial>& foldMaterials() {
   return kMaterials;
@@ -202,20 +198,25 @@ double FoldRowModel::rowMaxCompressionMm() const {
   return static_cast<double>(cellCount()) * cellMaxCompressionMm();
 }
 
-FoldRowPrediction FoldRowModel::predict(double step_mm) const {
-  if (!(step_mm > 0)) throw ParamError("fold row prediction: step " + num(step_mm) + " mm is not positive");
-  std::vector<CellLaw> cells;
+std::vector<FoldCellLaw> FoldRowModel::cellLaws() const {
+  std::vector<FoldCellLaw> cells;
   for (std::size_t i = 0; i < cellCount(); ++i) {
-    CellLaw c;
+    FoldCellLaw c;
     c.fold_force_n = foldForceN(i);
-    c.k_pre = prefoldStiffnessNPerMm(i);
-    c.k_post = params_.at("postfold_stiffness_ratio") * c.k_pre;
-    c.k_solid = params_.at("solid_stiffness_ratio") * c.k_pre;
+    c.k_pre_n_per_mm = prefoldStiffnessNPerMm(i);
+    c.k_post_n_per_mm = params_.at("postfold_stiffness_ratio") * c.k_pre_n_per_mm;
+    c.k_solid_n_per_mm = params_.at("solid_stiffness_ratio") * c.k_pre_n_per_mm;
     c.u_fold_mm = params_.at("prefold_compression_mm");
     c.u_full_mm = cellMaxCompressionMm();
     c.residual_n = params_.at("postfold_force_ratio") * c.fold_force_n;
     cells.push_back(c);
   }
+  return cells;
+}
+
+FoldRowPrediction FoldRowModel::predict(double step_mm) const {
+  if (!(step_mm > 0)) throw ParamError("fold row prediction: step " + num(step_mm) + " mm is not positive");
+  std::vector<FoldCellLaw> cells = cellLaws();
   FoldRowPrediction out;
   out.max_compression_mm = rowMaxCompressionMm();
   out.curve.push_back({0, 0});
@@ -230,14 +231,14 @@ FoldRowPrediction FoldRowModel::predict(double step_mm) const {
     }
     const bool done = next == cells.size();
     const double x_stop =
-        done ? std::max(x, out.max_compression_mm) : rowCompressionMm(cells, cells[next].fold_force_n);
+        done ? std::max(x, out.max_compression_mm) : foldRowCompressionMm(cells, cells[next].fold_force_n);
     for (int i = 1;; ++i) {
       const double xs = x + i * step_mm;
       if (xs >= x_stop - 1e-6 * step_mm) break;
-      out.curve.push_back({xs, rowForceN(cells, xs)});
+      out.curve.push_back({xs, foldRowForceN(cells, xs)});
     }
     if (done) {
-      if (x_stop > x) out.curve.push_back({x_stop, rowForceN(cells, x_stop)});
+      if (x_stop > x) out.curve.push_back({x_stop, foldRowForceN(cells, x_stop)});
       out.max_compression_mm = x_stop;
       break;
     }
@@ -246,7 +247,7 @@ FoldRowPrediction FoldRowModel::predict(double step_mm) const {
     // The snap: the cell jumps to its folded branch at the same row compression and the force drops to
     // where the row is in equilibrium again.
     cells[next].folded = true;
-    const double after = rowForceN(cells, x_stop);
+    const double after = foldRowForceN(cells, x_stop);
     out.curve.push_back({x_stop, after});
     out.events.push_back({next, peak, x_stop, after});
     x = x_stop;

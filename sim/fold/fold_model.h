@@ -68,6 +68,35 @@ struct FoldRowPrediction {
   double max_compression_mm;  // where the curve ends
 };
 
+// One cell of a row under the common force F, on its present branch (README.md, "A row under displacement
+// control"). Every branch is increasing in F, so a row's total compression is an increasing function of F.
+struct FoldCellLaw {
+  double fold_force_n = 0;
+  double k_pre_n_per_mm = 1, k_post_n_per_mm = 1, k_solid_n_per_mm = 1;
+  double u_fold_mm = 0;   // compression at the fold (the end of the pre-fold line)
+  double u_full_mm = 0;   // compression when fully folded
+  double residual_n = 0;  // force on the folded branch at u_fold_mm (postfold ratio × fold force)
+  bool folded = false;
+
+  // The cell's compression in mm at force `force_n` >= 0. Before the fold: F / k_pre. Folded: below the
+  // residual force the walls unload elastically (k_pre) with the fold kept, so an unloaded folded cell
+  // keeps the compression restMm() > 0; from the residual force it keeps folding (k_post) to u_full_mm,
+  // then it is solid (k_solid).
+  double compressionMm(double force_n) const;
+  // The compression at zero force: 0 before the fold, u_fold_mm − residual_n / k_pre after it.
+  double restMm() const { return folded ? u_fold_mm - residual_n / k_pre_n_per_mm : 0; }
+  // The fold compression s (the plates' part of the compression, for bumpHeightMm): 0 before the fold;
+  // after it, the compression less the walls' elastic part F / k_pre (the walls take no more once the
+  // cell is fully folded); never below 0.
+  double foldCompressionMm(double force_n) const;
+};
+
+// The total compression of cells in series at the common force `force_n`.
+double foldRowCompressionMm(const std::vector<FoldCellLaw>& cells, double force_n);
+// The common force at total compression `compression_mm`: 0 where the cells at zero force are already
+// that short (a folded row unloaded below its set), else the root of foldRowCompressionMm (bisection).
+double foldRowForceN(const std::vector<FoldCellLaw>& cells, double compression_mm);
+
 // A row of fold cells of one geometry and material, differing only in hinge thickness. Immutable after
 // construction; const methods may be called from any thread.
 class FoldRowModel {
@@ -103,6 +132,9 @@ class FoldRowModel {
   double cellMaxCompressionMm() const;
   // Every cell fully folded: cellCount() × cellMaxCompressionMm().
   double rowMaxCompressionMm() const;
+
+  // The laws of the cells, left to right, none folded.
+  std::vector<FoldCellLaw> cellLaws() const;
 
   // The row compressed from contact to rowMaxCompressionMm() (or through its last fold, if that comes later),
   // with curve points about `step_mm` apart between the folds. Precondition: step_mm > 0.
