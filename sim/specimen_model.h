@@ -3,11 +3,22 @@
 
 #include <map>
 #include <string>
+#include <vector>
 
 namespace metabench::sim {
 
+// A fiducial marker printed on a specimen, in the specimen's own frame: x_mm along the stage axis from the
+// contact point (the specimen's rest position at the end the stage pushes), increasing into the specimen;
+// y_mm across it, in the direction its surface rises (a fold cell's bump).
+struct SpecimenMarker {
+  int id = 0;
+  double x_mm = 0;
+  double y_mm = 0;
+};
+
 // A specimen mounted between the gauge and the stage, as the simulated world sees it. Stateful (hysteresis,
-// snapped branch, fatigue): force() is called in time order. Not thread-safe; the World serialises calls.
+// snapped branch, fatigue, relaxation): force() is called in time order. Not thread-safe; the World
+// serialises calls.
 class SpecimenModel {
  public:
   virtual ~SpecimenModel() = default;
@@ -20,6 +31,13 @@ class SpecimenModel {
   virtual void reset() = 0;
   // The hidden "as printed" truth, for tests and the demo: parameter name -> value.
   virtual std::map<std::string, double> truth() const = 0;
+  // The time in s at which the following force() and peekForce() calls are evaluated, for specimens whose
+  // force depends on time itself (viscoelastic relaxation). The World calls it before every reading, with
+  // non-decreasing times. Changes no memory: force() commits the time along with the deflection. The
+  // default ignores it (a rate-independent specimen).
+  virtual void setTime(double /*t_s*/) {}
+  // The specimen's markers in its own frame at its present state (the last force()); none by default.
+  virtual std::vector<SpecimenMarker> markers() const { return {}; }
 };
 
 }  // namespace metabench::sim

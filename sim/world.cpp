@@ -120,6 +120,14 @@ double World::contactMm() const {
   return contact_mm_;
 }
 
+std::vector<SpecimenMarker> World::specimenMarkers() const {
+  std::lock_guard lock(mutex_);
+  if (!specimen_) return {};
+  std::vector<SpecimenMarker> out = specimen_->markers();
+  for (auto& m : out) m.x_mm += contact_mm_;
+  return out;
+}
+
 double World::lastDeflectionMm() const {
   std::lock_guard lock(mutex_);
   return last_deflection_mm_;
@@ -128,6 +136,7 @@ double World::lastDeflectionMm() const {
 double World::forceAt(double t_s) {
   std::lock_guard lock(mutex_);
   if (!specimen_) return 0;
+  specimen_->setTime(t_s);
   Kinematics k = evaluate(profile_, t_s);
   double total = k.position_mm - contact_mm_;
   // The gauge tip is clamped to the specimen while it is deflected (so it can pull it back over its snap

@@ -12,6 +12,7 @@
 #include <memory>
 #include <mutex>
 #include <random>
+#include <vector>
 
 #include "sim/clock.h"
 #include "sim/specimen_model.h"
@@ -53,8 +54,11 @@ class World {
   // The mounted specimen's hidden parameters (SpecimenModel::truth()); empty when nothing is mounted.
   std::map<std::string, double> specimenTruth() const;
   double contactMm() const;
+  // The mounted specimen's markers (SpecimenModel::markers()) at its state of the last forceAt(), with x on
+  // the stage axis (contact_mm added); empty when nothing is mounted.
+  std::vector<SpecimenMarker> specimenMarkers() const;
   // The force on the gauge at time t_s (0 when not touching). Advances the specimen's memory: call in time
-  // order.
+  // order. Tells the specimen the time first (SpecimenModel::setTime), also when it is not touched.
   double forceAt(double t_s);
   // The specimen deflection that goes with the last forceAt().
   double lastDeflectionMm() const;
