@@ -25,6 +25,11 @@ WorldSettings readWorld(config::Section& w) {
   s.fatigue_stiffness_loss = w.number("fatigue_stiffness_loss", s.fatigue_stiffness_loss, 0, 0.95);
   s.fatigue_set = w.number("fatigue_set", s.fatigue_set, 0, 1);
   s.fatigue_scatter_pct = w.number("fatigue_scatter_pct", s.fatigue_scatter_pct, 0, 100);
+  s.fold_modulus_factor = w.number("fold_modulus_factor", s.fold_modulus_factor, 0.2, 5);
+  s.fold_hinge_scatter_mm = w.number("fold_hinge_scatter_mm", s.fold_hinge_scatter_mm, 0, 0.5);
+  s.fold_relaxation_fraction = w.number("fold_relaxation_fraction", s.fold_relaxation_fraction, 0, 0.9);
+  s.fold_relaxation_s = w.number("fold_relaxation_s", s.fold_relaxation_s, 0.001, 1e4);
+  s.fold_marker_id_base = static_cast<int>(w.integer("fold_marker_id_base", s.fold_marker_id_base, 0, 999));
   return s;
 }
 

@@ -38,6 +38,16 @@ struct WorldSettings {
   double fatigue_stiffness_loss = 0.3;
   double fatigue_set = 0.005;
   double fatigue_scatter_pct = 20;
+  // Virtual fold rows (sim/fold/README.md, "The virtual row"): the printed modulus over the nominal; the
+  // standard deviation of each printed hinge's thickness error (mm; each cell its own draw from seed,
+  // specimen id and cell; a 0.4 mm nozzle prints thin walls to about ±0.02–0.05 mm, an assumption); the
+  // share of the force after each snap that relaxes (TPU) and its time constant; the id of the marker on
+  // cell 0's top (cell i: base + i), for the sim camera.
+  double fold_modulus_factor = 1.08;
+  double fold_hinge_scatter_mm = 0.03;
+  double fold_relaxation_fraction = 0.08;
+  double fold_relaxation_s = 0.8;
+  int fold_marker_id_base = 10;
 };
 
 // Live marker tracking during runs, from [tracking]; needs a camera device.

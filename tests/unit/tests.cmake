@@ -21,3 +21,5 @@ metabench_test(test_fold_model LABEL unit SOURCES unit/test_fold_model.cpp LIBS 
 metabench_test(test_sim_fold_cli LABEL unit SOURCES unit/test_sim_fold_cli.cpp LIBS nlohmann_json::nlohmann_json)
 target_compile_definitions(test_sim_fold_cli PRIVATE METABENCH_CLI="$<TARGET_FILE:metabench>")
 add_dependencies(test_sim_fold_cli metabench)
+metabench_test(test_virtual_fold_row LABEL unit SOURCES unit/test_virtual_fold_row.cpp LIBS metabench_daemon)
+target_compile_definitions(test_virtual_fold_row PRIVATE METABENCH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
