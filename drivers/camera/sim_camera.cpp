@@ -17,6 +17,8 @@ SimCamera::SimCamera(std::string role, SimCameraConfig config, sim::World& world
     : Camera(std::move(role), "sim-camera"), config_(std::move(config)), world_(world) {
   auto dict = analysis::tracking::MarkerDictionary::byName(config_.dictionary);
   for (const auto& m : config_.markers) patterns_.push_back(dict.pattern(m.id));  // throws on a bad id
+  dictionary_size_ = dict.size();
+  pattern_of_ = [dict](int id) { return dict.pattern(id); };
   double a = config_.tilt_deg * kPi / 180;
   // World-to-camera rotation: a tilt about the plane's x axis.
   rotation_ = cv::Matx33d(1, 0, 0, 0, std::cos(a), -std::sin(a), 0, std::sin(a), std::cos(a));
@@ -78,18 +80,28 @@ Result<Frame> SimCamera::grab() {
       if (f.id >= 0) plane.push_back((f.corners_mm[0] + f.corners_mm[2]) * 0.5);
     }
   }
-  const double h = 0.5 * config_.marker_size_mm;
-  for (size_t k = 0; k < config_.markers.size(); ++k) {
-    const SimMarker& m = config_.markers[k];
-    cv::Point2d c(m.x_mm + (m.carried ? carriage : 0.0), m.y_mm);
+  auto place = [&](int id, const cv::Mat& cells, cv::Point2d c, double side_mm) {
+    const double h = 0.5 * side_mm;
     sim::PlanarPattern p;
-    p.id = m.id;
-    p.cells = patterns_[k];
+    p.id = id;
+    p.cells = cells;
     p.quiet_zone_cells = 1.0;
     const cv::Point2d off[4] = {{-h, -h}, {h, -h}, {h, h}, {-h, h}};
     for (int i = 0; i < 4; ++i) p.corners_px[i] = project(c + off[i]);
     scene.push_back(p);
     plane.push_back(c);
+  };
+  for (size_t k = 0; k < config_.markers.size(); ++k) {
+    const SimMarker& m = config_.markers[k];
+    place(m.id, patterns_[k], {m.x_mm + (m.carried ? carriage : 0.0), m.y_mm}, config_.marker_size_mm);
+  }
+  // The specimen as of the world's last force reading. An id the dictionary lacks cannot be printed: such a
+  // marker is left out (and so absent from the truth).
+  for (const auto& m : world_.specimenMarkers()) {
+    if (m.id < 0 || m.id >= dictionary_size_) continue;
+    auto it = specimen_patterns_.find(m.id);
+    if (it == specimen_patterns_.end()) it = specimen_patterns_.emplace(m.id, pattern_of_(m.id)).first;
+    place(m.id, it->second, {m.x_mm, m.y_mm + config_.specimen_y_mm}, config_.specimen_marker_size_mm);
   }
   sim::RenderOptions ro = config_.render;
   ro.seed = config_.render.seed * 1000003ull + static_cast<std::uint64_t>(index);
@@ -146,6 +158,8 @@ std::unique_ptr<Device> createSimCamera(const std::string& role, config::Section
   c.render.gain_y = options.number("illumination_gradient_y", 0, -1, 1);
   c.render.seed = static_cast<std::uint64_t>(options.integer("seed", 1, 0, 1ll << 62));
   c.drop_probability = options.number("drop_probability", 0, 0, 1);
+  c.specimen_y_mm = options.number("specimen_y_mm", c.specimen_y_mm, -1e4, 1e4);
+  c.specimen_marker_size_mm = options.number("specimen_marker_size_mm", c.specimen_marker_size_mm, 0.5, 500);
   try {
     return std::make_unique<SimCamera>(role, c, *ctx.world);
   } catch (const std::invalid_argument& e) {

@@ -4,11 +4,15 @@
 // ground truth of every frame (pixel convention: OpenCV's, centre of the top-left pixel at (0, 0)).
 //
 // Plane coordinates (mm): x along the stage axis, y across it; a marker's plane position is its offset plus
-// the carriage position (carried markers) or fixed. The camera sits `distance_mm` above the point (view_x_mm,
+// the carriage position (carried markers) or fixed. The markers of the mounted specimen
+// (sim::World::specimenMarkers) are drawn as well, at plane x = their stage-axis x and plane y = their y plus
+// specimen_y_mm, after (over) the configured ones. The camera sits `distance_mm` above the point (view_x_mm,
 // view_y_mm), tilted by tilt_deg about the x axis, and looks at it; image x follows plane x, image y plane y.
 #pragma once
 
 #include <array>
+#include <functional>
+#include <map>
 #include <memory>
 #include <mutex>
 #include <string>
@@ -38,14 +42,24 @@ struct SimCameraConfig {
   double view_x_mm = 0, view_y_mm = 0;
   sim::RenderOptions render;    // blur, noise, background, illumination, seed
   double drop_probability = 0;  // fault injection: a grab fails with kTimeout this often
+  // Where the specimen lies across the stage axis: its markers' y in its own frame plus this. The default
+  // keeps a fold row's markers clear of carried markers at y = 0 (marker_y_mm's default).
+  double specimen_y_mm = 20;
+  // Black square side of the specimen's markers. With its white margin (8/6 of the side for a 4x4 marker:
+  // 8 mm) it fits on a 15 mm fold cell and beside a folded neighbour (10.75 mm apart with the default
+  // geometry), not between two fully folded ones (6.5 mm); at the default view it is 21 px, which the
+  // tracker still finds.
+  double specimen_marker_size_mm = 6;
 };
 
 struct SimCameraTruth {
   long long index = 0;
   double t_s = 0;
   double carriage_mm = 0;
-  std::vector<sim::MarkerTruth> markers;  // pixel truth, same order as the config's markers in view
-  std::vector<cv::Point2d> plane_mm;      // plane position of each marker in `markers`
+  // Pixel truth of every marker drawn: fixed patterns with an id, the config's markers, then the specimen's
+  // (those whose id the dictionary has), in that order.
+  std::vector<sim::MarkerTruth> markers;
+  std::vector<cv::Point2d> plane_mm;  // plane position of each marker in `markers`
 };
 
 class SimCamera final : public Camera {
@@ -82,6 +96,10 @@ class SimCamera final : public Camera {
   SimCameraConfig config_;
   sim::World& world_;
   std::vector<cv::Mat> patterns_;
+  // The specimen's markers change with what is mounted: their patterns are looked up on first use.
+  std::function<cv::Mat(int)> pattern_of_;
+  int dictionary_size_ = 0;
+  std::map<int, cv::Mat> specimen_patterns_;
   cv::Matx33d rotation_;
   cv::Vec3d centre_;
   mutable std::mutex mutex_;

@@ -6,6 +6,8 @@
 #include <filesystem>
 #include <fstream>
 #include <functional>
+#include <map>
+#include <set>
 
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
@@ -19,6 +21,7 @@
 #include "drivers/linear_stage.h"
 #include "drivers/registry.h"
 #include "sim/camera/marker_sequence.h"
+#include "sim/fold/virtual_fold_row.h"
 #include "sim/world.h"
 #include "tests/fixtures/charuco_plane.h"
 
@@ -169,6 +172,13 @@ TEST(CameraRegistry, EntriesReadTheirOptionsAndRejectUnknownOnes) {
   EXPECT_EQ(s->driver(), "sim-camera");
   sopts->markUsed("driver");
   EXPECT_NO_THROW(sopts->finish());
+  auto specimen = config::Section::parse(
+      "driver = 'sim-camera'\nspecimen_y_mm = -30\nspecimen_marker_size_mm = 8\n", "b.toml");
+  auto sc = drivers::createDevice({"camera", "sim-camera", specimen}, ctx);
+  EXPECT_EQ(dynamic_cast<drivers::SimCamera&>(*sc).config().specimen_y_mm, -30);
+  EXPECT_EQ(dynamic_cast<drivers::SimCamera&>(*sc).config().specimen_marker_size_mm, 8);
+  auto tiny = config::Section::parse("driver = 'sim-camera'\nspecimen_marker_size_mm = 0.1\n", "b.toml");
+  EXPECT_THROW(drivers::createDevice({"camera", "sim-camera", tiny}, ctx), config::ConfigError);
   auto bad =
       config::Section::parse("driver = 'sim-camera'\nmarker_ids = [3, 4]\nmarker_x_mm = [1]\n", "b.toml");
   EXPECT_THROW(drivers::createDevice({"camera", "sim-camera", bad}, ctx), config::ConfigError);
@@ -268,6 +278,81 @@ TEST(SimCamera, MarkersOnTheStageAreTrackedInMillimetres) {
   EXPECT_LT(rms, 0.10);
   EXPECT_LT(worst, 0.25);
   EXPECT_LT(jitter, 0.02);
+}
+
+// A fold row mounted in the world, seen by a camera with the default view and the registry's default
+// carried markers: each cell's marker is drawn where the world puts it (plane x on the stage axis, y its
+// height across plus specimen_y_mm), inside the image and clear of the carried markers, found by the
+// tracker; once a cell has folded its marker stands higher than the unfolded cells'.
+TEST(SimCamera, AMountedFoldRowShowsAMarkerOnEachCellTop) {
+  sim::SimClock clock;
+  sim::World world(clock, {.frame_compliance_mm_per_n = 0, .seed = 3});
+  auto row = std::make_shared<sim::VirtualFoldRow>(
+      sim::kDefaultFoldMaterial, sim::ParamValues{},
+      sim::ParamLists{{sim::kHingeThicknessKey, {0.6, 0.8, 0.4, 1.0}}}, sim::FoldRowDeviation{}, 10);
+  const double contact_mm = 5;
+  world.setPosition(0);
+  world.mount(row, contact_mm);
+  drivers::SimCameraConfig cfg;
+  cfg.markers = {{0, -20, 0, true}, {1, 20, 0, true}};
+  drivers::SimCamera camera("camera", cfg, world);
+  camera.open();
+
+  const double width_mm = row->printedModel().params().at("cell_width_mm");
+  const double height_mm = row->printedModel().params().at("cell_height_mm");
+  // The specimen markers of one frame by id, checked against the world's and the projection.
+  auto look = [&] {
+    auto f = camera.grab();
+    EXPECT_TRUE(f.ok());
+    const auto truth = camera.lastTruth();
+    EXPECT_EQ(truth.markers.size(), truth.plane_mm.size());
+    std::map<int, cv::Point2d> plane;
+    const auto placed = world.specimenMarkers();
+    for (std::size_t k = 0; k < truth.markers.size(); ++k) {
+      const auto& m = truth.markers[k];
+      EXPECT_TRUE(m.inside_image) << m.id;
+      EXPECT_NEAR(m.visible_fraction, 1.0, 1e-9) << m.id;
+      if (m.id < 10) continue;
+      const auto& p = truth.plane_mm[k];
+      const auto& w = placed.at(static_cast<std::size_t>(m.id - 10));
+      EXPECT_DOUBLE_EQ(p.x, w.x_mm);
+      EXPECT_DOUBLE_EQ(p.y, w.y_mm + cfg.specimen_y_mm);
+      EXPECT_LT(cv::norm(m.centre_px - camera.project(p)), 1e-9);
+      plane[m.id] = p;
+    }
+    at::TrackerSettings ts;
+    ts.full_search_interval = 1;
+    at::MarkerTracker tracker(ts);
+    std::set<int> found;
+    for (const auto& o : tracker.process(f.value().image, 0, 0).markers) {
+      if (plane.count(o.id) == 0) continue;
+      EXPECT_LT(cv::norm(o.centre_px - camera.project(plane[o.id])), 0.5) << o.id;
+      found.insert(o.id);
+    }
+    EXPECT_EQ(found.size(), 4u);
+    return plane;
+  };
+
+  const auto rest = look();
+  ASSERT_EQ(rest.size(), 4u);
+  for (int i = 0; i < 4; ++i) {
+    EXPECT_NEAR(rest.at(10 + i).x, contact_mm + (i + 0.5) * width_mm, 1e-9);
+    EXPECT_NEAR(rest.at(10 + i).y, height_mm + cfg.specimen_y_mm, 1e-9);
+  }
+
+  const auto truth = row->truth();
+  const int first = static_cast<int>(truth.at("fold_1_cell"));
+  world.setPosition(contact_mm + truth.at("fold_1_position_mm") + 1.0);
+  world.forceAt(clock.now_s());
+  ASSERT_EQ(row->truth().at("folded_count"), 1);
+  const auto folded = look();
+  ASSERT_EQ(folded.size(), 4u);
+  for (int i = 0; i < 4; ++i) {
+    if (i == first) continue;
+    EXPECT_GT(folded.at(10 + first).y, folded.at(10 + i).y + 0.5) << i;
+    EXPECT_NEAR(folded.at(10 + i).y, rest.at(10 + i).y, 1e-9) << i;
+    EXPECT_GT(folded.at(10 + i).x, rest.at(10 + i).x) << "the stage pushed cell " << i << " in";
+  }
 }
 
 TEST(SimCamera, InjectedDropsAreTimeouts) {
