@@ -6,6 +6,8 @@
 
 #include <spdlog/spdlog.h>
 
+#include "sim/cells/cell_type.h"
+
 namespace metabench::daemon {
 
 namespace {
@@ -15,21 +17,15 @@ WorldSettings readWorld(config::Section& w) {
   s.seed = static_cast<std::uint64_t>(w.integer("seed", static_cast<std::int64_t>(s.seed), 0, INT64_MAX));
   s.frame_compliance_mm_per_n = w.number("frame_compliance_mm_per_n", s.frame_compliance_mm_per_n, 0, 1);
   s.contact_mm = w.number("contact_mm", s.contact_mm, -1000, 1000);
-  s.youngs_modulus_factor = w.number("youngs_modulus_factor", s.youngs_modulus_factor, 0.2, 5);
-  s.thickness_factor = w.number("thickness_factor", s.thickness_factor, 0.5, 2);
-  s.hysteresis = w.number("hysteresis", s.hysteresis, 0, 0.9);
-  s.damping_n_s_per_mm = w.number("damping_n_s_per_mm", s.damping_n_s_per_mm, 0, 10);
-  s.specimen_scatter_pct = w.number("specimen_scatter_pct", s.specimen_scatter_pct, 0, 10);
-  s.fatigue_life_cycles = w.number("fatigue_life_cycles", s.fatigue_life_cycles, 0, 1e12);
-  s.fatigue_exponent = w.number("fatigue_exponent", s.fatigue_exponent, 1, 20);
-  s.fatigue_stiffness_loss = w.number("fatigue_stiffness_loss", s.fatigue_stiffness_loss, 0, 0.95);
-  s.fatigue_set = w.number("fatigue_set", s.fatigue_set, 0, 1);
-  s.fatigue_scatter_pct = w.number("fatigue_scatter_pct", s.fatigue_scatter_pct, 0, 100);
-  s.fold_modulus_factor = w.number("fold_modulus_factor", s.fold_modulus_factor, 0.2, 5);
-  s.fold_hinge_scatter_mm = w.number("fold_hinge_scatter_mm", s.fold_hinge_scatter_mm, 0, 0.5);
-  s.fold_relaxation_fraction = w.number("fold_relaxation_fraction", s.fold_relaxation_fraction, 0, 0.9);
-  s.fold_relaxation_s = w.number("fold_relaxation_s", s.fold_relaxation_s, 0.001, 1e4);
-  s.fold_marker_id_base = static_cast<int>(w.integer("fold_marker_id_base", s.fold_marker_id_base, 0, 999));
+  for (const sim::CellType* type : sim::cellTypes()) {
+    for (const auto& spec : type->worldParams()) {
+      s.cells[spec.name] =
+          spec.integer ? static_cast<double>(w.integer(spec.name, static_cast<std::int64_t>(spec.fallback),
+                                                       static_cast<std::int64_t>(spec.min),
+                                                       static_cast<std::int64_t>(spec.max)))
+                       : w.number(spec.name, spec.fallback, spec.min, spec.max);
+    }
+  }
   return s;
 }
 

@@ -12,6 +12,7 @@
 #include "daemon/safety.h"
 #include "drivers/registry.h"
 #include "sim/clock.h"
+#include "sim/params.h"
 #include "sim/world.h"
 
 namespace metabench::daemon {
@@ -20,34 +21,12 @@ namespace metabench::daemon {
 struct WorldSettings {
   std::uint64_t seed = 42;
   double frame_compliance_mm_per_n = 0.002;
-  double contact_mm = 5.0;              // where the mounted specimen is touched along the stage axis
-  double youngs_modulus_factor = 1.15;  // as printed / nominal
-  double thickness_factor = 1.02;
-  double hysteresis = 0.17;            // loss factor of the virtual specimen
-  double damping_n_s_per_mm = 0.0005;  // viscous term
-  // Print-to-print scatter around the batch deviations above: each virtual specimen's stiffness and geometry
-  // factors get their own draw (seed, specimen id) with this relative standard deviation; 0 = every print
-  // of a design is identical.
-  double specimen_scatter_pct = 1.0;
-  // Fatigue of the virtual springs (law in sim/spring/README.md): cycles to crack at the reference amplitude
-  // (0 = no fatigue), the exponent of the amplitude law, the share of stiffness lost by the crack, the
-  // bistability-loss (set) coefficient, and each print's lognormal scatter of its life (drawn from seed and
-  // specimen id).
-  double fatigue_life_cycles = 20000;
-  double fatigue_exponent = 3;
-  double fatigue_stiffness_loss = 0.3;
-  double fatigue_set = 0.005;
-  double fatigue_scatter_pct = 20;
-  // Virtual fold rows (sim/fold/README.md, "The virtual row"): the printed modulus over the nominal; the
-  // standard deviation of each printed hinge's thickness error (mm; each cell its own draw from seed,
-  // specimen id and cell; a 0.4 mm nozzle prints thin walls to about ±0.02–0.05 mm, an assumption); the
-  // share of the force after each snap that relaxes (TPU) and its time constant; the id of the marker on
-  // cell 0's top (cell i: base + i), for the sim camera.
-  double fold_modulus_factor = 1.08;
-  double fold_hinge_scatter_mm = 0.03;
-  double fold_relaxation_fraction = 0.08;
-  double fold_relaxation_s = 0.8;
-  int fold_marker_id_base = 10;
+  double contact_mm = 5.0;  // where the mounted specimen is touched along the stage axis
+  // The keys of every cell type's virtual prints (sim::CellType::worldParams(): the springs' modulus,
+  // thickness, hysteresis, scatter and fatigue; the fold rows' modulus, hinge scatter, relaxation and marker
+  // ids), each set or at its default. Documented in README.md ("Configuration").
+  sim::ParamValues cells;
+  double cell(const std::string& key) const { return cells.at(key); }
 };
 
 // Live marker tracking during runs, from [tracking]; needs a camera device.

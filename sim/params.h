@@ -14,6 +14,7 @@ struct ParamSpec {
   double min;
   double max;
   std::string help;
+  bool integer = false;  // a whole number (e.g. a marker id)
 };
 
 using ParamValues = std::map<std::string, double>;

@@ -229,18 +229,12 @@ SpringPrediction finish(std::vector<CurvePoint> forward, std::vector<CurvePoint>
 SpringPrediction predictSpring(const sim::SpringModel& model, double travel_mm, int n_points) {
   if (n_points < 3) throw std::invalid_argument("predictSpring needs n_points >= 3");
   if (!(travel_mm > 0)) travel_mm = model.travelMm();
-  sim::SpringState state;
+  auto [push, back_path] = sim::springStroke(model, travel_mm, n_points);
   std::vector<CurvePoint> forward, back;
-  forward.reserve(n_points);
-  back.reserve(n_points);
-  for (int i = 0; i < n_points; ++i) {
-    const double d = travel_mm * i / (n_points - 1);
-    forward.push_back({d, model.forceN(d, state)});
-  }
-  for (int i = n_points - 1; i >= 0; --i) {
-    const double d = travel_mm * i / (n_points - 1);
-    back.push_back({d, model.forceN(d, state)});
-  }
+  forward.reserve(push.size());
+  back.reserve(back_path.size());
+  for (auto [d, f] : push) forward.push_back({d, f});
+  for (auto [d, f] : back_path) back.push_back({d, f});
   return finish(std::move(forward), std::move(back));
 }
 

@@ -1,29 +1,31 @@
 // The virtual print of a specimen.
 #include "daemon/methods/virtual_specimen.h"
 
+#include "sim/spring/spring_cell.h"
+
 namespace metabench::daemon {
 
-sim::SpringDeviation virtualSpringDeviation(const WorldSettings& w, std::int64_t specimen_id) {
-  sim::SpringDeviation d;
-  d.youngs_factor = w.youngs_modulus_factor;
-  d.thickness_factor = w.thickness_factor;
-  d.hysteresis_eta = w.hysteresis;
-  d.viscous_n_s_per_mm = w.damping_n_s_per_mm;
-  d.fatigue_life_cycles = w.fatigue_life_cycles;
-  d.fatigue_exponent = w.fatigue_exponent;
-  d.fatigue_stiffness_loss = w.fatigue_stiffness_loss;
-  d.fatigue_set = w.fatigue_set;
-  d = sim::scatterSpringDeviation(d, w.seed, specimen_id, w.specimen_scatter_pct);
-  return sim::scatterFatigueLife(d, w.seed, specimen_id, w.fatigue_scatter_pct);
+sim::ParamValues worldValues(const WorldSettings& w) {
+  return w.cells;
 }
 
-std::shared_ptr<sim::VirtualSpring> virtualSpring(const SpecimenInfo& specimen, const WorldSettings& w) {
+sim::SpringDeviation virtualSpringDeviation(const WorldSettings& w, std::int64_t specimen_id) {
+  return sim::springPrintDeviation(worldValues(w), w.seed, specimen_id);
+}
+
+std::shared_ptr<sim::SpecimenModel> virtualPrint(const SpecimenInfo& specimen, const WorldSettings& w) {
   try {
-    return std::make_shared<sim::VirtualSpring>(specimen.model.empty() ? "bit-cell" : specimen.model,
-                                                specimen.params, virtualSpringDeviation(w, specimen.id));
+    const sim::CellType& type = sim::cellType(specimen.cell_type);
+    return type.virtualSpecimen(specimen.cell(), worldValues(w), w.seed, specimen.id);
   } catch (const sim::ParamError& e) {
     throw MethodError(std::string("virtual specimen: ") + e.what());
   }
+}
+
+std::shared_ptr<sim::VirtualSpring> virtualSpring(const SpecimenInfo& specimen, const WorldSettings& w) {
+  auto spring = std::dynamic_pointer_cast<sim::VirtualSpring>(virtualPrint(specimen, w));
+  if (!spring) throw MethodError("virtual specimen: " + specimen.label + " is not a bistable spring");
+  return spring;
 }
 
 }  // namespace metabench::daemon

@@ -1,5 +1,5 @@
-// The virtual print of a specimen on the simulated bench: the batch's hidden deviations from [world], then
-// this print's own scatter. Shared by every method that mounts a spring.
+// The virtual print of a specimen on the simulated bench: its cell type's virtual specimen, with the batch's
+// hidden deviations from [world] and this print's own scatter. Shared by every method that mounts one.
 #pragma once
 
 #include <memory>
@@ -10,9 +10,13 @@
 
 namespace metabench::daemon {
 
-// The deviations of this specimen's print (deterministic: seed and specimen id).
+// The [world] values the cell types' virtual specimens read (CellType::worldParams()).
+sim::ParamValues worldValues(const WorldSettings& world);
+// The deviations of this spring print (deterministic: seed and specimen id).
 sim::SpringDeviation virtualSpringDeviation(const WorldSettings& world, std::int64_t specimen_id);
-// The virtual spring for `specimen`; throws MethodError for parameters the simulator refuses.
+// The virtual print of `specimen`, any cell type; throws MethodError for parameters the simulator refuses.
+std::shared_ptr<sim::SpecimenModel> virtualPrint(const SpecimenInfo& specimen, const WorldSettings& world);
+// The same for a bistable spring, as the spring it is; throws MethodError for another cell type.
 std::shared_ptr<sim::VirtualSpring> virtualSpring(const SpecimenInfo& specimen, const WorldSettings& world);
 
 }  // namespace metabench::daemon

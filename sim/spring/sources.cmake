@@ -4,4 +4,5 @@ target_sources(metabench_sim PRIVATE
   spring/curved_beam.cpp
   spring/bit_cell.cpp
   spring/virtual_spring.cpp
+  spring/spring_cell.cpp
 )

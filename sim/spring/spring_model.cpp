@@ -40,6 +40,22 @@ constexpr double kSweepAngles[] = {20, 30, 40};
 
 }  // namespace
 
+std::pair<SpringPath, SpringPath> springStroke(const SpringModel& model, double travel_mm, int n_points) {
+  SpringState state;
+  std::pair<SpringPath, SpringPath> out;
+  out.first.reserve(n_points);
+  out.second.reserve(n_points);
+  for (int i = 0; i < n_points; ++i) {
+    const double d = travel_mm * i / (n_points - 1);
+    out.first.emplace_back(d, model.forceN(d, state));
+  }
+  for (int i = n_points - 1; i >= 0; --i) {
+    const double d = travel_mm * i / (n_points - 1);
+    out.second.emplace_back(d, model.forceN(d, state));
+  }
+  return out;
+}
+
 std::vector<std::string> springModelNames() {
   return {"curved-beam", "bit-cell"};
 }

@@ -3,6 +3,7 @@
 
 #include <memory>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "sim/params.h"
@@ -33,6 +34,12 @@ std::vector<std::string> springModelNames();
 const std::vector<ParamSpec>& springParamSpecs(const std::string& model);
 // Throws ParamError for an unknown model or bad parameters.
 std::unique_ptr<SpringModel> makeSpringModel(const std::string& model, const ParamValues& params);
+
+// The model pushed 0 → travel_mm and returned travel_mm → 0 with n_points each way (d_mm, force_n), one
+// SpringState carried along the whole path so snaps happen where a stage would meet them. Precondition:
+// travel_mm > 0, n_points >= 2.
+using SpringPath = std::vector<std::pair<double, double>>;
+std::pair<SpringPath, SpringPath> springStroke(const SpringModel& model, double travel_mm, int n_points);
 
 // The model a `bistable_spring` specimen uses unless it names another one.
 inline constexpr const char* kDefaultSpringModel = "bit-cell";

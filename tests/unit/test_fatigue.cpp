@@ -324,11 +324,11 @@ TEST(Fatigue, LifeScatterIsPerPrintDeterministicAndLognormal) {
 TEST(Fatigue, WorldKeysAreReadRangeCheckedAndGiveEachPrintItsLife) {
   auto defaults = makeBench("");
   const auto& w = defaults->worldSettings();
-  EXPECT_EQ(w.fatigue_life_cycles, 20000);
-  EXPECT_EQ(w.fatigue_exponent, 3);
-  EXPECT_EQ(w.fatigue_stiffness_loss, 0.3);
-  EXPECT_EQ(w.fatigue_set, 0.005);
-  EXPECT_EQ(w.fatigue_scatter_pct, 20);
+  EXPECT_EQ(w.cell("fatigue_life_cycles"), 20000);
+  EXPECT_EQ(w.cell("fatigue_exponent"), 3);
+  EXPECT_EQ(w.cell("fatigue_stiffness_loss"), 0.3);
+  EXPECT_EQ(w.cell("fatigue_set"), 0.005);
+  EXPECT_EQ(w.cell("fatigue_scatter_pct"), 20);
 
   auto bench = makeBench(
       "fatigue_life_cycles = 5000\nfatigue_exponent = 4\nfatigue_stiffness_loss = 0.2\nfatigue_set = 0.01\n"
@@ -336,8 +336,8 @@ TEST(Fatigue, WorldKeysAreReadRangeCheckedAndGiveEachPrintItsLife) {
   const auto& s = bench->worldSettings();
   const auto d3 = daemon::virtualSpringDeviation(s, 3);
   sim::SpringDeviation batch;
-  batch.youngs_factor = s.youngs_modulus_factor;
-  batch.thickness_factor = s.thickness_factor;
+  batch.youngs_factor = s.cell("youngs_modulus_factor");
+  batch.thickness_factor = s.cell("thickness_factor");
   batch.fatigue_life_cycles = 5000;
   EXPECT_EQ(d3.fatigue_life_cycles, sim::scatterFatigueLife(batch, 42, 3, 10).fatigue_life_cycles);
   EXPECT_NE(d3.fatigue_life_cycles, daemon::virtualSpringDeviation(s, 4).fatigue_life_cycles);
@@ -346,9 +346,10 @@ TEST(Fatigue, WorldKeysAreReadRangeCheckedAndGiveEachPrintItsLife) {
   EXPECT_EQ(d3.fatigue_set, 0.01);
   // The stiffness scatter is the one it was before fatigue had a draw of its own.
   EXPECT_EQ(d3.youngs_factor,
-            sim::scatterSpringDeviation(batch, 42, 3, s.specimen_scatter_pct).youngs_factor);
+            sim::scatterSpringDeviation(batch, 42, 3, s.cell("specimen_scatter_pct")).youngs_factor);
   daemon::SpecimenInfo print;
   print.id = 3;
+  print.cell_type = "bistable_spring";
   print.model = "bit-cell";
   EXPECT_EQ(daemon::virtualSpring(print, s)->truth().at("fatigue_life_cycles"), d3.fatigue_life_cycles);
 

@@ -83,7 +83,7 @@ double relativeSpread(const std::vector<double>& v) {
 
 TEST(SpringMethod, PrintsOfOneDesignHaveDifferentChargeForcesOfTheExpectedSpread) {
   auto bench = makeBench("");  // specimen_scatter_pct not set: the documented default, 1 %
-  EXPECT_EQ(bench->worldSettings().specimen_scatter_pct, 1.0);
+  EXPECT_EQ(bench->worldSettings().cell("specimen_scatter_pct"), 1.0);
   std::vector<double> forces;
   for (std::int64_t id = 1; id <= 3; ++id) {
     auto p = spring().prepare(print(id), {}, *bench);

@@ -389,21 +389,21 @@ TEST(VirtualFoldRow, WorldKeysAreReadAndRangeChecked) {
   const auto defaults = makeBench("");
   const auto& w = defaults->worldSettings();
   const sim::FoldRowDeviation d;
-  EXPECT_EQ(w.fold_modulus_factor, d.modulus_factor);
-  EXPECT_EQ(w.fold_hinge_scatter_mm, d.hinge_scatter_mm);
-  EXPECT_EQ(w.fold_relaxation_fraction, d.relaxation_fraction);
-  EXPECT_EQ(w.fold_relaxation_s, d.relaxation_s);
-  EXPECT_EQ(w.fold_marker_id_base, 10);
+  EXPECT_EQ(w.cell("fold_modulus_factor"), d.modulus_factor);
+  EXPECT_EQ(w.cell("fold_hinge_scatter_mm"), d.hinge_scatter_mm);
+  EXPECT_EQ(w.cell("fold_relaxation_fraction"), d.relaxation_fraction);
+  EXPECT_EQ(w.cell("fold_relaxation_s"), d.relaxation_s);
+  EXPECT_EQ(w.cell("fold_marker_id_base"), 10);
 
   const auto set = makeBench(
       "fold_modulus_factor = 0.9\nfold_hinge_scatter_mm = 0.05\nfold_relaxation_fraction = 0.1\n"
       "fold_relaxation_s = 2\nfold_marker_id_base = 30");
   const auto& s = set->worldSettings();
-  EXPECT_EQ(s.fold_modulus_factor, 0.9);
-  EXPECT_EQ(s.fold_hinge_scatter_mm, 0.05);
-  EXPECT_EQ(s.fold_relaxation_fraction, 0.1);
-  EXPECT_EQ(s.fold_relaxation_s, 2);
-  EXPECT_EQ(s.fold_marker_id_base, 30);
+  EXPECT_EQ(s.cell("fold_modulus_factor"), 0.9);
+  EXPECT_EQ(s.cell("fold_hinge_scatter_mm"), 0.05);
+  EXPECT_EQ(s.cell("fold_relaxation_fraction"), 0.1);
+  EXPECT_EQ(s.cell("fold_relaxation_s"), 2);
+  EXPECT_EQ(s.cell("fold_marker_id_base"), 30);
 
   for (const char* bad :
        {"fold_modulus_factor = 0", "fold_modulus_factor = 9", "fold_hinge_scatter_mm = -0.01",
@@ -435,9 +435,9 @@ TEST(VirtualFoldRow, TheExampleBenchSetsTheFoldKeys) {
   daemon::Bench bench(config::parseBenchConfig(root), text.str(), config::TimeBase::kSimulated);
   const auto& w = bench.worldSettings();
   const auto defaults = makeBench("");
-  EXPECT_EQ(w.fold_modulus_factor, defaults->worldSettings().fold_modulus_factor);
-  EXPECT_EQ(w.fold_hinge_scatter_mm, defaults->worldSettings().fold_hinge_scatter_mm);
-  EXPECT_EQ(w.fold_relaxation_fraction, defaults->worldSettings().fold_relaxation_fraction);
-  EXPECT_EQ(w.fold_relaxation_s, defaults->worldSettings().fold_relaxation_s);
-  EXPECT_EQ(w.fold_marker_id_base, defaults->worldSettings().fold_marker_id_base);
+  EXPECT_EQ(w.cell("fold_modulus_factor"), defaults->worldSettings().cell("fold_modulus_factor"));
+  EXPECT_EQ(w.cell("fold_hinge_scatter_mm"), defaults->worldSettings().cell("fold_hinge_scatter_mm"));
+  EXPECT_EQ(w.cell("fold_relaxation_fraction"), defaults->worldSettings().cell("fold_relaxation_fraction"));
+  EXPECT_EQ(w.cell("fold_relaxation_s"), defaults->worldSettings().cell("fold_relaxation_s"));
+  EXPECT_EQ(w.cell("fold_marker_id_base"), defaults->worldSettings().cell("fold_marker_id_base"));
 }
