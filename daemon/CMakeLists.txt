@@ -5,6 +5,7 @@ add_library(metabench_daemon
   executor.cpp
   plan.cpp
   record_bus.cpp
+  recording_import.cpp
   request_body.cpp
   run_state.cpp
   safety.cpp
@@ -12,6 +13,7 @@ add_library(metabench_daemon
   specimen_import.cpp
   storage.cpp
   methods/durability_method.cpp
+  methods/fold_method.cpp
   methods/methods.cpp
   methods/spring_method.cpp
   methods/virtual_specimen.cpp
@@ -36,6 +38,7 @@ add_executable(metabench
   cli/cmd_track.cpp
   cli/cmd_device.cpp
   cli/cmd_motion.cpp
+  cli/cmd_import.cpp
 )
 target_link_libraries(metabench PRIVATE metabench_daemon CLI11::CLI11 PkgConfig::HTTPLIB)
 

@@ -8,6 +8,7 @@
 #include <sys/socket.h>
 
 #include <cctype>
+#include <cmath>
 #include <condition_variable>
 #include <cstdio>
 #include <deque>
@@ -312,6 +313,37 @@ struct ApiServer::Impl {
     post("/api/v1/runs", [this](const httplib::Request& req, httplib::Response& res) {
       sendJson(res, service.submitRun(parseBody(req, {"method", "specimen", "params"})), 201);
     });
+    // A recording made elsewhere (text/csv), stored as an imported run: ?specimen=N&method=M[&file=NAME]
+    // [&map_force_n=HEADER&map_position_mm=HEADER&map_t_s=HEADER][&rate_hz=R][&invert_force=1].
+    post(
+        "/api/v1/runs/import",
+        [this](const httplib::Request& req, httplib::Response& res) {
+          requireMediaType(req, {"text/csv"});
+          RecordingImport r;
+          r.specimen = queryInt(req, "specimen", 0, 1, INT64_MAX);
+          if (!req.has_param("specimen"))
+            throw ApiError(400, "bad-request", "query parameter 'specimen' is required");
+          if (!req.has_param("method"))
+            throw ApiError(400, "bad-request", "query parameter 'method' is required");
+          r.method = req.get_param_value("method");
+          if (req.has_param("file")) r.file = req.get_param_value("file");
+          if (req.has_param("map_force_n")) r.options.map.force_n = req.get_param_value("map_force_n");
+          if (req.has_param("map_position_mm"))
+            r.options.map.position_mm = req.get_param_value("map_position_mm");
+          if (req.has_param("map_t_s")) r.options.map.t_s = req.get_param_value("map_t_s");
+          if (req.has_param("rate_hz")) {
+            const std::string v = req.get_param_value("rate_hz");
+            char* end = nullptr;
+            r.options.rate_hz = std::strtod(v.c_str(), &end);
+            if (v.empty() || *end != '\0' || !(r.options.rate_hz > 0) || !std::isfinite(r.options.rate_hz))
+              throw ApiError(400, "bad-request", "query parameter 'rate_hz' must be a positive number");
+          }
+          r.options.invert_force =
+              req.has_param("invert_force") && req.get_param_value("invert_force") == "1";
+          r.text = req.body;
+          sendJson(res, service.importRecording(r), 201);
+        },
+        kMaxImportBytes);
     get(R"(/api/v1/runs/([^/]+))", [this](const httplib::Request& req, httplib::Response& res) {
       sendJson(res, service.getRun(pathId(req)));
     });

@@ -26,6 +26,7 @@ analysis::tracking::TrackerSettings trackerSettings(const TrackingSettings& t) {
 struct Capture::Impl {
   Bench& bench;
   RecordBus& bus;
+  RunObserver* observer = nullptr;
   std::int64_t run_id;
   double t0;
   analysis::tracking::MarkerTracker tracker;
@@ -55,8 +56,10 @@ struct Capture::Impl {
   }
 };
 
-Capture::Capture(Bench& bench, RecordBus& bus, std::int64_t run_id, double t0_s)
-    : impl_(std::make_unique<Impl>(bench, bus, run_id, t0_s)) {}
+Capture::Capture(Bench& bench, RecordBus& bus, std::int64_t run_id, double t0_s, RunObserver* observer)
+    : impl_(std::make_unique<Impl>(bench, bus, run_id, t0_s)) {
+  impl_->observer = observer;
+}
 
 Capture::~Capture() {
   stop();
@@ -132,7 +135,10 @@ void Capture::grabOne() {
     rows.push_back(r);
   }
   observations_ += static_cast<std::int64_t>(rows.size());
-  if (!rows.empty()) c.bus.publish(rows.data(), rows.size());
+  if (!rows.empty()) {
+    if (c.observer) c.observer->onTracks(rows.data(), rows.size());
+    c.bus.publish(rows.data(), rows.size());
+  }
 }
 
 }  // namespace metabench::daemon

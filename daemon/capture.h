@@ -14,14 +14,16 @@
 #include <thread>
 
 #include "daemon/bench.h"
+#include "daemon/observer.h"
 #include "daemon/record_bus.h"
 
 namespace metabench::daemon {
 
 class Capture {
  public:
-  // Throws std::runtime_error (bad dictionary, unreadable calibration) before the run starts.
-  Capture(Bench& bench, RecordBus& bus, std::int64_t run_id, double t0_s);
+  // Throws std::runtime_error (bad dictionary, unreadable calibration) before the run starts. `observer`
+  // (may be null) sees every published observation too.
+  Capture(Bench& bench, RecordBus& bus, std::int64_t run_id, double t0_s, RunObserver* observer = nullptr);
   ~Capture();
   void start();
   // Simulated time only: grab and track if a frame is due. Sampler thread.

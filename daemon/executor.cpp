@@ -46,6 +46,7 @@ struct Executor::Loop {
   double last_publish = 0;
   Capture* capture = nullptr;  // live tracking; pumped here in simulated time
   RunObserver* observer = nullptr;
+  std::vector<EventRecord> observer_events;
   const ResumePoint* resume = nullptr;
   // Cycling: the cycle the samples belong to (-1 outside), whether its raw samples are stored, the turning
   // point found by the first cycle, and the ring of the latest cycles that are not stored (yet).
@@ -132,7 +133,15 @@ struct Executor::Loop {
                                              : 0.0;
       s.phase = step.phase;
       s.cycle = cycle;
-      if (observer) observer->onSample(s);
+      if (observer) {
+        observer->onSample(s);
+        observer->takeEvents(observer_events);
+        for (auto& e : observer_events) {
+          e.run_id = run_id;
+          bus.publish(std::move(e));
+        }
+        observer_events.clear();
+      }
       if (keep_raw) {
         s.seq = seq++;
         chunk.push_back(s);
@@ -176,6 +185,12 @@ struct Executor::Loop {
     for (;;) {
       if (!tick(step, force, status)) return false;
       if (live && distance > 0) live->setStep(current_step, std::abs(status.position_mm - from) / distance);
+      if (step.observer_ends && observer && observer->endStep()) {
+        bench.stage().stop();
+        event("stop-condition", step.label + ": ended by the method at stage position " +
+                                    fmt(status.position_mm) + " mm, " + fmt(force) + " N");
+        return settle(step);
+      }
       if (step.kind == StepKind::kMoveUntil) {
         armed = armed || force < *step.arm_below_n;
         if (armed && force >= step.until_force_n) {
@@ -422,7 +437,7 @@ ExecutionResult Executor::execute(std::int64_t run_id, const Plan& plan, const s
   if (run_id != 0 && bench_.tracking().enabled && bench_.camera() &&
       bench_.camera()->state() == drivers::DeviceState::kReady) {
     try {
-      capture = std::make_unique<Capture>(bench_, bus_, run_id, loop.t0);
+      capture = std::make_unique<Capture>(bench_, bus_, run_id, loop.t0, observer);
       if (!bench_.simulatedTime()) capture->start();
       loop.capture = capture.get();
     } catch (const std::exception& e) {

@@ -40,6 +40,16 @@ class RunObserver {
   virtual void restore(const nlohmann::json& state) = 0;
   // The measured results at the end of the run, from what was observed (the run is never re-read).
   virtual std::vector<ResultRow> results() const = 0;
+
+  // Events seen since the last call (a fold), moved into `out` with their run-clock times; the executor
+  // publishes them after every sample. The default sees none.
+  virtual void takeEvents(std::vector<EventRecord>& out) {}
+  // Whether a step marked Step::observer_ends may end now (the fold test: every cell folded and the force
+  // past its stop force). Sampler thread, after onSample().
+  virtual bool endStep() const { return false; }
+  // Marker observations of live tracking, as published. In real time this is the capture thread: an
+  // observer that keeps them locks.
+  virtual void onTracks(const TrackRecord* rows, std::size_t n) {}
 };
 
 }  // namespace metabench::daemon

@@ -26,6 +26,7 @@ nlohmann::json Step::toJson() const {
     j["target_mm"] = target_mm;
     j["relative_to_contact"] = relative_to_contact;
     j["speed_mm_s"] = speed_mm_s;
+    if (observer_ends) j["observer_ends"] = true;
   }
   if (kind == StepKind::kMoveUntil) {
     j["until_force_n"] = until_force_n;

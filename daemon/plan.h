@@ -42,6 +42,9 @@ struct Step {
   // contact) becomes the run's turning point; once a turning point is known (later cycles, or a resumed run)
   // the step is a plain move to it.
   bool sets_turn = false;
+  // kMove, kMoveUntil: the run's observer may end the step early (RunObserver::endStep()): the stage stops
+  // where it is and the plan goes on.
+  bool observer_ends = false;
   // kCycle only: the steps of one cycle and the last cycle number (the first is 0, or where a resumed run
   // continues).
   std::vector<Step> body;

@@ -12,9 +12,9 @@ CREATE TABLE IF NOT EXISTS meta (
 CREATE TABLE IF NOT EXISTS specimens (
   id          INTEGER PRIMARY KEY,
   label       TEXT NOT NULL UNIQUE,
-  cell_type   TEXT NOT NULL,                -- bistable_spring, fold_cell, mechanism
+  cell_type   TEXT NOT NULL,                -- bistable_spring, fold_row (sim/cells registry)
   model       TEXT NOT NULL,                -- simulator model, e.g. bit-cell, curved-beam
-  params      TEXT NOT NULL,                -- JSON object of nominal geometry/material parameters (units in keys)
+  params      TEXT NOT NULL,                -- JSON object of nominal parameters (units in keys); lists as arrays
   material    TEXT NOT NULL DEFAULT '',
   printer     TEXT NOT NULL DEFAULT '',
   batch       TEXT NOT NULL DEFAULT '',
@@ -128,11 +128,18 @@ ALTER TABLE runs ADD COLUMN checkpoint TEXT;    -- JSON: the executor's state at
 ALTER TABLE samples ADD COLUMN discarded INTEGER NOT NULL DEFAULT 0;  -- 1: of a cycle a resume discarded
 )SQL";
 
+// Version 4: runs of recordings made elsewhere (metabench import): where a run's data came from and, for an
+// import, the file and how its columns were read.
+inline constexpr const char* kMigrationV4 = R"SQL(
+ALTER TABLE runs ADD COLUMN source TEXT NOT NULL DEFAULT 'bench';  -- bench (run here) or imported
+ALTER TABLE runs ADD COLUMN source_file TEXT;  -- imported: JSON {file, columns, units, rows, separator, ...}
+)SQL";
+
 struct Migration {
   int to_version;
   const char* sql;
 };
 // Applied in order to a database whose schema_version is below `to_version`.
-inline constexpr Migration kMigrations[] = {{2, kMigrationV2}, {3, kMigrationV3}};
+inline constexpr Migration kMigrations[] = {{2, kMigrationV2}, {3, kMigrationV3}, {4, kMigrationV4}};
 
 }  // namespace metabench::daemon

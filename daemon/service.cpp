@@ -3,6 +3,7 @@
 
 #include <sqlite3.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <ctime>
@@ -18,8 +19,6 @@
 
 namespace metabench::daemon {
 
-namespace {
-
 std::string nowIso() {
   auto now = std::chrono::system_clock::now();
   auto ms = std::chrono::duration_cast<std::chrono::milliseconds>(now.time_since_epoch()).count() % 1000;
@@ -32,6 +31,8 @@ std::string nowIso() {
   std::snprintf(out, sizeof out, "%s.%03dZ", buf, static_cast<int>(ms));
   return out;
 }
+
+namespace {
 
 const char* kSpecimenColumns =
     "id, label, cell_type, model, params, material, printer, batch, notes, created_at";
@@ -49,6 +50,8 @@ nlohmann::json specimenRow(Statement& q) {
           {"created_at", q.text(9)}};
 }
 
+}  // namespace
+
 void insertResults(sqlite3* db, std::int64_t run_id, const std::vector<ResultRow>& rows) {
   Statement ins(db, "INSERT OR REPLACE INTO results(run_id, name, source, value, unit) VALUES(?,?,?,?,?)");
   for (const auto& r : rows) {
@@ -63,7 +66,7 @@ void insertResults(sqlite3* db, std::int64_t run_id, const std::vector<ResultRow
   }
 }
 
-}  // namespace
+namespace {}  // namespace
 
 nlohmann::json Service::request(std::function<nlohmann::json(sqlite3*)> work) {
   try {
@@ -421,7 +424,14 @@ nlohmann::json Service::methodsInfo() const {
       params.push_back(
           {{"name", p.name}, {"default", p.fallback}, {"min", p.min}, {"max", p.max}, {"help", p.help}});
     }
-    out.push_back({{"name", m->name()}, {"summary", m->summary()}, {"params", params}});
+    // The cell types it tests (from the registry).
+    nlohmann::json types = nlohmann::json::array();
+    for (const sim::CellType* t : sim::cellTypes()) {
+      auto applies = t->methods();
+      if (std::find(applies.begin(), applies.end(), m->name()) != applies.end()) types.push_back(t->name());
+    }
+    out.push_back(
+        {{"name", m->name()}, {"summary", m->summary()}, {"params", params}, {"cell_types", types}});
   }
   return out;
 }
@@ -471,7 +481,9 @@ nlohmann::json insertSpecimens(sqlite3* db, const std::vector<SpecimenFields>& r
       std::snprintf(buf, sizeof buf, "S-%04lld", static_cast<long long>(id));
       label = buf;
     }
-    ins.bind(1, id).bind(2, label).bind(3, s.type).bind(4, s.model).bind(5, nlohmann::json(s.params).dump());
+    nlohmann::json params(s.params);
+    for (const auto& [key, values] : s.lists) params[key] = values;
+    ins.bind(1, id).bind(2, label).bind(3, s.type).bind(4, s.model).bind(5, params.dump());
     ins.bind(6, s.material).bind(7, s.printer).bind(8, s.batch).bind(9, s.notes).bind(10, created);
     try {
       ins.step();
@@ -547,8 +559,27 @@ SpecimenInfo Service::loadSpecimen(std::int64_t id) {
   s.cell_type = j["type"];
   s.model = j["model"];
   s.material = j["material"];
-  for (const auto& [k, v] : j["params"].items()) s.params[k] = v.get<double>();
+  for (const auto& [k, v] : j["params"].items()) {
+    if (v.is_array()) {
+      s.lists[k] = v.get<std::vector<double>>();
+    } else {
+      s.params[k] = v.get<double>();
+    }
+  }
   return s;
+}
+
+void checkMethodApplies(const std::string& method_name, const SpecimenInfo& specimen) {
+  if (const sim::CellType* type = sim::findCellType(specimen.cell_type)) {
+    auto applies = type->methods();
+    if (std::find(applies.begin(), applies.end(), method_name) == applies.end()) {
+      std::string names;
+      for (const auto& m : applies) names += (names.empty() ? "" : ", ") + m;
+      throw ApiError(422, "refused",
+                     "method '" + method_name + "' does not test a " + specimen.cell_type + " specimen (" +
+                         specimen.label + "); its methods: " + names);
+    }
+  }
 }
 
 nlohmann::json Service::submitRun(const nlohmann::json& body) {
@@ -561,6 +592,7 @@ nlohmann::json Service::submitRun(const nlohmann::json& body) {
     throw ApiError(422, "unknown-method", "unknown method '" + method_name + "' (known: " + names + ")");
   }
   SpecimenInfo specimen = loadSpecimen(req.specimen);
+  checkMethodApplies(method_name, specimen);
   if (bench_->safety().estopped()) {
     throw ApiError(409, "estop-latched",
                    "the emergency stop is latched (" + bench_->safety().estopReason() +
@@ -814,7 +846,7 @@ nlohmann::json Service::runRecord(std::int64_t id) {
     Statement q(
         db,
         "SELECT id, specimen_id, method, method_params, state, error, created_at, started_at, ended_at, "
-        "sample_count, plan, stop_reason FROM runs WHERE id=?");
+        "sample_count, plan, stop_reason, source, source_file FROM runs WHERE id=?");
     q.bind(1, id);
     if (!q.step()) return nlohmann::json();
     nlohmann::json run{{"id", q.integer(0)},
@@ -827,7 +859,9 @@ nlohmann::json Service::runRecord(std::int64_t id) {
                        {"started_at", q.isNull(7) ? nlohmann::json() : nlohmann::json(q.text(7))},
                        {"ended_at", q.isNull(8) ? nlohmann::json() : nlohmann::json(q.text(8))},
                        {"sample_count", q.integer(9)},
-                       {"stop_reason", q.isNull(11) ? nlohmann::json() : nlohmann::json(q.text(11))}};
+                       {"stop_reason", q.isNull(11) ? nlohmann::json() : nlohmann::json(q.text(11))},
+                       {"source", q.text(12)}};
+    if (!q.isNull(13)) run["source_file"] = nlohmann::json::parse(q.text(13), nullptr, false);
     // A cycling run: its progress, and whether it can be resumed.
     nlohmann::json plan = nlohmann::json::parse(q.text(10), nullptr, false);
     if (plan.is_object() && plan.contains("steps") && plan["steps"].is_array()) {
@@ -1334,7 +1368,11 @@ nlohmann::json Service::reportData(std::int64_t id) {
     q.bind(1, id);
     return q.step() ? nlohmann::json::parse(q.text(0)) : nlohmann::json();
   });
-  return {{"run", run}, {"specimen", specimen}, {"samples", samples["samples"]}, {"prediction", prediction}};
+  return {{"kind", run["method"] == "fold" ? "fold" : "spring"},
+          {"run", run},
+          {"specimen", specimen},
+          {"samples", samples["samples"]},
+          {"prediction", prediction}};
 }
 
 }  // namespace metabench::daemon

@@ -18,6 +18,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "analysis/recording/recording_csv.h"
 #include "daemon/bench.h"
 #include "daemon/executor.h"
 #include "daemon/methods/method.h"
@@ -43,6 +44,24 @@ class StorageSubscriber final : public RecordSubscriber {
  private:
   Storage& storage_;
 };
+
+// A recording made elsewhere, to store as an imported run (POST /runs/import, `metabench import`).
+struct RecordingImport {
+  std::int64_t specimen = 0;
+  std::string method;
+  std::string file = "recording.csv";  // names the source in messages and in the run
+  std::string text;                    // the CSV text
+  analysis::RecordingOptions options;  // column mapping, sample rate, force sign
+};
+
+// Shared by the service's sources.
+std::string nowIso();  // UTC, ISO 8601 with milliseconds
+void insertResults(sqlite3* db, std::int64_t run_id, const std::vector<ResultRow>& rows);
+// ApiError 422 when `method_name` does not test the specimen's cell type (CellType::methods()).
+void checkMethodApplies(const std::string& method_name, const SpecimenInfo& specimen);
+// The samples of a recording as a run's: contact at the first sample reaching 2 % of the peak force
+// (compression measured from the sample before it), push to the deepest point, return after it.
+RunSamples recordingSamples(const analysis::Recording& recording);
 
 class Service {
  public:
@@ -75,6 +94,10 @@ class Service {
   // it re-approaches, re-tares and goes on at the cycle after its last completed one. ApiError 409
   // (not-resumable, estop, not-ready) when it cannot.
   nlohmann::json resumeRun(std::int64_t id);
+  // Parses, analyses and stores a recording as a completed run with source `imported`, in one transaction:
+  // ApiError 404 (no specimen), 422 (unknown method, a method that does not apply or cannot analyse
+  // recordings, a bad file: the message names the line and column). Returns the run.
+  nlohmann::json importRecording(const RecordingImport& request);
   // Per-cycle summaries with cycle > after, in order: {"run", "columns", "rows"}.
   nlohmann::json runCycles(std::int64_t id, std::int64_t after, int limit);
   // Samples from storage: [[seq, t_s, position_mm, force_n, deflection_mm, phase], ...] with seq > after.

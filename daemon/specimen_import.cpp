@@ -8,7 +8,7 @@
 #include <unordered_map>
 
 #include "daemon/request_body.h"
-#include "sim/spring/spring_model.h"
+#include "sim/cells/cell_type.h"
 
 namespace metabench::daemon {
 
@@ -27,15 +27,21 @@ std::string* textField(SpecimenFields& s, std::string_view key) {
   return nullptr;
 }
 
-// Cell type, model and parameters: resolves `given` into s.params. Throws ApiError 422.
-void checkModel(SpecimenFields& s, const sim::ParamValues& given) {
-  if (s.type != "bistable_spring") {
+// Cell type, model and parameters through the cell-type registry: resolves `given` (and the list
+// parameters) into s.params / s.lists. Throws ApiError 422.
+void checkModel(SpecimenFields& s, const sim::ParamValues& given, const sim::ParamLists& lists = {}) {
+  const sim::CellType* type = sim::findCellType(s.type);
+  if (!type) {
     throw ApiError(422, "unsupported",
-                   "cell type '" + s.type + "' is not supported (supported: bistable_spring)");
+                   "cell type '" + s.type + "' is not supported (supported: " + sim::cellTypeNames() + ")");
   }
   try {
-    s.params = sim::resolveParams(sim::springParamSpecs(s.model), given);
-    sim::makeSpringModel(s.model, s.params);  // validates combinations the ranges cannot
+    sim::CellSpec spec{s.type, s.model, s.material, given, lists};
+    spec = type->resolve(std::move(spec));
+    s.model = spec.model;
+    if (!type->materials().empty()) s.material = spec.material;
+    s.params = std::move(spec.params);
+    s.lists = std::move(spec.lists);
   } catch (const sim::ParamError& e) {
     throw ApiError(422, "bad-parameter", e.what());
   }
@@ -154,6 +160,24 @@ bool parseNumber(std::string_view s, double& out) {
   return ec == std::errc() && end == s.data() + s.size() && std::isfinite(out);
 }
 
+// "0.6,0.8,0.4" (or separated by semicolons or spaces): at least two numbers, each parsed as parseNumber.
+bool parseNumberList(std::string_view s, std::vector<double>& out) {
+  out.clear();
+  std::size_t start = 0;
+  while (start <= s.size()) {
+    std::size_t end = s.find_first_of(",; ", start);
+    if (end == std::string_view::npos) end = s.size();
+    std::string_view item = s.substr(start, end - start);
+    if (!trim(item).empty()) {
+      double v;
+      if (!parseNumber(item, v)) return false;
+      out.push_back(v);
+    }
+    start = end + 1;
+  }
+  return out.size() >= 2;
+}
+
 // Collects problems and throws them as one ApiError.
 class Problems {
  public:
@@ -204,6 +228,7 @@ SpecimenFields checkSpecimen(const nlohmann::json& body) {
   if (!body.is_object()) throw ApiError(400, "bad-request", "expected a JSON object");
   SpecimenFields s;
   sim::ParamValues given;
+  sim::ParamLists lists;
   for (const auto& [key, value] : body.items()) {
     if (std::string* field = textField(s, key)) {
       if (!value.is_string()) throw ApiError(400, "bad-request", "'" + key + "' must be a string");
@@ -215,8 +240,15 @@ SpecimenFields checkSpecimen(const nlohmann::json& body) {
           given[k] = v.get<bool>() ? 1.0 : 0.0;
         } else if (v.is_number()) {
           given[k] = v.get<double>();
+        } else if (v.is_array()) {
+          auto& list = lists[k];
+          for (const auto& item : v) {
+            if (!item.is_number())
+              throw ApiError(400, "bad-request", "parameter '" + k + "' must be a list of numbers");
+            list.push_back(item.get<double>());
+          }
         } else {
-          throw ApiError(400, "bad-request", "parameter '" + k + "' must be a number");
+          throw ApiError(400, "bad-request", "parameter '" + k + "' must be a number or a list of numbers");
         }
       }
     } else {
@@ -226,8 +258,7 @@ SpecimenFields checkSpecimen(const nlohmann::json& body) {
     }
   }
   if (s.type.empty()) s.type = "bistable_spring";
-  if (s.model.empty()) s.model = sim::kDefaultSpringModel;
-  checkModel(s, given);
+  checkModel(s, given, lists);
   return s;
 }
 
@@ -270,6 +301,7 @@ std::vector<SpecimenFields> parseSpecimenCsv(std::string_view text, const std::s
   std::vector<SpecimenFields> rows;
   Record r;
   sim::ParamValues given;
+  sim::ParamLists lists;
   while (reader.next(r)) {
     if (blank(r)) continue;
     std::string where = file + ":" + std::to_string(r.line) + ": ";
@@ -281,6 +313,7 @@ std::vector<SpecimenFields> parseSpecimenCsv(std::string_view text, const std::s
     SpecimenFields s;
     s.line = r.line;
     given.clear();
+    lists.clear();
     bool ok = true;
     for (std::size_t i = 0; i < columns.size(); ++i) {
       std::string& cell = r.cells[i];
@@ -291,16 +324,22 @@ std::vector<SpecimenFields> parseSpecimenCsv(std::string_view text, const std::s
       }
       if (trim(cell).empty()) continue;
       double v;
-      if (!parseNumber(cell, v)) {
-        problems.add(where + "column '" + columns[i] + "': '" + cell + "' is not a number");
-        ok = false;
+      if (parseNumber(cell, v)) {
+        given[columns[i]] = v;
         continue;
       }
-      given[columns[i]] = v;
+      // A list parameter: numbers separated by commas (in a quoted cell), semicolons or spaces.
+      std::vector<double> list;
+      if (parseNumberList(cell, list)) {
+        lists[columns[i]] = std::move(list);
+        continue;
+      }
+      problems.add(where + "column '" + columns[i] + "': '" + cell + "' is not a number");
+      ok = false;
     }
     if (!ok) continue;
     try {
-      checkModel(s, given);
+      checkModel(s, given, lists);
     } catch (const ApiError& e) {
       problems.add(where + e.what());
       continue;

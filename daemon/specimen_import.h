@@ -20,9 +20,10 @@ namespace metabench::daemon {
 struct SpecimenFields {
   std::string label;
   std::string type = "bistable_spring";
-  std::string model = "bit-cell";
+  std::string model;  // empty: the cell type's default
   std::string material, printer, batch, notes;
   sim::ParamValues params;  // resolved: defaults overlaid with the given values
+  sim::ParamLists lists;    // list parameters (a fold row's hinge per cell), stored as JSON arrays in params
   int line = 0;             // CSV line (or JSON row index + 1) it came from, for messages
 };
 

@@ -13,6 +13,7 @@
 #include "daemon/bench.h"
 #include "daemon/observer.h"
 #include "daemon/plan.h"
+#include "sim/cells/cell_type.h"
 #include "sim/params.h"
 
 struct sqlite3;
@@ -31,7 +32,10 @@ struct SpecimenInfo {
   std::string cell_type;
   std::string model;
   sim::ParamValues params;
+  sim::ParamLists lists;  // list parameters (a fold row's hinge thickness per cell)
   std::string material;
+  // As the simulator sees it.
+  sim::CellSpec cell() const { return {cell_type, model, material, params, lists}; }
 };
 
 struct Prepared {
@@ -48,6 +52,17 @@ struct Prepared {
 struct RunSamples {
   std::vector<double> deflection_mm, force_n, position_mm;
   std::vector<int> phase;
+  std::vector<double> t_s;  // filled for recordings (analyseRecording)
+};
+
+// A recording made elsewhere, analysed as a run of this method: the parameters it was analysed with, the
+// prediction for the specimen over the recorded stroke, and the measured results and events.
+struct RecordingAnalysis {
+  nlohmann::json params = nlohmann::json::object();
+  std::vector<ResultRow> predicted;
+  nlohmann::json predicted_curve;
+  std::vector<ResultRow> measured;
+  std::vector<EventRecord> events;  // run_id left 0
 };
 
 class Method {
@@ -80,6 +95,12 @@ class Method {
   }
   // Whether an interrupted run of this method can be resumed (it cycles and checkpoints).
   virtual bool resumable() const { return false; }
+  // Analyses a recording made on another instrument exactly as a live run's samples (deflection from contact,
+  // phase push/return split at the deepest point). Throws MethodError when the method cannot (the default)
+  // or the recording does not hold what it needs.
+  virtual RecordingAnalysis analyseRecording(const SpecimenInfo& specimen, const RunSamples& samples) const {
+    throw MethodError("the " + name() + " method cannot analyse recordings made elsewhere");
+  }
 };
 
 // The method table.

@@ -1,5 +1,6 @@
 // The method table: one line per test method.
 #include "daemon/methods/durability_method.h"
+#include "daemon/methods/fold_method.h"
 #include "daemon/methods/method.h"
 #include "daemon/methods/spring_method.h"
 
@@ -10,6 +11,7 @@ const std::vector<std::unique_ptr<Method>>& methods() {
     std::vector<std::unique_ptr<Method>> t;
     t.push_back(std::make_unique<SpringMethod>());
     t.push_back(std::make_unique<DurabilityMethod>());
+    t.push_back(std::make_unique<FoldMethod>());
     return t;
   }();
   return table;

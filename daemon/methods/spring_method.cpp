@@ -7,6 +7,7 @@
 
 #include "analysis/spring/spring_features.h"
 #include "daemon/methods/virtual_specimen.h"
+#include "sim/spring/spring_cell.h"
 
 namespace metabench::daemon {
 
@@ -100,12 +101,12 @@ const std::vector<sim::ParamSpec>& springStrokeParams() {
 }
 
 std::unique_ptr<sim::SpringModel> specimenSpringModel(const SpecimenInfo& specimen) {
-  if (specimen.cell_type != "bistable_spring") {
-    throw MethodError("the spring method needs a bistable_spring specimen; " + specimen.label + " is a " +
+  if (specimen.cell_type != sim::BistableSpringType().name()) {
+    throw MethodError("this method needs a bistable_spring specimen; " + specimen.label + " is a " +
                       specimen.cell_type);
   }
   try {
-    return sim::makeSpringModel(specimen.model.empty() ? "bit-cell" : specimen.model, specimen.params);
+    return sim::springModelOf(specimen.cell());
   } catch (const sim::ParamError& e) {
     throw MethodError(std::string("specimen parameters: ") + e.what());
   }
@@ -285,6 +286,26 @@ std::vector<ResultRow> SpringMethod::analyse(const SpecimenInfo&, const Prepared
                              std::to_string(back.size()) + " return)");
   }
   return springRows(analysis::springQuantities(forward, back), "measured");
+}
+
+RecordingAnalysis SpringMethod::analyseRecording(const SpecimenInfo& specimen,
+                                                 const RunSamples& samples) const {
+  auto model = specimenSpringModel(specimen);
+  double deepest = 0;
+  for (double d : samples.deflection_mm) deepest = std::max(deepest, d);
+  if (!(deepest > 0)) throw MethodError("the recording never deflects the specimen past its contact");
+  // The prediction along the recorded stroke: to its deepest point and back.
+  const auto predicted = analysis::predictSpring(*model, deepest, 800);
+  RecordingAnalysis out;
+  out.params = {{"travel_mm", deepest}};
+  out.predicted = springRows(predicted.quantities, "predicted");
+  out.predicted_curve = predictionJson(predicted);
+  try {
+    out.measured = analyse(specimen, Prepared{}, samples);
+  } catch (const std::runtime_error& e) {
+    throw MethodError(e.what());
+  }
+  return out;
 }
 
 }  // namespace metabench::daemon

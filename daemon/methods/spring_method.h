@@ -20,6 +20,7 @@ class SpringMethod final : public Method {
              const ResumePoint* resume) const override;
   std::vector<ResultRow> analyse(const SpecimenInfo& specimen, const Prepared& prepared,
                                  const RunSamples& samples) const override;
+  RecordingAnalysis analyseRecording(const SpecimenInfo& specimen, const RunSamples& samples) const override;
 };
 
 // The spring model of a specimen (bit-cell unless the specimen names another). Throws MethodError.

@@ -11,6 +11,8 @@ metabench_test(test_input_checks LABEL unit SOURCES unit/test_input_checks.cpp L
 metabench_test(test_fatigue LABEL unit SOURCES unit/test_fatigue.cpp LIBS metabench_daemon)
 metabench_test(test_durability LABEL unit SOURCES unit/test_durability.cpp LIBS metabench_daemon)
 metabench_test(test_durability_service LABEL unit SOURCES unit/test_durability_service.cpp LIBS metabench_daemon)
+metabench_test(test_fold_method LABEL unit SOURCES unit/test_fold_method.cpp LIBS metabench_daemon)
+metabench_test(test_recording_import LABEL unit SOURCES unit/test_recording_import.cpp LIBS metabench_daemon)
 metabench_test(test_durability_report LABEL unit SOURCES unit/test_durability_report.cpp
   LIBS metabench_analysis opencv_core opencv_imgcodecs)
 metabench_test(test_durability_cli LABEL unit SOURCES unit/test_durability_cli.cpp
@@ -18,6 +20,7 @@ metabench_test(test_durability_cli LABEL unit SOURCES unit/test_durability_cli.c
 target_compile_definitions(test_durability_cli PRIVATE METABENCH_CLI="$<TARGET_FILE:metabench>")
 add_dependencies(test_durability_cli metabench)
 metabench_test(test_fold_model LABEL unit SOURCES unit/test_fold_model.cpp LIBS metabench_sim)
+metabench_test(test_cell_types LABEL unit SOURCES unit/test_cell_types.cpp LIBS metabench_sim)
 metabench_test(test_recording_csv LABEL unit SOURCES unit/test_recording_csv.cpp LIBS metabench_analysis)
 metabench_test(test_fold_detector LABEL unit SOURCES unit/test_fold_detector.cpp LIBS metabench_analysis)
 metabench_test(test_sim_fold_cli LABEL unit SOURCES unit/test_sim_fold_cli.cpp LIBS nlohmann_json::nlohmann_json)
