@@ -4,6 +4,7 @@ target_sources(metabench_analysis PRIVATE
   report/plot.cpp
   report/durability_report.cpp
   report/fold_report.cpp
+  report/fold_batch.cpp
   report/spring_report.cpp
   report/sweep_report.cpp
 )

@@ -1,6 +1,8 @@
 // HTTP client of the daemon API.
 #include "daemon/cli/client.h"
 
+#include <cctype>
+#include <cstdio>
 #include <fstream>
 
 #include <httplib.h>
@@ -171,6 +173,20 @@ std::string Client::getText(const std::string& path, double timeout_s) {
     throw CliError("cannot reach metabenchd at " + base_ + " (" + httplib::to_string(res.error()) + ")", 3);
   if (res->status >= 400) decode(res, "GET " + path, base_);
   return res->body;
+}
+
+std::string urlEncode(const std::string& text) {
+  std::string out;
+  for (unsigned char c : text) {
+    if (std::isalnum(c) || c == '-' || c == '_' || c == '.' || c == '~' || c == '/') {
+      out += static_cast<char>(c);
+    } else {
+      char buf[4];
+      std::snprintf(buf, sizeof buf, "%%%02X", c);
+      out += buf;
+    }
+  }
+  return out;
 }
 
 }  // namespace metabench::cli

@@ -1,6 +1,7 @@
 // A small client of metabenchd's HTTP API with timeouts and readable errors.
 #pragma once
 
+#include <iostream>
 #include <stdexcept>
 #include <string>
 
@@ -21,6 +22,22 @@ class CliError : public std::runtime_error {
  private:
   int exit_code_;
 };
+
+// Percent-encodes `text` for a URL path or query (letters, digits, -_.~/ stay).
+std::string urlEncode(const std::string& text);
+
+// Runs a command's `body`: a CliError becomes its message on stderr (and {"error": ...} on stdout with
+// --json) and the command's exit code.
+template <class F>
+void guarded(Context& ctx, F&& body) {
+  try {
+    body();
+  } catch (const CliError& e) {
+    if (ctx.json) std::cout << nlohmann::json{{"error", e.what()}}.dump() << std::endl;
+    std::cerr << "metabench: " << e.what() << "\n";
+    ctx.exit_code = e.exitCode();
+  }
+}
 
 class Client {
  public:

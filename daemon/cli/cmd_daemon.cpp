@@ -21,6 +21,7 @@
 #include "daemon/cli/client.h"
 #include "daemon/cli/commands.h"
 #include "daemon/cli/output.h"
+#include "sim/cells/cell_type.h"
 #include "sim/params.h"
 
 namespace metabench::cli {
@@ -43,18 +44,24 @@ nlohmann::json assignments(const std::vector<std::string>& sets) {
   return out;
 }
 
-// Runs `body` and turns CliErrors into a message and an exit code.
-template <class F>
-void guarded(Context& ctx, F&& body) {
-  try {
-    body();
-  } catch (const CliError& e) {
-    if (ctx.json) {
-      std::cout << nlohmann::json{{"error", e.what()}}.dump() << std::endl;
+// Specimen parameters: key=value, or key=v1,v2,... for a list parameter (one value per cell, left to right).
+nlohmann::json specimenAssignments(const std::vector<std::string>& sets) {
+  nlohmann::json out = nlohmann::json::object();
+  for (const auto& s : sets) {
+    try {
+      auto eq = s.find('=');
+      if (eq != std::string::npos && s.find(',', eq) != std::string::npos) {
+        auto [k, values] = sim::parseListAssignment(s);
+        out[k] = values;
+      } else {
+        auto [k, v] = sim::parseAssignment(s);
+        out[k] = v;
+      }
+    } catch (const std::exception& e) {
+      throw CliError(e.what(), 2);
     }
-    std::cerr << "metabench: " << e.what() << "\n";
-    ctx.exit_code = e.exitCode();
   }
+  return out;
 }
 
 std::string fixed(double v, int digits = 4) {
@@ -107,11 +114,13 @@ void printRun(const nlohmann::json& run) {
             << "measured" << std::setw(12) << "predicted" << std::setw(10) << "error";
   if (truth) std::cout << std::setw(14) << "hidden truth";
   std::cout << "  unit\n";
-  auto cell = [](const nlohmann::json& r, const char* key, const std::string& unit) -> std::string {
+  // Flags read yes/no; other unitless results are counts or cell numbers.
+  auto flag = [](const std::string& name) { return name == "bistable" || name == "order_matches"; };
+  auto cell = [&](const nlohmann::json& r, const char* key, const std::string& name) -> std::string {
     if (!r.contains(key)) return "-";
     if (r[key].is_null()) return "n/a";
     double v = r[key];
-    if (unit.empty()) return v != 0 ? "yes" : "no";
+    if (flag(name)) return v != 0 ? "yes" : "no";
     // A whole number (a count of cycles) in full, not as 1.106e+04.
     if (v == std::floor(v) && std::abs(v) < 1e15) return std::to_string(static_cast<long long>(v));
     return fixed(v);
@@ -127,9 +136,9 @@ void printRun(const nlohmann::json& run) {
     const auto& r = run["results"][name];
     std::string unit = r.value("unit", "");
     std::cout << "  " << std::left << std::setw(name_width) << name << std::right << std::setw(12)
-              << cell(r, "measured", unit) << std::setw(12) << cell(r, "predicted", unit) << std::setw(10)
+              << cell(r, "measured", name) << std::setw(12) << cell(r, "predicted", name) << std::setw(10)
               << (r.contains("error_pct") ? fixed(r["error_pct"].get<double>(), 3) + " %" : std::string("-"));
-    if (truth) std::cout << std::setw(14) << cell(r, "sim_truth", unit);
+    if (truth) std::cout << std::setw(14) << cell(r, "sim_truth", name);
     std::cout << "  " << unit << "\n";
   }
 }
@@ -403,20 +412,6 @@ void exportCycles(Client& client, std::int64_t id, bool csv, std::ostream& out) 
   if (!csv) out << (rows_written ? "\n" : "") << "]}\n";
 }
 
-std::string urlEncode(const std::string& text) {
-  std::string out;
-  for (unsigned char c : text) {
-    if (std::isalnum(c) || c == '-' || c == '_' || c == '.' || c == '~' || c == '/') {
-      out += static_cast<char>(c);
-    } else {
-      char buf[4];
-      std::snprintf(buf, sizeof buf, "%%%02X", c);
-      out += buf;
-    }
-  }
-  return out;
-}
-
 // Follows the daemon's list pages (at most 1000 rows each): `limit` rows from `offset` (0 = all).
 nlohmann::json getPages(Client& client, const std::string& path, std::int64_t limit, std::int64_t offset) {
   constexpr std::int64_t kPage = 1000;  // the API's maximum page size
@@ -529,8 +524,14 @@ void registerDaemonCommands(CLI::App& app, Context& ctx) {
         return;
       }
       for (const auto& method : m) {
-        std::cout << method["name"].get<std::string>() << ": " << method["summary"].get<std::string>()
-                  << "\n";
+        std::cout << method["name"].get<std::string>() << ": " << method["summary"].get<std::string>();
+        if (method.contains("cell_types") && !method["cell_types"].empty()) {
+          std::string types;
+          for (const auto& t : method["cell_types"])
+            types += (types.empty() ? "" : ", ") + t.get<std::string>();
+          std::cout << " (tests " << types << ")";
+        }
+        std::cout << "\n";
         for (const auto& p : method["params"]) {
           std::cout << "  --set " << std::left << std::setw(22) << p["name"].get<std::string>() << " default "
                     << std::setw(8) << fixed(p["default"].get<double>()) << " "
@@ -548,18 +549,22 @@ void registerDaemonCommands(CLI::App& app, Context& ctx) {
     auto opts = std::make_shared<std::map<std::string, std::string>>();
     auto sets = std::make_shared<std::vector<std::string>>();
     (*opts)["type"] = "bistable_spring";
-    add->add_option("--type", (*opts)["type"], "cell type (bistable_spring)");
+    add->add_option("--type", (*opts)["type"], "cell type (" + sim::cellTypeNames() + ")");
     add->add_option("--label", (*opts)["label"], "label (default S-NNNN)");
-    add->add_option("--model", (*opts)["model"], "simulator model (bit-cell, curved-beam)");
-    add->add_option("--material", (*opts)["material"], "material, e.g. PLA");
+    add->add_option("--model", (*opts)["model"],
+                    "simulator model (bistable_spring: bit-cell, curved-beam; default: the type's first)");
+    add->add_option("--material", (*opts)["material"],
+                    "material, e.g. PLA (fold_row: a material of `metabench sim fold`, default ninjaflex)");
     add->add_option("--printer", (*opts)["printer"], "printer");
     add->add_option("--batch", (*opts)["batch"], "print batch");
     add->add_option("--set", *sets,
-                    "geometry/material parameter key=value (see `metabench sim spring --help`)");
+                    "geometry/material parameter key=value, or key=v1,v2,... for a list parameter such as "
+                    "hinge_thickness_mm (one value per cell, left to right); see `metabench sim spring|fold "
+                    "--help`");
     json_flag(add);
     add->callback([&ctx, opts, sets] {
       guarded(ctx, [&] {
-        nlohmann::json body{{"params", assignments(*sets)}};
+        nlohmann::json body{{"params", specimenAssignments(*sets)}};
         for (const auto& [k, v] : *opts) {
           if (!v.empty()) body[k] = v;
         }
@@ -926,7 +931,7 @@ void registerDaemonCommands(CLI::App& app, Context& ctx) {
         entries.push_back({{"specimen", specimen}, {"run", run}});
       }
       if (!ctx.json) std::fprintf(stderr, "\n");
-      auto files = writeBatchReport(entries, *out);
+      auto files = writeBatchReport(*method, entries, *out);
       if (ctx.json) {
         std::cout << nlohmann::json{{"runs", entries.size()}, {"failed", failed}, {"files", files}}.dump(2)
                   << std::endl;

@@ -20,17 +20,6 @@ void report(const Context& ctx, const nlohmann::json& out) {
             << (out["overload"].get<bool>() ? " (overload)" : "") << "\n";
 }
 
-template <class F>
-void run(Context& ctx, F&& body) {
-  try {
-    body();
-  } catch (const CliError& e) {
-    if (ctx.json) std::cout << nlohmann::json{{"error", e.what()}}.dump() << std::endl;
-    std::cerr << "metabench: " << e.what() << "\n";
-    ctx.exit_code = e.exitCode();
-  }
-}
-
 // Long enough for the longest recovery move the daemon accepts at the slowest sensible speed.
 constexpr double kMotionTimeoutS = 600;
 
@@ -47,7 +36,7 @@ void registerMotionCommands(CLI::App& app, Context& ctx) {
   jog->add_option("--speed", jog_speed, "mm/s (default and maximum: [safety] jog_speed_mm_s)");
   jog->add_flag("--json", ctx.json, "machine-readable JSON on stdout");
   jog->callback([&ctx] {
-    run(ctx, [&] {
+    guarded(ctx, [&] {
       nlohmann::json body{{"distance_mm", jog_distance}};
       if (jog_speed > 0) body["speed_mm_s"] = jog_speed;
       report(ctx, Client(ctx).post("/jog", body, kMotionTimeoutS));
@@ -60,7 +49,7 @@ void registerMotionCommands(CLI::App& app, Context& ctx) {
   retract->add_option("--speed", retract_speed, "mm/s (default and maximum: [safety] jog_speed_mm_s)");
   retract->add_flag("--json", ctx.json, "machine-readable JSON on stdout");
   retract->callback([&ctx] {
-    run(ctx, [&] {
+    guarded(ctx, [&] {
       nlohmann::json body{{"distance_mm", retract_distance}};
       if (retract_speed > 0) body["speed_mm_s"] = retract_speed;
       report(ctx, Client(ctx).post("/retract", body, kMotionTimeoutS));
@@ -71,7 +60,7 @@ void registerMotionCommands(CLI::App& app, Context& ctx) {
       app.add_subcommand("home", "seek the stage's home reference (refused while a specimen is loaded)");
   home->add_flag("--json", ctx.json, "machine-readable JSON on stdout");
   home->callback([&ctx] {
-    run(ctx, [&] { report(ctx, Client(ctx).post("/home", nlohmann::json::object(), kMotionTimeoutS)); });
+    guarded(ctx, [&] { report(ctx, Client(ctx).post("/home", nlohmann::json::object(), kMotionTimeoutS)); });
   });
 }
 

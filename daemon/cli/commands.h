@@ -23,5 +23,6 @@ void registerSimMechanismCommands(CLI::App& sim, Context& ctx);  // sim mechanis
 void registerTrackCommands(CLI::App& app, Context& ctx);         // track
 void registerDeviceCommands(CLI::App& app, Context& ctx);        // devices, device read|move|home
 void registerMotionCommands(CLI::App& app, Context& ctx);        // jog, retract, home (through the daemon)
+void registerImportCommands(CLI::App& app, Context& ctx);        // import (recordings made elsewhere)
 
 }  // namespace metabench::cli

@@ -25,6 +25,7 @@ int main(int argc, char** argv) {
   metabench::cli::registerDaemonCommands(app, ctx);
   metabench::cli::registerSimSpringCommands(*sim, ctx);
   metabench::cli::registerSimFoldCommands(*sim, ctx);
+  metabench::cli::registerImportCommands(app, ctx);
   metabench::cli::registerSimMechanismCommands(*sim, ctx);
   metabench::cli::registerTrackCommands(app, ctx);
   metabench::cli::registerDeviceCommands(app, ctx);

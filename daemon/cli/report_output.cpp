@@ -3,9 +3,13 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <map>
+#include <sstream>
 
 #include "analysis/report/durability_report.h"
+#include "analysis/report/fold_batch.h"
+#include "analysis/report/fold_report.h"
 #include "analysis/report/spring_report.h"
 #include "analysis/spring/spring_features.h"
 #include "daemon/cli/client.h"
@@ -209,6 +213,65 @@ void writeSpringReport(const nlohmann::json& data, const std::string& path) {
   }
 }
 
+// A fold run's picture: the measured curve (push and release) over the prediction stored with the run, the
+// folds from the stored results (measured and predicted, the same numbers as `metabench show`).
+void writeFoldRunReport(const nlohmann::json& data, const std::string& path) {
+  const auto& run = data["run"];
+  const auto& specimen = data["specimen"];
+  const auto& results = run["results"];
+  analysis::FoldReportData r;
+  for (const auto& s : data["samples"]) {
+    const int phase = phaseCode(s[5]);
+    if (phase == kPhasePush || phase == kPhaseReturn)
+      r.measured.push_back({s[4].get<double>(), s[3].get<double>()});
+  }
+  auto folds = [&](const char* source) {
+    std::vector<analysis::FoldMark> out;
+    const double count =
+        numberOr(results.contains("fold_count") ? results["fold_count"] : nlohmann::json(), source);
+    for (int k = 1; std::isfinite(count) && k <= static_cast<int>(count); ++k) {
+      const std::string key = "fold_" + std::to_string(k) + "_";
+      auto value = [&](const std::string& name) {
+        return results.contains(name) ? numberOr(results[name], source) : NAN;
+      };
+      const double cell = value(key + "cell");
+      out.push_back({std::isfinite(cell) ? static_cast<std::size_t>(cell) : 0, value(key + "force_n"),
+                     value(key + "position_mm")});
+    }
+    return out;
+  };
+  r.measured_folds = folds("measured");
+  r.folds = folds("predicted");
+  const bool stored_curve = data.contains("prediction") && data["prediction"].is_object();
+  if (stored_curve) r.curve = curveFrom(data["prediction"]["push"]);
+  const auto& params = specimen["params"];
+  std::string hinges;
+  if (params.contains("hinge_thickness_mm") && params["hinge_thickness_mm"].is_array()) {
+    r.hinge_thickness_mm = params["hinge_thickness_mm"].get<std::vector<double>>();
+    for (double t : r.hinge_thickness_mm) {
+      std::ostringstream v;
+      v << t;
+      hinges += (hinges.empty() ? "" : ", ") + v.str();
+    }
+  }
+  const bool imported = run.value("source", "") == "imported";
+  r.title = specimen["label"].get<std::string>() + "   fold row   run " + run["id"].dump() +
+            (imported ? "   (imported)" : "");
+  r.subtitle = specimen["material"].get<std::string>() + ", hinges " + hinges + " mm (cells 0.." +
+               std::to_string(r.hinge_thickness_mm.empty() ? 0 : r.hinge_thickness_mm.size() - 1) +
+               " from the left)";
+  r.note =
+      std::to_string(data["samples"].size()) + " samples; compression from contact" +
+      std::string(imported ? " as recorded in " + run["source_file"].value("file", std::string("the file"))
+                           : " (stage position - contact - frame compliance x force)");
+  if (!stored_curve) r.note += "; no predicted curve stored with this run";
+  try {
+    analysis::writeFoldReport(r, path);
+  } catch (const std::exception& e) {
+    throw CliError(e.what(), 2);
+  }
+}
+
 void writeText(const std::filesystem::path& path, const std::string& text) {
   std::ofstream out(path, std::ios::binary);
   out << text;
@@ -222,9 +285,10 @@ void writeRunReport(const nlohmann::json& data, const std::string& path) {
   const std::string kind = data.contains("kind") && data["kind"].is_string() ? data["kind"].get<std::string>()
                                                                              : std::string("spring");
   if (kind == "spring") return writeSpringReport(data, path);
+  if (kind == "fold") return writeFoldRunReport(data, path);
   if (kind != "durability")
     throw CliError("no report picture for '" + kind +
-                   "' runs (this metabench draws spring and durability runs)");
+                   "' runs (this metabench draws spring, fold and durability runs)");
   auto report = durabilityReportFrom(data);
   try {
     analysis::writeDurabilityReport(report, path);
@@ -249,7 +313,60 @@ std::vector<nlohmann::json> thesisSweepSpecimens(const std::string& batch) {
   return out;
 }
 
-nlohmann::json writeBatchReport(const nlohmann::json& entries, const std::string& dir) {
+namespace {
+
+double resultValue(const nlohmann::json& results, const std::string& name, const char* source) {
+  if (!results.contains(name) || !results[name].contains(source) || !results[name][source].is_number())
+    return std::numeric_limits<double>::quiet_NaN();
+  return results[name][source].get<double>();
+}
+
+std::vector<analysis::FoldBatchFold> foldsFrom(const nlohmann::json& results, const char* source) {
+  std::vector<analysis::FoldBatchFold> out;
+  const double count = resultValue(results, "fold_count", source);
+  for (int k = 1; std::isfinite(count) && k <= static_cast<int>(count); ++k) {
+    const std::string key = "fold_" + std::to_string(k) + "_";
+    const double cell = resultValue(results, key + "cell", source);
+    out.push_back({resultValue(results, key + "force_n", source),
+                   resultValue(results, key + "position_mm", source),
+                   std::isfinite(cell) ? static_cast<int>(cell) : -1});
+  }
+  return out;
+}
+
+nlohmann::json writeFoldBatch(const nlohmann::json& entries, const std::string& dir) {
+  std::vector<analysis::FoldBatchEntry> rows;
+  for (const auto& e : entries) {
+    analysis::FoldBatchEntry r;
+    r.specimen_id = e["specimen"].value("id", std::int64_t{0});
+    r.label = e["specimen"].value("label", "");
+    r.run_id = e["run"].value("id", std::int64_t{0});
+    r.state = e["run"].value("state", "");
+    const auto& params = e["specimen"]["params"];
+    if (params.contains("hinge_thickness_mm") && params["hinge_thickness_mm"].is_array())
+      r.hinge_thickness_mm = params["hinge_thickness_mm"].get<std::vector<double>>();
+    const auto& results = e["run"]["results"];
+    if (r.state == "completed") r.measured = foldsFrom(results, "measured");
+    r.predicted = foldsFrom(results, "predicted");
+    r.stiffness_measured_n_per_mm = resultValue(results, "stiffness_n_per_mm", "measured");
+    r.stiffness_predicted_n_per_mm = resultValue(results, "stiffness_n_per_mm", "predicted");
+    const double order = resultValue(results, "order_matches", "measured");
+    r.order_matches = r.state == "completed" && std::isfinite(order) ? static_cast<int>(order) : -1;
+    rows.push_back(std::move(r));
+  }
+  std::filesystem::create_directories(dir);
+  auto base = std::filesystem::path(dir);
+  writeText(base / "table.md", analysis::foldBatchMarkdown(rows));
+  writeText(base / "table.csv", analysis::foldBatchCsv(rows));
+  writeText(base / "folds.svg", analysis::foldBatchSvg(rows, "Fold forces, measured over predicted"));
+  return {(base / "table.md").string(), (base / "table.csv").string(), (base / "folds.svg").string()};
+}
+
+}  // namespace
+
+nlohmann::json writeBatchReport(const std::string& method, const nlohmann::json& entries,
+                                const std::string& dir) {
+  if (method == "fold") return writeFoldBatch(entries, dir);
   std::vector<analysis::SweepResult> results;
   bool any_measured = false;
   for (const auto& e : entries) {
@@ -257,7 +374,9 @@ nlohmann::json writeBatchReport(const nlohmann::json& entries, const std::string
     r.specimen_id = e["specimen"].value("id", std::int64_t{0});
     r.label = e["specimen"].value("label", "");
     r.run_id = e["run"].value("id", std::int64_t{0});
-    for (const auto& [k, v] : e["specimen"]["params"].items()) r.params[k] = v.get<double>();
+    for (const auto& [k, v] : e["specimen"]["params"].items()) {
+      if (v.is_number()) r.params[k] = v.get<double>();
+    }
     r.measured = quantitiesFrom(e["run"]["results"], "measured");
     r.predicted = quantitiesFrom(e["run"]["results"], "predicted");
     any_measured = any_measured || r.measured.has_value();
