@@ -54,6 +54,15 @@ run=$("$mb" runs --limit 1 --json | sed -n 's/^ *"id": \([0-9]*\),*/\1/p' | head
 "$mb" report "$run" -o "$out/durability-report.png"
 "$mb" export "$run" --what cycles -o "$out/durability-cycles.csv"
 echo
+echo "== fold row: the thesis's four cells (hinges 0.6, 0.8, 0.4, 1.0 mm), compressed until every cell has folded"
+id=$("$mb" specimen add --type fold_row --label DEMO-ROW --material ninjaflex --batch demo \
+  --set hinge_thickness_mm=0.6,0.8,0.4,1.0 --json | sed -n 's/^  "id": \([0-9]*\),*/\1/p')
+"$mb" run fold --specimen "$id" --wait
+run=$("$mb" runs --limit 1 --json | sed -n 's/^ *"id": \([0-9]*\),*/\1/p' | head -1)
+"$mb" show "$run"
+"$mb" report "$run" -o "$out/fold-report.png"
+"$mb" export "$run" --format csv -o "$out/fold-samples.csv"
+echo
 echo "Results are in $out/: spring-report.svg, spring-report.png (the picture), spring-samples.csv (raw samples),"
-echo "durability-report.png and durability-cycles.csv (per-cycle table), demo.db and durability.db (SQLite; see"
-echo "README 'Database schema')."
+echo "durability-report.png and durability-cycles.csv (per-cycle table), fold-report.png and fold-samples.csv,"
+echo "demo.db and durability.db (SQLite; see README 'Database schema')."
