@@ -59,7 +59,6 @@ id=$("$mb" specimen add --type fold_row --label DEMO-ROW --material ninjaflex --
   --set hinge_thickness_mm=0.6,0.8,0.4,1.0 --json | sed -n 's/^  "id": \([0-9]*\),*/\1/p')
 "$mb" run fold --specimen "$id" --wait
 run=$("$mb" runs --limit 1 --json | sed -n 's/^ *"id": \([0-9]*\),*/\1/p' | head -1)
-"$mb" show "$run"
 "$mb" report "$run" -o "$out/fold-report.png"
 "$mb" export "$run" --format csv -o "$out/fold-samples.csv"
 echo

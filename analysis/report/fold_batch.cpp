@@ -112,10 +112,12 @@ std::string foldBatchCsv(const std::vector<FoldBatchEntry>& entries) {
   return out.str();
 }
 
-std::string foldBatchSvg(const std::vector<FoldBatchEntry>& entries, const std::string& title) {
-  const double W = 900, H = 640;
-  auto canvas = draw::makeSvgCanvas(W, H);
-  draw::Canvas& c = *canvas;
+namespace {
+
+constexpr double kWidth = 900, kHeight = 640;
+
+void paintFoldBatch(draw::Canvas& c, const std::vector<FoldBatchEntry>& entries, const std::string& title) {
+  const double W = kWidth, H = kHeight;
   const plot::Style style;
   const draw::Color white{255, 255, 255};
   c.rect(0, 0, W, H, &white, nullptr);
@@ -186,7 +188,17 @@ std::string foldBatchSvg(const std::vector<FoldBatchEntry>& entries, const std::
   c.text(lx, ly, std::to_string(dots.size()) + " folds compared", 13, style.grey, draw::Anchor::kStart);
   ly += 20;
   c.text(lx, ly, std::to_string(matched) + " in the predicted order", 13, style.grey, draw::Anchor::kStart);
-  return draw::svgText(c);
+}
+
+}  // namespace
+
+std::string foldBatchSvg(const std::vector<FoldBatchEntry>& entries, const std::string& title) {
+  return draw::svgPicture(kWidth, kHeight, [&](draw::Canvas& c) { paintFoldBatch(c, entries, title); });
+}
+
+void writeFoldBatchPicture(const std::vector<FoldBatchEntry>& entries, const std::string& title,
+                           const std::string& path) {
+  draw::writePicture(path, kWidth, kHeight, [&](draw::Canvas& c) { paintFoldBatch(c, entries, title); });
 }
 
 }  // namespace metabench::analysis

@@ -33,5 +33,8 @@ std::string foldBatchCsv(const std::vector<FoldBatchEntry>& entries);
 // The picture (900 × 640 px): measured over predicted fold force, one point per fold, the line of equality
 // and a ±15 % band; points whose measured cell differs from the predicted one are drawn hollow.
 std::string foldBatchSvg(const std::vector<FoldBatchEntry>& entries, const std::string& title);
+// The same picture as SVG or PNG, by the extension of `path` (draw::writePicture's rules and errors).
+void writeFoldBatchPicture(const std::vector<FoldBatchEntry>& entries, const std::string& title,
+                           const std::string& path);
 
 }  // namespace metabench::analysis

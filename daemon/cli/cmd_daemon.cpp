@@ -64,6 +64,13 @@ nlohmann::json specimenAssignments(const std::vector<std::string>& sets) {
   return out;
 }
 
+// A relative error for a table column: two decimals ("-0.00 %", "12.35 %").
+std::string percent(double v) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.2f %%", v);
+  return buf;
+}
+
 std::string fixed(double v, int digits = 4) {
   std::ostringstream out;
   out << std::setprecision(digits) << v;
@@ -137,7 +144,7 @@ void printRun(const nlohmann::json& run) {
     std::string unit = r.value("unit", "");
     std::cout << "  " << std::left << std::setw(name_width) << name << std::right << std::setw(12)
               << cell(r, "measured", name) << std::setw(12) << cell(r, "predicted", name) << std::setw(10)
-              << (r.contains("error_pct") ? fixed(r["error_pct"].get<double>(), 3) + " %" : std::string("-"));
+              << (r.contains("error_pct") ? percent(r["error_pct"].get<double>()) : std::string("-"));
     if (truth) std::cout << std::setw(14) << cell(r, "sim_truth", name);
     std::cout << "  " << unit << "\n";
   }

@@ -358,8 +358,11 @@ nlohmann::json writeFoldBatch(const nlohmann::json& entries, const std::string& 
   auto base = std::filesystem::path(dir);
   writeText(base / "table.md", analysis::foldBatchMarkdown(rows));
   writeText(base / "table.csv", analysis::foldBatchCsv(rows));
-  writeText(base / "folds.svg", analysis::foldBatchSvg(rows, "Fold forces, measured over predicted"));
-  return {(base / "table.md").string(), (base / "table.csv").string(), (base / "folds.svg").string()};
+  const std::string title = "Fold forces, measured over predicted";
+  writeText(base / "folds.svg", analysis::foldBatchSvg(rows, title));
+  analysis::writeFoldBatchPicture(rows, title, (base / "folds.png").string());
+  return {(base / "table.md").string(), (base / "table.csv").string(), (base / "folds.svg").string(),
+          (base / "folds.png").string()};
 }
 
 }  // namespace
