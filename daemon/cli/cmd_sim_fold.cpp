@@ -13,6 +13,7 @@
 
 #include "analysis/report/fold_report.h"
 #include "daemon/cli/commands.h"
+#include "sim/fold/fold_cell.h"
 #include "sim/fold/fold_model.h"
 
 namespace metabench::cli {
@@ -75,7 +76,9 @@ int runFold(const FoldOptions& o, const Context& ctx) {
     sim::ParamValues scalars;
     sim::ParamLists lists;
     parseSets(o.sets, scalars, lists);
-    model.emplace(o.material, scalars, lists);
+    // Checked as a fold_row specimen is (the cell-type registry), then the row model of that spec.
+    const sim::CellSpec spec = sim::cellType("fold_row").resolve({"fold_row", "", o.material, scalars, lists});
+    model.emplace(sim::foldRowModelOf(spec));
   } catch (const sim::ParamError& e) {
     std::cerr << "metabench sim fold: " << e.what() << "\n";
     return 2;
