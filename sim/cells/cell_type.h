@@ -25,6 +25,9 @@ struct CellSpec {
   std::string material;  // free text for springs; the material table's name for fold rows
   ParamValues params;
   ParamLists lists;
+  // A design document the type needs beyond numbers (a mechanism's JSON file, stored with the specimen);
+  // empty for types without one.
+  std::string design;
 };
 
 // A list parameter: one value per element (a fold row's hinge thickness per cell), all in [min, max].
@@ -70,6 +73,8 @@ class CellType {
   // ParamError for an unknown model or material.
   virtual std::vector<ParamSpec> params(const std::string& model, const std::string& material) const = 0;
   virtual std::vector<ListParamSpec> listParams() const { return {}; }
+  // Whether a specimen of this type carries a design document (CellSpec::design), and what it is.
+  virtual bool needsDesign() const { return false; }
   // The test methods that apply to it, the first the usual one.
   virtual std::vector<std::string> methods() const = 0;
   // What one cycle of a cycling test does with it; empty when the cell cannot be cycled (it does not return
