@@ -4,6 +4,7 @@
 
 #include "sim/cells/cell_type.h"
 #include "sim/fold/fold_cell.h"
+#include "sim/mechanism/mechanism_cell.h"
 #include "sim/spring/spring_cell.h"
 
 namespace metabench::sim {
@@ -11,7 +12,8 @@ namespace metabench::sim {
 const std::vector<const CellType*>& cellTypes() {
   static const BistableSpringType spring;
   static const FoldRowType fold_row;
-  static const std::vector<const CellType*> table{&spring, &fold_row};
+  static const MechanismType mechanism;
+  static const std::vector<const CellType*> table{&spring, &fold_row, &mechanism};
   return table;
 }
 

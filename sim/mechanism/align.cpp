@@ -6,6 +6,7 @@
 #include <stdexcept>
 #include <string>
 
+#include <Eigen/LU>
 #include <Eigen/SVD>
 
 namespace metabench::sim::mechanism {

@@ -67,6 +67,9 @@ SlotAxis slotAxis(const MechanismSpec& spec, const SlotOptions& options) {
     axis.direction = (*to - *from).normalized();
   }
   axis.normal = Eigen::Vector2d(-axis.direction.y(), axis.direction.x());
+  // The axis before the stroke: a direction the handle cannot move along is the clearer message.
+  requireWithinSizeBound(spec, spec.name);
+  requireAxis(spec, ReducedFormulation(spec), axis);
   axis.stroke_cells = options.stroke_cells;
   if (axis.stroke_cells == 0) {
     for (const Eigen::Vector2d& p : spec.path)
@@ -78,8 +81,6 @@ SlotAxis slotAxis(const MechanismSpec& spec, const SlotOptions& options) {
   if (!(axis.stroke_cells > 0) || !std::isfinite(axis.stroke_cells))
     throw MechanismError(where + "the stroke must be positive and finite, got " +
                          std::to_string(axis.stroke_cells) + " cell lengths");
-  requireWithinSizeBound(spec, spec.name);
-  requireAxis(spec, ReducedFormulation(spec), axis);
   return axis;
 }
 

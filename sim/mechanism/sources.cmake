@@ -1,4 +1,5 @@
-# Mechanism simulator: grid model, constraint graph, enumeration, Ipopt motion (reduced and direct formulations).
+# Mechanism simulator: grid model, constraint graph, enumeration, Ipopt motion (reduced and direct formulations),
+# the slot drive of the bench, the virtual printed mechanism and the mechanism cell type.
 target_sources(metabench_sim PRIVATE
   ipopt_lock.cpp
   mechanism/mechanism.cpp
@@ -9,5 +10,9 @@ target_sources(metabench_sim PRIVATE
   mechanism/direct.cpp
   mechanism/motion.cpp
   mechanism/size_bound.cpp
+  mechanism/align.cpp
+  mechanism/slot.cpp
+  mechanism/virtual_mechanism.cpp
+  mechanism/mechanism_cell.cpp
 )
 target_link_libraries(metabench_sim PUBLIC nlohmann_json::nlohmann_json)

@@ -29,7 +29,7 @@ TEST(CellTypes, RegistryHoldsEveryTypeOnceByName) {
     cellType("fold_cell");
     FAIL() << "expected ParamError";
   } catch (const ParamError& e) {
-    EXPECT_NE(std::string(e.what()).find("known: bistable_spring, fold_row"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("known: bistable_spring, fold_row, mechanism"), std::string::npos) << e.what();
   }
 }
 

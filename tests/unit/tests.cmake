@@ -20,6 +20,8 @@ metabench_test(test_durability_cli LABEL unit SOURCES unit/test_durability_cli.c
 target_compile_definitions(test_durability_cli PRIVATE METABENCH_CLI="$<TARGET_FILE:metabench>")
 add_dependencies(test_durability_cli metabench)
 metabench_test(test_fold_model LABEL unit SOURCES unit/test_fold_model.cpp LIBS metabench_sim)
+metabench_test(test_slot_drive LABEL unit SOURCES unit/test_slot_drive.cpp LIBS metabench_sim)
+metabench_test(test_virtual_mechanism LABEL unit SOURCES unit/test_virtual_mechanism.cpp LIBS metabench_sim)
 metabench_test(test_cell_types LABEL unit SOURCES unit/test_cell_types.cpp LIBS metabench_sim)
 metabench_test(test_recording_csv LABEL unit SOURCES unit/test_recording_csv.cpp LIBS metabench_analysis)
 metabench_test(test_fold_detector LABEL unit SOURCES unit/test_fold_detector.cpp LIBS metabench_analysis)

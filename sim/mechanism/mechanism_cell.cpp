@@ -1,0 +1,141 @@
+// The mechanism cell type.
+#include "sim/mechanism/mechanism_cell.h"
+
+#include <cmath>
+
+#include "sim/mechanism/virtual_mechanism.h"
+
+namespace metabench::sim {
+
+namespace {
+constexpr const char* kDirectionFromPath = "direction_from_path";
+constexpr const char* kDirectionDeg = "direction_deg";
+}  // namespace
+
+std::vector<ParamSpec> MechanismType::params(const std::string& model,
+                                             const std::string& /*material*/) const {
+  if (!model.empty() && model != "slot-drive")
+    throw ParamError("unknown mechanism model '" + model + "' (known: slot-drive)");
+  return {
+      {"cell_size_mm", 20, 0.5, 500, "printed cell edge (one cell length of the file)"},
+      {"hinge_stiffness_nmm", 5, 1e-4, 1e4,
+       "hinge energy per rad^2 per unit of the file's stiffness (N mm): a cell stores k k_i (alpha - "
+       "pi/2)^2"},
+      {"stroke_mm", 0, 0, 10000, "handle stroke along the stage axis; 0: the path's extent along it"},
+      {kDirectionDeg, 0, -360, 360,
+       "stage axis in the file's frame, counter-clockwise from +x (used when direction_from_path=0)"},
+      {kDirectionFromPath, 1, 0, 1, "1: the stage axis is the direction of the handle path's start", true},
+      {"marker_id_base", 0, 0, 999, "marker id of the first tracked vertex (vertex k of track: base + k)",
+       true},
+  };
+}
+
+mechanism::MechanismSpec mechanismOf(const CellSpec& spec) {
+  if (spec.design.empty())
+    throw ParamError("a mechanism specimen needs its mechanism file (the design document is empty)");
+  try {
+    return mechanism::parseMechanism(spec.design, "mechanism file");
+  } catch (const mechanism::MechanismError& e) {
+    throw ParamError(e.what());
+  }
+}
+
+mechanism::SlotOptions slotOptionsOf(const CellSpec& spec) {
+  mechanism::SlotOptions o;
+  const auto& p = spec.params;
+  o.cell_size_mm = p.at("cell_size_mm");
+  o.hinge_stiffness_nmm = p.at("hinge_stiffness_nmm");
+  o.stroke_cells = p.at("stroke_mm") / o.cell_size_mm;
+  if (p.at(kDirectionFromPath) == 0) {
+    const double a = p.at(kDirectionDeg) * M_PI / 180.0;
+    o.direction = Eigen::Vector2d(std::cos(a), std::sin(a));
+  }
+  return o;
+}
+
+CellSpec MechanismType::resolve(CellSpec given) const {
+  if (given.model.empty()) given.model = "slot-drive";
+  const auto specs = params(given.model, given.material);
+  if (!given.lists.empty())
+    throw ParamError("parameter '" + given.lists.begin()->first + "' takes one number, not a list");
+  // An explicit direction means "not from the path", unless the path is asked for too.
+  const bool angle = given.params.count(kDirectionDeg) > 0;
+  if (angle) {
+    auto it = given.params.find(kDirectionFromPath);
+    if (it == given.params.end()) {
+      given.params[kDirectionFromPath] = 0;
+    } else if (it->second != 0) {
+      throw ParamError(std::string("parameters '") + kDirectionDeg + "' and '" + kDirectionFromPath +
+                       "=1' contradict each other: give the angle, or take the direction from the path");
+    }
+  }
+  given.params = resolveParams(specs, given.params);
+  const mechanism::MechanismSpec m = mechanismOf(given);
+  try {
+    mechanism::slotAxis(m, slotOptionsOf(given));
+  } catch (const mechanism::MechanismError& e) {
+    throw ParamError(e.what());
+  }
+  return given;
+}
+
+CellPrediction MechanismType::predict(const CellSpec& spec, double travel_mm) const {
+  const mechanism::MechanismSpec m = mechanismOf(spec);
+  mechanism::SlotOptions o = slotOptionsOf(spec);
+  if (travel_mm > 0) o.stroke_cells = travel_mm / o.cell_size_mm;
+  mechanism::SlotPrediction p;
+  try {
+    p = mechanism::predictSlot(m, o);
+  } catch (const mechanism::MechanismError& e) {
+    throw ParamError(e.what());
+  }
+  CellPrediction out;
+  out.travel_mm = p.stroke_mm;
+  for (const auto& s : p.forward) out.push.push_back({s.s_mm, s.force_n});
+  for (const auto& s : p.back) out.back.push_back({s.s_mm, s.force_n});
+  return out;
+}
+
+double MechanismType::strokeMm(const CellSpec& spec) const {
+  const mechanism::MechanismSpec m = mechanismOf(spec);
+  const mechanism::SlotOptions o = slotOptionsOf(spec);
+  try {
+    return mechanism::slotAxis(m, o).stroke_cells * o.cell_size_mm;
+  } catch (const mechanism::MechanismError& e) {
+    throw ParamError(e.what());
+  }
+}
+
+std::vector<ParamSpec> MechanismType::worldParams() const {
+  const mechanism::MechanismDeviation d;
+  return {
+      {"mech_hinge_scatter_pct", d.hinge_scatter_pct, 0, 100,
+       "standard deviation of ln(printed / nominal hinge stiffness) per cell, in percent"},
+      {"mech_scale_factor", d.scale_factor, 0.5, 2, "printed cell size / nominal"},
+      {"mech_hinge_compliance_mm_per_n", d.hinge_compliance_mm_per_n, 0, 1,
+       "series compliance between the slot pin and the handle (the handle lags the stage by F c)"},
+      {"mech_friction_n", d.friction_n, 0, 10, "constant friction of the pin along the stage axis"},
+  };
+}
+
+std::shared_ptr<SpecimenModel> MechanismType::virtualSpecimen(const CellSpec& spec, const ParamValues& world,
+                                                              std::uint64_t seed,
+                                                              std::int64_t specimen_id) const {
+  const auto specs = worldParams();
+  auto value = [&](const char* key) { return worldValue(specs, world, key); };
+  mechanism::MechanismDeviation batch;
+  batch.hinge_scatter_pct = value("mech_hinge_scatter_pct");
+  batch.scale_factor = value("mech_scale_factor");
+  batch.hinge_compliance_mm_per_n = value("mech_hinge_compliance_mm_per_n");
+  batch.friction_n = value("mech_friction_n");
+  const mechanism::MechanismSpec m = mechanismOf(spec);
+  try {
+    return std::make_shared<mechanism::VirtualMechanism>(
+        m, slotOptionsOf(spec), mechanism::scatterMechanismDeviation(batch, m, seed, specimen_id),
+        static_cast<int>(spec.params.at("marker_id_base")));
+  } catch (const mechanism::MechanismError& e) {
+    throw ParamError(e.what());
+  }
+}
+
+}  // namespace metabench::sim

@@ -1,0 +1,46 @@
+// The printed mechanism as a cell type (sim/cells/cell_type.h): the file in CellSpec::design, driven through
+// a pin in a slot by the stage.
+#pragma once
+
+#include "sim/cells/cell_type.h"
+#include "sim/mechanism/mechanism.h"
+#include "sim/mechanism/slot.h"
+
+namespace metabench::sim {
+
+// Parameters (all scalar): cell_size_mm (0.5..500, 20), hinge_stiffness_nmm (1e-4..1e4, 5: N·mm per rad²
+// per unit of the file's stiffness), stroke_mm (0..10000, 0 = the path's extent along the stage axis),
+// direction_deg (-360..360, 0; the stage axis in the file's frame, counter-clockwise from +x) and
+// direction_from_path (0/1, 1: the axis is the direction of the path's start and direction_deg is ignored;
+// giving direction_deg alone sets it to 0, giving both with direction_from_path=1 is an error),
+// marker_id_base (0..999, 0; tracked vertex k carries marker base + k).
+class MechanismType final : public CellType {
+ public:
+  std::string name() const override { return "mechanism"; }
+  std::string summary() const override {
+    return "printed rigid/shear-cell mechanism, its handle driven along the stage axis through a pin in a "
+           "slot";
+  }
+  std::vector<std::string> models() const override { return {"slot-drive"}; }
+  std::vector<ParamSpec> params(const std::string& model, const std::string& material) const override;
+  bool needsDesign() const override { return true; }
+  std::vector<std::string> methods() const override { return {"motion"}; }
+  // Parses the design (MechanismError -> ParamError with the simulator's message), fills the defaults and
+  // checks the stage axis (a direction the handle cannot move along, a path without direction or advance).
+  CellSpec resolve(CellSpec given) const override;
+  // push: the nominal handle force over s (mm) from 0 to travel_mm (<= 0: the stroke), back: the return.
+  CellPrediction predict(const CellSpec& spec, double travel_mm) const override;
+  double strokeMm(const CellSpec& spec) const override;
+  // mech_hinge_scatter_pct (0..100, 10), mech_scale_factor (0.5..2, 1.01), mech_hinge_compliance_mm_per_n
+  // (0..1, 0.02), mech_friction_n (0..10, 0.02).
+  std::vector<ParamSpec> worldParams() const override;
+  std::shared_ptr<SpecimenModel> virtualSpecimen(const CellSpec& spec, const ParamValues& world,
+                                                 std::uint64_t seed, std::int64_t specimen_id) const override;
+};
+
+// The mechanism of a specimen's design; ParamError with the simulator's message for a bad file.
+mechanism::MechanismSpec mechanismOf(const CellSpec& spec);
+// The slot drive options of a resolved spec (samples: the default of SlotOptions).
+mechanism::SlotOptions slotOptionsOf(const CellSpec& spec);
+
+}  // namespace metabench::sim
