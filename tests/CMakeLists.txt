@@ -37,6 +37,7 @@ include(tracking/tests.cmake)
 include(drivers/tests.cmake)
 include(fuzz/tests.cmake)
 include(system/tests.cmake)
+include(layering/tests.cmake)
 
 if(METABENCH_BUILD_BENCH)
   add_subdirectory(bench)

@@ -1,13 +1,13 @@
 // OpenCV 4.6 ArUco calls (contrib module `aruco`), behind the wrappers of aruco_backend.h.
 #include "analysis/tracking/aruco_backend.h"
 
-#include <algorithm>
-#include <cctype>
 #include <stdexcept>
 #include <utility>
 
 #include <opencv2/aruco.hpp>
 #include <opencv2/aruco/charuco.hpp>
+
+#include "sim/camera/marker_patterns.h"
 
 namespace metabench::analysis::tracking {
 
@@ -18,49 +18,12 @@ struct DictionaryImpl {
 
 namespace {
 
-struct NamedDictionary {
-  const char* name;
-  cv::aruco::PREDEFINED_DICTIONARY_NAME value;
-};
-
-const std::vector<NamedDictionary>& dictionaryTable() {
-  using namespace cv::aruco;
-  static const std::vector<NamedDictionary> table = {
-      {"4x4_50", DICT_4X4_50},
-      {"4x4_100", DICT_4X4_100},
-      {"4x4_250", DICT_4X4_250},
-      {"4x4_1000", DICT_4X4_1000},
-      {"5x5_50", DICT_5X5_50},
-      {"5x5_100", DICT_5X5_100},
-      {"5x5_250", DICT_5X5_250},
-      {"5x5_1000", DICT_5X5_1000},
-      {"6x6_50", DICT_6X6_50},
-      {"6x6_100", DICT_6X6_100},
-      {"6x6_250", DICT_6X6_250},
-      {"6x6_1000", DICT_6X6_1000},
-      {"7x7_50", DICT_7X7_50},
-      {"7x7_100", DICT_7X7_100},
-      {"7x7_250", DICT_7X7_250},
-      {"7x7_1000", DICT_7X7_1000},
-      {"aruco_original", DICT_ARUCO_ORIGINAL},
-      {"apriltag_16h5", DICT_APRILTAG_16h5},
-      {"apriltag_25h9", DICT_APRILTAG_25h9},
-      {"apriltag_36h10", DICT_APRILTAG_36h10},
-      {"apriltag_36h11", DICT_APRILTAG_36h11},
-  };
-  return table;
-}
-
 int toOpenCv(CornerRefine mode) {
   switch (mode) {
-    case CornerRefine::kNone:
-      return cv::aruco::CORNER_REFINE_NONE;
-    case CornerRefine::kSubpix:
-      return cv::aruco::CORNER_REFINE_SUBPIX;
-    case CornerRefine::kContour:
-      return cv::aruco::CORNER_REFINE_CONTOUR;
-    case CornerRefine::kAprilTag:
-      return cv::aruco::CORNER_REFINE_APRILTAG;
+    case CornerRefine::kNone: return cv::aruco::CORNER_REFINE_NONE;
+    case CornerRefine::kSubpix: return cv::aruco::CORNER_REFINE_SUBPIX;
+    case CornerRefine::kContour: return cv::aruco::CORNER_REFINE_CONTOUR;
+    case CornerRefine::kAprilTag: return cv::aruco::CORNER_REFINE_APRILTAG;
   }
   return cv::aruco::CORNER_REFINE_NONE;
 }
@@ -76,27 +39,19 @@ cv::Ptr<cv::aruco::CharucoBoard> makeBoard(const CharucoBoardSpec& spec) {
 
 }  // namespace
 
+// The name table and the patterns are sim/camera's (the simulated camera prints the same markers); the
+// detector needs OpenCV's dictionary object as well.
 MarkerDictionary MarkerDictionary::byName(const std::string& raw) {
-  std::string name = raw;
-  std::transform(name.begin(), name.end(), name.begin(), [](unsigned char c) { return std::tolower(c); });
-  if (name.rfind("dict_", 0) == 0) name = name.substr(5);
-  for (const auto& entry : dictionaryTable()) {
-    if (name == entry.name) {
-      MarkerDictionary d;
-      d.impl_ = std::make_shared<DictionaryImpl>(
-          DictionaryImpl{entry.name, cv::aruco::getPredefinedDictionary(entry.value)});
-      return d;
-    }
-  }
-  std::string known;
-  for (const auto& n : knownNames()) known += (known.empty() ? "" : ", ") + n;
-  throw std::invalid_argument("unknown marker dictionary '" + raw + "' (known: " + known + ")");
+  const std::string name = sim::canonicalDictionaryName(raw);  // throws naming the bad name
+  MarkerDictionary d;
+  d.impl_ = std::make_shared<DictionaryImpl>(DictionaryImpl{
+      name, cv::aruco::getPredefinedDictionary(
+                static_cast<cv::aruco::PREDEFINED_DICTIONARY_NAME>(sim::openCvDictionaryId(name)))});
+  return d;
 }
 
 std::vector<std::string> MarkerDictionary::knownNames() {
-  std::vector<std::string> names;
-  for (const auto& entry : dictionaryTable()) names.emplace_back(entry.name);
-  return names;
+  return sim::knownDictionaries();
 }
 
 const std::string& MarkerDictionary::name() const {
@@ -110,24 +65,15 @@ int MarkerDictionary::size() const {
 }
 
 cv::Mat MarkerDictionary::pattern(int id) const {
-  if (id < 0 || id >= size())
-    throw std::invalid_argument("marker id " + std::to_string(id) + " is not in dictionary " + name() +
-                                " (0.." + std::to_string(size() - 1) + ")");
-  cv::Mat img;
-  impl_->dict->drawMarker(id, gridCells(), img, 1);  // one pixel per cell
-  return img;
+  return sim::markerPattern(name(), id);  // throws on a bad id
 }
 
 const char* cornerRefineName(CornerRefine mode) {
   switch (mode) {
-    case CornerRefine::kNone:
-      return "none";
-    case CornerRefine::kSubpix:
-      return "subpix";
-    case CornerRefine::kContour:
-      return "contour";
-    case CornerRefine::kAprilTag:
-      return "apriltag";
+    case CornerRefine::kNone: return "none";
+    case CornerRefine::kSubpix: return "subpix";
+    case CornerRefine::kContour: return "contour";
+    case CornerRefine::kAprilTag: return "apriltag";
   }
   return "?";
 }

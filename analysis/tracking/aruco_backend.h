@@ -1,5 +1,7 @@
-// The one place that calls OpenCV's ArUco module (its API changed in 4.7: the detector moved to objdetect as
-// cv::aruco::ArucoDetector and drawMarker became generateImageMarker). Everything else uses these wrappers.
+// The one place in analysis that calls OpenCV's ArUco module (its API changed in 4.7: the detector moved to
+// objdetect as cv::aruco::ArucoDetector and drawMarker became generateImageMarker); the dictionary names and
+// marker patterns come from sim/camera/marker_patterns.h, which the simulated camera prints. Everything else
+// uses these wrappers.
 #pragma once
 
 #include <array>
@@ -26,7 +28,8 @@ class MarkerDictionary {
   int gridCells() const { return markerBits() + 2; }  // with the one-cell black border
   int size() const;                                   // number of ids
   // The marker's cells including its black border: gridCells() x gridCells(), CV_8UC1, 0 black / 255 white,
-  // in the marker's own orientation (row 0 at the top edge, first corner top-left). Throws on a bad id.
+  // in the marker's own orientation (row 0 at the top edge, first corner top-left): sim::markerPattern.
+  // Throws std::invalid_argument on a bad id.
   cv::Mat pattern(int id) const;
   const DictionaryImpl& impl() const { return *impl_; }
 

@@ -5,7 +5,7 @@
 #include <cmath>
 #include <stdexcept>
 
-#include "analysis/tracking/aruco_backend.h"
+#include "sim/camera/marker_patterns.h"
 
 namespace metabench::drivers {
 
@@ -15,10 +15,10 @@ constexpr double kPi = 3.14159265358979323846;
 
 SimCamera::SimCamera(std::string role, SimCameraConfig config, sim::World& world)
     : Camera(std::move(role), "sim-camera"), config_(std::move(config)), world_(world) {
-  auto dict = analysis::tracking::MarkerDictionary::byName(config_.dictionary);
-  for (const auto& m : config_.markers) patterns_.push_back(dict.pattern(m.id));  // throws on a bad id
-  dictionary_size_ = dict.size();
-  pattern_of_ = [dict](int id) { return dict.pattern(id); };
+  config_.dictionary = sim::canonicalDictionaryName(config_.dictionary);  // throws on an unknown name
+  for (const auto& m : config_.markers)
+    patterns_.push_back(sim::markerPattern(config_.dictionary, m.id));  // throws on a bad id
+  dictionary_size_ = sim::dictionarySize(config_.dictionary);
   double a = config_.tilt_deg * kPi / 180;
   // World-to-camera rotation: a tilt about the plane's x axis.
   rotation_ = cv::Matx33d(1, 0, 0, 0, std::cos(a), -std::sin(a), 0, std::sin(a), std::cos(a));
@@ -100,7 +100,8 @@ Result<Frame> SimCamera::grab() {
   for (const auto& m : world_.specimenMarkers()) {
     if (m.id < 0 || m.id >= dictionary_size_) continue;
     auto it = specimen_patterns_.find(m.id);
-    if (it == specimen_patterns_.end()) it = specimen_patterns_.emplace(m.id, pattern_of_(m.id)).first;
+    if (it == specimen_patterns_.end())
+      it = specimen_patterns_.emplace(m.id, sim::markerPattern(config_.dictionary, m.id)).first;
     place(m.id, it->second, {m.x_mm, m.y_mm + config_.specimen_y_mm}, config_.specimen_marker_size_mm);
   }
   sim::RenderOptions ro = config_.render;

@@ -6,12 +6,12 @@
 // Plane coordinates (mm): x along the stage axis, y across it; a marker's plane position is its offset plus
 // the carriage position (carried markers) or fixed. The markers of the mounted specimen
 // (sim::World::specimenMarkers) are drawn as well, at plane x = their stage-axis x and plane y = their y plus
-// specimen_y_mm, after (over) the configured ones. The camera sits `distance_mm` above the point (view_x_mm,
-// view_y_mm), tilted by tilt_deg about the x axis, and looks at it; image x follows plane x, image y plane y.
+// specimen_y_mm, after (over) the configured ones. Marker patterns come from sim/camera/marker_patterns.h.
+// The camera sits `distance_mm` above the point (view_x_mm, view_y_mm), tilted by tilt_deg about the x axis,
+// and looks at it; image x follows plane x, image y plane y.
 #pragma once
 
 #include <array>
-#include <functional>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -97,7 +97,6 @@ class SimCamera final : public Camera {
   sim::World& world_;
   std::vector<cv::Mat> patterns_;
   // The specimen's markers change with what is mounted: their patterns are looked up on first use.
-  std::function<cv::Mat(int)> pattern_of_;
   int dictionary_size_ = 0;
   std::map<int, cv::Mat> specimen_patterns_;
   cv::Matx33d rotation_;

@@ -3,5 +3,5 @@ target_sources(metabench_drivers PRIVATE
   camera/video_camera.cpp
   camera/sim_camera.cpp
 )
-# The sim camera takes its marker patterns from the ArUco dictionaries (analysis/tracking/aruco_backend).
-target_link_libraries(metabench_drivers PUBLIC opencv_videoio opencv_imgproc metabench_analysis)
+# The sim camera takes its marker patterns from sim/camera (metabench_sim), not from analysis.
+target_link_libraries(metabench_drivers PUBLIC opencv_videoio opencv_imgproc)

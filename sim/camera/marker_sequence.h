@@ -27,7 +27,8 @@ struct MarkerSequenceSpec {
   std::uint64_t seed = 7;
 };
 
-// The pattern grid of marker `id` (CV_8UC1, black border included), e.g. from the ArUco dictionary.
+// The pattern grid of marker `id` (CV_8UC1, black border included), e.g. sim::markerPattern
+// (marker_patterns.h).
 using PatternSource = std::function<cv::Mat(int id)>;
 
 // Renders frame `index` of the sequence. Deterministic in (spec, index). Throws std::invalid_argument when

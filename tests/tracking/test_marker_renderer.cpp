@@ -2,9 +2,11 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <string>
 
 #include "analysis/tracking/aruco_backend.h"
 #include "analysis/tracking/edge_refine.h"
+#include "sim/camera/marker_patterns.h"
 #include "sim/camera/marker_renderer.h"
 
 using namespace metabench;
@@ -81,6 +83,53 @@ TEST(MarkerRenderer, LaterPatternsCoverEarlierOnesAndVisibilityIsReported) {
   EXPECT_TRUE(f.truth[0].inside_image);
   auto g = sim::renderPatterns({40, 40}, {square(30, 30, 60, 60)}, clean());
   EXPECT_FALSE(g.truth[0].inside_image);
+}
+
+// The patterns come from OpenCV's dictionaries through sim/camera: the rendered pattern decodes as its id,
+// names are accepted in either spelling, and bad names and ids are refused naming what is wrong.
+TEST(MarkerPatterns, PatternsDecodeAsTheirIdAndBadNamesAreRefused) {
+  namespace at = analysis::tracking;
+  at::ArucoDetector det(at::MarkerDictionary::byName("4x4_50"), {});
+  for (int id : {0, 17, 49}) {
+    sim::PlanarPattern p = square(40, 40, 120, 120);
+    p.id = id;
+    p.cells = sim::markerPattern("DICT_4X4_50", id);
+    p.quiet_zone_cells = 1;
+    ASSERT_EQ(p.cells.rows, 6);
+    ASSERT_EQ(p.cells.cols, 6);
+    for (int i = 0; i < 6; ++i) {  // the black border
+      EXPECT_EQ(p.cells.at<uchar>(0, i), 0);
+      EXPECT_EQ(p.cells.at<uchar>(5, i), 0);
+      EXPECT_EQ(p.cells.at<uchar>(i, 0), 0);
+      EXPECT_EQ(p.cells.at<uchar>(i, 5), 0);
+    }
+    auto found = det.detect(sim::renderPatterns({160, 160}, {p}, clean()).image);
+    ASSERT_EQ(found.size(), 1u) << id;
+    EXPECT_EQ(found[0].id, id);
+  }
+  EXPECT_GT(cv::norm(sim::markerPattern("4x4_50", 1), sim::markerPattern("4x4_50", 2), cv::NORM_L1), 0);
+  EXPECT_EQ(sim::markerPattern("apriltag_36h11", 5).rows, 8);
+  EXPECT_EQ(sim::dictionarySize("4x4_50"), 50);
+  EXPECT_EQ(sim::dictionarySize("5x5_1000"), 1000);
+  EXPECT_EQ(sim::dictionaryMarkerBits("7x7_250"), 7);
+  EXPECT_EQ(sim::canonicalDictionaryName("Dict_6X6_100"), "6x6_100");
+  EXPECT_TRUE(sim::knownDictionary("aruco_original"));
+  EXPECT_FALSE(sim::knownDictionary("4x4_51"));
+  EXPECT_EQ(sim::knownDictionaries().size(), 21u);
+  auto message = [](auto&& call) {
+    try {
+      call();
+    } catch (const std::invalid_argument& e) {
+      return std::string(e.what());
+    }
+    return std::string("(no exception)");
+  };
+  EXPECT_NE(message([] { sim::markerPattern("4x4_51", 0); }).find("'4x4_51'"), std::string::npos);
+  EXPECT_NE(message([] { sim::dictionarySize("nope"); }).find("'nope'"), std::string::npos);
+  const std::string bad_id = message([] { sim::markerPattern("4x4_50", 50); });
+  EXPECT_NE(bad_id.find("50"), std::string::npos);
+  EXPECT_NE(bad_id.find("4x4_50"), std::string::npos);
+  EXPECT_THROW(sim::markerPattern("4x4_50", -1), std::invalid_argument);
 }
 
 TEST(MarkerRenderer, NoiseIsSeededAndBadInputThrows) {
