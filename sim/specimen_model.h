@@ -3,6 +3,7 @@
 
 #include <map>
 #include <string>
+#include <utility>
 #include <vector>
 
 namespace metabench::sim {
@@ -14,6 +15,14 @@ struct SpecimenMarker {
   int id = 0;
   double x_mm = 0;
   double y_mm = 0;
+};
+
+// A part of the specimen that stands in front of its markers as the camera sees them (a member, a bar of a
+// mechanism passing over a marker): a filled polygon in the specimen frame of SpecimenMarker, drawn over the
+// markers, so a marker can be partly or wholly covered.
+struct SpecimenOccluder {
+  std::vector<std::pair<double, double>> polygon_mm;  // (x_mm, y_mm) vertices in order; simple, >= 3
+  unsigned char grey = 40;                            // its grey level under unit illumination
 };
 
 // A specimen mounted between the gauge and the stage, as the simulated world sees it. Stateful (hysteresis,
@@ -38,6 +47,8 @@ class SpecimenModel {
   virtual void setTime(double /*t_s*/) {}
   // The specimen's markers in its own frame at its present state (the last force()); none by default.
   virtual std::vector<SpecimenMarker> markers() const { return {}; }
+  // The parts in front of the markers at the same state; none by default.
+  virtual std::vector<SpecimenOccluder> occluders() const { return {}; }
 };
 
 }  // namespace metabench::sim

@@ -128,6 +128,15 @@ std::vector<SpecimenMarker> World::specimenMarkers() const {
   return out;
 }
 
+std::vector<SpecimenOccluder> World::specimenOccluders() const {
+  std::lock_guard lock(mutex_);
+  if (!specimen_) return {};
+  std::vector<SpecimenOccluder> out = specimen_->occluders();
+  for (auto& o : out)
+    for (auto& v : o.polygon_mm) v.first += contact_mm_;
+  return out;
+}
+
 double World::lastDeflectionMm() const {
   std::lock_guard lock(mutex_);
   return last_deflection_mm_;

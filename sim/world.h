@@ -57,6 +57,9 @@ class World {
   // The mounted specimen's markers (SpecimenModel::markers()) at its state of the last forceAt(), with x on
   // the stage axis (contact_mm added); empty when nothing is mounted.
   std::vector<SpecimenMarker> specimenMarkers() const;
+  // The mounted specimen's occluders (SpecimenModel::occluders()) at the same state, shifted like
+  // specimenMarkers() (contact_mm added to every x); empty when nothing is mounted.
+  std::vector<SpecimenOccluder> specimenOccluders() const;
   // The force on the gauge at time t_s (0 when not touching). Advances the specimen's memory: call in time
   // order. Tells the specimen the time first (SpecimenModel::setTime), also when it is not touched.
   double forceAt(double t_s);

@@ -97,6 +97,7 @@ Result<Frame> SimCamera::grab() {
   }
   // The specimen as of the world's last force reading. An id the dictionary lacks cannot be printed: such a
   // marker is left out (and so absent from the truth).
+  const std::size_t first_specimen = plane.size();
   for (const auto& m : world_.specimenMarkers()) {
     if (m.id < 0 || m.id >= dictionary_size_) continue;
     auto it = specimen_patterns_.find(m.id);
@@ -104,9 +105,20 @@ Result<Frame> SimCamera::grab() {
       it = specimen_patterns_.emplace(m.id, sim::markerPattern(config_.dictionary, m.id)).first;
     place(m.id, it->second, {m.x_mm, m.y_mm + config_.specimen_y_mm}, config_.specimen_marker_size_mm);
   }
+  // The plane-to-image map is a homography, so a polygon's edges stay straight: projecting its vertices is
+  // exact. A polygon with fewer than 3 vertices covers nothing and is left out.
+  std::vector<sim::FilledPolygon> occluders;
+  for (const auto& o : world_.specimenOccluders()) {
+    if (o.polygon_mm.size() < 3) continue;
+    sim::FilledPolygon poly;
+    poly.grey = o.grey;
+    for (const auto& [x, y] : o.polygon_mm)
+      poly.vertices_px.push_back(project({x, y + config_.specimen_y_mm}));
+    occluders.push_back(std::move(poly));
+  }
   sim::RenderOptions ro = config_.render;
   ro.seed = config_.render.seed * 1000003ull + static_cast<std::uint64_t>(index);
-  sim::RenderedFrame r = sim::renderPatterns({config_.width, config_.height}, scene, ro);
+  sim::RenderedFrame r = sim::renderPatterns({config_.width, config_.height}, scene, ro, occluders);
 
   SimCameraTruth truth;
   truth.index = index;
@@ -114,6 +126,8 @@ Result<Frame> SimCamera::grab() {
   truth.carriage_mm = carriage;
   truth.markers = r.truth;
   truth.plane_mm = plane;
+  truth.first_specimen_marker = first_specimen;
+  for (auto& poly : occluders) truth.occluders_px.push_back(std::move(poly.vertices_px));
   {
     std::lock_guard lock(mutex_);
     truth_ = std::move(truth);

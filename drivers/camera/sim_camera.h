@@ -6,9 +6,10 @@
 // Plane coordinates (mm): x along the stage axis, y across it; a marker's plane position is its offset plus
 // the carriage position (carried markers) or fixed. The markers of the mounted specimen
 // (sim::World::specimenMarkers) are drawn as well, at plane x = their stage-axis x and plane y = their y plus
-// specimen_y_mm, after (over) the configured ones. Marker patterns come from sim/camera/marker_patterns.h.
-// The camera sits `distance_mm` above the point (view_x_mm, view_y_mm), tilted by tilt_deg about the x axis,
-// and looks at it; image x follows plane x, image y plane y.
+// specimen_y_mm, after (over) the configured ones, and its occluders (sim::World::specimenOccluders, mapped
+// the same way) are filled in over all markers, so a member can cover part of a marker. Marker patterns come
+// from sim/camera/marker_patterns.h. The camera sits `distance_mm` above the point (view_x_mm,
+// view_y_mm), tilted by tilt_deg about the x axis, and looks at it; image x follows plane x, image y plane y.
 #pragma once
 
 #include <array>
@@ -58,8 +59,13 @@ struct SimCameraTruth {
   double carriage_mm = 0;
   // Pixel truth of every marker drawn: fixed patterns with an id, the config's markers, then the specimen's
   // (those whose id the dictionary has), in that order.
+  // Each one's visible_fraction counts what the patterns drawn after it and the specimen's occluders cover:
+  // below 1 a marker is (partly) covered, which is not the same as lost by the tracker.
   std::vector<sim::MarkerTruth> markers;
   std::vector<cv::Point2d> plane_mm;  // plane position of each marker in `markers`
+  // markers[first_specimen_marker ..] are the specimen's, in World::specimenMarkers() order.
+  std::size_t first_specimen_marker = 0;
+  std::vector<std::vector<cv::Point2d>> occluders_px;  // the specimen's occluders as drawn, in pixels
 };
 
 class SimCamera final : public Camera {

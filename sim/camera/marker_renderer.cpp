@@ -64,6 +64,42 @@ int axisRegion(double u, int n, double q) {
   return n + 1;
 }
 
+// Even-odd rule: whether (x, y) lies inside the polygon.
+bool insidePolygon(const std::vector<cv::Point2d>& v, double x, double y) {
+  bool inside = false;
+  for (std::size_t i = 0, j = v.size() - 1; i < v.size(); j = i++) {
+    if ((v[i].y > y) != (v[j].y > y)) {
+      const double xc = v[j].x + (y - v[j].y) * (v[i].x - v[j].x) / (v[i].y - v[j].y);
+      if (x < xc) inside = !inside;
+    }
+  }
+  return inside;
+}
+
+// Clips segment a-b to the box [x0, x1] x [y0, y1] (Liang-Barsky); false when nothing is left.
+bool clipSegment(cv::Point2d& a, cv::Point2d& b, double x0, double y0, double x1, double y1) {
+  const cv::Point2d d = b - a;
+  double t0 = 0, t1 = 1;
+  const double p[4] = {-d.x, d.x, -d.y, d.y};
+  const double q[4] = {a.x - x0, x1 - a.x, a.y - y0, y1 - a.y};
+  for (int i = 0; i < 4; ++i) {
+    if (p[i] == 0) {
+      if (q[i] < 0) return false;
+      continue;
+    }
+    const double t = q[i] / p[i];
+    if (p[i] < 0)
+      t0 = std::max(t0, t);
+    else
+      t1 = std::min(t1, t);
+    if (t0 > t1) return false;
+  }
+  const cv::Point2d a0 = a;
+  a = a0 + t0 * d;
+  b = a0 + t1 * d;
+  return true;
+}
+
 struct Region {
   int iu, iv;
   bool operator==(const Region&) const = default;
@@ -81,7 +117,7 @@ cv::Point2d diagonalIntersection(const std::array<cv::Point2d, 4>& c) {
 }
 
 RenderedFrame renderPatterns(cv::Size size, const std::vector<PlanarPattern>& patterns,
-                             const RenderOptions& opt) {
+                             const RenderOptions& opt, const std::vector<FilledPolygon>& polygons) {
   if (size.width <= 0 || size.height <= 0) throw std::invalid_argument("renderPatterns: empty image size");
   if (opt.supersample < 1) throw std::invalid_argument("renderPatterns: supersample must be >= 1");
   const int w = size.width, h = size.height;
@@ -172,6 +208,69 @@ RenderedFrame renderPatterns(cv::Size size, const std::vector<PlanarPattern>& pa
       t.inside_image = inside;
       truth_index[k] = static_cast<int>(out.truth.size());
       out.truth.push_back(t);
+    }
+  }
+
+  // The polygons, over everything. A pixel centre inside one is lost to the pattern that owned it.
+  constexpr short kPolygonOwner = -2;
+  for (std::size_t k = 0; k < polygons.size(); ++k) {
+    const std::vector<cv::Point2d>& v = polygons[k].vertices_px;
+    if (v.size() < 3)
+      throw std::invalid_argument("renderPatterns: polygon " + std::to_string(k) + " has " +
+                                  std::to_string(v.size()) + " vertices (needs >= 3)");
+    double x0 = 1e300, y0 = 1e300, x1 = -1e300, y1 = -1e300;
+    for (const auto& c : v) {
+      if (!std::isfinite(c.x) || !std::isfinite(c.y))
+        throw std::invalid_argument("renderPatterns: polygon " + std::to_string(k) +
+                                    " has a non-finite vertex");
+      x0 = std::min(x0, c.x), y0 = std::min(y0, c.y), x1 = std::max(x1, c.x), y1 = std::max(y1, c.y);
+    }
+    const int px0 = std::max(0, static_cast<int>(std::floor(std::max(x0, -1.0) + 0.5)));
+    const int py0 = std::max(0, static_cast<int>(std::floor(std::max(y0, -1.0) + 0.5)));
+    const int px1 = std::min(w - 1, static_cast<int>(std::ceil(std::min(x1, w + 1.0) - 0.5)));
+    const int py1 = std::min(h - 1, static_cast<int>(std::ceil(std::min(y1, h + 1.0) - 0.5)));
+    if (px1 < px0 || py1 < py0) continue;
+    const float grey = static_cast<float>(polygons[k].grey);
+
+    // Pixels an edge passes through are area-sampled, the others lie wholly inside or outside. An edge is
+    // sampled every half pixel and the 3 x 3 pixels around each sample are marked: every pixel the edge
+    // crosses holds an edge point within a quarter pixel of a sample, so it is the sample's or a neighbour.
+    const int bw = px1 - px0 + 1, bh = py1 - py0 + 1;
+    cv::Mat1b edge(bh, bw, static_cast<uchar>(0));
+    for (std::size_t i = 0, j = v.size() - 1; i < v.size(); j = i++) {
+      cv::Point2d a = v[j], b = v[i];
+      if (!clipSegment(a, b, px0 - 1.5, py0 - 1.5, px1 + 1.5, py1 + 1.5)) continue;
+      const int n = static_cast<int>(std::ceil(cv::norm(b - a) / 0.5)) + 1;
+      for (int t = 0; t <= n; ++t) {
+        const cv::Point2d c = a + (b - a) * (static_cast<double>(t) / n);
+        const int cx = static_cast<int>(std::lround(c.x)) - px0,
+                  cy = static_cast<int>(std::lround(c.y)) - py0;
+        for (int dy = -1; dy <= 1; ++dy)
+          for (int dx = -1; dx <= 1; ++dx)
+            if (cx + dx >= 0 && cx + dx < bw && cy + dy >= 0 && cy + dy < bh) edge(cy + dy, cx + dx) = 1;
+      }
+    }
+    const int s = opt.supersample;
+    for (int y = py0; y <= py1; ++y) {
+      float* row = scene.ptr<float>(y);
+      short* own = owner.ptr<short>(y);
+      for (int x = px0; x <= px1; ++x) {
+        const bool centre_in = insidePolygon(v, x, y);
+        if (centre_in) {
+          if (own[x] >= 0) --area[own[x]];
+          own[x] = kPolygonOwner;
+        }
+        if (!edge(y - py0, x - px0)) {
+          if (centre_in) row[x] = grey;
+          continue;
+        }
+        double sum = 0;
+        for (int b = 0; b < s; ++b) {
+          const double sy = y - 0.5 + (b + 0.5) / s;
+          for (int a = 0; a < s; ++a) sum += insidePolygon(v, x - 0.5 + (a + 0.5) / s, sy) ? grey : row[x];
+        }
+        row[x] = static_cast<float>(sum / (s * s));
+      }
     }
   }
 

@@ -27,6 +27,14 @@ struct PlanarPattern {
   int paper = 235;                // grey level of white paper under unit illumination
 };
 
+// A filled polygon drawn over every pattern: a part of the scene in front of the markers (a member of the
+// specimen). Any simple polygon, convex or not (even-odd rule), vertices in image pixels, area-sampled like
+// the patterns' cell edges.
+struct FilledPolygon {
+  std::vector<cv::Point2d> vertices_px;  // >= 3, finite
+  int grey = 40;                         // grey level under unit illumination
+};
+
 struct RenderOptions {
   int supersample = 8;         // samples per pixel side where a pixel straddles a cell boundary (>= 1)
   double blur_sigma_px = 0.7;  // Gaussian optics blur (0: none)
@@ -44,8 +52,8 @@ struct MarkerTruth {
   int id = -1;
   std::array<cv::Point2d, 4> corners_px;  // the grid's outer corners (for a marker: the black square's)
   cv::Point2d centre_px;                  // the intersection of the diagonals = the image of the grid centre
-  // Fraction of the grid plus its quiet zone not covered by patterns drawn after it (1 = fully visible),
-  // and of the grid alone inside the image.
+  // Fraction of the grid plus its quiet zone not covered by patterns drawn after it or by the polygons
+  // (1 = fully visible, 0 = wholly covered), counted over the pixel centres it covers inside the image.
   double visible_fraction = 1.0;
   bool inside_image = true;  // all of the grid and its quiet zone inside the image
 };
@@ -55,11 +63,12 @@ struct RenderedFrame {
   std::vector<MarkerTruth> truth;
 };
 
-// Draws `patterns` in order (later ones cover earlier ones). Preconditions: size positive, every pattern has
-// a non-empty CV_8UC1 grid and a convex, non-degenerate quadrilateral. Throws std::invalid_argument
-// otherwise. Thread-safe (no shared state).
+// Draws `patterns` in order (later ones cover earlier ones), then `polygons` over them in order.
+// Preconditions: size positive, every pattern has a non-empty CV_8UC1 grid and a convex, non-degenerate
+// quadrilateral, every polygon at least 3 finite vertices. Throws std::invalid_argument otherwise.
+// Thread-safe (no shared state).
 RenderedFrame renderPatterns(cv::Size size, const std::vector<PlanarPattern>& patterns,
-                             const RenderOptions& options);
+                             const RenderOptions& options, const std::vector<FilledPolygon>& polygons = {});
 
 // The intersection of the diagonals of a quadrilateral (TL, TR, BR, BL): its projective centre.
 cv::Point2d diagonalIntersection(const std::array<cv::Point2d, 4>& corners);

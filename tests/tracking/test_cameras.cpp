@@ -7,6 +7,7 @@
 #include <fstream>
 #include <functional>
 #include <map>
+#include <optional>
 #include <set>
 
 #include <opencv2/imgcodecs.hpp>
@@ -353,6 +354,141 @@ TEST(SimCamera, AMountedFoldRowShowsAMarkerOnEachCellTop) {
     EXPECT_NEAR(folded.at(10 + i).y, rest.at(10 + i).y, 1e-9) << i;
     EXPECT_GT(folded.at(10 + i).x, rest.at(10 + i).x) << "the stage pushed cell " << i << " in";
   }
+}
+
+namespace {
+
+// A specimen with one printed marker and a member that, when `covered`, lies over the marker's half at
+// x > its centre (the member reaching 20 mm beyond the marker every other way).
+class CoveredMarkerSpecimen final : public sim::SpecimenModel {
+ public:
+  static constexpr int kId = 7;
+  static constexpr double kX = 10, kY = 0;
+  double force(double, double) override { return 0; }
+  double peekForce(double, double) const override { return 0; }
+  void reset() override {}
+  std::map<std::string, double> truth() const override { return {}; }
+  std::vector<sim::SpecimenMarker> markers() const override { return {{kId, kX, kY}}; }
+  std::vector<sim::SpecimenOccluder> occluders() const override {
+    if (!covered) return {};
+    return {{{{kX, kY - 20}, {kX + 20, kY - 20}, {kX + 20, kY + 20}, {kX, kY + 20}}, 40}};
+  }
+  bool covered = false;
+};
+
+// Grey-level statistics of a pixel box [x0, x1] x [y0, y1].
+struct BoxStats {
+  double mean = 0, min = 0, max = 0;
+};
+BoxStats boxStats(const cv::Mat& image, int x0, int y0, int x1, int y1) {
+  cv::Mat roi = image(cv::Rect(x0, y0, x1 - x0 + 1, y1 - y0 + 1));
+  BoxStats s;
+  cv::minMaxLoc(roi, &s.min, &s.max);
+  s.mean = cv::mean(roi)[0];
+  return s;
+}
+
+}  // namespace
+
+// A member of the specimen covering half of its marker: the world shifts the occluder like the markers, the
+// camera draws it over the marker (the covered half is the member's grey, the other half unchanged), the
+// truth says half the marker is visible, and the tracker, which found the marker uncovered, either misses it
+// or reports it where it is, never pulled off by the member; uncovered again, it is found again.
+TEST(SimCamera, AnOccluderCoversHalfOfASpecimenMarker) {
+  sim::SimClock clock;
+  sim::World world(clock, {.frame_compliance_mm_per_n = 0, .seed = 5});
+  auto specimen = std::make_shared<CoveredMarkerSpecimen>();
+  const double contact_mm = 5;
+  world.setPosition(0);
+  world.mount(specimen, contact_mm);
+  drivers::SimCameraConfig cfg;
+  cfg.markers = {};
+  cfg.specimen_marker_size_mm = 12;  // 42 px at the default view
+  drivers::SimCamera camera("camera", cfg, world);
+  camera.open();
+
+  at::TrackerSettings ts;
+  ts.full_search_interval = 4;
+  at::MarkerTracker tracker(ts);
+  long long frame = 0;
+  // Grabs a frame and tracks it: the tracker's report of the marker, if any.
+  auto grab = [&](cv::Mat* image, drivers::SimCameraTruth* truth) -> std::optional<cv::Point2d> {
+    auto f = camera.grab();
+    EXPECT_TRUE(f.ok());
+    *image = f.value().image;
+    *truth = camera.lastTruth();
+    for (const auto& o : tracker.process(*image, frame++, truth->t_s).markers)
+      if (o.id == CoveredMarkerSpecimen::kId) return o.centre_px;
+    return std::nullopt;
+  };
+
+  cv::Mat open_image;
+  drivers::SimCameraTruth open_truth;
+  for (int i = 0; i < 5; ++i) {
+    auto seen = grab(&open_image, &open_truth);
+    ASSERT_EQ(open_truth.markers.size(), 1u);
+    EXPECT_EQ(open_truth.first_specimen_marker, 0u);
+    EXPECT_TRUE(open_truth.occluders_px.empty());
+    EXPECT_DOUBLE_EQ(open_truth.markers[0].visible_fraction, 1.0);
+    ASSERT_TRUE(seen.has_value()) << "uncovered frame " << i;
+    EXPECT_LT(cv::norm(*seen - open_truth.markers[0].centre_px), 0.5);
+  }
+
+  specimen->covered = true;
+  const auto shifted = world.specimenOccluders();
+  ASSERT_EQ(shifted.size(), 1u);
+  EXPECT_DOUBLE_EQ(shifted[0].polygon_mm[0].first, contact_mm + CoveredMarkerSpecimen::kX);
+  EXPECT_DOUBLE_EQ(shifted[0].polygon_mm[0].second, CoveredMarkerSpecimen::kY - 20);
+
+  int reported = 0;
+  for (int i = 0; i < 10; ++i) {
+    cv::Mat image;
+    drivers::SimCameraTruth truth;
+    auto seen = grab(&image, &truth);
+    ASSERT_EQ(truth.markers.size(), 1u);
+    const sim::MarkerTruth& m = truth.markers[0];
+    EXPECT_NEAR(m.visible_fraction, 0.5, 0.03);
+    ASSERT_EQ(truth.occluders_px.size(), 1u);
+    ASSERT_EQ(truth.occluders_px[0].size(), 4u);
+    const cv::Point2d corner_mm(contact_mm + CoveredMarkerSpecimen::kX,
+                                CoveredMarkerSpecimen::kY - 20 + cfg.specimen_y_mm);
+    EXPECT_LT(cv::norm(truth.occluders_px[0][0] - camera.project(corner_mm)), 1e-9);
+    if (seen) {
+      ++reported;
+      EXPECT_LT(cv::norm(*seen - m.centre_px), 0.5) << "covered frame " << i;
+    }
+    if (i > 0) continue;
+    // The marker's box with its one-cell quiet zone, 3 px in from every edge and from the centre line.
+    const double cell_px = (m.corners_px[1].x - m.corners_px[0].x) / 6;
+    const int y0 = cvCeil(m.corners_px[0].y - cell_px) + 3, y1 = cvFloor(m.corners_px[2].y + cell_px) - 3;
+    const int left0 = cvCeil(m.corners_px[0].x - cell_px) + 3, left1 = cvFloor(m.centre_px.x) - 3;
+    const int right0 = cvCeil(m.centre_px.x) + 3, right1 = cvFloor(m.corners_px[1].x + cell_px) - 3;
+    const BoxStats covered = boxStats(image, right0, y0, right1, y1);
+    const BoxStats before = boxStats(open_image, right0, y0, right1, y1);
+    EXPECT_NEAR(covered.mean, 40, 3);  // the member's grey, noise 2.5
+    EXPECT_GT(covered.min, 28);        // no ink (20) ...
+    EXPECT_LT(covered.max, 52);        // ... and no paper (235) left
+    EXPECT_GT(before.max, 150);        // where the uncovered marker showed paper
+    cv::Mat diff;
+    cv::absdiff(image(cv::Rect(left0, y0, left1 - left0 + 1, y1 - y0 + 1)),
+                open_image(cv::Rect(left0, y0, left1 - left0 + 1, y1 - y0 + 1)), diff);
+    EXPECT_LT(cv::mean(diff)[0], 5) << "the uncovered half is the marker as before (noise only)";
+  }
+  std::printf("half-covered marker: reported in %d of 10 frames\n", reported);
+
+  specimen->covered = false;
+  int found_again = 0;
+  for (int i = 0; i < 8; ++i) {
+    cv::Mat image;
+    drivers::SimCameraTruth truth;
+    auto seen = grab(&image, &truth);
+    EXPECT_DOUBLE_EQ(truth.markers.at(0).visible_fraction, 1.0);
+    if (seen) {
+      ++found_again;
+      EXPECT_LT(cv::norm(*seen - truth.markers[0].centre_px), 0.5);
+    }
+  }
+  EXPECT_GE(found_again, 4) << "uncovered again, the marker is found within a full-search interval";
 }
 
 TEST(SimCamera, InjectedDropsAreTimeouts) {

@@ -85,6 +85,37 @@ TEST(MarkerRenderer, LaterPatternsCoverEarlierOnesAndVisibilityIsReported) {
   EXPECT_FALSE(g.truth[0].inside_image);
 }
 
+// A polygon is drawn over every pattern: an L-shaped (non-convex) one over the right part of a square.
+// Pixels wholly inside take its grey, the notch keeps the pattern, an edge through pixel centres splits them
+// half and half, and the pattern's visible fraction drops by the share of its pixel centres covered.
+TEST(MarkerRenderer, PolygonsCoverPatternsAreaWeighted) {
+  sim::PlanarPattern a = square(9.5, 9.5, 49.5, 49.5);  // ink on pixels 10..49, no quiet zone
+  a.quiet_zone_cells = 0;
+  sim::FilledPolygon l;
+  l.grey = 60;
+  // x from 30 (through the centres of column 30) to 60 below y = 25, to 45 above it: a notch at x > 45, y
+  // < 25.
+  l.vertices_px = {{30, 0}, {45, 0}, {45, 25}, {60, 25}, {60, 60}, {30, 60}};
+  auto f = sim::renderPatterns({70, 70}, {a}, clean(), {l});
+  EXPECT_EQ(f.image.at<uchar>(35, 20), 20);                        // left of the polygon: ink
+  EXPECT_EQ(f.image.at<uchar>(35, 40), 60);                        // inside it
+  EXPECT_EQ(f.image.at<uchar>(35, 30), cvRound(0.5 * (20 + 60)));  // its left edge through the centre
+  EXPECT_EQ(f.image.at<uchar>(15, 40), 60);
+  EXPECT_EQ(f.image.at<uchar>(15, 47), 20);   // in the notch: ink again
+  EXPECT_EQ(f.image.at<uchar>(65, 40), 100);  // background below the polygon (y > 60)
+  ASSERT_EQ(f.truth.size(), 1u);
+  // Covered pixel centres of the 40 x 40 square: columns 30..49 of rows 25..49 and columns 30..44 of rows
+  // 10..24; a row or column of centres lying on an edge may go either way.
+  const double covered = 20.0 * 25 + 15.0 * 15;
+  EXPECT_NEAR(f.truth[0].visible_fraction, 1 - covered / 1600, 40.0 / 1600);
+
+  sim::FilledPolygon two;
+  two.vertices_px = {{1, 1}, {5, 5}};
+  EXPECT_THROW(sim::renderPatterns({20, 20}, {}, clean(), {two}), std::invalid_argument);
+  two.vertices_px.push_back({std::nan(""), 3});
+  EXPECT_THROW(sim::renderPatterns({20, 20}, {}, clean(), {two}), std::invalid_argument);
+}
+
 // The patterns come from OpenCV's dictionaries through sim/camera: the rendered pattern decodes as its id,
 // names are accepted in either spelling, and bad names and ids are refused naming what is wrong.
 TEST(MarkerPatterns, PatternsDecodeAsTheirIdAndBadNamesAreRefused) {
