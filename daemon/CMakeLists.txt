@@ -8,6 +8,7 @@ add_library(metabench_daemon
   recording_import.cpp
   request_body.cpp
   run_state.cpp
+  run_tracks.cpp
   safety.cpp
   service.cpp
   specimen_import.cpp
@@ -15,6 +16,7 @@ add_library(metabench_daemon
   methods/durability_method.cpp
   methods/fold_method.cpp
   methods/methods.cpp
+  methods/motion_method.cpp
   methods/spring_method.cpp
   methods/virtual_specimen.cpp
 )

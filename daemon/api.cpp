@@ -356,6 +356,14 @@ struct ApiServer::Impl {
       sendJson(res, service.runSamples(id, queryInt(req, "after", -1, -1, INT64_MAX),
                                        static_cast<int>(queryInt(req, "limit", 100000, 1, 10000000))));
     });
+    get(R"(/api/v1/runs/([^/]+)/tracks)", [this](const httplib::Request& req, httplib::Response& res) {
+      std::int64_t id = pathId(req);
+      if (req.has_param("format") && req.get_param_value("format") == "csv") {
+        res.set_content(service.runTracksCsv(id), "text/csv");
+        return;
+      }
+      sendJson(res, service.runTracks(id));
+    });
     get(R"(/api/v1/runs/([^/]+)/live)", [this](const httplib::Request& req, httplib::Response& res) {
       sendJson(res, service.live(pathId(req), queryInt(req, "after", -1, -1, INT64_MAX),
                                  static_cast<int>(queryInt(req, "wait_ms", 500, 0, 30000))));

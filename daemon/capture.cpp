@@ -7,6 +7,7 @@
 
 #include "analysis/tracking/calibration.h"
 #include "analysis/tracking/tracker.h"
+#include "drivers/camera/sim_camera.h"
 
 namespace metabench::daemon {
 
@@ -134,7 +135,26 @@ void Capture::grabOne() {
     }
     rows.push_back(r);
   }
-  observations_ += static_cast<std::int64_t>(rows.size());
+  observations_ += static_cast<std::int64_t>(rows.size());  // measured ones (truth rows come after)
+  // On the simulated bench, the true centres of what the camera drew in this frame, for comparison.
+  if (auto* sim = dynamic_cast<drivers::SimCamera*>(c.bench.camera())) {
+    const auto truth = sim->lastTruth();
+    for (std::size_t k = 0; k < truth.markers.size() && k < truth.plane_mm.size(); ++k) {
+      TrackRecord r;
+      r.run_id = c.run_id;
+      r.frame = frame;
+      r.t_s = t_s;
+      r.marker_id = truth.markers[k].id;
+      r.x_px = truth.markers[k].centre_px.x;
+      r.y_px = truth.markers[k].centre_px.y;
+      r.has_mm = true;
+      r.x_mm = truth.plane_mm[k].x;
+      r.y_mm = truth.plane_mm[k].y;
+      r.truth = true;
+      r.visible = truth.markers[k].visible_fraction;
+      rows.push_back(r);
+    }
+  }
   if (!rows.empty()) {
     if (c.observer) c.observer->onTracks(rows.data(), rows.size());
     c.bus.publish(rows.data(), rows.size());

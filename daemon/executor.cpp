@@ -221,6 +221,12 @@ struct Executor::Loop {
         }
         if (at_target) {
           if (step.sets_turn && !turn_mm) turn_mm = status.position_mm - result.contact_mm;
+          if (step.kind == StepKind::kMove && step.sets_contact) {
+            // A known engagement point (a mechanism's handle at rest on its pin), not a force criterion.
+            result.contact_found = true;
+            result.contact_mm = status.position_mm;
+            event("contact", step.label + ": at " + fmt(status.position_mm) + " mm, " + fmt(force) + " N");
+          }
           return true;
         }
         if (settled) {

@@ -47,8 +47,8 @@ class RunObserver {
   // Whether a step marked Step::observer_ends may end now (the fold test: every cell folded and the force
   // past its stop force). Sampler thread, after onSample().
   virtual bool endStep() const { return false; }
-  // Marker observations of live tracking, as published. In real time this is the capture thread: an
-  // observer that keeps them locks.
+  // Marker observations of live tracking, as published (on the simulated bench followed by the frame's true
+  // centres, TrackRecord::truth). In real time this is the capture thread: an observer that keeps them locks.
   virtual void onTracks(const TrackRecord* rows, std::size_t n) {}
 };
 

@@ -27,6 +27,7 @@ nlohmann::json Step::toJson() const {
     j["relative_to_contact"] = relative_to_contact;
     j["speed_mm_s"] = speed_mm_s;
     if (observer_ends) j["observer_ends"] = true;
+    if (kind == StepKind::kMove && sets_contact) j["sets_contact"] = true;
   }
   if (kind == StepKind::kMoveUntil) {
     j["until_force_n"] = until_force_n;

@@ -34,8 +34,10 @@ struct Step {
   double hold_s = 0;
   bool record = true;  // samples of this step go to storage
   std::string label;
+  // kMoveUntil: the stop position becomes the contact position (approach); kMove: the target does, on
+  // arrival (a known engagement point, e.g. a mechanism's handle at rest).
+  bool sets_contact = false;
   // kMoveUntil only:
-  bool sets_contact = false;          // the stop position becomes the contact position (approach)
   bool must_trigger = false;          // reaching the target without the condition fails the run
   std::optional<double> arm_below_n;  // the condition arms only once force < arm_below_n (e.g. past a snap)
   // A turning point: the first time, the step moves until its condition and the stop position (relative to

@@ -56,6 +56,10 @@ struct TrackRecord {
   double x_px = 0, y_px = 0;  // marker centre, OpenCV pixel convention
   bool has_mm = false;
   double x_mm = 0, y_mm = 0;  // on the specimen plane, when a calibration or marker size gives the scale
+  // Simulated bench: the marker's true centre in the same frame (the bench plane, mm) as the sim camera drew
+  // it, and the fraction of it not covered. Stored apart from the measured observations (tracks_truth).
+  bool truth = false;
+  double visible = 1.0;
 };
 
 struct EventRecord {

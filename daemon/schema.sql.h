@@ -135,11 +135,30 @@ ALTER TABLE runs ADD COLUMN source TEXT NOT NULL DEFAULT 'bench';  -- bench (run
 ALTER TABLE runs ADD COLUMN source_file TEXT;  -- imported: JSON {file, columns, units, rows, separator, ...}
 )SQL";
 
+// Version 5: a specimen's design document (a mechanism's JSON file), stored with it rather than its path; on
+// the simulated bench the true marker centres of every tracked frame.
+inline constexpr const char* kMigrationV5 = R"SQL(
+ALTER TABLE specimens ADD COLUMN design TEXT;  -- the design document's text (mechanism file); NULL for others
+CREATE TABLE IF NOT EXISTS tracks_truth (
+  run_id    INTEGER NOT NULL,
+  frame     INTEGER NOT NULL,               -- the tracks frame it belongs to
+  t_s       REAL NOT NULL,
+  marker_id INTEGER NOT NULL,
+  x_px      REAL NOT NULL,                  -- true centre in the image
+  y_px      REAL NOT NULL,
+  x_mm      REAL NOT NULL,                  -- true centre on the bench plane (the sim camera's plane frame)
+  y_mm      REAL NOT NULL,
+  visible   REAL NOT NULL,                  -- fraction not covered (1 = fully visible)
+  PRIMARY KEY (run_id, frame, marker_id)
+) WITHOUT ROWID;
+)SQL";
+
 struct Migration {
   int to_version;
   const char* sql;
 };
 // Applied in order to a database whose schema_version is below `to_version`.
-inline constexpr Migration kMigrations[] = {{2, kMigrationV2}, {3, kMigrationV3}, {4, kMigrationV4}};
+inline constexpr Migration kMigrations[] = {
+    {2, kMigrationV2}, {3, kMigrationV3}, {4, kMigrationV4}, {5, kMigrationV5}};
 
 }  // namespace metabench::daemon

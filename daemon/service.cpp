@@ -35,7 +35,7 @@ std::string nowIso() {
 namespace {
 
 const char* kSpecimenColumns =
-    "id, label, cell_type, model, params, material, printer, batch, notes, created_at";
+    "id, label, cell_type, model, params, material, printer, batch, notes, created_at, design";
 
 nlohmann::json specimenRow(Statement& q) {
   return {{"id", q.integer(0)},
@@ -47,7 +47,8 @@ nlohmann::json specimenRow(Statement& q) {
           {"printer", q.text(6)},
           {"batch", q.text(7)},
           {"notes", q.text(8)},
-          {"created_at", q.text(9)}};
+          {"created_at", q.text(9)},
+          {"design", q.isNull(10) ? nlohmann::json() : nlohmann::json::parse(q.text(10), nullptr, false)}};
 }
 
 }  // namespace
@@ -93,7 +94,21 @@ void StorageSubscriber::onTracks(const TrackRecord* rows, std::size_t count) {
     Statement ins(db,
                   "INSERT OR REPLACE INTO tracks(run_id, frame, t_s, marker_id, x_px, y_px, x_mm, y_mm) "
                   "VALUES(?,?,?,?,?,?,?,?)");
+    Statement truth(
+        db,
+        "INSERT OR REPLACE INTO tracks_truth(run_id, frame, t_s, marker_id, x_px, y_px, x_mm, y_mm, "
+        "visible) VALUES(?,?,?,?,?,?,?,?,?)");
     for (const auto& t : copy) {
+      if (t.truth) {
+        truth.bind(1, t.run_id)
+            .bind(2, t.frame)
+            .bind(3, t.t_s)
+            .bind(4, static_cast<std::int64_t>(t.marker_id));
+        truth.bind(5, t.x_px).bind(6, t.y_px).bind(7, t.x_mm).bind(8, t.y_mm).bind(9, t.visible);
+        truth.step();
+        truth.reset();
+        continue;
+      }
       ins.bind(1, t.run_id).bind(2, t.frame).bind(3, t.t_s).bind(4, static_cast<std::int64_t>(t.marker_id));
       ins.bind(5, t.x_px).bind(6, t.y_px);
       if (t.has_mm) {
@@ -470,7 +485,7 @@ nlohmann::json insertSpecimens(sqlite3* db, const std::vector<SpecimenFields>& r
   const std::int64_t first = next.integer(0);
   Statement ins(db,
                 "INSERT INTO specimens(id, label, cell_type, model, params, material, printer, batch, notes, "
-                "created_at) VALUES(?,?,?,?,?,?,?,?,?,?)");
+                "created_at, design) VALUES(?,?,?,?,?,?,?,?,?,?,?)");
   const std::string created = nowIso();
   nlohmann::json added = nlohmann::json::array();
   std::int64_t id = first;
@@ -485,6 +500,11 @@ nlohmann::json insertSpecimens(sqlite3* db, const std::vector<SpecimenFields>& r
     for (const auto& [key, values] : s.lists) params[key] = values;
     ins.bind(1, id).bind(2, label).bind(3, s.type).bind(4, s.model).bind(5, params.dump());
     ins.bind(6, s.material).bind(7, s.printer).bind(8, s.batch).bind(9, s.notes).bind(10, created);
+    if (s.design.empty()) {
+      ins.bindNull(11);
+    } else {
+      ins.bind(11, s.design);
+    }
     try {
       ins.step();
     } catch (const StorageError&) {
@@ -559,6 +579,7 @@ SpecimenInfo Service::loadSpecimen(std::int64_t id) {
   s.cell_type = j["type"];
   s.model = j["model"];
   s.material = j["material"];
+  if (j["design"].is_object()) s.design = j["design"].dump();
   for (const auto& [k, v] : j["params"].items()) {
     if (v.is_array()) {
       s.lists[k] = v.get<std::vector<double>>();

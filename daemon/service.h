@@ -94,6 +94,10 @@ class Service {
   // it re-approaches, re-tares and goes on at the cycle after its last completed one. ApiError 409
   // (not-resumable, estop, not-ready) when it cannot.
   nlohmann::json resumeRun(std::int64_t id);
+  // A run's tracked markers: {"run", "columns": [frame, t_s, marker_id, vertex, x_mm, y_mm, source], "rows"}
+  // (source measured, and sim_truth for the true centres on the simulated bench), and the same as CSV.
+  nlohmann::json runTracks(std::int64_t id);
+  std::string runTracksCsv(std::int64_t id);
   // Parses, analyses and stores a recording as a completed run with source `imported`, in one transaction:
   // ApiError 404 (no specimen), 422 (unknown method, a method that does not apply or cannot analyse
   // recordings, a bad file: the message names the line and column). Returns the run.

@@ -30,13 +30,20 @@ std::string* textField(SpecimenFields& s, std::string_view key) {
 // Cell type, model and parameters through the cell-type registry: resolves `given` (and the list
 // parameters) into s.params / s.lists. Throws ApiError 422.
 void checkModel(SpecimenFields& s, const sim::ParamValues& given, const sim::ParamLists& lists = {}) {
+  if (s.type.empty()) s.type = "bistable_spring";
   const sim::CellType* type = sim::findCellType(s.type);
   if (!type) {
     throw ApiError(422, "unsupported",
                    "cell type '" + s.type + "' is not supported (supported: " + sim::cellTypeNames() + ")");
   }
+  if (type->needsDesign() && s.design.empty()) {
+    throw ApiError(422, "bad-parameter",
+                   "a " + s.type + " specimen needs its design document ('design': the mechanism file)");
+  }
+  if (!type->needsDesign() && !s.design.empty())
+    throw ApiError(422, "bad-parameter", "a " + s.type + " specimen takes no design document");
   try {
-    sim::CellSpec spec{s.type, s.model, s.material, given, lists};
+    sim::CellSpec spec{s.type, s.model, s.material, given, lists, s.design};
     spec = type->resolve(std::move(spec));
     s.model = spec.model;
     if (!type->materials().empty()) s.material = spec.material;
@@ -219,8 +226,8 @@ void checkLabels(const std::vector<SpecimenFields>& rows, Problems& problems, Wh
 }  // namespace
 
 const std::vector<std::string>& specimenKeys() {
-  static const std::vector<std::string> keys = {"label",   "type",  "model", "material",
-                                                "printer", "batch", "notes", "params"};
+  static const std::vector<std::string> keys = {"label", "type",  "model",  "material", "printer",
+                                                "batch", "notes", "params", "design"};
   return keys;
 }
 
@@ -233,6 +240,15 @@ SpecimenFields checkSpecimen(const nlohmann::json& body) {
     if (std::string* field = textField(s, key)) {
       if (!value.is_string()) throw ApiError(400, "bad-request", "'" + key + "' must be a string");
       *field = value.get<std::string>();
+    } else if (key == "design") {
+      // The design document (a mechanism's JSON file): as its text, or as the JSON object itself.
+      if (value.is_string()) {
+        s.design = value.get<std::string>();
+      } else if (value.is_object()) {
+        s.design = value.dump();
+      } else {
+        throw ApiError(400, "bad-request", "'design' must be the document's text or its JSON object");
+      }
     } else if (key == "params") {
       if (!value.is_object()) throw ApiError(400, "bad-request", "'params' must be an object");
       for (const auto& [k, v] : value.items()) {

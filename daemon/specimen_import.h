@@ -24,6 +24,7 @@ struct SpecimenFields {
   std::string material, printer, batch, notes;
   sim::ParamValues params;  // resolved: defaults overlaid with the given values
   sim::ParamLists lists;    // list parameters (a fold row's hinge per cell), stored as JSON arrays in params
+  std::string design;       // the design document of types that need one (a mechanism's JSON file)
   int line = 0;             // CSV line (or JSON row index + 1) it came from, for messages
 };
 

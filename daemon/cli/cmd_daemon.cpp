@@ -564,6 +564,9 @@ void registerDaemonCommands(CLI::App& app, Context& ctx) {
                     "material, e.g. PLA (fold_row: a material of `metabench sim fold`, default ninjaflex)");
     add->add_option("--printer", (*opts)["printer"], "printer");
     add->add_option("--batch", (*opts)["batch"], "print batch");
+    add->add_option(
+        "--mechanism", (*opts)["mechanism"],
+        "mechanism: the simulator's JSON file (sim/mechanism/README.md), stored with the specimen");
     add->add_option("--set", *sets,
                     "geometry/material parameter key=value, or key=v1,v2,... for a list parameter such as "
                     "hinge_thickness_mm (one value per cell, left to right); see `metabench sim spring|fold "
@@ -573,7 +576,15 @@ void registerDaemonCommands(CLI::App& app, Context& ctx) {
       guarded(ctx, [&] {
         nlohmann::json body{{"params", specimenAssignments(*sets)}};
         for (const auto& [k, v] : *opts) {
-          if (!v.empty()) body[k] = v;
+          if (!v.empty() && k != "mechanism") body[k] = v;
+        }
+        if (const std::string& file = (*opts)["mechanism"]; !file.empty()) {
+          // The file itself goes with the specimen (its text), not its path.
+          std::ifstream in(file, std::ios::binary);
+          if (!in) throw CliError("cannot open '" + file + "'", 2);
+          std::ostringstream text;
+          text << in.rdbuf();
+          body["design"] = text.str();
         }
         Client client(ctx);
         auto s = client.post("/specimens", body);
@@ -765,8 +776,10 @@ void registerDaemonCommands(CLI::App& app, Context& ctx) {
   auto format = std::make_shared<std::string>("csv");
   auto out = std::make_shared<std::string>();
   exp->add_option("RUN", *id, "run id")->required()->check(CLI::PositiveNumber);
-  exp->add_option("--what", *what, "samples (default) or cycles (a cycling run's per-cycle summaries)")
-      ->check(CLI::IsMember({"samples", "cycles"}));
+  exp->add_option(
+         "--what", *what,
+         "samples (default), cycles (a cycling run's per-cycle summaries) or tracks (tracked markers)")
+      ->check(CLI::IsMember({"samples", "cycles", "tracks"}));
   exp->add_option("--format", *format, "csv or json")->check(CLI::IsMember({"csv", "json"}));
   exp->add_option("-o,--output", *out, "output file (default stdout)");
   exp->callback([&ctx, id, what, format, out] {
@@ -776,7 +789,7 @@ void registerDaemonCommands(CLI::App& app, Context& ctx) {
         writeOutput(*out, [&](std::ostream& f) { exportCycles(client, *id, *format == "csv", f); });
       } else {
         std::string path =
-            "/runs/" + std::to_string(*id) + "/samples" + (*format == "csv" ? "?format=csv" : "");
+            "/runs/" + std::to_string(*id) + "/" + *what + (*format == "csv" ? "?format=csv" : "");
         std::string body = client.getText(path);
         writeOutput(*out, [&](std::ostream& f) { f << body; });
       }

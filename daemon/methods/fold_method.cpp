@@ -244,6 +244,7 @@ bool FoldObserver::endStep() const {
 void FoldObserver::onTracks(const TrackRecord* rows, std::size_t n) {
   std::lock_guard<std::mutex> lock(tracks_mutex_);
   for (std::size_t i = 0; i < n; ++i) {
+    if (rows[i].truth) continue;  // the simulated bench's true centres: not what the camera saw
     const int cell = rows[i].marker_id - c_.marker_id_base;
     if (cell >= 0 && cell < static_cast<int>(c_.cells)) tracks_.push_back(rows[i]);
   }

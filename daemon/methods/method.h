@@ -34,8 +34,9 @@ struct SpecimenInfo {
   sim::ParamValues params;
   sim::ParamLists lists;  // list parameters (a fold row's hinge thickness per cell)
   std::string material;
+  std::string design;  // the design document (a mechanism's JSON file), empty for types without one
   // As the simulator sees it.
-  sim::CellSpec cell() const { return {cell_type, model, material, params, lists}; }
+  sim::CellSpec cell() const { return {cell_type, model, material, params, lists, design}; }
 };
 
 struct Prepared {

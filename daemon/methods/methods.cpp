@@ -2,6 +2,7 @@
 #include "daemon/methods/durability_method.h"
 #include "daemon/methods/fold_method.h"
 #include "daemon/methods/method.h"
+#include "daemon/methods/motion_method.h"
 #include "daemon/methods/spring_method.h"
 
 namespace metabench::daemon {
@@ -12,6 +13,7 @@ const std::vector<std::unique_ptr<Method>>& methods() {
     t.push_back(std::make_unique<SpringMethod>());
     t.push_back(std::make_unique<DurabilityMethod>());
     t.push_back(std::make_unique<FoldMethod>());
+    t.push_back(std::make_unique<MotionMethod>());
     return t;
   }();
   return table;

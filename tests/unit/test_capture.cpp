@@ -147,7 +147,7 @@ TEST(Capture, RealTimeCaptureRunsBesideTheSampler) {
   struct Collector : daemon::RecordSubscriber {
     std::atomic<int> samples{0};
     std::mutex mutex;
-    std::vector<daemon::TrackRecord> tracks;
+    std::vector<daemon::TrackRecord> tracks, truth;
     std::vector<daemon::EventRecord> events;
     void onSamples(const daemon::SampleRecord*, std::size_t n) override { samples += static_cast<int>(n); }
     void onEvent(const daemon::EventRecord& e) override {
@@ -156,7 +156,8 @@ TEST(Capture, RealTimeCaptureRunsBesideTheSampler) {
     }
     void onTracks(const daemon::TrackRecord* rows, std::size_t n) override {
       std::lock_guard lock(mutex);
-      tracks.insert(tracks.end(), rows, rows + n);
+      // The sim camera's true centres come with each frame's observations; they are counted apart.
+      for (std::size_t i = 0; i < n; ++i) (rows[i].truth ? truth : tracks).push_back(rows[i]);
     }
   } collector;
   daemon::RecordBus bus;
@@ -191,6 +192,13 @@ TEST(Capture, RealTimeCaptureRunsBesideTheSampler) {
   EXPECT_EQ(ids_by_frame.rbegin()->first, frames - 1);  // no frame without observations
   for (const auto& [frame, ids] : ids_by_frame) EXPECT_EQ(ids, (std::set<int>{3, 7})) << "frame " << frame;
   EXPECT_EQ(collector.tracks.size(), 2 * ids_by_frame.size());
+  // Every frame's truth: both markers, at most a pixel from where the tracker saw them.
+  EXPECT_EQ(collector.truth.size(), collector.tracks.size());
+  for (const auto& t : collector.truth) {
+    for (const auto& m : collector.tracks) {
+      if (m.frame == t.frame && m.marker_id == t.marker_id) EXPECT_NEAR(m.x_px, t.x_px, 1.0) << t.frame;
+    }
+  }
   // In order on the run clock, at the camera's rate over the run (a late grab only shifts one frame).
   for (auto it = std::next(t_by_frame.begin()); it != t_by_frame.end(); ++it)
     EXPECT_GT(it->second, std::prev(it)->second) << "frame " << it->first;

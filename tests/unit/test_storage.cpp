@@ -87,7 +87,9 @@ TEST(Storage, MigratesAVersion1DatabaseKeepingItsRuns) {
   }
   {
     Storage s(path);
-    EXPECT_EQ(scalar(s, "SELECT CAST(value AS INTEGER) FROM meta WHERE key='schema_version'"), 4);
+    EXPECT_EQ(scalar(s, "SELECT CAST(value AS INTEGER) FROM meta WHERE key='schema_version'"), 5);
+    // Version 5: a specimen's design document.
+    EXPECT_EQ(scalar(s, "SELECT count(*) FROM pragma_table_info('specimens') WHERE name='design'"), 1);
     EXPECT_EQ(scalar(s, "SELECT count(*) FROM sqlite_master WHERE type='table' AND name='predictions'"), 1);
     // Version 4: where a run's data came from; runs from before were run on the bench.
     EXPECT_EQ(scalar(s, "SELECT count(*) FROM runs WHERE source='bench' AND source_file IS NULL"), 1);

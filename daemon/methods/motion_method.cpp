@@ -1,0 +1,368 @@
+// The motion test method.
+#include "daemon/methods/motion_method.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <map>
+#include <sstream>
+
+#include "daemon/methods/virtual_specimen.h"
+#include "drivers/camera/sim_camera.h"
+#include "sim/mechanism/align.h"
+#include "sim/mechanism/mechanism_cell.h"
+#include "sim/mechanism/slot.h"
+
+namespace metabench::daemon {
+
+namespace {
+
+std::string fmt(double v) {
+  std::ostringstream out;
+  out.precision(4);
+  out << v;
+  return out.str();
+}
+
+constexpr double kAutoRest = -1e9;
+
+const std::vector<sim::ParamSpec> kMotionParams = {
+    {"speed_mm_s", 2.0, 0.001, 100, "handle speed along the stage axis (displacement control)"},
+    {"approach_speed_mm_s", 2.0, 0.001, 1000, "speed while going to the handle's rest and back"},
+    {"rest_mm", kAutoRest, -1e9, 1e9,
+     "stage position where the pin holds the handle at rest; default on the simulated bench: [world] "
+     "contact_mm (required on a real bench)"},
+    {"clearance_mm", 1.0, 0, 100, "the run starts this far behind the rest position (tare without load)"},
+    {"stroke_mm", 0.0, 0.0, 10000, "handle travel from rest; 0 = the specimen's stroke (from its file)"},
+    {"max_force_n", 0.0, 0.0, 1e12,
+     "run force limit; 0 = twice the predicted peak (at least 1 N), at most the bench limit"},
+    {"sample_rate_hz", 0.0, 0.0, 100000, "recording rate; 0 = the bench's sample_rate_hz"},
+};
+
+std::string vertexName(const sim::mechanism::GridVertex& v) {
+  return std::to_string(v.i) + "_" + std::to_string(v.j);
+}
+
+}  // namespace
+
+const std::vector<sim::ParamSpec>& MotionMethod::params() const {
+  return kMotionParams;
+}
+
+MotionObserver::MotionObserver(MotionPrediction prediction)
+    : p_(std::move(prediction)), lost_(p_.marker_ids.size(), 0) {}
+
+void MotionObserver::onSample(const SampleRecord& s) {
+  if (s.phase != Phase::kPush && s.phase != Phase::kReturn) return;
+  t_s_.push_back(s.t_s);
+  travel_mm_.push_back(s.deflection_mm);
+  force_max_n_ = std::max(force_max_n_, std::abs(s.force_n));
+}
+
+double MotionObserver::travelAt(double t) const {
+  if (t_s_.size() < 2 || t < t_s_.front() || t > t_s_.back()) return std::numeric_limits<double>::quiet_NaN();
+  auto it = std::upper_bound(t_s_.begin(), t_s_.end(), t);
+  std::size_t k = std::clamp<std::size_t>(static_cast<std::size_t>(it - t_s_.begin()), 1, t_s_.size() - 1);
+  const double t0 = t_s_[k - 1], t1 = t_s_[k];
+  const double w = t1 > t0 ? (t - t0) / (t1 - t0) : 0;
+  return travel_mm_[k - 1] + w * (travel_mm_[k] - travel_mm_[k - 1]);
+}
+
+void MotionObserver::onTracks(const TrackRecord* rows, std::size_t n) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  // One call is one frame: which of the specimen's markers it saw, and how covered the missing ones were.
+  std::vector<char> seen(p_.marker_ids.size(), 0);
+  std::vector<double> visible(p_.marker_ids.size(), -1);
+  std::int64_t frame = n ? rows[0].frame : 0;
+  double t = n ? rows[0].t_s : 0;
+  for (std::size_t i = 0; i < n; ++i) {
+    const auto& r = rows[i];
+    auto it = std::find(p_.marker_ids.begin(), p_.marker_ids.end(), r.marker_id);
+    if (it == p_.marker_ids.end()) continue;
+    const int m = static_cast<int>(it - p_.marker_ids.begin());
+    if (r.truth) {
+      truth_.push_back({r.t_s, r.frame, m, {r.x_mm, r.y_mm}});
+      visible[m] = r.visible;
+    } else if (r.has_mm) {
+      seen_.push_back({r.t_s, r.frame, m, {r.x_mm, r.y_mm}});
+      seen[m] = 1;
+    }
+  }
+  for (std::size_t m = 0; m < p_.marker_ids.size(); ++m) {
+    if (!seen[m] && !lost_[m]) {
+      std::string why =
+          visible[m] >= 0 && visible[m] < 0.999 ? " (covered: " + fmt(100 * visible[m]) + " % visible)" : "";
+      pending_.push_back(EventRecord{0, t, "marker-lost",
+                                     "marker " + std::to_string(p_.marker_ids[m]) + " (vertex " +
+                                         p_.vertex_keys[m] + ") not seen from frame " +
+                                         std::to_string(frame) + why});
+    } else if (seen[m] && lost_[m]) {
+      pending_.push_back(EventRecord{0, t, "marker-found",
+                                     "marker " + std::to_string(p_.marker_ids[m]) + " (vertex " +
+                                         p_.vertex_keys[m] + ") seen again at frame " +
+                                         std::to_string(frame)});
+    }
+    lost_[m] = !seen[m];
+  }
+}
+
+void MotionObserver::takeEvents(std::vector<EventRecord>& out) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  for (auto& e : pending_) out.push_back(std::move(e));
+  pending_.clear();
+}
+
+std::vector<ResultRow> MotionObserver::results() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  const std::size_t markers = p_.marker_ids.size();
+  // Both paths on the measured handle position: each observation against the predicted vertex at the
+  // travel the stage had at that frame.
+  std::vector<std::vector<Eigen::Vector2d>> predicted(markers), measured(markers);
+  for (const auto& o : seen_) {
+    const double s = travelAt(o.t_s);
+    if (!std::isfinite(s) || s < p_.s_mm.front() || s > p_.s_mm.back()) continue;
+    auto it = std::upper_bound(p_.s_mm.begin(), p_.s_mm.end(), s);
+    std::size_t k =
+        std::clamp<std::size_t>(static_cast<std::size_t>(it - p_.s_mm.begin()), 1, p_.s_mm.size() - 1);
+    const double w = (s - p_.s_mm[k - 1]) / (p_.s_mm[k] - p_.s_mm[k - 1]);
+    predicted[o.marker].push_back(p_.paths[o.marker][k - 1] +
+                                  w * (p_.paths[o.marker][k] - p_.paths[o.marker][k - 1]));
+    measured[o.marker].push_back(o.mm);
+  }
+  std::vector<ResultRow> out;
+  std::size_t pairs = 0;
+  for (const auto& m : measured) pairs += m.size();
+  auto none = std::optional<double>();
+  if (pairs >= 3) {
+    const auto c = sim::mechanism::comparePaths(predicted, measured);
+    out.push_back({"path_rms_mm", "measured", c.path_rms_mm, "mm"});
+    out.push_back({"path_max_mm", "measured", c.path_max_mm, "mm"});
+    out.push_back({"path_scale", "measured", c.alignment.scale, ""});
+    for (std::size_t m = 0; m < markers; ++m) {
+      out.push_back({"marker_" + p_.vertex_keys[m] + "_rms_mm", "measured",
+                     measured[m].empty() ? none : std::optional<double>(c.marker_rms_mm[m]), "mm"});
+    }
+  } else {
+    out.push_back({"path_rms_mm", "measured", none, "mm"});
+    out.push_back({"path_max_mm", "measured", none, "mm"});
+    out.push_back({"path_scale", "measured", none, ""});
+    for (std::size_t m = 0; m < markers; ++m)
+      out.push_back({"marker_" + p_.vertex_keys[m] + "_rms_mm", "measured", none, "mm"});
+  }
+  out.push_back(
+      {"handle_force_max_n", "measured", t_s_.empty() ? none : std::optional<double>(force_max_n_), "N"});
+  // How well the camera saw the markers: tracked against the true centres of the same frames (simulated
+  // bench only).
+  if (!truth_.empty()) {
+    std::map<std::pair<std::int64_t, int>, Eigen::Vector2d> truth;
+    for (const auto& o : truth_) truth[{o.frame, o.marker}] = o.mm;
+    double sum = 0;
+    std::size_t n = 0;
+    for (const auto& o : seen_) {
+      auto it = truth.find({o.frame, o.marker});
+      if (it == truth.end()) continue;
+      sum += (o.mm - it->second).squaredNorm();
+      ++n;
+    }
+    out.push_back(
+        {"tracking_rms_mm", "measured", n ? std::optional<double>(std::sqrt(sum / n)) : none, "mm"});
+  }
+  std::vector<char> any(markers, 0);
+  for (const auto& o : seen_) any[o.marker] = 1;
+  out.push_back(
+      {"markers_tracked", "measured", static_cast<double>(std::count(any.begin(), any.end(), 1)), ""});
+  return out;
+}
+
+Prepared MotionMethod::prepare(const SpecimenInfo& specimen, const sim::ParamValues& given,
+                               Bench& bench) const {
+  const sim::MechanismType type;
+  if (specimen.cell_type != type.name()) {
+    throw MethodError("the motion method needs a mechanism specimen; " + specimen.label + " is a " +
+                      specimen.cell_type);
+  }
+  sim::ParamValues p;
+  try {
+    p = sim::resolveParams(kMotionParams, given);
+  } catch (const sim::ParamError& e) {
+    throw MethodError(e.what());
+  }
+  if (!bench.camera() || !bench.tracking().enabled) {
+    throw MethodError(
+        "the motion method tracks the mechanism's markers: the bench needs a camera device and a "
+        "[tracking] table");
+  }
+  const auto& cfg = bench.config();
+  if (p["rest_mm"] == kAutoRest) {
+    if (!bench.world())
+      throw MethodError("give rest_mm: the stage position where the pin holds the handle at rest");
+    p["rest_mm"] = bench.worldSettings().contact_mm;
+  }
+  if (p["sample_rate_hz"] == 0) p["sample_rate_hz"] = cfg.sample_rate_hz;
+  sim::mechanism::MechanismSpec mech;
+  sim::mechanism::SlotOptions slot;
+  sim::mechanism::SlotPrediction prediction;
+  sim::CellSpec cell = specimen.cell();
+  try {
+    mech = sim::mechanismOf(cell);
+    slot = sim::slotOptionsOf(cell);
+    if (p["stroke_mm"] > 0) slot.stroke_cells = p["stroke_mm"] / slot.cell_size_mm;
+    prediction = sim::mechanism::predictSlot(mech, slot);
+  } catch (const sim::ParamError& e) {
+    throw MethodError(std::string("specimen: ") + e.what());
+  } catch (const sim::mechanism::MechanismError& e) {
+    throw MethodError(std::string("specimen: ") + e.what());
+  }
+  if (prediction.solver_failures > 0) {
+    throw MethodError("the simulator did not converge on " + std::to_string(prediction.solver_failures) +
+                      " samples of the stroke; check the mechanism file and stroke_mm");
+  }
+  const double stroke = prediction.stroke_mm;
+  p["stroke_mm"] = stroke;
+  double peak = 0, k_max = 0;
+  for (std::size_t i = 0; i < prediction.forward.size(); ++i) {
+    peak = std::max(peak, std::abs(prediction.forward[i].force_n));
+    if (i > 0) {
+      const double ds = prediction.forward[i].s_mm - prediction.forward[i - 1].s_mm;
+      if (ds > 1e-9)
+        k_max =
+            std::max(k_max, std::abs(prediction.forward[i].force_n - prediction.forward[i - 1].force_n) / ds);
+    }
+  }
+  if (p["max_force_n"] == 0)
+    p["max_force_n"] = std::min(std::max(2.0 * peak, 1.0), bench.safety().machineMaxForceN());
+  if (peak > p["max_force_n"]) {
+    throw MethodError("dry run: the predicted handle force " + fmt(peak) + " N exceeds max_force_n " +
+                      fmt(p["max_force_n"]) + " N");
+  }
+  const double rest = p["rest_mm"], start = rest - p["clearance_mm"];
+  const drivers::TravelLimits travel = bench.safety().machineTravel();
+  if (start < travel.min_mm || rest + stroke > travel.max_mm) {
+    throw MethodError("the stroke " + fmt(start) + " .. " + fmt(rest + stroke) + " mm (rest " + fmt(rest) +
+                      " mm, clearance, stroke " + fmt(stroke) + " mm) leaves the stage travel [" +
+                      fmt(travel.min_mm) + ", " + fmt(travel.max_mm) + "] mm");
+  }
+  // Markers in the view (the simulated bench knows its camera's projection; a real camera's view is the
+  // technician's to check).
+  std::vector<int> ids;
+  for (std::size_t k = 0; k < prediction.track.size(); ++k)
+    ids.push_back(
+        static_cast<int>(cell.params.count("marker_id_base") ? cell.params.at("marker_id_base") : 0) +
+        static_cast<int>(k));
+  if (auto* cam = dynamic_cast<drivers::SimCamera*>(bench.camera())) {
+    const double y0 = cam->config().specimen_y_mm;
+    const auto size = cam->resolution();
+    for (const auto* stroke_samples : {&prediction.forward}) {
+      for (const auto& sample : *stroke_samples) {
+        for (std::size_t k = 0; k < sample.tracked_mm.size(); ++k) {
+          const cv::Point2d px =
+              cam->project({rest + sample.tracked_mm[k].x(), y0 + sample.tracked_mm[k].y()});
+          if (px.x < 0 || px.y < 0 || px.x >= size.width || px.y >= size.height) {
+            throw MethodError("marker " + std::to_string(ids[k]) + " (vertex " +
+                              vertexName(prediction.track[k]) +
+                              ") leaves the camera's view at handle travel " + fmt(sample.s_mm) + " mm");
+          }
+        }
+      }
+    }
+  }
+  const double k_series = cfg.frame_compliance_mm_per_n > 0 && k_max > 0
+                              ? 1.0 / (1.0 / k_max + cfg.frame_compliance_mm_per_n)
+                              : k_max;
+  Prepared out;
+  Plan& plan = out.plan;
+  plan.sample_rate_hz = p["sample_rate_hz"];
+  plan.frame_compliance_mm_per_n = cfg.frame_compliance_mm_per_n;
+  plan.limits.max_force_n = p["max_force_n"];
+  plan.limits.min_position_mm = bench.stage().travel().min_mm;
+  plan.limits.max_position_mm = rest + stroke + 0.5;
+  plan.limits.max_speed_mm_s = std::max(p["speed_mm_s"], p["approach_speed_mm_s"]);
+  plan.max_stiffness_n_per_mm = k_series;
+  Step engage =
+      moveStep(Phase::kApproach, rest, false, p["approach_speed_mm_s"], "handle at rest on the pin");
+  engage.sets_contact = true;
+  plan.steps = {
+      moveStep(Phase::kSetup, start, false, p["approach_speed_mm_s"], "go behind the rest position", false),
+      tareStep(),
+      engage,
+      moveStep(Phase::kPush, stroke, true, p["speed_mm_s"], "drive the handle through the stroke"),
+      moveStep(Phase::kReturn, 0, true, p["speed_mm_s"], "drive it back to rest"),
+      moveStep(Phase::kRetract, start, false, p["approach_speed_mm_s"], "leave the rest position"),
+  };
+  if (std::string why = checkPlan(plan, bench); !why.empty()) throw MethodError(why);
+  out.params = p;
+  // Predicted: the nominal mechanism along the slot (its paths compare with themselves exactly).
+  nlohmann::json paths = nlohmann::json::object(), curve = nlohmann::json::array();
+  for (const auto& sample : prediction.forward) curve.push_back({sample.s_mm, sample.force_n});
+  for (std::size_t k = 0; k < prediction.track.size(); ++k) {
+    nlohmann::json path = nlohmann::json::array();
+    for (const auto& sample : prediction.forward)
+      path.push_back({sample.s_mm, sample.tracked_mm[k].x(), sample.tracked_mm[k].y()});
+    paths[vertexName(prediction.track[k])] = {{"marker_id", ids[k]}, {"path", path}};
+  }
+  nlohmann::json outline = nlohmann::json::array();
+  for (const auto& c : prediction.outlines) {
+    nlohmann::json corners = nlohmann::json::array();
+    for (const auto& q : c.corners_mm) corners.push_back({q.x(), q.y()});
+    outline.push_back({{"cell", std::to_string(c.i) + "_" + std::to_string(c.j)},
+                       {"type", std::string(1, static_cast<char>(c.type))},
+                       {"corners", corners}});
+  }
+  out.predicted_curve = {
+      {"push", curve}, {"return", nlohmann::json::array()}, {"paths", paths}, {"outline", outline}};
+  // Predicted: the handle force, and the scale of a print as drawn (the path errors are measured against the
+  // prediction, so it has none of its own).
+  out.predicted = {{"path_scale", "predicted", 1.0, ""}, {"handle_force_max_n", "predicted", peak, "N"}};
+  out.dry_run = {{"predicted_peak_force_n", peak},
+                 {"max_force_n", p["max_force_n"]},
+                 {"stroke_mm", stroke},
+                 {"max_stiffness_n_per_mm", k_series},
+                 {"travel_window_mm", {plan.limits.min_position_mm, plan.limits.max_position_mm}},
+                 {"stage_travel_mm", {travel.min_mm, travel.max_mm}}};
+  if (bench.world()) {
+    const auto truth = virtualPrint(specimen, bench.worldSettings())->truth();
+    for (const char* key : {"path_rms_mm", "path_max_mm", "path_scale", "handle_force_max_n"}) {
+      if (auto it = truth.find(key); it != truth.end())
+        out.truth.push_back({key, "sim_truth", it->second,
+                             std::string(key) == "path_scale" ? ""
+                             : key[0] == 'h'                  ? "N"
+                                                              : "mm"});
+    }
+    for (const auto& v : prediction.track) {
+      const std::string key = "marker_" + vertexName(v) + "_rms_mm";
+      if (auto it = truth.find(key); it != truth.end())
+        out.truth.push_back({key, "sim_truth", it->second, "mm"});
+    }
+  }
+  return out;
+}
+
+void MotionMethod::mount(const SpecimenInfo& specimen, const Prepared& prepared, Bench& bench,
+                         const ResumePoint*) const {
+  bench.world()->mount(virtualPrint(specimen, bench.worldSettings()),
+                       prepared.params.at("rest_mm").get<double>());
+}
+
+std::vector<ResultRow> MotionMethod::analyse(const SpecimenInfo&, const Prepared&, const RunSamples&) const {
+  return {};  // the observer's results replace this
+}
+
+std::unique_ptr<RunObserver> MotionMethod::observer(const SpecimenInfo&, const Prepared& prepared) const {
+  MotionPrediction p;
+  const auto& paths = prepared.predicted_curve.at("paths");
+  bool first = true;
+  for (const auto& [key, entry] : paths.items()) {
+    p.vertex_keys.push_back(key);
+    p.marker_ids.push_back(entry.at("marker_id").get<int>());
+    std::vector<Eigen::Vector2d> path;
+    for (const auto& q : entry.at("path")) {
+      if (first) p.s_mm.push_back(q[0].get<double>());
+      path.emplace_back(q[1].get<double>(), q[2].get<double>());
+    }
+    first = false;
+    p.paths.push_back(std::move(path));
+  }
+  return std::make_unique<MotionObserver>(std::move(p));
+}
+
+}  // namespace metabench::daemon

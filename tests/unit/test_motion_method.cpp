@@ -1,0 +1,171 @@
+// Mechanism motion runs through the service on the simulated bench (simulated time): a four-bar driven
+// through its stroke and back, its markers tracked by the sim camera through a plane calibration; the tracked
+// centres agree with the true ones to 0.05 mm RMS and the path comparison finds the virtual print's own
+// deviation from the prediction; bad specimens and plans are refused before anything moves.
+#include <gtest/gtest.h>
+
+#include <sqlite3.h>
+#include <unistd.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+#include <opencv2/calib3d.hpp>
+
+#include "analysis/tracking/calibration.h"
+#include "config/section.h"
+#include "daemon/bench.h"
+#include "daemon/service.h"
+#include "drivers/camera/sim_camera.h"
+
+using namespace metabench;
+using daemon::ApiError;
+
+namespace {
+
+std::filesystem::path tempDir() {
+  auto dir = std::filesystem::temp_directory_path() / ("metabench-motion-" + std::to_string(::getpid()));
+  std::filesystem::create_directories(dir);
+  return dir;
+}
+
+const std::string kBase =
+    "[bench]\ntime = \"simulated\"\nsample_rate_hz = 200\nframe_compliance_mm_per_n = 0.002\n"
+    "[safety]\nwatchdog_ms = 5000\nmax_force_n = 45\n[devices.gauge]\ndriver = \"sim-gauge\"\n"
+    "capacity_n = 50\nnoise_n = 0.003\nmax_rate_hz = 20000\n[devices.stage]\ndriver = \"sim-stage\"\n"
+    "max_mm = 50\nmax_speed_mm_s = 20\naccel_mm_s2 = 200\nstop_decel_mm_s2 = 2000\n"
+    "[devices.camera]\ndriver = \"sim-camera\"\nfps = 30\nmarker_ids = [45]\nmarker_x_mm = [-100]\n"
+    "marker_y_mm = [-60]\nmarker_size_mm = 6\nnoise_sigma = 2\ntilt_deg = 12\nspecimen_y_mm = 0\n"
+    "view_x_mm = 0\nview_y_mm = 30\n[world]\ncontact_mm = 20\n";
+
+// A plane calibration for the sim camera: the homography from its pixels to the bench plane, from the
+// camera's own projection of a grid of plane points (as a ChArUco board on the plane would give it).
+std::string writeCalibration(const std::filesystem::path& dir) {
+  auto bench = std::make_unique<daemon::Bench>(
+      config::parseBenchConfig(config::Section::parse(kBase, "bench")), kBase);
+  auto* cam = dynamic_cast<drivers::SimCamera*>(bench->camera());
+  std::vector<cv::Point2d> px, mm;
+  for (double x = -80; x <= 120; x += 40) {
+    for (double y = -40; y <= 100; y += 35) {
+      mm.push_back({x, y});
+      px.push_back(cam->project({x, y}));
+    }
+  }
+  analysis::tracking::CameraCalibration cal;
+  cal.image_size = cam->resolution();
+  cal.distortion = {0, 0, 0, 0, 0};
+  cv::Mat h = cv::findHomography(px, mm, 0);
+  cv::Matx33d hx;
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; ++c) hx(r, c) = h.at<double>(r, c);
+  cal.plane_px_to_mm = hx;
+  const std::string path = (dir / "plane.yml").string();
+  analysis::tracking::saveCalibration(cal, path);
+  return path;
+}
+
+std::unique_ptr<daemon::Service> service(const std::string& name, const std::string& tracking) {
+  auto dir = tempDir();
+  const std::string db = (dir / (name + ".db")).string();
+  for (const char* ext : {"", "-wal", "-shm", ".lock"}) std::filesystem::remove(db + ext);
+  const std::string text = kBase + tracking;
+  auto bench =
+      std::make_unique<daemon::Bench>(config::parseBenchConfig(config::Section::parse(text, "bench")), text);
+  return std::make_unique<daemon::Service>(std::move(bench), db);
+}
+
+std::string readFile(const std::string& path) {
+  std::ifstream in(path);
+  std::stringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+double result(const nlohmann::json& run, const std::string& name, const char* source) {
+  const auto& r = run["results"];
+  if (!r.contains(name) || !r[name].contains(source) || !r[name][source].is_number()) return NAN;
+  return r[name][source].get<double>();
+}
+
+const std::string kFourBar = std::string(METABENCH_SOURCE_DIR) + "/config/mechanisms/four_bar.json";
+
+}  // namespace
+
+TEST(MotionMethod, FourBarIsTrackedToTheTruthAndComparedWithThePrediction) {
+  const std::string cal = writeCalibration(tempDir());
+  auto s = service("fourbar", "[tracking]\ndictionary = \"4x4_50\"\ncalibration = \"" + cal + "\"\n");
+  auto spec = s->addSpecimen({{"type", "mechanism"},
+                              {"label", "FOUR-BAR"},
+                              {"design", readFile(kFourBar)},
+                              {"params", {{"cell_size_mm", 20}, {"marker_id_base", 10}}}});
+  EXPECT_TRUE(spec["design"].is_object());
+  auto run = s->submitRun({{"method", "motion"}, {"specimen", spec["id"]}, {"params", {{"speed_mm_s", 2}}}});
+  run = s->waitRun(run["id"], 120);
+  ASSERT_EQ(run["state"], "completed") << run.dump(1);
+  EXPECT_EQ(result(run, "markers_tracked", "measured"), 4);
+  // The camera sees every marker within 0.05 mm RMS of where it truly is.
+  EXPECT_LT(result(run, "tracking_rms_mm", "measured"), 0.05);
+  // The print is 1 % larger than drawn (the [world] default): the alignment's scale finds it.
+  EXPECT_NEAR(result(run, "path_scale", "measured"), result(run, "path_scale", "sim_truth"), 0.004);
+  // How far the print's motion is from the prediction, measured as the hidden truth has it.
+  const double truth_rms = result(run, "path_rms_mm", "sim_truth");
+  EXPECT_NEAR(result(run, "path_rms_mm", "measured"), truth_rms, 0.05 + 0.5 * truth_rms);
+  EXPECT_NEAR(result(run, "handle_force_max_n", "measured"), result(run, "handle_force_max_n", "sim_truth"),
+              0.1 * result(run, "handle_force_max_n", "sim_truth") + 0.02);
+  for (const char* v : {"0_3", "4_3", "0_2", "4_1"})
+    EXPECT_TRUE(std::isfinite(result(run, std::string("marker_") + v + "_rms_mm", "measured"))) << v;
+  // The truth of every frame is kept beside the measured observations.
+  auto frames = s->storage().read([&](sqlite3* db) {
+    daemon::Statement q(db, ("SELECT count(*) FROM tracks_truth WHERE run_id=" + run["id"].dump()).c_str());
+    q.step();
+    return q.integer(0);
+  });
+  EXPECT_GT(frames, 100);
+  // The export: measured and true rows, each marker with its vertex (track order: base 10 on vertex 0_3).
+  auto tracks = s->runTracks(run["id"]);
+  EXPECT_EQ(tracks["columns"][3], "vertex");
+  int measured = 0, truth = 0;
+  for (const auto& r : tracks["rows"]) {
+    if (r[2] == 10) EXPECT_EQ(r[3], "0_3");
+    if (r[2] == 45) EXPECT_TRUE(r[3].is_null());  // the carried marker is not the mechanism's
+    measured += r[6] == "measured";
+    truth += r[6] == "sim_truth";
+  }
+  EXPECT_GT(measured, 400);
+  EXPECT_GT(truth, 400);
+  EXPECT_EQ(s->runTracksCsv(run["id"]).substr(0, 44), "frame,t_s,marker_id,vertex,x_mm,y_mm,source\n");
+}
+
+TEST(MotionMethod, BadMechanismsAndPlansAreRefusedBeforeAnythingMoves) {
+  auto s = service("refused", "[tracking]\ndictionary = \"4x4_50\"\nmarker_size_mm = 6\n");
+  // The simulator's own message for a broken file.
+  try {
+    s->addSpecimen({{"type", "mechanism"}, {"design", "{\"cells\": [\"RR\", \"R\"]}"}});
+    ADD_FAILURE() << "a ragged mechanism was registered";
+  } catch (const ApiError& e) {
+    EXPECT_EQ(e.status(), 422);
+  }
+  EXPECT_THROW(s->addSpecimen({{"type", "mechanism"}}), ApiError);  // no file
+  auto id = s->addSpecimen({{"type", "mechanism"}, {"design", readFile(kFourBar)}})["id"];
+  // A stroke beyond the stage travel.
+  EXPECT_THROW(s->submitRun({{"method", "motion"}, {"specimen", id}, {"params", {{"stroke_mm", 60}}}}),
+               ApiError);
+  // A fold method on a mechanism.
+  EXPECT_THROW(s->submitRun({{"method", "fold"}, {"specimen", id}}), ApiError);
+  // A handle direction the stage cannot drive: along the four-bar's top member at rest it moves; across, not.
+  EXPECT_THROW(
+      s->addSpecimen(
+          {{"type", "mechanism"}, {"design", readFile(kFourBar)}, {"params", {{"direction_deg", 90}}}}),
+      ApiError);
+  // No camera: the method cannot track.
+  auto plain = service("nocamera", "");
+  auto id2 = plain->addSpecimen({{"type", "mechanism"}, {"design", readFile(kFourBar)}})["id"];
+  try {
+    plain->submitRun({{"method", "motion"}, {"specimen", id2}});
+    ADD_FAILURE() << "queued without a camera";
+  } catch (const ApiError& e) {
+    EXPECT_NE(std::string(e.what()).find("camera"), std::string::npos) << e.what();
+  }
+}
