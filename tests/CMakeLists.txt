@@ -8,8 +8,14 @@ function(metabench_test name)
   add_executable(${name} ${T_SOURCES})
   target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR})
   target_link_libraries(${name} PRIVATE ${T_LIBS} GTest::gtest GTest::gmock GTest::gtest_main)
+  # System tests start daemons whose samplers run in real time, guarded by a 250 ms watchdog: they run alone,
+  # so that the other tests of a parallel ctest cannot starve a 2-core machine's sampler past it.
+  set(serial "")
+  if(T_LABEL STREQUAL "system")
+    set(serial RUN_SERIAL TRUE)
+  endif()
   # Every test case ends within 300 s or fails (a hang must not stall the suite).
-  gtest_discover_tests(${name} PROPERTIES LABELS ${T_LABEL} TIMEOUT 300 DISCOVERY_TIMEOUT 60
+  gtest_discover_tests(${name} PROPERTIES LABELS ${T_LABEL} TIMEOUT 300 ${serial} DISCOVERY_TIMEOUT 60
     WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
 endfunction()
 
