@@ -46,7 +46,7 @@ struct Executor::Loop {
   double last_publish = 0;
   Capture* capture = nullptr;  // live tracking; pumped here in simulated time
   RunObserver* observer = nullptr;
-  std::vector<EventRecord> observer_events;
+  std::vector<EventRecord> observer_events{};
   const ResumePoint* resume = nullptr;
   // Cycling: the cycle the samples belong to (-1 outside), whether its raw samples are stored, the turning
   // point found by the first cycle, and the ring of the latest cycles that are not stored (yet).

@@ -77,7 +77,8 @@ int runFold(const FoldOptions& o, const Context& ctx) {
     sim::ParamLists lists;
     parseSets(o.sets, scalars, lists);
     // Checked as a fold_row specimen is (the cell-type registry), then the row model of that spec.
-    const sim::CellSpec spec = sim::cellType("fold_row").resolve({"fold_row", "", o.material, scalars, lists});
+    const sim::CellSpec spec =
+        sim::cellType("fold_row").resolve({"fold_row", "", o.material, scalars, lists, ""});
     model.emplace(sim::foldRowModelOf(spec));
   } catch (const sim::ParamError& e) {
     std::cerr << "metabench sim fold: " << e.what() << "\n";

@@ -11,18 +11,16 @@ if(METABENCH_FUZZ)
     ${PROJECT_SOURCE_DIR}/sim/mechanism/size_bound.cpp)
   target_link_libraries(fuzz_mechanism PRIVATE Eigen3::Eigen nlohmann_json::nlohmann_json)
 
+  # The specimen checks go through the cell-type registry, which needs every type's model: the parsers are
+  # instrumented, the simulator library is linked as it is.
   set(specimen_check_sources
     ${PROJECT_SOURCE_DIR}/daemon/specimen_import.cpp
-    ${PROJECT_SOURCE_DIR}/daemon/request_body.cpp
-    ${PROJECT_SOURCE_DIR}/sim/params.cpp
-    ${PROJECT_SOURCE_DIR}/sim/spring/spring_model.cpp
-    ${PROJECT_SOURCE_DIR}/sim/spring/curved_beam.cpp
-    ${PROJECT_SOURCE_DIR}/sim/spring/bit_cell.cpp)
+    ${PROJECT_SOURCE_DIR}/daemon/request_body.cpp)
   metabench_fuzz(specimen_csv fuzz/fuzz_specimen_csv.cpp ${specimen_check_sources})
-  target_link_libraries(fuzz_specimen_csv PRIVATE nlohmann_json::nlohmann_json)
+  target_link_libraries(fuzz_specimen_csv PRIVATE metabench_sim nlohmann_json::nlohmann_json)
 
   metabench_fuzz(api_body fuzz/fuzz_api_body.cpp ${specimen_check_sources})
-  target_link_libraries(fuzz_api_body PRIVATE nlohmann_json::nlohmann_json)
+  target_link_libraries(fuzz_api_body PRIVATE metabench_sim nlohmann_json::nlohmann_json)
 endif()
 
 # Regression tests for what the fuzzers found; part of the normal suite.

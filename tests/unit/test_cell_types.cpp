@@ -14,6 +14,11 @@
 namespace metabench::sim {
 namespace {
 
+CellSpec spec(std::string type, std::string model, std::string material, ParamValues params,
+              ParamLists lists) {
+  return {std::move(type), std::move(model), std::move(material), std::move(params), std::move(lists), ""};
+}
+
 TEST(CellTypes, RegistryHoldsEveryTypeOnceByName) {
   std::set<std::string> names;
   for (const CellType* t : cellTypes()) {
@@ -29,20 +34,21 @@ TEST(CellTypes, RegistryHoldsEveryTypeOnceByName) {
     cellType("fold_cell");
     FAIL() << "expected ParamError";
   } catch (const ParamError& e) {
-    EXPECT_NE(std::string(e.what()).find("known: bistable_spring, fold_row, mechanism"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("known: bistable_spring, fold_row, mechanism"), std::string::npos)
+        << e.what();
   }
 }
 
 TEST(CellTypes, SpringResolvesDefaultsAndRefusesLists) {
   const CellType& t = cellType("bistable_spring");
-  CellSpec s = t.resolve({"bistable_spring", "", "PLA", {{"thickness_mm", 0.5}}, {}});
+  CellSpec s = t.resolve(spec("bistable_spring", "", "PLA", {{"thickness_mm", 0.5}}, {}));
   EXPECT_EQ(s.model, kDefaultSpringModel);
   EXPECT_EQ(s.material, "PLA");  // free text for springs
   EXPECT_DOUBLE_EQ(s.params.at("thickness_mm"), 0.5);
   EXPECT_EQ(s.params.size(), springParamSpecs(kDefaultSpringModel).size());
-  EXPECT_THROW(t.resolve({"bistable_spring", "", "", {}, {{"thickness_mm", {0.4, 0.5}}}}), ParamError);
-  EXPECT_THROW(t.resolve({"bistable_spring", "no-such-model", "", {}, {}}), ParamError);
-  EXPECT_THROW(t.resolve({"bistable_spring", "", "", {{"no_such_key", 1}}, {}}), ParamError);
+  EXPECT_THROW(t.resolve(spec("bistable_spring", "", "", {}, {{"thickness_mm", {0.4, 0.5}}})), ParamError);
+  EXPECT_THROW(t.resolve(spec("bistable_spring", "no-such-model", "", {}, {})), ParamError);
+  EXPECT_THROW(t.resolve(spec("bistable_spring", "", "", {{"no_such_key", 1}}, {})), ParamError);
   EXPECT_FALSE(t.cycle().empty());  // springs can be cycled (durability)
   auto methods = t.methods();
   EXPECT_NE(std::find(methods.begin(), methods.end(), "durability"), methods.end());
@@ -50,7 +56,7 @@ TEST(CellTypes, SpringResolvesDefaultsAndRefusesLists) {
 
 TEST(CellTypes, SpringPredictorIsTheModelAlongTheStroke) {
   const CellType& t = cellType("bistable_spring");
-  CellSpec s = t.resolve({"bistable_spring", "", "", {}, {}});
+  CellSpec s = t.resolve(spec("bistable_spring", "", "", {}, {}));
   CellPrediction p = t.predict(s, 0);
   auto model = springModelOf(s);
   EXPECT_DOUBLE_EQ(p.travel_mm, model->travelMm());
@@ -71,22 +77,22 @@ TEST(CellTypes, FoldRowNeedsItsHingeListAndChecksEveryValue) {
   ASSERT_EQ(t.listParams().size(), 1u);
   EXPECT_EQ(t.listParams()[0].name, kHingeThicknessKey);
   try {
-    t.resolve({"fold_row", "", "", {}, {}});
+    t.resolve(spec("fold_row", "", "", {}, {}));
     FAIL() << "expected ParamError";
   } catch (const ParamError& e) {
     EXPECT_NE(std::string(e.what()).find("hinge_thickness_mm' is required"), std::string::npos) << e.what();
   }
   try {
-    t.resolve({"fold_row", "", "", {}, {{kHingeThicknessKey, {0.6, -0.1, 0.4}}}});
+    t.resolve(spec("fold_row", "", "", {}, {{kHingeThicknessKey, {0.6, -0.1, 0.4}}}));
     FAIL() << "expected ParamError";
   } catch (const ParamError& e) {
     EXPECT_NE(std::string(e.what()).find("hinge_thickness_mm'[1] = -0.1"), std::string::npos) << e.what();
   }
-  EXPECT_THROW(t.resolve({"fold_row", "", "", {}, {{kHingeThicknessKey, {}}}}), ParamError);
-  EXPECT_THROW(t.resolve({"fold_row", "", "", {}, {{"cell_width_mm", {15, 16}}}}), ParamError);
-  EXPECT_THROW(t.resolve({"fold_row", "", "unobtainium", {}, {{kHingeThicknessKey, {0.6}}}}), ParamError);
+  EXPECT_THROW(t.resolve(spec("fold_row", "", "", {}, {{kHingeThicknessKey, {}}})), ParamError);
+  EXPECT_THROW(t.resolve(spec("fold_row", "", "", {}, {{"cell_width_mm", {15, 16}}})), ParamError);
+  EXPECT_THROW(t.resolve(spec("fold_row", "", "unobtainium", {}, {{kHingeThicknessKey, {0.6}}})), ParamError);
   // One number for a list key is a row of one cell.
-  CellSpec one = t.resolve({"fold_row", "", "", {{kHingeThicknessKey, 0.6}}, {}});
+  CellSpec one = t.resolve(spec("fold_row", "", "", {{kHingeThicknessKey, 0.6}}, {}));
   EXPECT_EQ(one.lists.at(kHingeThicknessKey), std::vector<double>{0.6});
   EXPECT_EQ(one.params.count(kHingeThicknessKey), 0u);
   EXPECT_EQ(one.material, kDefaultFoldMaterial);
@@ -95,7 +101,7 @@ TEST(CellTypes, FoldRowNeedsItsHingeListAndChecksEveryValue) {
 
 TEST(CellTypes, FoldRowPredictorGivesTheThesisOrder) {
   const CellType& t = cellType("fold_row");
-  CellSpec s = t.resolve({"fold_row", "", "ninjaflex", {}, {{kHingeThicknessKey, {0.6, 0.8, 0.4, 1.0}}}});
+  CellSpec s = t.resolve(spec("fold_row", "", "ninjaflex", {}, {{kHingeThicknessKey, {0.6, 0.8, 0.4, 1.0}}}));
   CellPrediction p = t.predict(s, 0);
   ASSERT_EQ(p.events.size(), 4u);
   std::vector<int> order;
