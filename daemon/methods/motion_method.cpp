@@ -49,23 +49,79 @@ const std::vector<sim::ParamSpec>& MotionMethod::params() const {
   return kMotionParams;
 }
 
-MotionObserver::MotionObserver(MotionPrediction prediction)
-    : p_(std::move(prediction)), lost_(p_.marker_ids.size(), 0) {}
-
-void MotionObserver::onSample(const SampleRecord& s) {
-  if (s.phase != Phase::kPush && s.phase != Phase::kReturn) return;
-  t_s_.push_back(s.t_s);
-  travel_mm_.push_back(s.deflection_mm);
-  force_max_n_ = std::max(force_max_n_, std::abs(s.force_n));
+MotionPrediction motionPredictionFrom(const nlohmann::json& paths) {
+  MotionPrediction p;
+  bool first = true;
+  for (const auto& [key, entry] : paths.items()) {
+    p.vertex_keys.push_back(key);
+    p.marker_ids.push_back(entry.at("marker_id").get<int>());
+    std::vector<Eigen::Vector2d> path;
+    for (const auto& q : entry.at("path")) {
+      if (first) p.s_mm.push_back(q.at(0).get<double>());
+      path.emplace_back(q.at(1).get<double>(), q.at(2).get<double>());
+    }
+    first = false;
+    p.paths.push_back(std::move(path));
+  }
+  return p;
 }
 
-double MotionObserver::travelAt(double t) const {
+void TravelTrace::add(double t_s, double travel_mm) {
+  t_s_.push_back(t_s);
+  travel_mm_.push_back(travel_mm);
+}
+
+void TravelTrace::clear() {
+  t_s_.clear();
+  travel_mm_.clear();
+}
+
+double TravelTrace::at(double t) const {
   if (t_s_.size() < 2 || t < t_s_.front() || t > t_s_.back()) return std::numeric_limits<double>::quiet_NaN();
   auto it = std::upper_bound(t_s_.begin(), t_s_.end(), t);
   std::size_t k = std::clamp<std::size_t>(static_cast<std::size_t>(it - t_s_.begin()), 1, t_s_.size() - 1);
   const double t0 = t_s_[k - 1], t1 = t_s_[k];
   const double w = t1 > t0 ? (t - t0) / (t1 - t0) : 0;
   return travel_mm_[k - 1] + w * (travel_mm_[k] - travel_mm_[k - 1]);
+}
+
+std::size_t PairedPaths::pairs() const {
+  std::size_t n = 0;
+  for (const auto& m : measured) n += m.size();
+  return n;
+}
+
+PairedPaths pairWithPrediction(const MotionPrediction& p, const std::vector<MarkerObservation>& seen,
+                               const TravelTrace& travel) {
+  const std::size_t markers = p.marker_ids.size();
+  PairedPaths out;
+  out.predicted.resize(markers);
+  out.measured.resize(markers);
+  out.travel_mm.resize(markers);
+  if (p.s_mm.size() < 2) return out;
+  for (const auto& o : seen) {
+    if (o.marker < 0 || static_cast<std::size_t>(o.marker) >= markers) continue;
+    const double s = travel.at(o.t_s);
+    if (!std::isfinite(s) || s < p.s_mm.front() || s > p.s_mm.back()) continue;
+    auto it = std::upper_bound(p.s_mm.begin(), p.s_mm.end(), s);
+    std::size_t k =
+        std::clamp<std::size_t>(static_cast<std::size_t>(it - p.s_mm.begin()), 1, p.s_mm.size() - 1);
+    const double w = (s - p.s_mm[k - 1]) / (p.s_mm[k] - p.s_mm[k - 1]);
+    const auto& path = p.paths[o.marker];
+    out.predicted[o.marker].push_back(path[k - 1] + w * (path[k] - path[k - 1]));
+    out.measured[o.marker].push_back(o.mm);
+    out.travel_mm[o.marker].push_back(s);
+  }
+  return out;
+}
+
+MotionObserver::MotionObserver(MotionPrediction prediction)
+    : p_(std::move(prediction)), lost_(p_.marker_ids.size(), 0) {}
+
+void MotionObserver::onSample(const SampleRecord& s) {
+  if (s.phase != Phase::kPush && s.phase != Phase::kReturn) return;
+  travel_.add(s.t_s, s.deflection_mm);
+  force_max_n_ = std::max(force_max_n_, std::abs(s.force_n));
 }
 
 void MotionObserver::onTracks(const TrackRecord* rows, std::size_t n) {
@@ -117,21 +173,11 @@ std::vector<ResultRow> MotionObserver::results() const {
   const std::size_t markers = p_.marker_ids.size();
   // Both paths on the measured handle position: each observation against the predicted vertex at the
   // travel the stage had at that frame.
-  std::vector<std::vector<Eigen::Vector2d>> predicted(markers), measured(markers);
-  for (const auto& o : seen_) {
-    const double s = travelAt(o.t_s);
-    if (!std::isfinite(s) || s < p_.s_mm.front() || s > p_.s_mm.back()) continue;
-    auto it = std::upper_bound(p_.s_mm.begin(), p_.s_mm.end(), s);
-    std::size_t k =
-        std::clamp<std::size_t>(static_cast<std::size_t>(it - p_.s_mm.begin()), 1, p_.s_mm.size() - 1);
-    const double w = (s - p_.s_mm[k - 1]) / (p_.s_mm[k] - p_.s_mm[k - 1]);
-    predicted[o.marker].push_back(p_.paths[o.marker][k - 1] +
-                                  w * (p_.paths[o.marker][k] - p_.paths[o.marker][k - 1]));
-    measured[o.marker].push_back(o.mm);
-  }
+  const PairedPaths paired = pairWithPrediction(p_, seen_, travel_);
+  const auto& predicted = paired.predicted;
+  const auto& measured = paired.measured;
   std::vector<ResultRow> out;
-  std::size_t pairs = 0;
-  for (const auto& m : measured) pairs += m.size();
+  const std::size_t pairs = paired.pairs();
   auto none = std::optional<double>();
   if (pairs >= 3) {
     const auto c = sim::mechanism::comparePaths(predicted, measured);
@@ -150,7 +196,7 @@ std::vector<ResultRow> MotionObserver::results() const {
       out.push_back({"marker_" + p_.vertex_keys[m] + "_rms_mm", "measured", none, "mm"});
   }
   out.push_back(
-      {"handle_force_max_n", "measured", t_s_.empty() ? none : std::optional<double>(force_max_n_), "N"});
+      {"handle_force_max_n", "measured", travel_.empty() ? none : std::optional<double>(force_max_n_), "N"});
   // How well the camera saw the markers: tracked against the true centres of the same frames (simulated
   // bench only).
   if (!truth_.empty()) {
@@ -348,21 +394,7 @@ std::vector<ResultRow> MotionMethod::analyse(const SpecimenInfo&, const Prepared
 }
 
 std::unique_ptr<RunObserver> MotionMethod::observer(const SpecimenInfo&, const Prepared& prepared) const {
-  MotionPrediction p;
-  const auto& paths = prepared.predicted_curve.at("paths");
-  bool first = true;
-  for (const auto& [key, entry] : paths.items()) {
-    p.vertex_keys.push_back(key);
-    p.marker_ids.push_back(entry.at("marker_id").get<int>());
-    std::vector<Eigen::Vector2d> path;
-    for (const auto& q : entry.at("path")) {
-      if (first) p.s_mm.push_back(q[0].get<double>());
-      path.emplace_back(q[1].get<double>(), q[2].get<double>());
-    }
-    first = false;
-    p.paths.push_back(std::move(path));
-  }
-  return std::make_unique<MotionObserver>(std::move(p));
+  return std::make_unique<MotionObserver>(motionPredictionFrom(prepared.predicted_curve.at("paths")));
 }
 
 }  // namespace metabench::daemon

@@ -3,6 +3,7 @@
 // simulator's predicted vertex path after one similarity alignment (README "The `motion` method").
 #pragma once
 
+#include <cstdint>
 #include <mutex>
 #include <string>
 #include <vector>
@@ -39,6 +40,42 @@ struct MotionPrediction {
   std::vector<std::vector<Eigen::Vector2d>> paths;  // [marker][sample]
 };
 
+// The prediction as the method stores it at submission (Prepared::predicted_curve["paths"]: per vertex key
+// {"marker_id", "path": [[s, x, y], ...]}). Throws nlohmann::json::exception for another shape.
+MotionPrediction motionPredictionFrom(const nlohmann::json& paths);
+
+// One tracked marker observation on the run clock; `marker` indexes MotionPrediction's markers.
+struct MarkerObservation {
+  double t_s;
+  std::int64_t frame;
+  int marker;
+  Eigen::Vector2d mm;
+};
+
+// The handle travel over the run clock, from the push and return samples (t increasing).
+class TravelTrace {
+ public:
+  void add(double t_s, double travel_mm);
+  // Linear between samples; NaN outside them or with fewer than two.
+  double at(double t_s) const;
+  bool empty() const { return t_s_.empty(); }
+  void clear();
+
+ private:
+  std::vector<double> t_s_, travel_mm_;
+};
+
+// Observations paired with the prediction: each against the predicted vertex position at the handle travel
+// the stage had at that instant (observations outside the trace or the predicted travel are dropped), per
+// marker in observation order, with that travel.
+struct PairedPaths {
+  std::vector<std::vector<Eigen::Vector2d>> predicted, measured;  // [marker][pair]
+  std::vector<std::vector<double>> travel_mm;                     // [marker][pair]
+  std::size_t pairs() const;
+};
+PairedPaths pairWithPrediction(const MotionPrediction& p, const std::vector<MarkerObservation>& seen,
+                               const TravelTrace& travel);
+
 // Watches the run: the handle travel of every push/return sample, every marker observation; reports lost and
 // covered markers as events as they happen, and at the end the path comparison.
 class MotionObserver final : public RunObserver {
@@ -53,20 +90,11 @@ class MotionObserver final : public RunObserver {
   void onTracks(const TrackRecord* rows, std::size_t n) override;
 
  private:
-  struct Observation {
-    double t_s;
-    std::int64_t frame;
-    int marker;  // index into the prediction's markers
-    Eigen::Vector2d mm;
-  };
-  // Handle travel at time t from the recorded samples (NaN outside them).
-  double travelAt(double t_s) const;
-
   MotionPrediction p_;
-  std::vector<double> t_s_, travel_mm_;
+  TravelTrace travel_;
   double force_max_n_ = 0;
   mutable std::mutex mutex_;  // what the capture thread writes
-  std::vector<Observation> seen_, truth_;
+  std::vector<MarkerObservation> seen_, truth_;
   std::vector<char> lost_;  // per marker: lost in the last frame
   std::vector<EventRecord> pending_;
 };
