@@ -100,8 +100,8 @@ MechanismSpec parseMechanism(const std::string& json_text, const std::string& so
     fail(source, std::string("not valid JSON: ") + e.what());
   }
   if (!doc.is_object()) fail(source, "the top level must be a JSON object");
-  static const std::set<std::string> kKeys{"name",   "description", "cells", "anchors",
-                                           "handle", "path",        "track", "stiffness"};
+  static const std::set<std::string> kKeys{"name", "description", "cells",     "anchors", "handle",
+                                           "path", "track",       "stiffness", "covers"};
   for (const auto& [key, value] : doc.items())
     if (!kKeys.count(key)) fail(source, "unknown key \"" + key + "\"");
 
@@ -196,6 +196,43 @@ MechanismSpec parseMechanism(const std::string& json_text, const std::string& so
           fail(source, "\"stiffness.cells\" key \"" + key + "\" is not a non-void cell of the grid");
         spec.stiffness[static_cast<size_t>(j * spec.cols + i)] = check(value, "stiffness.cells." + key);
       }
+    }
+  }
+  if (doc.contains("covers")) {
+    const json& covers = doc["covers"];
+    if (!covers.is_array())
+      fail(source, "\"covers\" must be an array of {\"cell\": [i, j], \"polygon\": [[x, y], ...]}");
+    for (std::size_t k = 0; k < covers.size(); ++k) {
+      const json& c = covers[k];
+      const std::string what = "\"covers\" entry " + std::to_string(k);
+      if (!c.is_object()) fail(source, what + " must be an object {\"cell\": [i, j], \"polygon\": [...]}");
+      for (const auto& [key, value] : c.items())
+        if (key != "cell" && key != "polygon") fail(source, what + ": unknown key \"" + key + "\"");
+      if (!c.contains("cell") || !c.contains("polygon"))
+        fail(source, what + " needs \"cell\" and \"polygon\"");
+      MechanismSpec::Cover cover;
+      const json& cell = c["cell"];
+      if (!cell.is_array() || cell.size() != 2 || !cell[0].is_number_integer() ||
+          !cell[1].is_number_integer())
+        fail(source, what + ": \"cell\" must be [i, j] integers, got " + cell.dump());
+      cover.cell = {cell[0].get<int>(), cell[1].get<int>()};
+      if (!spec.inGrid(cover.cell.i, cover.cell.j) ||
+          spec.cell(cover.cell.i, cover.cell.j) != CellType::kRigid)
+        fail(source,
+             what + ": cell " + cell.dump() + " is not a rigid cell of the grid (a cover rides on one)");
+      const json& poly = c["polygon"];
+      if (!poly.is_array() || poly.size() < 3 || poly.size() > 64)
+        fail(source, what + ": \"polygon\" must be 3 to 64 [x, y] points");
+      for (const auto& p : poly) {
+        if (!p.is_array() || p.size() != 2 || !p[0].is_number() || !p[1].is_number())
+          fail(source, what + ": polygon point must be [x, y] numbers, got " + p.dump());
+        Eigen::Vector2d q(p[0].get<double>(), p[1].get<double>());
+        if (!q.allFinite() ||
+            (q - Eigen::Vector2d(cover.cell.i + 0.5, cover.cell.j + 0.5)).cwiseAbs().maxCoeff() > 10)
+          fail(source, what + ": polygon point " + p.dump() + " is more than 10 cell lengths from its cell");
+        cover.polygon.push_back(q);
+      }
+      spec.covers.push_back(std::move(cover));
     }
   }
   requireWithinSizeBound(spec, source);

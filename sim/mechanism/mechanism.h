@@ -40,6 +40,13 @@ struct MechanismSpec {
   GridVertex handle;
   std::vector<Eigen::Vector2d> path;  // handle targets in cell units
   std::vector<GridVertex> track;      // vertices reported per frame (default: all vertices)
+  // Plates printed on top of a rigid cell, moving with it, that can hide markers of other vertices from a
+  // camera (they do not take part in the mechanics).
+  struct Cover {
+    GridVertex cell;                       // (i, j) of a rigid cell
+    std::vector<Eigen::Vector2d> polygon;  // file frame, cell units, at rest; simple, >= 3 points
+  };
+  std::vector<Cover> covers;
 
   CellType cell(int i, int j) const { return cells[static_cast<size_t>(j * cols + i)]; }
   bool inGrid(int i, int j) const { return i >= 0 && j >= 0 && i < cols && j < rows; }

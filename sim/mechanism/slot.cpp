@@ -3,7 +3,10 @@
 
 #include <algorithm>
 #include <cmath>
+#include <list>
+#include <mutex>
 #include <sstream>
+#include <utility>
 
 #include <Eigen/Eigenvalues>
 
@@ -192,6 +195,49 @@ SlotSample interpolateSlot(const std::vector<SlotSample>& samples, double s_mm) 
   for (std::size_t m = 0; m < out.tracked_mm.size(); ++m)
     out.tracked_mm[m] = a.tracked_mm[m] + t * (b.tracked_mm[m] - a.tracked_mm[m]);
   return out;
+}
+
+namespace {
+
+// Everything predictSlot reads, written exactly (hex floats).
+std::string slotKey(const MechanismSpec& spec, const SlotOptions& o) {
+  std::ostringstream k;
+  k << std::hexfloat << spec.cols << 'x' << spec.rows << ':';
+  for (CellType t : spec.cells) k << static_cast<char>(t);
+  k << "|k";
+  for (double s : spec.stiffness) k << s << ',';
+  k << "|a";
+  for (const auto& v : spec.anchors) k << v.i << ',' << v.j << ';';
+  k << "|h" << spec.handle.i << ',' << spec.handle.j << "|p";
+  for (const auto& p : spec.path) k << p.x() << ',' << p.y() << ';';
+  k << "|t";
+  for (const auto& v : spec.track) k << v.i << ',' << v.j << ';';
+  k << "|o" << o.direction.x() << ',' << o.direction.y() << ',' << o.stroke_cells << ',' << o.samples << ','
+    << o.cell_size_mm << ',' << o.hinge_stiffness_nmm << ',' << o.return_stroke << '|' << spec.name;
+  return k.str();
+}
+
+constexpr std::size_t kCachedDrives = 16;
+
+}  // namespace
+
+SlotPrediction predictSlotCached(const MechanismSpec& spec, const SlotOptions& options) {
+  static std::mutex mutex;
+  static std::list<std::pair<std::string, SlotPrediction>> recent;  // most recent first
+  const std::string key = slotKey(spec, options);
+  {
+    std::lock_guard lock(mutex);
+    for (auto it = recent.begin(); it != recent.end(); ++it) {
+      if (it->first != key) continue;
+      recent.splice(recent.begin(), recent, it);
+      return recent.front().second;
+    }
+  }
+  SlotPrediction solved = predictSlot(spec, options);
+  std::lock_guard lock(mutex);
+  recent.emplace_front(key, solved);
+  if (recent.size() > kCachedDrives) recent.pop_back();
+  return solved;
 }
 
 }  // namespace metabench::sim::mechanism

@@ -96,6 +96,13 @@ struct SlotPrediction {
 // mechanisms that cannot be simulated (simulate()'s errors: unanchored parts, the size bound).
 SlotPrediction predictSlot(const MechanismSpec& spec, const SlotOptions& options);
 
+// predictSlot through a small process-wide cache of the last 16 distinct inputs (the mechanism's cells,
+// stiffness, anchors, handle, path and tracked vertices, and every option, compared exactly): a run's
+// prediction and its virtual print are solved once, not again at mount or for the next run of the same
+// specimen. Thread-safe; the solve itself runs outside the cache's lock (two threads asking for the same
+// new input may both solve it). Errors as predictSlot (not cached).
+SlotPrediction predictSlotCached(const MechanismSpec& spec, const SlotOptions& options);
+
 // The sample at handle coordinate s_mm, linear between the converged samples of `samples` (ordered by s,
 // increasing or decreasing) that enclose it; clamped to the first or last converged sample outside their
 // range. Precondition: at least one converged sample (else MechanismError).

@@ -77,18 +77,40 @@ VirtualMechanism::VirtualMechanism(const MechanismSpec& nominal, const SlotOptio
                                    std::vector<int> marker_ids)
     : spec_(nominal), deviation_(checked(deviation, nominal)), marker_ids_(std::move(marker_ids)) {
   const SlotAxis axis = slotAxis(nominal, slot);
+  // The drives also follow the corners of every cover's cell, after the file's tracked vertices.
+  MechanismSpec driven = nominal;
+  for (const auto& cover : nominal.covers) {
+    CoverPose pose;
+    const GridVertex c = cover.cell;
+    for (GridVertex v : {GridVertex{c.i, c.j}, GridVertex{c.i + 1, c.j}, GridVertex{c.i + 1, c.j + 1},
+                         GridVertex{c.i, c.j + 1}}) {
+      auto it = std::find(driven.track.begin(), driven.track.end(), v);
+      if (it == driven.track.end()) it = driven.track.insert(driven.track.end(), v);
+      pose.corner_rows.push_back(static_cast<std::size_t>(it - driven.track.begin()));
+    }
+    covers_.push_back(std::move(pose));
+  }
   const double stroke_mm = axis.stroke_cells * slot.cell_size_mm;
   SlotOptions nominalSlot = forwardOnly(slot);
   nominalSlot.direction = axis.direction;
   nominalSlot.stroke_cells = axis.stroke_cells * kTableMargin;
-  nominal_ = predictSlot(nominal, nominalSlot);
+  nominal_ = predictSlotCached(driven, nominalSlot);
   nominal_.stroke_mm = stroke_mm;
   // The printed cells are scale_factor larger: the same stage stroke is fewer printed cell lengths.
   SlotOptions printedSlot = nominalSlot;
   printedSlot.cell_size_mm = slot.cell_size_mm * deviation_.scale_factor;
   printedSlot.stroke_cells = stroke_mm * kTableMargin / printedSlot.cell_size_mm;
-  printed_ = predictSlot(printedSpec(nominal, deviation_), printedSlot);
+  printed_ = predictSlotCached(printedSpec(driven, deviation_), printedSlot);
   printed_.stroke_mm = stroke_mm;
+  for (std::size_t k = 0; k < covers_.size(); ++k) {
+    CoverPose& pose = covers_[k];
+    for (std::size_t row : pose.corner_rows) {
+      const GridVertex v = driven.track[row];
+      pose.rest_corners_mm.push_back(printed_.axis.toBench(Eigen::Vector2d(v.i, v.j), printed_.cell_size_mm));
+    }
+    for (const auto& p : nominal.covers[k].polygon)
+      pose.polygon_mm.push_back(printed_.axis.toBench(p, printed_.cell_size_mm));
+  }
 
   for (std::size_t k = 0; k < printed_.forward.size(); ++k) {
     if (!printed_.forward[k].converged) continue;
@@ -161,8 +183,26 @@ double VirtualMechanism::force(double d, double v) {
 std::vector<SpecimenMarker> VirtualMechanism::markers() const {
   std::vector<SpecimenMarker> out;
   const SlotSample at = interpolateSlot(printed_.forward, s_mm_);
-  for (std::size_t m = 0; m < at.tracked_mm.size(); ++m)
+  for (std::size_t m = 0; m < marker_ids_.size() && m < at.tracked_mm.size(); ++m)
     out.push_back({marker_ids_[m], at.tracked_mm[m].x(), at.tracked_mm[m].y()});
+  return out;
+}
+
+std::vector<SpecimenOccluder> VirtualMechanism::occluders() const {
+  std::vector<SpecimenOccluder> out;
+  if (covers_.empty()) return out;
+  const SlotSample at = interpolateSlot(printed_.forward, s_mm_);
+  for (const auto& pose : covers_) {
+    std::vector<Eigen::Vector2d> now;
+    for (std::size_t row : pose.corner_rows) now.push_back(at.tracked_mm[row]);
+    const Similarity ride = alignSimilarity(pose.rest_corners_mm, now);
+    SpecimenOccluder o;
+    for (const auto& p : pose.polygon_mm) {
+      const Eigen::Vector2d q = ride.apply(p);
+      o.polygon_mm.emplace_back(q.x(), q.y());
+    }
+    out.push_back(std::move(o));
+  }
   return out;
 }
 

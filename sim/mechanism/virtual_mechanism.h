@@ -69,6 +69,9 @@ class VirtualMechanism final : public SpecimenModel {
   // One marker per tracked vertex at its true position at the present s, in the specimen's frame (x along
   // the stage axis from the handle's rest position, y across it, turned by +90 degrees; mm).
   std::vector<SpecimenMarker> markers() const override;
+  // The file's covers (MechanismSpec::covers) where their rigid cells are at the present s, same frame: each
+  // polygon carried by the similarity that takes its cell's corners from rest to their present positions.
+  std::vector<SpecimenOccluder> occluders() const override;
 
   // The handle coordinate s (mm) at stage deflection d: the lag relation above, without changing state.
   double handleAt(double deflection_mm) const;
@@ -83,7 +86,16 @@ class VirtualMechanism final : public SpecimenModel {
   double mechanismForce(double s_mm) const;  // F(s) from the table
   std::size_t segment(double s_mm) const;    // k with s_[k] <= s < s_[k + 1], clamped
 
-  MechanismSpec spec_;
+  // A cover and how it rides: the rows of its cell's four corners among the drives' tracked positions (the
+  // constructor appends them to the tracked vertices), those corners and the polygon at rest (bench frame).
+  struct CoverPose {
+    std::vector<std::size_t> corner_rows;
+    std::vector<Eigen::Vector2d> rest_corners_mm;
+    std::vector<Eigen::Vector2d> polygon_mm;
+  };
+
+  MechanismSpec spec_;  // the file (its track: the markers)
+  std::vector<CoverPose> covers_;
   MechanismDeviation deviation_;
   SlotPrediction nominal_;
   SlotPrediction printed_;

@@ -125,6 +125,22 @@ INSTANTIATE_TEST_SUITE_P(
         BadCase{"huge_path", R"({"cells": ["S"], "anchors": [[0,0]], "handle": [1,1], "path": [[1,1e300]]})",
                 "\"path\" point 0 [1,1e+300] is not within"},
         BadCase{
+            "cover_on_shear_cell",
+            R"({"cells": ["S"], "anchors": [[0,0]], "handle": [1,1], "path": [[1,1]], "covers": [{"cell": [0,0], "polygon": [[0,0],[1,0],[1,1]]}]})",
+            "\"covers\" entry 0: cell [0,0] is not a rigid cell"},
+        BadCase{
+            "cover_two_points",
+            R"({"cells": ["R"], "anchors": [[0,0]], "handle": [1,1], "path": [[1,1]], "covers": [{"cell": [0,0], "polygon": [[0,0],[1,0]]}]})",
+            "\"polygon\" must be 3 to 64"},
+        BadCase{
+            "cover_far_away",
+            R"({"cells": ["R"], "anchors": [[0,0]], "handle": [1,1], "path": [[1,1]], "covers": [{"cell": [0,0], "polygon": [[0,0],[1,0],[99,1]]}]})",
+            "more than 10 cell lengths"},
+        BadCase{
+            "cover_unknown_key",
+            R"({"cells": ["R"], "anchors": [[0,0]], "handle": [1,1], "path": [[1,1]], "covers": [{"cel": [0,0]}]})",
+            "unknown key \"cel\""},
+        BadCase{
             "non_integer_key",
             R"({"cells": ["S"], "anchors": [[0,0]], "handle": [1,1], "path": [[1,1]], "stiffness": {"cells": {"0.5,0": 2}}})",
             "is not \"i,j\""}),
@@ -170,6 +186,15 @@ TEST(MechanismFile, GridsAtTheSizeBoundAreAccepted) {
   EXPECT_LE(s.nlp_entries, kMaxNlpEntries);
 }
 
+TEST(MechanismFile, CoversRideOnRigidCells) {
+  const MechanismSpec s = loadMechanism("config/mechanisms/four_bar_flap.json");
+  ASSERT_EQ(s.covers.size(), 1u);
+  EXPECT_EQ(s.covers[0].cell, (GridVertex{3, 2}));
+  ASSERT_EQ(s.covers[0].polygon.size(), 6u);
+  EXPECT_DOUBLE_EQ(s.covers[0].polygon[1].x(), 4.6);
+  EXPECT_TRUE(loadMechanism("config/mechanisms/four_bar.json").covers.empty());
+}
+
 TEST(MechanismFile, MissingFileIsAnError) {
   EXPECT_THROW(loadMechanism("/nonexistent/mechanism.json"), MechanismError);
 }
@@ -184,7 +209,7 @@ TEST(MechanismFile, ShippedExamplesLoad) {
     EXPECT_FALSE(s.anchors.empty());
     ++count;
   }
-  EXPECT_GE(count, 7);
+  EXPECT_GE(count, 8);
 }
 
 }  // namespace
