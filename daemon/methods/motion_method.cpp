@@ -253,7 +253,7 @@ Prepared MotionMethod::prepare(const SpecimenInfo& specimen, const sim::ParamVal
     mech = sim::mechanismOf(cell);
     slot = sim::slotOptionsOf(cell);
     if (p["stroke_mm"] > 0) slot.stroke_cells = p["stroke_mm"] / slot.cell_size_mm;
-    prediction = sim::mechanism::predictSlot(mech, slot);
+    prediction = sim::mechanism::predictSlotCached(mech, slot);
   } catch (const sim::ParamError& e) {
     throw MethodError(std::string("specimen: ") + e.what());
   } catch (const sim::mechanism::MechanismError& e) {
@@ -290,12 +290,23 @@ Prepared MotionMethod::prepare(const SpecimenInfo& specimen, const sim::ParamVal
   }
   // Markers in the view (the simulated bench knows its camera's projection; a real camera's view is the
   // technician's to check).
-  std::vector<int> ids;
-  for (std::size_t k = 0; k < prediction.track.size(); ++k)
-    ids.push_back(
-        static_cast<int>(cell.params.count("marker_id_base") ? cell.params.at("marker_id_base") : 0) +
-        static_cast<int>(k));
+  const std::vector<int> ids = sim::markerIdsOf(cell, mech);
+  // The tracker must report them, and nothing else on the bench may carry the same id.
+  const auto& only = bench.tracking().ids;
+  for (std::size_t k = 0; k < ids.size(); ++k) {
+    if (!only.empty() && std::find(only.begin(), only.end(), ids[k]) == only.end()) {
+      throw MethodError("marker " + std::to_string(ids[k]) + " (vertex " + vertexName(prediction.track[k]) +
+                        ") is not among the [tracking] ids the tracker reports");
+    }
+  }
   if (auto* cam = dynamic_cast<drivers::SimCamera*>(bench.camera())) {
+    for (const auto& fixed : cam->config().markers) {
+      if (std::find(ids.begin(), ids.end(), fixed.id) != ids.end()) {
+        throw MethodError("marker " + std::to_string(fixed.id) +
+                          " of the specimen is also a marker of the camera's scene (devices.camera "
+                          "marker_ids); give the specimen other ids (markers=... or marker_id_base)");
+      }
+    }
     const double y0 = cam->config().specimen_y_mm;
     const auto size = cam->resolution();
     for (const auto* stroke_samples : {&prediction.forward}) {

@@ -10,7 +10,28 @@ namespace metabench::sim {
 namespace {
 constexpr const char* kDirectionFromPath = "direction_from_path";
 constexpr const char* kDirectionDeg = "direction_deg";
+constexpr const char* kMarkers = "markers";
+constexpr const char* kMarkerIdBase = "marker_id_base";
 }  // namespace
+
+std::vector<ListParamSpec> MechanismType::listParams() const {
+  return {
+      {kMarkers, 0, 999,
+       "marker id on each tracked vertex, in the order of the file's \"track\" (default: marker_id_base + "
+       "k)"}};
+}
+
+std::vector<int> markerIdsOf(const CellSpec& spec, const mechanism::MechanismSpec& mechanism) {
+  std::vector<int> ids;
+  if (auto it = spec.lists.find(kMarkers); it != spec.lists.end()) {
+    for (double v : it->second) ids.push_back(static_cast<int>(v));
+    return ids;
+  }
+  auto base = spec.params.find(kMarkerIdBase);
+  const int first = base == spec.params.end() ? 0 : static_cast<int>(base->second);
+  for (std::size_t k = 0; k < mechanism.track.size(); ++k) ids.push_back(first + static_cast<int>(k));
+  return ids;
+}
 
 std::vector<ParamSpec> MechanismType::params(const std::string& model,
                                              const std::string& /*material*/) const {
@@ -25,7 +46,8 @@ std::vector<ParamSpec> MechanismType::params(const std::string& model,
       {kDirectionDeg, 0, -360, 360,
        "stage axis in the file's frame, counter-clockwise from +x (used when direction_from_path=0)"},
       {kDirectionFromPath, 1, 0, 1, "1: the stage axis is the direction of the handle path's start", true},
-      {"marker_id_base", 0, 0, 999, "marker id of the first tracked vertex (vertex k of track: base + k)",
+      {kMarkerIdBase, 0, 0, 999,
+       "marker id of the first tracked vertex (vertex k of track: base + k), unless markers lists them",
        true},
   };
 }
@@ -56,8 +78,17 @@ mechanism::SlotOptions slotOptionsOf(const CellSpec& spec) {
 CellSpec MechanismType::resolve(CellSpec given) const {
   if (given.model.empty()) given.model = "slot-drive";
   const auto specs = params(given.model, given.material);
-  if (!given.lists.empty())
-    throw ParamError("parameter '" + given.lists.begin()->first + "' takes one number, not a list");
+  // One marker id is a list of one (a mechanism that tracks one vertex).
+  if (auto it = given.params.find(kMarkers); it != given.params.end()) {
+    given.lists[kMarkers] = {it->second};
+    given.params.erase(it);
+  }
+  checkLists(listParams(), given.lists);
+  const bool listed = given.lists.count(kMarkers) > 0;
+  if (listed && given.params.count(kMarkerIdBase)) {
+    throw ParamError(std::string("parameters '") + kMarkers + "' and '" + kMarkerIdBase +
+                     "' both give the marker ids: give one of them");
+  }
   // An explicit direction means "not from the path", unless the path is asked for too.
   const bool angle = given.params.count(kDirectionDeg) > 0;
   if (angle) {
@@ -71,6 +102,25 @@ CellSpec MechanismType::resolve(CellSpec given) const {
   }
   given.params = resolveParams(specs, given.params);
   const mechanism::MechanismSpec m = mechanismOf(given);
+  if (listed) {
+    const auto& ids = given.lists.at(kMarkers);
+    if (ids.size() != m.track.size()) {
+      throw ParamError(std::string("parameter '") + kMarkers + "' lists " + std::to_string(ids.size()) +
+                       " marker ids for the file's " + std::to_string(m.track.size()) +
+                       " tracked vertices (one id per vertex of \"track\", in its order)");
+    }
+    for (std::size_t k = 0; k < ids.size(); ++k) {
+      if (ids[k] != std::floor(ids[k]))
+        throw ParamError(std::string("parameter '") + kMarkers + "'[" + std::to_string(k) +
+                         "] must be a whole marker id");
+      for (std::size_t l = 0; l < k; ++l) {
+        if (ids[l] == ids[k])
+          throw ParamError(std::string("parameter '") + kMarkers + "': marker id " +
+                           std::to_string(static_cast<int>(ids[k])) + " is given twice (vertices " +
+                           std::to_string(l) + " and " + std::to_string(k) + " of \"track\")");
+      }
+    }
+  }
   try {
     mechanism::slotAxis(m, slotOptionsOf(given));
   } catch (const mechanism::MechanismError& e) {
@@ -131,8 +181,8 @@ std::shared_ptr<SpecimenModel> MechanismType::virtualSpecimen(const CellSpec& sp
   const mechanism::MechanismSpec m = mechanismOf(spec);
   try {
     return std::make_shared<mechanism::VirtualMechanism>(
-        m, slotOptionsOf(spec), mechanism::scatterMechanismDeviation(batch, m, seed, specimen_id),
-        static_cast<int>(spec.params.at("marker_id_base")));
+        m, slotOptionsOf(spec), mechanism::scatterMechanismDeviation(batch, m, seed, specimen_id), 0,
+        markerIdsOf(spec, m));
   } catch (const mechanism::MechanismError& e) {
     throw ParamError(e.what());
   }

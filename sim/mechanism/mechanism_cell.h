@@ -13,7 +13,8 @@ namespace metabench::sim {
 // direction_deg (-360..360, 0; the stage axis in the file's frame, counter-clockwise from +x) and
 // direction_from_path (0/1, 1: the axis is the direction of the path's start and direction_deg is ignored;
 // giving direction_deg alone sets it to 0, giving both with direction_from_path=1 is an error),
-// marker_id_base (0..999, 0; tracked vertex k carries marker base + k).
+// marker_id_base (0..999, 0; tracked vertex k carries marker base + k). List: markers (ids 0..999, one per
+// tracked vertex in track order, whole and distinct; not with marker_id_base).
 class MechanismType final : public CellType {
  public:
   std::string name() const override { return "mechanism"; }
@@ -23,6 +24,7 @@ class MechanismType final : public CellType {
   }
   std::vector<std::string> models() const override { return {"slot-drive"}; }
   std::vector<ParamSpec> params(const std::string& model, const std::string& material) const override;
+  std::vector<ListParamSpec> listParams() const override;
   bool needsDesign() const override { return true; }
   std::vector<std::string> methods() const override { return {"motion"}; }
   // Parses the design (MechanismError -> ParamError with the simulator's message), fills the defaults and
@@ -40,6 +42,8 @@ class MechanismType final : public CellType {
 
 // The mechanism of a specimen's design; ParamError with the simulator's message for a bad file.
 mechanism::MechanismSpec mechanismOf(const CellSpec& spec);
+// The marker id on each tracked vertex of a resolved spec (markers, else marker_id_base + k).
+std::vector<int> markerIdsOf(const CellSpec& spec, const mechanism::MechanismSpec& mechanism);
 // The slot drive options of a resolved spec (samples: the default of SlotOptions).
 mechanism::SlotOptions slotOptionsOf(const CellSpec& spec);
 

@@ -96,6 +96,71 @@ TEST(VirtualMechanism, MarkersSitAtTheTrackedVerticesWithTheirIds) {
   EXPECT_THROW(VirtualMechanism(spec, slot(11), exact(), 0, {5, 9}), MechanismError);
 }
 
+TEST(VirtualMechanism, CoversRideOnTheirCellAndChangeNothingElse) {
+  const MechanismSpec plain = loadMechanism(kFourBar);
+  const MechanismSpec flap = loadMechanism("config/mechanisms/four_bar_flap.json");
+  MechanismDeviation d = exact();
+  d.scale_factor = 1.02;
+  VirtualMechanism a(plain, slot(31), d, 10), b(flap, slot(31), d, 10);
+  EXPECT_TRUE(a.occluders().empty());
+  ASSERT_EQ(b.occluders().size(), 1u);
+  ASSERT_EQ(b.markers().size(), plain.track.size());  // the cover's corners carry no markers
+  const SlotAxis axis = b.truePath().axis;
+  auto expectPolygonAt = [&](const std::vector<std::pair<double, double>>& got, const Similarity& ride) {
+    ASSERT_EQ(got.size(), flap.covers[0].polygon.size());
+    for (std::size_t k = 0; k < got.size(); ++k) {
+      const Eigen::Vector2d want = ride.apply(axis.toBench(flap.covers[0].polygon[k], 20 * 1.02));
+      EXPECT_NEAR(got[k].first, want.x(), 1e-6) << k;
+      EXPECT_NEAR(got[k].second, want.y(), 1e-6) << k;
+    }
+  };
+  // At rest: the polygon as drawn, in the printed size.
+  expectPolygonAt(b.occluders()[0].polygon_mm, Similarity{});
+  // Moved: carried like the member's corners (the top member translates on a circle: no turn, no stretch).
+  const double stroke = b.truePath().stroke_mm;
+  a.force(0.8 * stroke, 1);
+  b.force(0.8 * stroke, 1);
+  const SlotSample at = interpolateSlot(b.truePath().forward, b.handleMm());
+  const Eigen::Vector2d c0 = axis.toBench(Eigen::Vector2d(3, 2), 20 * 1.02);
+  std::vector<Eigen::Vector2d> rest{c0, axis.toBench(Eigen::Vector2d(4, 2), 20 * 1.02),
+                                    axis.toBench(Eigen::Vector2d(4, 3), 20 * 1.02),
+                                    axis.toBench(Eigen::Vector2d(3, 3), 20 * 1.02)};
+  std::vector<Eigen::Vector2d> now;
+  for (std::size_t k = plain.track.size(); k < at.tracked_mm.size(); ++k) now.push_back(at.tracked_mm[k]);
+  // (4,3) is tracked already: the cover uses it where it is; the other three follow the file's track.
+  ASSERT_EQ(now.size(), 3u);
+  const Similarity ride = alignSimilarity(rest, {now[0], now[1], at.tracked_mm[1], now[2]});
+  EXPECT_NEAR(ride.scale, 1.0, 1e-6);
+  EXPECT_NEAR(ride.angleRad(), 0.0, 1e-6);
+  EXPECT_GT(ride.translation.norm(), 0.5 * 0.8 * stroke);
+  expectPolygonAt(b.occluders()[0].polygon_mm, ride);
+  // Markers, forces and the truth are those of the mechanism without the cover.
+  for (std::size_t m = 0; m < plain.track.size(); ++m) {
+    EXPECT_NEAR(a.markers()[m].x_mm, b.markers()[m].x_mm, 1e-9);
+    EXPECT_NEAR(a.markers()[m].y_mm, b.markers()[m].y_mm, 1e-9);
+  }
+  EXPECT_NEAR(a.peekForce(0.5 * stroke, 1), b.peekForce(0.5 * stroke, 1), 1e-9);
+  EXPECT_NEAR(a.truth().at("path_rms_mm"), b.truth().at("path_rms_mm"), 1e-9);
+}
+
+TEST(SlotDrive, TheCacheGivesTheSolvedDrive) {
+  const MechanismSpec spec = loadMechanism(kFourBar);
+  const SlotPrediction p = predictSlot(spec, slot(21));
+  for (int pass = 0; pass < 2; ++pass) {
+    const SlotPrediction c = predictSlotCached(spec, slot(21));
+    ASSERT_EQ(c.forward.size(), p.forward.size());
+    for (std::size_t k = 0; k < p.forward.size(); ++k) {
+      EXPECT_EQ(c.forward[k].force_n, p.forward[k].force_n);
+      EXPECT_EQ(c.forward[k].tracked_mm, p.forward[k].tracked_mm);
+    }
+  }
+  // Any change of the input is another drive.
+  SlotOptions other = slot(21);
+  other.hinge_stiffness_nmm = 10;
+  EXPECT_NEAR(predictSlotCached(spec, other).forward.back().force_n, 2 * p.forward.back().force_n,
+              1e-6 * std::abs(p.forward.back().force_n));
+}
+
 TEST(VirtualMechanism, ScaleFactorScalesTheMarkerPaths) {
   const MechanismSpec spec = loadMechanism(kFourBar);
   MechanismDeviation big = exact();
@@ -248,6 +313,31 @@ TEST(MechanismType, ResolvesPredictsAndBuildsTheVirtualPrint) {
   EXPECT_DOUBLE_EQ(v->truth().at("path_scale"), 1.02);
   EXPECT_DOUBLE_EQ(v->truth().at("friction_n"), 0.02);
   EXPECT_EQ(v->markers().size(), m.track.size());
+}
+
+TEST(MechanismType, MarkerIdsAreListedPerTrackedVertexOrCountedFromTheBase) {
+  const metabench::sim::CellType& t = cellType("mechanism");
+  const MechanismSpec m = loadMechanism(kFourBar);
+  const CellSpec based = t.resolve({"mechanism", "", "", {{"marker_id_base", 30}}, {}, readFile(kFourBar)});
+  EXPECT_EQ(markerIdsOf(based, m), (std::vector<int>{30, 31, 32, 33}));
+  const CellSpec listed =
+      t.resolve({"mechanism", "", "", {}, {{"markers", {7, 3, 12, 40}}}, readFile(kFourBar)});
+  EXPECT_EQ(markerIdsOf(listed, m), (std::vector<int>{7, 3, 12, 40}));
+  EXPECT_EQ(t.virtualSpecimen(listed, {}, 1, 1)->markers()[2].id, 12);
+  auto refused = [&](ParamValues params, ParamLists lists, const char* why) {
+    try {
+      t.resolve({"mechanism", "", "", params, lists, readFile(kFourBar)});
+      ADD_FAILURE() << "accepted, expected: " << why;
+    } catch (const ParamError& e) {
+      EXPECT_NE(std::string(e.what()).find(why), std::string::npos) << e.what();
+    }
+  };
+  refused({}, {{"markers", {1, 2, 3}}}, "lists 3 marker ids for the file's 4 tracked vertices");
+  refused({}, {{"markers", {1, 2, 3, 2}}}, "marker id 2 is given twice");
+  refused({}, {{"markers", {1, 2.5, 3, 4}}}, "must be a whole marker id");
+  refused({}, {{"markers", {1, 2, 3, 1000}}}, "out of range");
+  refused({{"marker_id_base", 5}}, {{"markers", {1, 2, 3, 4}}}, "give one of them");
+  refused({{"markers", 4}}, {}, "lists 1 marker ids");
 }
 
 TEST(MechanismType, RefusesBadFilesWithTheSimulatorsMessage) {
