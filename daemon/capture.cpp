@@ -1,6 +1,7 @@
 // Live marker tracking during runs.
 #include "daemon/capture.h"
 
+#include <cmath>
 #include <optional>
 #include <stdexcept>
 #include <vector>
@@ -100,8 +101,16 @@ void Capture::grabOne() {
     return;
   }
   c.failures = 0;
-  // The run's clock at the grab: the bench clock the force samples use too.
-  double t_s = c.bench.clock().now_s() - c.t0;
+  // The run's clock at the frame: the camera's own stamp where it is on the bench clock the force samples
+  // use too (a V4L2 buffer time, the sim camera's exposure), else the grab. A stamp more than a second from
+  // the grab is not trusted.
+  const double grabbed_s = c.bench.clock().now_s();
+  double frame_s = grabbed_s;
+  if (c.bench.camera()->stampsOnBenchClock()) {
+    const double stamp = grabbed.value().t.mono_s;
+    if (std::isfinite(stamp) && std::abs(stamp - grabbed_s) < 1.0) frame_s = stamp;
+  }
+  double t_s = frame_s - c.t0;
   std::int64_t frame = frames_.fetch_add(1);
   analysis::tracking::FrameObservations obs;
   try {

@@ -23,6 +23,10 @@ class Camera : public Device {
   virtual cv::Size resolution() const = 0;
   // Nominal frame rate in Hz (0 when unknown).
   virtual double frameRateHz() const = 0;
+  // Whether Frame::t.mono_s is on the bench's monotonic clock (the device's own exposure stamp, or the
+  // grab time): a run then places each frame at that instant. False for sources with their own time base
+  // (a video file's presentation times).
+  virtual bool stampsOnBenchClock() const { return true; }
 };
 
 }  // namespace metabench::drivers

@@ -50,6 +50,11 @@ class VideoCamera final : public Camera {
   Result<Frame> grab() override;
   cv::Size resolution() const override;
   double frameRateHz() const override;
+  // Devices and streams are stamped on the bench clock (V4L2 buffer times anchored to it, else the grab);
+  // files and image sequences carry their own presentation times.
+  bool stampsOnBenchClock() const override {
+    return kind_ == VideoSourceKind::kDevice || kind_ == VideoSourceKind::kStream;
+  }
   // Frames the source reports (files; -1 when unknown or live).
   long long frameCount() const { return frame_count_; }
 

@@ -15,7 +15,6 @@
 #include <sstream>
 
 #include <spdlog/spdlog.h>
-#include <opencv2/calib3d.hpp>
 
 #include "analysis/tracking/calibration.h"
 #include "analysis/tracking/tracker.h"
@@ -27,6 +26,7 @@
 #include "drivers/camera/sim_camera.h"
 #include "sim/mechanism/mechanism_cell.h"
 #include "sim/mechanism/slot.h"
+#include "tests/fixtures/charuco_plane.h"
 
 using namespace metabench;
 using Clock = std::chrono::steady_clock;
@@ -58,28 +58,11 @@ std::unique_ptr<daemon::Bench> makeBench(const std::string& text) {
                                          text);
 }
 
-// The plane homography of the sim camera from its own projection (as a board on the plane would give it).
+// The plane homography of the sim camera from its own projection (the run is timed, not the calibration).
 std::string writeCalibration(const std::filesystem::path& dir) {
   auto bench = makeBench(kBase);
   auto* cam = dynamic_cast<drivers::SimCamera*>(bench->camera());
-  std::vector<cv::Point2d> px, mm;
-  for (double x = -80; x <= 120; x += 40) {
-    for (double y = -40; y <= 100; y += 35) {
-      mm.push_back({x, y});
-      px.push_back(cam->project({x, y}));
-    }
-  }
-  analysis::tracking::CameraCalibration cal;
-  cal.image_size = cam->resolution();
-  cal.distortion = {0, 0, 0, 0, 0};
-  cv::Mat h = cv::findHomography(px, mm, 0);
-  cv::Matx33d hx;
-  for (int r = 0; r < 3; ++r)
-    for (int c = 0; c < 3; ++c) hx(r, c) = h.at<double>(r, c);
-  cal.plane_px_to_mm = hx;
-  const std::string path = (dir / "plane.yml").string();
-  analysis::tracking::saveCalibration(cal, path);
-  return path;
+  return metabench::testing::writeExactPlaneCalibration(*cam, (dir / "plane.yml").string());
 }
 
 }  // namespace

@@ -10,15 +10,14 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <sstream>
 
-#include <opencv2/calib3d.hpp>
-
-#include "analysis/tracking/calibration.h"
 #include "config/section.h"
 #include "daemon/bench.h"
 #include "daemon/service.h"
 #include "drivers/camera/sim_camera.h"
+#include "tests/fixtures/charuco_plane.h"
 
 using namespace metabench;
 using daemon::ApiError;
@@ -40,30 +39,12 @@ const std::string kBase =
     "marker_y_mm = [-60]\nmarker_size_mm = 6\nnoise_sigma = 2\ntilt_deg = 12\nspecimen_y_mm = 0\n"
     "view_x_mm = 0\nview_y_mm = 30\n[world]\ncontact_mm = 20\n";
 
-// A plane calibration for the sim camera: the homography from its pixels to the bench plane, from the
-// camera's own projection of a grid of plane points (as a ChArUco board on the plane would give it).
+// The lab's plane calibration: a ChArUco board laid where the mechanism moves, imaged by the bench camera.
 std::string writeCalibration(const std::filesystem::path& dir) {
   auto bench = std::make_unique<daemon::Bench>(
       config::parseBenchConfig(config::Section::parse(kBase, "bench")), kBase);
   auto* cam = dynamic_cast<drivers::SimCamera*>(bench->camera());
-  std::vector<cv::Point2d> px, mm;
-  for (double x = -80; x <= 120; x += 40) {
-    for (double y = -40; y <= 100; y += 35) {
-      mm.push_back({x, y});
-      px.push_back(cam->project({x, y}));
-    }
-  }
-  analysis::tracking::CameraCalibration cal;
-  cal.image_size = cam->resolution();
-  cal.distortion = {0, 0, 0, 0, 0};
-  cv::Mat h = cv::findHomography(px, mm, 0);
-  cv::Matx33d hx;
-  for (int r = 0; r < 3; ++r)
-    for (int c = 0; c < 3; ++c) hx(r, c) = h.at<double>(r, c);
-  cal.plane_px_to_mm = hx;
-  const std::string path = (dir / "plane.yml").string();
-  analysis::tracking::saveCalibration(cal, path);
-  return path;
+  return metabench::testing::writeBoardCalibration(*cam, *bench->world(), (dir / "plane.yml").string(), 0, 10);
 }
 
 std::unique_ptr<daemon::Service> service(const std::string& name, const std::string& tracking) {
@@ -138,6 +119,49 @@ TEST(MotionMethod, FourBarIsTrackedToTheTruthAndComparedWithThePrediction) {
   EXPECT_EQ(s->runTracksCsv(run["id"]).substr(0, 44), "frame,t_s,marker_id,vertex,x_mm,y_mm,source\n");
 }
 
+TEST(MotionMethod, ACoveredMarkerIsAnEventNeverAWrongPosition) {
+  const std::string cal = writeCalibration(tempDir());
+  auto s = service("flap", "[tracking]\ndictionary = \"4x4_50\"\ncalibration = \"" + cal + "\"\n");
+  const std::string flap = std::string(METABENCH_SOURCE_DIR) + "/config/mechanisms/four_bar_flap.json";
+  auto spec = s->addSpecimen({{"type", "mechanism"},
+                              {"label", "FLAP"},
+                              {"design", readFile(flap)},
+                              {"params", {{"cell_size_mm", 20}, {"markers", {21, 7, 33, 24}}}}});
+  auto run = s->submitRun({{"method", "motion"}, {"specimen", spec["id"]}, {"params", {{"speed_mm_s", 2}}}});
+  run = s->waitRun(run["id"], 120);
+  ASSERT_EQ(run["state"], "completed") << run.dump(1);
+  // The plate on the moving member slides over vertex 4_1 (marker 24) late in the stroke and off it again
+  // on the way back: lost, with how much of it showed, then found.
+  int lost = 0, found = 0;
+  for (const auto& e : run["events"]) {
+    const std::string detail = e.value("detail", "");
+    if (e["kind"] == "marker-lost") {
+      EXPECT_NE(detail.find("marker 24 (vertex 4_1)"), std::string::npos) << detail;
+      EXPECT_NE(detail.find("% visible"), std::string::npos) << detail;
+      ++lost;
+    }
+    if (e["kind"] == "marker-found") ++found;
+  }
+  EXPECT_GE(lost, 1);
+  EXPECT_EQ(found, lost);
+  // No wrong positions while it was going: the tracked centres stay on the true ones.
+  EXPECT_LT(result(run, "tracking_rms_mm", "measured"), 0.05);
+  EXPECT_EQ(result(run, "markers_tracked", "measured"), 4);
+  EXPECT_TRUE(std::isfinite(result(run, "marker_4_1_rms_mm", "measured")));
+  // The listed ids, each on its vertex; the covered marker has fewer observations than an open one.
+  auto tracks = s->runTracks(run["id"]);
+  std::map<int, int> seen;
+  for (const auto& r : tracks["rows"]) {
+    if (r[6] != "measured" || r[3].is_null()) continue;
+    ++seen[r[2].get<int>()];
+    if (r[2] == 7) EXPECT_EQ(r[3], "4_3");
+    if (r[2] == 24) EXPECT_EQ(r[3], "4_1");
+  }
+  ASSERT_EQ(seen.size(), 4u);
+  EXPECT_LT(seen[24], 0.95 * seen[21]);
+  EXPECT_GT(seen[24], 0.3 * seen[21]);
+}
+
 TEST(MotionMethod, BadMechanismsAndPlansAreRefusedBeforeAnythingMoves) {
   auto s = service("refused", "[tracking]\ndictionary = \"4x4_50\"\nmarker_size_mm = 6\n");
   // The simulator's own message for a broken file.
@@ -158,6 +182,22 @@ TEST(MotionMethod, BadMechanismsAndPlansAreRefusedBeforeAnythingMoves) {
   EXPECT_THROW(
       s->addSpecimen(
           {{"type", "mechanism"}, {"design", readFile(kFourBar)}, {"params", {{"direction_deg", 90}}}}),
+      ApiError);
+  // A marker id the camera's scene already shows (the carried marker 45).
+  auto clash = s->addSpecimen({{"type", "mechanism"},
+                               {"design", readFile(kFourBar)},
+                               {"params", {{"markers", {1, 2, 45, 4}}}}})["id"];
+  try {
+    s->submitRun({{"method", "motion"}, {"specimen", clash}});
+    ADD_FAILURE() << "queued with a clashing marker id";
+  } catch (const ApiError& e) {
+    EXPECT_NE(std::string(e.what()).find("marker 45 of the specimen is also a marker"), std::string::npos)
+        << e.what();
+  }
+  // Marker ids that do not fit the file's tracked vertices.
+  EXPECT_THROW(
+      s->addSpecimen(
+          {{"type", "mechanism"}, {"design", readFile(kFourBar)}, {"params", {{"markers", {1, 2, 3}}}}}),
       ApiError);
   // No camera: the method cannot track.
   auto plain = service("nocamera", "");
