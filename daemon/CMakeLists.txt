@@ -11,6 +11,7 @@ add_library(metabench_daemon
   run_tracks.cpp
   safety.cpp
   service.cpp
+  sim_plane.cpp
   specimen_import.cpp
   storage.cpp
   methods/durability_method.cpp

@@ -7,6 +7,7 @@
 #include <map>
 #include <optional>
 #include <set>
+#include <sstream>
 
 #include <nlohmann/json.hpp>
 #include <opencv2/core/utils/logger.hpp>
@@ -16,7 +17,11 @@
 #include "analysis/tracking/calibration.h"
 #include "analysis/tracking/track_output.h"
 #include "analysis/tracking/tracker.h"
+#include "config/bench_config.h"
+#include "daemon/bench.h"
 #include "daemon/cli/commands.h"
+#include "daemon/sim_plane.h"
+#include "drivers/camera/sim_camera.h"
 #include "drivers/camera/video_camera.h"
 #include "sim/clock.h"
 
@@ -213,7 +218,63 @@ struct CalibrateArgs {
   double square_mm = 30, marker_mm = 22;
   std::string dictionary = "4x4_50";
   std::string output;
+  std::string sim_bench;          // a simulated bench's config: photograph a virtual board on its plane
+  std::vector<double> centre_mm;  // where the board lies (plane mm); default: the middle of the view
 };
+
+// The simulated bench's plane: a virtual board laid on it, photographed by its sim camera
+// (daemon/sim_plane.h).
+int runSimCalibrate(const CalibrateArgs& a, const at::CharucoBoardSpec& spec, Context& ctx) {
+  auto fail = [&](const std::string& msg) {
+    std::cerr << "metabench track-calibrate: " << msg << "\n";
+    return kExitBadInput;
+  };
+  if (!a.images.empty() || !a.plane_image.empty())
+    return fail("--sim-bench photographs its own board: give no images and no --plane");
+  config::BenchConfig cfg;
+  try {
+    cfg = config::loadBenchConfig(a.sim_bench);
+  } catch (const std::exception& e) {
+    return fail(e.what());
+  }
+  auto camera_spec = cfg.devices.find("camera");
+  if (camera_spec == cfg.devices.end() || camera_spec->second.driver != "sim-camera")
+    return fail(a.sim_bench + ": --sim-bench needs a [devices.camera] with driver \"sim-camera\"");
+  // Only simulated devices are opened: a real gauge or stage is never touched by a calibration.
+  for (const auto& [role, device] : cfg.devices) {
+    if (device.driver.rfind("sim-", 0) != 0)
+      return fail(a.sim_bench + ": device '" + role + "' is a real instrument (" + device.driver +
+                  "); --sim-bench works on a simulated bench only");
+  }
+  try {
+    std::ifstream in(a.sim_bench);
+    std::stringstream text;
+    text << in.rdbuf();
+    daemon::Bench bench(cfg, text.str());
+    auto* camera = dynamic_cast<drivers::SimCamera*>(bench.camera());
+    if (!camera || !bench.world()) return fail(a.sim_bench + ": the bench has no simulated camera and world");
+    cv::Point2d centre(camera->config().view_x_mm, camera->config().view_y_mm);
+    if (a.centre_mm.size() == 2) centre = {a.centre_mm[0], a.centre_mm[1]};
+    at::CameraCalibration cal = daemon::simBoardCalibration(*camera, *bench.world(), spec, centre);
+    at::saveCalibration(cal, a.output);
+    if (ctx.json) {
+      std::cout << nlohmann::json{{"ok", true},
+                                  {"output", a.output},
+                                  {"views", 0},
+                                  {"plane", true},
+                                  {"board_centre_mm", {centre.x, centre.y}}}
+                       .dump()
+                << "\n";
+    } else {
+      std::cout << "plane homography from a " << spec.squares_x << "x" << spec.squares_y << " board of "
+                << spec.square_mm << " mm squares at (" << centre.x << ", " << centre.y
+                << ") mm on the simulated bench's plane -> " << a.output << "\n";
+    }
+  } catch (const std::exception& e) {
+    return fail(e.what());
+  }
+  return 0;
+}
 
 int runCalibrate(const CalibrateArgs& a, Context& ctx) {
   quietVideoBackends();
@@ -225,6 +286,8 @@ int runCalibrate(const CalibrateArgs& a, Context& ctx) {
   if (std::sscanf(a.board.c_str(), "%dx%d", &spec.squares_x, &spec.squares_y) != 2)
     return fail("--board must look like 7x5 (squares across x down)");
   spec.square_mm = a.square_mm, spec.marker_mm = a.marker_mm, spec.dictionary = a.dictionary;
+  if (!a.sim_bench.empty()) return runSimCalibrate(a, spec, ctx);
+  if (a.images.empty()) return fail("give board images from different angles (or --sim-bench CONFIG)");
   std::vector<cv::Mat> imgs;
   for (const auto& p : a.images) {
     cv::Mat m = cv::imread(p, cv::IMREAD_GRAYSCALE);
@@ -281,7 +344,7 @@ void registerTrackCommands(CLI::App& app, Context& ctx) {
 
   auto cargs = std::make_shared<CalibrateArgs>();
   auto* c = app.add_subcommand("track-calibrate", "calibrate the camera from images of a ChArUco board");
-  c->add_option("images", cargs->images, "board images from different angles")->required();
+  c->add_option("images", cargs->images, "board images from different angles");
   c->add_option("--board", cargs->board,
                 "squares across x down (default 7x5; odd rows avoid a 4.6 layout change)");
   c->add_option("--square-mm", cargs->square_mm, "chessboard square side")->check(CLI::PositiveNumber);
@@ -289,6 +352,12 @@ void registerTrackCommands(CLI::App& app, Context& ctx) {
   c->add_option("--dictionary", cargs->dictionary, "the board's marker dictionary");
   c->add_option("--plane", cargs->plane_image, "an image of the board lying on the specimen plane (for mm)");
   c->add_option("-o,--output", cargs->output, "calibration file to write (.yml or .json)")->required();
+  c->add_option("--sim-bench", cargs->sim_bench,
+                "a simulated bench's config: lay a virtual board on its plane and photograph it with its sim "
+                "camera (plane homography; no images)");
+  c->add_option("--at", cargs->centre_mm, "with --sim-bench: the board's centre X,Y on the plane (mm)")
+      ->delimiter(',')
+      ->expected(2);
   c->callback([cargs, &ctx] { ctx.exit_code = runCalibrate(*cargs, ctx); });
 }
 

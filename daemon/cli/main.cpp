@@ -2,10 +2,18 @@
 #include <cstdlib>
 #include <iostream>
 
+#include <spdlog/sinks/stdout_sinks.h>
+#include <spdlog/spdlog.h>
+
 #include "daemon/cli/commands.h"
 
 int main(int argc, char** argv) {
   using metabench::cli::Context;
+  // What the libraries log (a bench opened for a simulated calibration) goes to stderr, warnings and worse
+  // only: stdout carries the command's output, which scripts parse.
+  auto log = spdlog::stderr_logger_mt("metabench");
+  log->set_level(spdlog::level::warn);
+  spdlog::set_default_logger(log);
   Context ctx;
   if (const char* s = std::getenv("METABENCH_SERVER")) ctx.server = s;
   if (ctx.server.empty()) ctx.server = "http://127.0.0.1:18080";

@@ -26,7 +26,7 @@
 #include "drivers/camera/sim_camera.h"
 #include "sim/mechanism/mechanism_cell.h"
 #include "sim/mechanism/slot.h"
-#include "tests/fixtures/charuco_plane.h"
+#include "tests/fixtures/sim_plane_calibration.h"
 
 using namespace metabench;
 using Clock = std::chrono::steady_clock;

@@ -3,6 +3,7 @@
 // code.
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -15,7 +16,11 @@
 #include <opencv2/videoio.hpp>
 
 #include "analysis/tracking/aruco_backend.h"
+#include "analysis/tracking/calibration.h"
+#include "drivers/camera/sim_camera.h"
 #include "sim/camera/marker_sequence.h"
+#include "sim/clock.h"
+#include "sim/world.h"
 #include "tests/tracking/marker_fixtures.h"
 
 using namespace metabench;
@@ -294,4 +299,62 @@ TEST(TrackCli, CalibrateWritesAFileAndTrackChecksItsImageSize) {
                     (dir() / "x.yml").string());
   EXPECT_EQ(none.rc, 2);
   EXPECT_NE(none.err.find("found in 0 of 1"), std::string::npos) << none.err;
+}
+
+// The simulated bench's plane calibration: a virtual board photographed by the configured sim camera gives
+// the homography a lab's board photo would, and only a bench of simulated devices is opened for it.
+TEST(TrackCli, SimBenchPlaneCalibrationMapsPixelsToPlaneMillimetres) {
+  std::ifstream base("config/bench.sim.toml");
+  std::stringstream text;
+  text << base.rdbuf();
+  const fs::path config = dir() / "bench.camera.toml";
+  std::ofstream(config) << text.str()
+                        << "\n[devices.camera]\ndriver = \"sim-camera\"\nnoise_sigma = 2\ntilt_deg = 12\n"
+                           "view_x_mm = -30\nview_y_mm = 30\n";
+  const fs::path cal = dir() / "sim-plane.yml";
+  CliRun r =
+      run("--json track-calibrate --sim-bench " + config.string() +
+          " --board 9x5 --square-mm 16 --marker-mm 12 --dictionary 5x5_50 --at -30,10 -o " + cal.string());
+  ASSERT_EQ(r.rc, 0) << r.err;
+  auto reply = nlohmann::json::parse(r.out);
+  EXPECT_EQ(reply["plane"], true);
+  EXPECT_EQ(reply["board_centre_mm"], nlohmann::json::array({-30.0, 10.0}));
+  const at::CameraCalibration c = at::loadCalibration(cal.string());
+  ASSERT_TRUE(c.plane_px_to_mm.has_value());
+  // The same camera's exact projection: every plane point over the board comes back within 0.05 mm.
+  sim::SimClock clock;
+  sim::World world(clock, {});
+  drivers::SimCameraConfig cfg;
+  cfg.tilt_deg = 12;
+  cfg.view_x_mm = -30;
+  cfg.view_y_mm = 30;
+  drivers::SimCamera camera("camera", cfg, world);
+  double worst = 0;
+  for (double x = -90; x <= 30; x += 10) {
+    for (double y = -20; y <= 40; y += 10) {
+      const cv::Point2d mm = at::applyHomography(*c.plane_px_to_mm, camera.project({x, y}));
+      worst = std::max(worst, std::hypot(mm.x - x, mm.y - y));
+    }
+  }
+  EXPECT_LT(worst, 0.05);
+
+  // Refused: a board out of view, a bench without a sim camera, a bench with a real instrument, images.
+  CliRun away = run("track-calibrate --sim-bench " + config.string() + " --at 5000,0 -o " + cal.string());
+  EXPECT_EQ(away.rc, 2);
+  EXPECT_NE(away.err.find("corners"), std::string::npos) << away.err;
+  CliRun nocam = run("track-calibrate --sim-bench config/bench.sim.toml -o " + cal.string());
+  EXPECT_EQ(nocam.rc, 2);
+  EXPECT_NE(nocam.err.find("needs a [devices.camera] with driver \"sim-camera\""), std::string::npos)
+      << nocam.err;
+  std::string real = text.str() + "\n[devices.camera]\ndriver = \"sim-camera\"\n";
+  const std::string from = "driver = \"sim-gauge\"";
+  real.replace(real.find(from), from.size(), "driver = \"mark10\"\nport = \"/dev/ttyUSB9\"");
+  const fs::path real_config = dir() / "bench.real.toml";
+  std::ofstream(real_config) << real;
+  CliRun hardware = run("track-calibrate --sim-bench " + real_config.string() + " -o " + cal.string());
+  EXPECT_EQ(hardware.rc, 2);
+  EXPECT_NE(hardware.err.find("device 'gauge' is a real instrument"), std::string::npos) << hardware.err;
+  CliRun images = run("track-calibrate " + (dir() / "board0.png").string() + " --sim-bench " +
+                      config.string() + " -o " + cal.string());
+  EXPECT_EQ(images.rc, 2);
 }

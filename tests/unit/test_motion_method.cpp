@@ -17,7 +17,7 @@
 #include "daemon/bench.h"
 #include "daemon/service.h"
 #include "drivers/camera/sim_camera.h"
-#include "tests/fixtures/charuco_plane.h"
+#include "tests/fixtures/sim_plane_calibration.h"
 
 using namespace metabench;
 using daemon::ApiError;
