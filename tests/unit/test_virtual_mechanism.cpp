@@ -10,6 +10,7 @@
 #include "sim/cells/cell_type.h"
 #include "sim/mechanism/align.h"
 #include "sim/mechanism/mechanism.h"
+#include "sim/mechanism/mechanism_cell.h"
 #include "sim/mechanism/slot.h"
 #include "sim/mechanism/virtual_mechanism.h"
 
