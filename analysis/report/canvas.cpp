@@ -69,6 +69,20 @@ class SvgCanvas final : public Canvas {
       body_ << " stroke=\"" << hex(stroke->color) << "\" stroke-width=\"" << num(stroke->width) << "\"";
     body_ << "/>\n";
   }
+  void polygon(const std::vector<Point>& p, const Color* fill, const Stroke* stroke) override {
+    if (p.size() < 3) return;
+    body_ << "<polygon fill=\"" << (fill ? hex(*fill) : "none") << "\"";
+    if (stroke) {
+      body_ << " stroke=\"" << hex(stroke->color) << "\" stroke-width=\"" << num(stroke->width)
+            << "\" stroke-linejoin=\"round\"";
+      if (stroke->dashed)
+        body_ << " stroke-dasharray=\"" << num(4 * stroke->width + 2) << ' ' << num(3 * stroke->width + 2)
+              << "\"";
+    }
+    body_ << " points=\"";
+    for (const auto& q : p) body_ << num(q.x) << ',' << num(q.y) << ' ';
+    body_ << "\"/>\n";
+  }
   void text(double x, double y, const std::string& s, double size, const Color& c, Anchor a, bool bold,
             bool vertical) override {
     const char* anchor = a == Anchor::kStart ? "start" : a == Anchor::kMiddle ? "middle" : "end";
@@ -165,6 +179,22 @@ class ImageCanvas final : public Canvas {
     if (stroke) {
       cv::circle(image_, px({x, y}), static_cast<int>(std::lround(r * scale_ * 16)), bgr(stroke->color),
                  std::max(1, static_cast<int>(std::lround(stroke->width * scale_))), cv::LINE_AA, 4);
+    }
+  }
+  void polygon(const std::vector<Point>& p, const Color* fill, const Stroke* stroke) override {
+    if (p.size() < 3) return;
+    std::vector<cv::Point> pts;
+    for (const auto& q : p) pts.push_back(px(q));
+    if (fill) cv::fillPoly(image_, std::vector<std::vector<cv::Point>>{pts}, bgr(*fill), cv::LINE_AA, 4);
+    if (stroke) {
+      if (stroke->dashed) {
+        std::vector<Point> closed = p;
+        closed.push_back(p.front());
+        polyline(closed, *stroke);
+      } else {
+        cv::polylines(image_, pts, true, bgr(stroke->color),
+                      std::max(1, static_cast<int>(std::lround(stroke->width * scale_))), cv::LINE_AA, 4);
+      }
     }
   }
   void text(double x, double y, const std::string& s, double size, const Color& c, Anchor a, bool bold,

@@ -32,6 +32,8 @@ class Canvas {
   virtual void polyline(const std::vector<Point>& points, const Stroke& stroke) = 0;
   virtual void rect(double x, double y, double w, double h, const Color* fill, const Stroke* stroke) = 0;
   virtual void circle(double x, double y, double r, const Color& fill, const Stroke* stroke) = 0;
+  // A closed polygon (at least 3 points), filled and/or outlined.
+  virtual void polygon(const std::vector<Point>& points, const Color* fill, const Stroke* stroke) = 0;
   // `size` is the font height in logical px; `vertical` rotates the text by −90° about (x, y).
   virtual void text(double x, double y, const std::string& s, double size, const Color& color, Anchor anchor,
                     bool bold = false, bool vertical = false) = 0;

@@ -101,12 +101,7 @@ Axis logAxisFromOne(double max_value, double px_lo, double px_hi) {
 
 std::vector<Tick> ticks(const Axis& a, int target) {
   std::vector<Tick> out;
-  if (!a.log) {
-    const double step = niceStep(a.hi - a.lo, target);
-    for (double v = std::ceil(a.lo / step - 1e-9) * step; v <= a.hi + 1e-9 * step; v += step)
-      out.push_back({v, linearLabel(v, step)});
-    return out;
-  }
+  if (!a.log) return ticksEvery(a, niceStep(a.hi - a.lo, target));
   const bool fine = std::log10(a.hi / a.lo) <= 2 + 1e-9;
   for (double decade = std::pow(10, std::floor(std::log10(a.lo) + 1e-9)); decade <= a.hi * (1 + 1e-9);
        decade *= 10) {
@@ -120,8 +115,21 @@ std::vector<Tick> ticks(const Axis& a, int target) {
   return out;
 }
 
+std::vector<Tick> ticksEvery(const Axis& a, double step) {
+  std::vector<Tick> out;
+  if (!(step > 0) || !std::isfinite(step) || a.log) return out;
+  for (double v = std::ceil(a.lo / step - 1e-9) * step; v <= a.hi + 1e-9 * step; v += step)
+    out.push_back({v, linearLabel(v, step)});
+  return out;
+}
+
 void drawGrid(draw::Canvas& c, const Frame& f, const Axis& x, const Axis& y, const Style& s) {
-  for (const Tick& t : ticks(x)) {
+  drawGrid(c, f, x, y, ticks(x), ticks(y, std::max(3, static_cast<int>(f.h / 40))), s);
+}
+
+void drawGrid(draw::Canvas& c, const Frame& f, const Axis& x, const Axis& y, const std::vector<Tick>& x_ticks,
+              const std::vector<Tick>& y_ticks, const Style& s) {
+  for (const Tick& t : x_ticks) {
     const double px = x.map(t.value);
     if (!(px >= f.x - 0.5 && px <= f.right() + 0.5)) continue;
     const bool major = !t.label.empty();
@@ -129,7 +137,7 @@ void drawGrid(draw::Canvas& c, const Frame& f, const Axis& x, const Axis& y, con
     c.polyline({{px, f.bottom()}, {px, f.bottom() + (major ? 5 : 3)}}, {s.grey, 1});
     if (major) c.text(px, f.bottom() + 8 + s.tick_size, t.label, s.tick_size, s.grey, Anchor::kMiddle);
   }
-  for (const Tick& t : ticks(y, std::max(3, static_cast<int>(f.h / 40)))) {
+  for (const Tick& t : y_ticks) {
     const double py = y.map(t.value);
     if (!(py >= f.y - 0.5 && py <= f.bottom() + 0.5)) continue;
     const bool major = !t.label.empty();

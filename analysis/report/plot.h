@@ -50,8 +50,16 @@ struct Style {
   double tick_size = 12, title_size = 14;
 };
 
+// Linear ticks every `step` over the axis (a non-positive or non-finite step gives none), labelled with as
+// many decimals as the step needs: for two axes drawn at one scale (an equal-aspect plot), whose grid should
+// be square.
+std::vector<Tick> ticksEvery(const Axis& axis, double step);
+
 // Grid lines, tick marks and tick labels of both axes (x below the frame, y left of it), then the frame.
 void drawGrid(draw::Canvas& c, const Frame& f, const Axis& x, const Axis& y, const Style& s = {});
+// The same with the ticks given.
+void drawGrid(draw::Canvas& c, const Frame& f, const Axis& x, const Axis& y, const std::vector<Tick>& x_ticks,
+              const std::vector<Tick>& y_ticks, const Style& s = {});
 // Axis titles: `x_title` centred under the tick labels, `y_title` upright left of them.
 void drawAxisTitles(draw::Canvas& c, const Frame& f, const std::string& x_title, const std::string& y_title,
                     const Style& s = {});
