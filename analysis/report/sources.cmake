@@ -1,10 +1,11 @@
-# Plots and reports (SVG, PNG): force-displacement, parameter-grid, durability and fold-row pictures.
+# Plots and reports (SVG, PNG): force-displacement, parameter-grid, durability, fold-row and mechanism-motion pictures.
 target_sources(metabench_analysis PRIVATE
   report/canvas.cpp
   report/plot.cpp
   report/durability_report.cpp
   report/fold_report.cpp
   report/fold_batch.cpp
+  report/motion_report.cpp
   report/spring_report.cpp
   report/sweep_report.cpp
 )

@@ -32,5 +32,7 @@ target_compile_definitions(test_sim_fold_cli PRIVATE METABENCH_CLI="$<TARGET_FIL
 add_dependencies(test_sim_fold_cli metabench)
 metabench_test(test_fold_report LABEL unit SOURCES unit/test_fold_report.cpp
   LIBS metabench_analysis opencv_core opencv_imgcodecs)
+metabench_test(test_motion_report LABEL unit SOURCES unit/test_motion_report.cpp
+  LIBS metabench_analysis opencv_core opencv_imgcodecs)
 metabench_test(test_virtual_fold_row LABEL unit SOURCES unit/test_virtual_fold_row.cpp LIBS metabench_daemon)
 target_compile_definitions(test_virtual_fold_row PRIVATE METABENCH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
