@@ -7,6 +7,7 @@ add_library(metabench_daemon
   record_bus.cpp
   recording_import.cpp
   request_body.cpp
+  run_motion_report.cpp
   run_state.cpp
   run_tracks.cpp
   safety.cpp

@@ -1297,6 +1297,7 @@ nlohmann::json Service::waitRun(std::int64_t id, double timeout_s) {
 nlohmann::json Service::reportData(std::int64_t id) {
   auto run = getRun(id);
   auto specimen = getSpecimen(run["specimen"]);
+  if (run["method"] == "motion") return motionReportData(run, specimen);
   if (run.contains("cycles")) {
     // A cycling run: per-cycle summaries thinned for a log axis, and the raw curves of three kept cycles.
     nlohmann::json out{{"kind", "durability"}, {"run", run}, {"specimen", specimen}};

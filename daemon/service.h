@@ -108,7 +108,9 @@ class Service {
   nlohmann::json runSamples(std::int64_t id, std::int64_t after, int limit);
   std::string runSamplesCsv(std::int64_t id);
   nlohmann::json live(std::int64_t id, std::int64_t after, int wait_ms);
-  // Data for a report picture: measured curve, predicted curve, results.
+  // Data for a report picture: {"kind": spring | fold | durability | motion, "run", "specimen", ...}, the
+  // measured and the stored predicted curves, for a motion run the tracked paths in the prediction's frame
+  // (README "GET /runs/{id}/report-data").
   nlohmann::json reportData(std::int64_t id);
 
   nlohmann::json estop(const std::string& reason);
@@ -172,6 +174,8 @@ class Service {
   void transition(std::int64_t run_id, RunEvent event, const std::string& error = "",
                   const std::string& stop_reason = "");
   nlohmann::json runRecord(std::int64_t id);
+  // reportData of a motion run (run_motion_report.cpp).
+  nlohmann::json motionReportData(const nlohmann::json& run, const nlohmann::json& specimen);
 
   std::unique_ptr<Bench> bench_;
   std::unique_ptr<Storage> storage_;

@@ -1,17 +1,22 @@
 // Mechanism motion runs through the service on the simulated bench (simulated time): a four-bar driven
 // through its stroke and back, its markers tracked by the sim camera through a plane calibration; the tracked
 // centres agree with the true ones to 0.05 mm RMS and the path comparison finds the virtual print's own
-// deviation from the prediction; bad specimens and plans are refused before anything moves.
+// deviation from the prediction; the report data carry the tracked paths into the prediction's frame, where
+// they lie on the predicted ones (and a run whose markers were never seen still has its prediction and
+// force); bad specimens and plans are refused before anything moves.
 #include <gtest/gtest.h>
 
 #include <sqlite3.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <map>
 #include <sstream>
+
+#include <Eigen/Core>
 
 #include "config/section.h"
 #include "daemon/bench.h"
@@ -44,7 +49,8 @@ std::string writeCalibration(const std::filesystem::path& dir) {
   auto bench = std::make_unique<daemon::Bench>(
       config::parseBenchConfig(config::Section::parse(kBase, "bench")), kBase);
   auto* cam = dynamic_cast<drivers::SimCamera*>(bench->camera());
-  return metabench::testing::writeBoardCalibration(*cam, *bench->world(), (dir / "plane.yml").string(), 0, 10);
+  return metabench::testing::writeBoardCalibration(*cam, *bench->world(), (dir / "plane.yml").string(), 0,
+                                                   10);
 }
 
 std::unique_ptr<daemon::Service> service(const std::string& name, const std::string& tracking) {
@@ -109,8 +115,12 @@ TEST(MotionMethod, FourBarIsTrackedToTheTruthAndComparedWithThePrediction) {
   EXPECT_EQ(tracks["columns"][3], "vertex");
   int measured = 0, truth = 0;
   for (const auto& r : tracks["rows"]) {
-    if (r[2] == 10) EXPECT_EQ(r[3], "0_3");
-    if (r[2] == 45) EXPECT_TRUE(r[3].is_null());  // the carried marker is not the mechanism's
+    if (r[2] == 10) {
+      EXPECT_EQ(r[3], "0_3");
+    }
+    if (r[2] == 45) {
+      EXPECT_TRUE(r[3].is_null());  // the carried marker is not the mechanism's
+    }
     measured += r[6] == "measured";
     truth += r[6] == "sim_truth";
   }
@@ -208,4 +218,127 @@ TEST(MotionMethod, BadMechanismsAndPlansAreRefusedBeforeAnythingMoves) {
   } catch (const ApiError& e) {
     EXPECT_NE(std::string(e.what()).find("camera"), std::string::npos) << e.what();
   }
+}
+
+namespace {
+
+// A path's position at handle travel s, linear between its samples ([[s, x, y], ...], s increasing).
+Eigen::Vector2d pathAt(const nlohmann::json& path, double s) {
+  std::size_t k = 1;
+  while (k + 1 < path.size() && path[k][0].get<double>() < s) ++k;
+  const double s0 = path[k - 1][0], s1 = path[k][0];
+  const double w = s1 > s0 ? (s - s0) / (s1 - s0) : 0;
+  const Eigen::Vector2d a(path[k - 1][1].get<double>(), path[k - 1][2].get<double>()),
+      b(path[k][1].get<double>(), path[k][2].get<double>());
+  return a + w * (b - a);
+}
+
+}  // namespace
+
+TEST(MotionMethod, ReportDataCarriesTheTrackedPathsIntoThePredictionsFrame) {
+  const std::string cal = writeCalibration(tempDir());
+  auto s = service("report", "[tracking]\ndictionary = \"4x4_50\"\ncalibration = \"" + cal + "\"\n");
+  auto spec = s->addSpecimen({{"type", "mechanism"},
+                              {"label", "FOUR-BAR"},
+                              {"design", readFile(kFourBar)},
+                              {"params", {{"cell_size_mm", 20}, {"marker_id_base", 10}}}});
+  auto run = s->submitRun({{"method", "motion"}, {"specimen", spec["id"]}, {"params", {{"speed_mm_s", 2}}}});
+  run = s->waitRun(run["id"], 120);
+  ASSERT_EQ(run["state"], "completed") << run.dump(1);
+  const auto data = s->reportData(run["id"]);
+  EXPECT_EQ(data["kind"], "motion");
+  EXPECT_EQ(data["specimen"]["label"], "FOUR-BAR");
+  // The rest outline of the file's cells: two rigid rows round a shear row.
+  const auto& outline = data["prediction"]["outline"];
+  ASSERT_EQ(outline.size(), 12u);
+  int shear = 0;
+  for (const auto& c : outline) {
+    shear += c["type"] == "S";
+    EXPECT_EQ(c["corners"].size(), 4u);
+  }
+  EXPECT_EQ(shear, 4);
+
+  // The alignment is the observer's comparison made again from storage: the same scale and errors.
+  const auto& a = data["alignment"];
+  ASSERT_TRUE(a.is_object()) << data["tracked"].dump();
+  EXPECT_NEAR(a["scale"].get<double>(), result(run, "path_scale", "measured"), 1e-9);
+  EXPECT_NEAR(a["path_rms_mm"].get<double>(), result(run, "path_rms_mm", "measured"), 1e-9);
+  EXPECT_NEAR(a["path_max_mm"].get<double>(), result(run, "path_max_mm", "measured"), 1e-9);
+  // The tracked positions are on the camera's plane, where the handle rests 20 mm from the prediction's
+  // origin: without the inverse alignment they would be far from the predicted paths.
+  const Eigen::Vector2d shift(a["translation_mm"][0].get<double>(), a["translation_mm"][1].get<double>());
+  EXPECT_GT(shift.norm(), 15.0);
+  EXPECT_LT(std::abs(a["rotation_deg"].get<double>()), 5.0);
+
+  const auto& markers = data["tracked"]["markers"];
+  ASSERT_EQ(markers.size(), 4u);
+  const double scale = a["scale"].get<double>();
+  for (const auto& m : markers) {
+    const std::string vertex = m["vertex"];
+    const auto& predicted = data["prediction"]["paths"][vertex]["path"];
+    const auto& points = m["points"];
+    // Every paired observation of a short run, none thinned.
+    ASSERT_GT(points.size(), 200u) << vertex;
+    EXPECT_EQ(points.size(), m["paired"].get<std::size_t>()) << vertex;
+    EXPECT_GE(m["observations"].get<std::size_t>(), points.size()) << vertex;
+    double sum = 0, worst = 0;
+    for (const auto& q : points) {
+      const Eigen::Vector2d at(q[1].get<double>(), q[2].get<double>());
+      const double d = (at - pathAt(predicted, q[0].get<double>())).norm();
+      sum += d * d;
+      worst = std::max(worst, d);
+    }
+    const double rms = std::sqrt(sum / static_cast<double>(points.size()));
+    // In the prediction's frame every tracked position lies on its predicted path: within 0.1 mm RMS (the
+    // virtual print's own deviation, some 0.03 mm, and the tracking's), no point further than the stored
+    // largest error shrunk by the print's scale ...
+    EXPECT_LT(rms, 0.1) << vertex;
+    EXPECT_LE(worst, result(run, "path_max_mm", "measured") / scale + 1e-9) << vertex;
+    EXPECT_LT(worst, 0.25) << vertex;
+    // ... and the RMS there is the stored one shrunk by the scale.
+    EXPECT_NEAR(rms * scale, result(run, "marker_" + vertex + "_rms_mm", "measured"), 1e-6) << vertex;
+    EXPECT_NEAR(m["rms_mm"].get<double>(), result(run, "marker_" + vertex + "_rms_mm", "measured"), 1e-9);
+  }
+
+  // The measured handle force over travel: push and return, their largest force the stored one.
+  const auto& force = data["force"];
+  ASSERT_GT(force["push"].size(), 100u);
+  ASSERT_GT(force["return"].size(), 100u);
+  double peak = 0, travel = 0;
+  for (const char* phase : {"push", "return"}) {
+    for (const auto& q : force[phase]) {
+      peak = std::max(peak, std::abs(q[1].get<double>()));
+      travel = std::max(travel, q[0].get<double>());
+    }
+  }
+  EXPECT_NEAR(peak, result(run, "handle_force_max_n", "measured"), 1e-9);
+  EXPECT_NEAR(travel, run["params"]["stroke_mm"].get<double>(), 0.2);
+}
+
+TEST(MotionMethod, ReportDataOfARunWhoseMarkersWereNeverSeen) {
+  const std::string cal = writeCalibration(tempDir());
+  auto s = service("unseen", "[tracking]\ndictionary = \"4x4_50\"\ncalibration = \"" + cal + "\"\n");
+  // Marker ids beyond the 4x4_50 dictionary: the sim camera cannot draw them, so nothing is tracked.
+  auto spec = s->addSpecimen({{"type", "mechanism"},
+                              {"label", "UNSEEN"},
+                              {"design", readFile(kFourBar)},
+                              {"params", {{"cell_size_mm", 20}, {"marker_id_base", 60}}}});
+  auto run = s->submitRun({{"method", "motion"}, {"specimen", spec["id"]}, {"params", {{"speed_mm_s", 4}}}});
+  run = s->waitRun(run["id"], 120);
+  ASSERT_EQ(run["state"], "completed") << run.dump(1);
+  EXPECT_EQ(result(run, "markers_tracked", "measured"), 0);
+  const auto data = s->reportData(run["id"]);
+  EXPECT_EQ(data["kind"], "motion");
+  EXPECT_TRUE(data["alignment"].is_null());
+  EXPECT_EQ(data["tracked"]["observations"], 0);
+  ASSERT_EQ(data["tracked"]["markers"].size(), 4u);
+  for (const auto& m : data["tracked"]["markers"]) {
+    EXPECT_EQ(m["observations"], 0) << m.dump();
+    EXPECT_TRUE(m["points"].empty());
+    EXPECT_TRUE(m["rms_mm"].is_null());
+    EXPECT_GE(m["marker_id"].get<int>(), 60);
+  }
+  // The prediction and the force are there all the same.
+  EXPECT_EQ(data["prediction"]["outline"].size(), 12u);
+  EXPECT_GT(data["force"]["push"].size(), 50u);
 }
