@@ -10,6 +10,7 @@
 #include "analysis/report/durability_report.h"
 #include "analysis/report/fold_batch.h"
 #include "analysis/report/fold_report.h"
+#include "analysis/report/motion_report.h"
 #include "analysis/report/spring_report.h"
 #include "analysis/spring/spring_features.h"
 #include "daemon/cli/client.h"
@@ -272,6 +273,156 @@ void writeFoldRunReport(const nlohmann::json& data, const std::string& path) {
   }
 }
 
+// A number with up to `digits` significant figures, for titles and notes.
+std::string shortNumber(double v, int digits = 4) {
+  std::ostringstream out;
+  out.precision(digits);
+  out << v;
+  return out.str();
+}
+
+// The motion report from /runs/{id}/report-data of a motion run: the stored prediction (rest outline, paths,
+// force curve), the tracked paths the daemon carried into the prediction's frame, the measured force, and the
+// stored results (the same numbers as `metabench show`).
+analysis::MotionReportData motionReportFrom(const nlohmann::json& data) {
+  const auto& run = data.at("run");
+  const auto& specimen = data.at("specimen");
+  const nlohmann::json results =
+      run.contains("results") && run["results"].is_object() ? run["results"] : nlohmann::json::object();
+  auto result = [&](const std::string& name, const char* source) {
+    return results.contains(name) ? numberOr(results[name], source) : NAN;
+  };
+  auto points = [](const nlohmann::json& rows, bool with_s) {
+    std::vector<analysis::MotionPathPoint> out;
+    if (!rows.is_array()) return out;
+    for (const auto& q : rows) {
+      if (!q.is_array() || q.size() < (with_s ? 3u : 2u)) continue;
+      auto at = [&](std::size_t i) { return q[i].is_number() ? q[i].get<double>() : NAN; };
+      out.push_back(with_s ? analysis::MotionPathPoint{at(0), at(1), at(2)}
+                           : analysis::MotionPathPoint{NAN, at(0), at(1)});
+    }
+    return out;
+  };
+  auto curve = [](const nlohmann::json& rows) {
+    std::vector<analysis::CurvePoint> out;
+    if (!rows.is_array()) return out;
+    for (const auto& q : rows) {
+      if (q.is_array() && q.size() >= 2 && q[0].is_number() && q[1].is_number())
+        out.push_back({q[0].get<double>(), q[1].get<double>()});
+    }
+    return out;
+  };
+
+  analysis::MotionReportData r;
+  const nlohmann::json prediction = data.contains("prediction") ? data["prediction"] : nlohmann::json();
+  if (prediction.is_object()) {
+    if (prediction.contains("outline") && prediction["outline"].is_array()) {
+      for (const auto& cell : prediction["outline"]) {
+        analysis::MotionCellOutline o;
+        o.cell = textOr(cell, "cell");
+        const std::string type = textOr(cell, "type");
+        o.type = type.empty() ? 'R' : type[0];
+        o.corners = points(cell.contains("corners") ? cell["corners"] : nlohmann::json(), false);
+        r.outline.push_back(std::move(o));
+      }
+    }
+    if (prediction.contains("push")) r.predicted_force = curve(prediction["push"]);
+    if (prediction.contains("paths") && prediction["paths"].is_object()) {
+      for (const auto& [vertex, entry] : prediction["paths"].items()) {
+        analysis::MotionMarkerPaths m;
+        m.vertex = vertex;
+        const double id = numberOr(entry, "marker_id");
+        m.marker_id = std::isfinite(id) ? static_cast<int>(id) : -1;
+        m.predicted = points(entry.contains("path") ? entry["path"] : nlohmann::json(), true);
+        m.rms_mm = result("marker_" + vertex + "_rms_mm", "measured");
+        m.truth_rms_mm = result("marker_" + vertex + "_rms_mm", "sim_truth");
+        r.markers.push_back(std::move(m));
+      }
+    }
+  }
+  // The file's track order (marker ids base + k), not the JSON's key order.
+  std::stable_sort(r.markers.begin(), r.markers.end(),
+                   [](const auto& a, const auto& b) { return a.marker_id < b.marker_id; });
+  std::size_t observations = 0;
+  if (data.contains("tracked") && data["tracked"].is_object()) {
+    const auto& t = data["tracked"];
+    const double n = numberOr(t, "observations");
+    observations = std::isfinite(n) ? static_cast<std::size_t>(n) : 0;
+    if (t.contains("markers") && t["markers"].is_array()) {
+      for (const auto& e : t["markers"]) {
+        const std::string vertex = textOr(e, "vertex");
+        auto it =
+            std::find_if(r.markers.begin(), r.markers.end(), [&](auto& m) { return m.vertex == vertex; });
+        if (it == r.markers.end()) continue;
+        const double seen = numberOr(e, "observations");
+        it->observations = std::isfinite(seen) ? static_cast<std::size_t>(seen) : 0;
+        it->tracked = points(e.contains("points") ? e["points"] : nlohmann::json(), true);
+      }
+    }
+  }
+  if (data.contains("force") && data["force"].is_object()) {
+    const auto& f = data["force"];
+    if (f.contains("push")) r.push = curve(f["push"]);
+    if (f.contains("return")) r.back = curve(f["return"]);
+  }
+  if (data.contains("alignment") && data["alignment"].is_object()) {
+    const auto& a = data["alignment"];
+    r.alignment.valid = true;
+    r.alignment.scale = numberOr(a, "scale");
+    r.alignment.rotation_deg = numberOr(a, "rotation_deg");
+    if (a.contains("translation_mm") && a["translation_mm"].is_array() && a["translation_mm"].size() == 2) {
+      r.alignment.tx_mm = a["translation_mm"][0].get<double>();
+      r.alignment.ty_mm = a["translation_mm"][1].get<double>();
+    }
+    const double pairs = numberOr(a, "pairs");
+    r.alignment.pairs = std::isfinite(pairs) ? static_cast<std::size_t>(pairs) : 0;
+  }
+
+  // The stored results, measured beside predicted and the simulated bench's truth.
+  auto quantity = [&](const char* label, const char* name, const char* unit, int decimals = -1) {
+    analysis::MotionQuantity q{
+        label,   unit, result(name, "measured"), result(name, "predicted"), result(name, "sim_truth"),
+        decimals};
+    r.quantities.push_back(q);
+  };
+  quantity("path rms", "path_rms_mm", "mm");
+  quantity("path max", "path_max_mm", "mm");
+  quantity("path scale", "path_scale", "", 4);
+  quantity("handle force max", "handle_force_max_n", "N");
+  quantity(("markers tracked (of " + std::to_string(r.markers.size()) + ")").c_str(), "markers_tracked", "",
+           0);
+  if (results.contains("tracking_rms_mm")) quantity("tracking rms", "tracking_rms_mm", "mm");
+
+  if (observations == 0) {
+    r.no_tracks = "no marker of the mechanism was tracked in this run";
+  } else if (!r.alignment.valid) {
+    r.no_tracks = "too few tracked positions during the stroke to align them with the prediction";
+  }
+  const nlohmann::json design = specimen.contains("design") ? specimen["design"] : nlohmann::json();
+  const std::string name = textOr(design, "name");
+  r.title = textOr(specimen, "label") + "   mechanism motion   run " + run.at("id").dump();
+  const nlohmann::json params = run.contains("params") ? run["params"] : nlohmann::json();
+  const nlohmann::json sparams = specimen.contains("params") ? specimen["params"] : nlohmann::json();
+  r.subtitle = (name.empty() ? std::string("mechanism") : name);
+  if (std::isfinite(numberOr(sparams, "cell_size_mm")))
+    r.subtitle += ", cells " + shortNumber(numberOr(sparams, "cell_size_mm")) + " mm";
+  r.subtitle += "; " + textOr(run, "state");
+  if (!textOr(run, "started_at").empty()) r.subtitle += ", started " + textOr(run, "started_at");
+  if (std::isfinite(numberOr(params, "speed_mm_s")))
+    r.subtitle += "; speed " + shortNumber(numberOr(params, "speed_mm_s")) + " mm/s";
+  if (std::isfinite(numberOr(params, "stroke_mm")))
+    r.subtitle += ", stroke " + shortNumber(numberOr(params, "stroke_mm")) + " mm";
+  const double samples =
+      data.contains("force") && data["force"].is_object() ? numberOr(data["force"], "samples") : NAN;
+  r.note = (std::isfinite(samples) ? std::to_string(static_cast<long long>(samples)) : std::string("0")) +
+           " push/return samples, " + std::to_string(observations) +
+           " marker observations; x along the stage axis from the handle at rest; force > 0: the mechanism "
+           "pushes back";
+  if (!textOr(run, "error").empty()) r.note = "error: " + textOr(run, "error") + "; " + r.note;
+  if (!prediction.is_object()) r.note += "; no prediction stored with this run";
+  return r;
+}
+
 void writeText(const std::filesystem::path& path, const std::string& text) {
   std::ofstream out(path, std::ios::binary);
   out << text;
@@ -286,9 +437,19 @@ void writeRunReport(const nlohmann::json& data, const std::string& path) {
                                                                              : std::string("spring");
   if (kind == "spring") return writeSpringReport(data, path);
   if (kind == "fold") return writeFoldRunReport(data, path);
+  if (kind == "motion") {
+    try {
+      analysis::writeMotionReport(motionReportFrom(data), path);
+    } catch (const nlohmann::json::exception& e) {
+      throw CliError(std::string("the daemon's motion report data: ") + e.what());
+    } catch (const std::exception& e) {
+      throw CliError(e.what(), 2);
+    }
+    return;
+  }
   if (kind != "durability")
     throw CliError("no report picture for '" + kind +
-                   "' runs (this metabench draws spring, fold and durability runs)");
+                   "' runs (this metabench draws spring, fold, durability and motion runs)");
   auto report = durabilityReportFrom(data);
   try {
     analysis::writeDurabilityReport(report, path);

@@ -18,3 +18,7 @@ metabench_test(test_system_fold LABEL system SOURCES system/test_fold.cpp LIBS S
 target_compile_definitions(test_system_fold PRIVATE METABENCHD_PATH="$<TARGET_FILE:metabenchd>"
   METABENCH_CLI_PATH="$<TARGET_FILE:metabench>" METABENCH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(test_system_fold metabenchd metabench)
+metabench_test(test_system_motion LABEL system SOURCES system/test_motion.cpp LIBS metabench_analysis SQLite::SQLite3 nlohmann_json::nlohmann_json PkgConfig::HTTPLIB Threads::Threads)
+target_compile_definitions(test_system_motion PRIVATE METABENCHD_PATH="$<TARGET_FILE:metabenchd>"
+  METABENCH_CLI_PATH="$<TARGET_FILE:metabench>" METABENCH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+add_dependencies(test_system_motion metabenchd metabench)

@@ -1,0 +1,106 @@
+// A mechanism motion run through the daemon process and the CLI: a four-bar registered from its file, run on
+// the simulated bench with a sim camera, its report data (the force thinned for the picture, the tracked
+// paths in the prediction's frame) and its report picture written as PNG and SVG with the stored numbers.
+#include <gtest/gtest.h>
+
+#include <httplib.h>
+
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+
+#include <nlohmann/json.hpp>
+
+#include "analysis/report/plot.h"
+#include "tests/system/daemon_process.h"
+
+using namespace metabench::testing;
+using json = nlohmann::json;
+
+namespace {
+
+// The simulated bench with a camera over the mechanism; no plane calibration: the tracker takes the scale
+// from the marker side (the camera looks square onto the plane).
+std::string motionConfig() {
+  return simConfig(
+      "simulated",
+      "[devices.camera]\ndriver = \"sim-camera\"\nfps = 30\nmarker_size_mm = 6\nnoise_sigma = 2\n"
+      "tilt_deg = 0\nspecimen_y_mm = 0\nview_x_mm = 45\nview_y_mm = 30\n"
+      "[tracking]\ndictionary = \"4x4_50\"\nmarker_size_mm = 6\n");
+}
+
+double stored(const json& run, const std::string& name, const char* source = "measured") {
+  const auto& r = run["results"];
+  if (!r.contains(name) || !r[name].contains(source) || !r[name][source].is_number()) return NAN;
+  return r[name][source].get<double>();
+}
+
+}  // namespace
+
+TEST(MotionCli, FourBarRunReportDataAndPicture) {
+  auto dir = tempDir("motion-cli");
+  std::string db = (dir / "bench.db").string();
+  writeFile(dir / "bench.toml", motionConfig());
+  DaemonProcess d(dir, (dir / "bench.toml").string(), db);
+  ASSERT_TRUE(d.running()) << d.stderrText();
+
+  auto add =
+      d.cli("specimen add --type mechanism --label FB-1 --mechanism " + std::string(METABENCH_SOURCE_DIR) +
+            "/config/mechanisms/four_bar.json --set cell_size_mm=20 --set marker_id_base=10 --json");
+  ASSERT_EQ(add.exit_code, 0) << add.out;
+  const int specimen = json::parse(add.out)["id"].get<int>();
+  auto run_out = d.cli("run motion --specimen " + std::to_string(specimen) + " --wait");
+  ASSERT_EQ(run_out.exit_code, 0) << run_out.out;
+  const int run = json::parse(d.cli("runs --limit 1 --json").out)["runs"][0]["id"].get<int>();
+  const auto r = json::parse(d.cli("show " + std::to_string(run) + " --json").out);
+  ASSERT_EQ(r["state"], "completed") << r.dump(1);
+  ASSERT_EQ(stored(r, "markers_tracked"), 4);
+
+  // The report data over the API: at 1000 samples/s each stroke has some 5000 samples, thinned to at most
+  // 2000 for the picture; the tracked paths of every marker, and the alignment the stored scale came from.
+  httplib::Client client(d.url());
+  client.set_bearer_token_auth(readToken(db + ".token"));
+  auto res = client.Get("/api/v1/runs/" + std::to_string(run) + "/report-data");
+  ASSERT_TRUE(res);
+  ASSERT_EQ(res->status, 200) << res->body;
+  const auto data = json::parse(res->body);
+  EXPECT_EQ(data["kind"], "motion");
+  const auto& force = data["force"];
+  EXPECT_GT(force["samples"].get<int>(), 8000);
+  EXPECT_LE(force["push"].size(), 2000u);
+  EXPECT_GT(force["push"].size(), 1000u);
+  EXPECT_LE(force["return"].size(), 2000u);
+  // The last sample of the push is kept: the end of the stroke.
+  EXPECT_NEAR(force["push"].back()[0].get<double>(), r["params"]["stroke_mm"].get<double>(), 0.05);
+  ASSERT_TRUE(data["alignment"].is_object());
+  EXPECT_NEAR(data["alignment"]["scale"].get<double>(), stored(r, "path_scale"), 1e-9);
+  ASSERT_EQ(data["tracked"]["markers"].size(), 4u);
+  for (const auto& m : data["tracked"]["markers"]) EXPECT_GT(m["points"].size(), 200u) << m["vertex"];
+
+  // The picture, both formats, with the stored numbers in its table.
+  const auto png = dir / "motion.png", svg = dir / "motion.svg";
+  auto rep = d.cli("report " + std::to_string(run) + " -o " + png.string());
+  ASSERT_EQ(rep.exit_code, 0) << rep.out;
+  std::ifstream in(png, std::ios::binary);
+  char sig[8] = {};
+  in.read(sig, 8);
+  EXPECT_EQ(std::string(sig + 1, 3), "PNG");
+  rep = d.cli("report " + std::to_string(run) + " -o " + svg.string());
+  ASSERT_EQ(rep.exit_code, 0) << rep.out;
+  const std::string text = readFile(svg);
+  EXPECT_NE(text.find(">FB-1   mechanism motion   run " + std::to_string(run) + "<"), std::string::npos);
+  for (const char* m :
+       {"vertex 0_3 (id 10)", "vertex 4_3 (id 11)", "vertex 0_2 (id 12)", "vertex 4_1 (id 13)"})
+    EXPECT_NE(text.find(std::string(">") + m + "<"), std::string::npos) << m;
+  EXPECT_EQ(text.find("not tracked"), std::string::npos);
+  for (const char* q : {"path_rms_mm", "path_max_mm", "marker_0_3_rms_mm", "marker_4_1_rms_mm"})
+    EXPECT_NE(text.find(">" + metabench::analysis::plot::sig3(stored(r, q)) + "<"), std::string::npos)
+        << q << " " << metabench::analysis::plot::sig3(stored(r, q));
+  char scale[16];
+  std::snprintf(scale, sizeof scale, "%.4f", stored(r, "path_scale"));
+  EXPECT_NE(text.find(std::string(">") + scale + "<"), std::string::npos) << scale;
+  // Every cell of the rest outline.
+  std::size_t cells = 0;
+  for (auto p = text.find("<polygon "); p != std::string::npos; p = text.find("<polygon ", p + 1)) ++cells;
+  EXPECT_EQ(cells, 12u);
+}
