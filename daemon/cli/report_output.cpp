@@ -340,9 +340,26 @@ analysis::MotionReportData motionReportFrom(const nlohmann::json& data) {
       }
     }
   }
-  // The file's track order (marker ids base + k), not the JSON's key order.
+  // In the file's track order (the design's "track" list), not the JSON's key order; by marker id where the
+  // design does not say.
+  std::map<std::string, std::size_t> track_index;
+  if (specimen.contains("design") && specimen["design"].is_object() && specimen["design"].contains("track") &&
+      specimen["design"]["track"].is_array()) {
+    const auto& track = specimen["design"]["track"];
+    for (std::size_t k = 0; k < track.size(); ++k) {
+      if (track[k].is_array() && track[k].size() == 2 && track[k][0].is_number_integer() &&
+          track[k][1].is_number_integer())
+        track_index[std::to_string(track[k][0].get<int>()) + "_" + std::to_string(track[k][1].get<int>())] =
+            k;
+    }
+  }
+  auto order = [&](const analysis::MotionMarkerPaths& m) {
+    auto it = track_index.find(m.vertex);
+    return std::pair<std::size_t, int>(it == track_index.end() ? track_index.size() : it->second,
+                                       m.marker_id);
+  };
   std::stable_sort(r.markers.begin(), r.markers.end(),
-                   [](const auto& a, const auto& b) { return a.marker_id < b.marker_id; });
+                   [&](const auto& a, const auto& b) { return order(a) < order(b); });
   std::size_t observations = 0;
   if (data.contains("tracked") && data["tracked"].is_object()) {
     const auto& t = data["tracked"];

@@ -1,6 +1,7 @@
 // A mechanism motion run through the daemon process and the CLI: a four-bar registered from its file, run on
 // the simulated bench with a sim camera, its report data (the force thinned for the picture, the tracked
-// paths in the prediction's frame) and its report picture written as PNG and SVG with the stored numbers.
+// paths in the prediction's frame) and its report picture written as PNG and SVG with the stored numbers, its
+// markers in the file's track order.
 #include <gtest/gtest.h>
 
 #include <httplib.h>
@@ -46,7 +47,7 @@ TEST(MotionCli, FourBarRunReportDataAndPicture) {
 
   auto add =
       d.cli("specimen add --type mechanism --label FB-1 --mechanism " + std::string(METABENCH_SOURCE_DIR) +
-            "/config/mechanisms/four_bar.json --set cell_size_mm=20 --set marker_id_base=10 --json");
+            "/config/mechanisms/four_bar.json --set cell_size_mm=20 --set markers=21,7,33,24 --json");
   ASSERT_EQ(add.exit_code, 0) << add.out;
   const int specimen = json::parse(add.out)["id"].get<int>();
   auto run_out = d.cli("run motion --specimen " + std::to_string(specimen) + " --wait");
@@ -89,9 +90,16 @@ TEST(MotionCli, FourBarRunReportDataAndPicture) {
   ASSERT_EQ(rep.exit_code, 0) << rep.out;
   const std::string text = readFile(svg);
   EXPECT_NE(text.find(">FB-1   mechanism motion   run " + std::to_string(run) + "<"), std::string::npos);
+  // Each marker labelled with its own id, and the table's rows in the file's track order (not by id).
+  std::size_t last = 0;
   for (const char* m :
-       {"vertex 0_3 (id 10)", "vertex 4_3 (id 11)", "vertex 0_2 (id 12)", "vertex 4_1 (id 13)"})
-    EXPECT_NE(text.find(std::string(">") + m + "<"), std::string::npos) << m;
+       {"vertex 0_3 (id 21)", "vertex 4_3 (id 7)", "vertex 0_2 (id 33)", "vertex 4_1 (id 24)"}) {
+    const auto row = text.rfind(std::string(">") + m + "<");
+    ASSERT_NE(row, std::string::npos) << m;
+    EXPECT_NE(text.find(std::string(">") + m + "<"), row) << m << ": a label and a table row";
+    EXPECT_GT(row, last) << m;
+    last = row;
+  }
   EXPECT_EQ(text.find("not tracked"), std::string::npos);
   for (const char* q : {"path_rms_mm", "path_max_mm", "marker_0_3_rms_mm", "marker_4_1_rms_mm"})
     EXPECT_NE(text.find(">" + metabench::analysis::plot::sig3(stored(r, q)) + "<"), std::string::npos)
