@@ -293,12 +293,11 @@ void drawErrorPanel(Canvas& c, const MotionReportData& r) {
     plot::drawBrokenLine(c, pts, {markerColor(m), 1.2});
   }
   c.clearClip();
-  const std::string caption = d.empty() ? "no tracked positions to compare"
-                                        : "distance of each tracked position from its predicted one, "
-                                          "prediction's frame";
-  const double w = c.textWidth(caption, 11) + 12;
-  c.rect(f.x + 6, f.y + 5, w, 17, &kWhite, nullptr);
-  c.text(f.x + 12, f.y + 18, caption, 11, kGrey, Anchor::kStart);
+  // What it shows, above the frame (where no line can run under it).
+  c.text(f.x, f.y - 8,
+         d.empty() ? "no tracked positions to compare with the prediction"
+                   : "distance of each tracked position from its predicted one (prediction's frame)",
+         12, kGrey, Anchor::kStart);
 }
 
 void drawForcePanel(Canvas& c, const MotionReportData& r) {
