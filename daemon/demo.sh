@@ -1,22 +1,32 @@
 #!/usr/bin/env bash
-# The demo: a bistable-spring characterization on the simulated bench, end to end through the daemon.
+# The demo: every method on the simulated bench, end to end through the daemon: a bistable-spring
+# characterization, a durability run, a fold row and a tracked mechanism motion run.
 # Usage: demo.sh OUTDIR   (METABENCH_BIN: folder holding metabench and metabenchd)
 set -euo pipefail
 out=${1:-demo}
 bin=${METABENCH_BIN:-build/daemon}
 mkdir -p "$out"
-rm -f "$out"/demo.db "$out"/demo.db-wal "$out"/demo.db-shm "$out"/demo.db.token
 
-"$bin/metabenchd" --config config/bench.sim.toml --db "$out/demo.db" --listen 127.0.0.1:0 \
-  >"$out/metabenchd.out" 2>"$out/metabenchd.log" &
-daemon=$!
-trap 'kill $daemon 2>/dev/null; wait $daemon 2>/dev/null || true' EXIT
-for _ in $(seq 100); do
-  grep -q '^listening on' "$out/metabenchd.out" 2>/dev/null && break
-  kill -0 $daemon 2>/dev/null || { cat "$out/metabenchd.log"; exit 1; }
-  sleep 0.1
-done
-export METABENCH_SERVER=$(sed -n 's/^listening on //p' "$out/metabenchd.out")
+# Starts a daemon on a fresh database: start_daemon NAME CONFIG [metabenchd options]; sets METABENCH_SERVER.
+daemons=()
+trap 'kill "${daemons[@]}" 2>/dev/null; wait "${daemons[@]}" 2>/dev/null || true' EXIT
+start_daemon() {
+  local name=$1 config=$2
+  shift 2
+  rm -f "$out/$name.db" "$out/$name.db-wal" "$out/$name.db-shm" "$out/$name.db.token"
+  "$bin/metabenchd" --config "$config" --db "$out/$name.db" --listen 127.0.0.1:0 "$@" \
+    >"$out/$name.out" 2>"$out/$name.log" &
+  local pid=$!
+  daemons+=("$pid")
+  for _ in $(seq 100); do
+    grep -q '^listening on' "$out/$name.out" 2>/dev/null && break
+    kill -0 "$pid" 2>/dev/null || { cat "$out/$name.log"; exit 1; }
+    sleep 0.1
+  done
+  export METABENCH_SERVER=$(sed -n 's/^listening on //p' "$out/$name.out")
+}
+
+start_daemon demo config/bench.sim.toml
 mb="$bin/metabench"
 
 echo "== metabenchd on the simulated bench at $METABENCH_SERVER"
@@ -36,17 +46,7 @@ echo
 "$mb" export "$run" --format csv -o "$out/spring-samples.csv"
 echo
 echo "== durability: cycle a second print until it wears out (a second daemon, in simulated time)"
-rm -f "$out"/durability.db "$out"/durability.db-wal "$out"/durability.db-shm "$out"/durability.db.token
-"$bin/metabenchd" --config config/bench.sim.toml --time simulated --db "$out/durability.db" \
-  --listen 127.0.0.1:0 >"$out/durability.out" 2>"$out/durability.log" &
-cycler=$!
-trap 'kill $daemon $cycler 2>/dev/null; wait $daemon $cycler 2>/dev/null || true' EXIT
-for _ in $(seq 100); do
-  grep -q '^listening on' "$out/durability.out" 2>/dev/null && break
-  kill -0 $cycler 2>/dev/null || { cat "$out/durability.log"; exit 1; }
-  sleep 0.1
-done
-export METABENCH_SERVER=$(sed -n 's/^listening on //p' "$out/durability.out")
+start_daemon durability config/bench.sim.toml --time simulated
 id=$("$mb" specimen add --type bistable_spring --label DEMO-2 --material PLA --batch demo --json |
   sed -n 's/^  "id": \([0-9]*\),*/\1/p')
 "$mb" run durability --specimen "$id" --set cycles=100000 --set stop_drop_pct=10 --wait
@@ -62,6 +62,38 @@ run=$("$mb" runs --limit 1 --json | sed -n 's/^ *"id": \([0-9]*\),*/\1/p' | head
 "$mb" report "$run" -o "$out/fold-report.png"
 "$mb" export "$run" --format csv -o "$out/fold-samples.csv"
 echo
+echo "== mechanism: a four-bar whose handle the stage drives through a pin in a slot, four markers tracked by a"
+echo "   tilted camera; a plate on the moving member hides one marker late in the stroke"
+# The simulated bench with a camera, and its plane calibration from a virtual ChArUco board laid on the plane.
+{
+  cat config/bench.sim.toml
+  cat <<EOF
+
+[devices.camera]
+driver = "sim-camera"
+fps = 30
+noise_sigma = 2
+tilt_deg = 12
+specimen_y_mm = 0
+view_x_mm = -30
+view_y_mm = 30
+
+[tracking]
+dictionary = "4x4_50"
+calibration = "$out/sim-plane.yml"
+EOF
+} >"$out/bench.camera.toml"
+"$mb" track-calibrate --sim-bench "$out/bench.camera.toml" --board 9x5 --square-mm 16 --marker-mm 12 \
+  --dictionary 5x5_50 --at -30,10 -o "$out/sim-plane.yml" 2>/dev/null
+start_daemon motion "$out/bench.camera.toml" --time simulated
+id=$("$mb" specimen add --type mechanism --label DEMO-FOURBAR --mechanism config/mechanisms/four_bar_flap.json \
+  --set cell_size_mm=20 --set marker_id_base=20 --batch demo --json | sed -n 's/^  "id": \([0-9]*\),*/\1/p')
+"$mb" run motion --specimen "$id" --wait
+run=$("$mb" runs --limit 1 --json | sed -n 's/^ *"id": \([0-9]*\),*/\1/p' | head -1)
+"$mb" report "$run" -o "$out/motion-report.png"
+"$mb" export "$run" --what tracks --format csv -o "$out/motion-tracks.csv"
+echo
 echo "Results are in $out/: spring-report.svg, spring-report.png (the picture), spring-samples.csv (raw samples),"
 echo "durability-report.png and durability-cycles.csv (per-cycle table), fold-report.png and fold-samples.csv,"
-echo "demo.db and durability.db (SQLite; see README 'Database schema')."
+echo "motion-report.png and motion-tracks.csv (tracked and true marker paths), demo.db, durability.db and"
+echo "motion.db (SQLite; see README 'Database schema')."

@@ -32,6 +32,7 @@ constexpr double kTableX = 800, kTableW = 420, kTableY = 416;
 const Color kInk{33, 37, 41}, kGrey{108, 117, 125}, kFrameLine{173, 181, 189}, kHeadFill{233, 236, 239},
     kRowShade{246, 248, 250}, kWhite{255, 255, 255};
 const Color kRigidFill{221, 228, 238}, kShearFill{253, 236, 204}, kCellLine{150, 160, 172};
+const Color kCoverLine{70, 70, 70};
 const Color kPush{13, 71, 161}, kReturn{0, 137, 123}, kPredicted{232, 123, 74};
 // Marker colours, one per tracked vertex in file order (repeating after eight).
 const std::array<Color, 8> kMarkerColors = {{{31, 119, 180},
@@ -131,7 +132,7 @@ std::vector<Point> pixels(const std::vector<MotionPathPoint>& path, const PathAx
   return out;
 }
 
-void drawPathsLegend(Canvas& c, double x, double y) {
+void drawPathsLegend(Canvas& c, double x, double y, bool covers) {
   const Color line{90, 98, 108};
   x = plot::drawLegendRow(c, x, y,
                           {{"predicted path", darker(line, 0.2), true}, {"tracked path (aligned)", line}});
@@ -142,12 +143,19 @@ void drawPathsLegend(Canvas& c, double x, double y) {
     c.text(x + 30, y, name, 12, kInk, Anchor::kStart);
     x += 30 + c.textWidth(name, 12) + 20;
   }
+  if (covers) {
+    const draw::Stroke cover{kCoverLine, 1.5, true};
+    c.rect(x, y - 10, 24, 12, nullptr, &cover);
+    c.text(x + 30, y, "cover plate (at rest)", 12, kInk, Anchor::kStart);
+  }
 }
 
 void drawPathsPanel(Canvas& c, const MotionReportData& r) {
   const PathAxes a = pathAxes(r);
   const Frame& f = a.frame;
-  drawPathsLegend(c, f.x, f.y - 14);
+  const bool covers =
+      std::any_of(r.outline.begin(), r.outline.end(), [](const auto& cell) { return cell.type == 'C'; });
+  drawPathsLegend(c, f.x, f.y - 14, covers);
   plot::drawGrid(c, f, a.x, a.y, plot::ticksEvery(a.x, a.step), plot::ticksEvery(a.y, a.step));
   plot::drawAxisTitles(c, f, "x along the stage axis [mm]", "y across it [mm]");
 
@@ -155,10 +163,19 @@ void drawPathsPanel(Canvas& c, const MotionReportData& r) {
   const draw::Stroke edge{kCellLine, 1};
   std::vector<std::vector<Point>> cells;
   for (const auto& cell : r.outline) {
+    if (cell.type == 'C') continue;  // covers go over the cells
     std::vector<Point> corners;
     for (const auto& q : cell.corners) corners.push_back({a.x.map(q.x_mm), a.y.map(q.y_mm)});
     c.polygon(corners, cell.type == 'S' ? &kShearFill : &kRigidFill, &edge);
     cells.push_back(std::move(corners));
+  }
+  // Cover plates at rest: an outline only, so that the paths under them stay visible.
+  const draw::Stroke cover{kCoverLine, 1.5, true};
+  for (const auto& cell : r.outline) {
+    if (cell.type != 'C') continue;
+    std::vector<Point> corners;
+    for (const auto& q : cell.corners) corners.push_back({a.x.map(q.x_mm), a.y.map(q.y_mm)});
+    c.polygon(corners, nullptr, &cover);
   }
 
   plot::LabelLayout layout(c, {f.x + 2, f.y + 2, f.right() - 2, f.bottom() - 2});

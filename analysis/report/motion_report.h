@@ -21,7 +21,7 @@ struct MotionPathPoint {
 // One cell of the mechanism at rest, as a polygon in the same frame.
 struct MotionCellOutline {
   std::string cell;                      // "i_j"
-  char type = 'R';                       // 'R' rigid, 'S' shear (as in the mechanism file)
+  char type = 'R';                       // 'R' rigid, 'S' shear (as in the mechanism file), 'C' a cover plate
   std::vector<MotionPathPoint> corners;  // s_mm unused
 };
 

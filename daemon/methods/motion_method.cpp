@@ -365,6 +365,18 @@ Prepared MotionMethod::prepare(const SpecimenInfo& specimen, const sim::ParamVal
                        {"type", std::string(1, static_cast<char>(c.type))},
                        {"corners", corners}});
   }
+  // The file's cover plates at rest (type "C"), drawn over the cells by the report.
+  for (std::size_t k = 0; k < mech.covers.size(); ++k) {
+    nlohmann::json corners = nlohmann::json::array();
+    for (const auto& q : mech.covers[k].polygon) {
+      const Eigen::Vector2d b = prediction.axis.toBench(q, prediction.cell_size_mm);
+      corners.push_back({b.x(), b.y()});
+    }
+    outline.push_back(
+        {{"cell", std::to_string(mech.covers[k].cell.i) + "_" + std::to_string(mech.covers[k].cell.j)},
+         {"type", "C"},
+         {"corners", corners}});
+  }
   out.predicted_curve = {
       {"push", curve}, {"return", nlohmann::json::array()}, {"paths", paths}, {"outline", outline}};
   // Predicted: the handle force, and the scale of a print as drawn (the path errors are measured against the

@@ -191,7 +191,7 @@ TEST(MechanismFile, CoversRideOnRigidCells) {
   ASSERT_EQ(s.covers.size(), 1u);
   EXPECT_EQ(s.covers[0].cell, (GridVertex{3, 2}));
   ASSERT_EQ(s.covers[0].polygon.size(), 6u);
-  EXPECT_DOUBLE_EQ(s.covers[0].polygon[1].x(), 4.6);
+  EXPECT_DOUBLE_EQ(s.covers[0].polygon[1].x(), 4.85);
   EXPECT_TRUE(loadMechanism("config/mechanisms/four_bar.json").covers.empty());
 }
 
