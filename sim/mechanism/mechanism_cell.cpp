@@ -3,6 +3,7 @@
 
 #include <cmath>
 
+#include "sim/mechanism/mechanism_wear.h"
 #include "sim/mechanism/virtual_mechanism.h"
 
 namespace metabench::sim {
@@ -158,6 +159,7 @@ double MechanismType::strokeMm(const CellSpec& spec) const {
 
 std::vector<ParamSpec> MechanismType::worldParams() const {
   const mechanism::MechanismDeviation d;
+  const mechanism::MechanismFatigue f;
   return {
       {"mech_hinge_scatter_pct", d.hinge_scatter_pct, 0, 100,
        "standard deviation of ln(printed / nominal hinge stiffness) per cell, in percent"},
@@ -165,6 +167,15 @@ std::vector<ParamSpec> MechanismType::worldParams() const {
       {"mech_hinge_compliance_mm_per_n", d.hinge_compliance_mm_per_n, 0, 1,
        "series compliance between the slot pin and the handle (the handle lags the stage by F c)"},
       {"mech_friction_n", d.friction_n, 0, 10, "constant friction of the pin along the stage axis"},
+      {"mech_fatigue_life_cycles", f.life_cycles, 0, 1e12,
+       "full cycles to crack for the most flexed hinge of a full stroke; 0 = no fatigue"},
+      {"mech_fatigue_exponent", f.exponent, 1, 20, "damage per cycle grows with (angle range)^m"},
+      {"mech_fatigue_stiffness_loss", f.stiffness_loss, 0, 0.95,
+       "share of a hinge's stiffness lost as its damage reaches 1 (it then cracks)"},
+      {"mech_fatigue_compliance_mm_per_n", f.compliance_mm_per_n, 0, 10,
+       "hinge compliance that wear multiplies: a worn print lags its pin by a further c (1/share - 1) F"},
+      {"mech_fatigue_scatter_pct", f.scatter_pct, 0, 100,
+       "standard deviation of ln(life) per hinge (cell), in percent"},
   };
 }
 
@@ -178,11 +189,22 @@ std::shared_ptr<SpecimenModel> MechanismType::virtualSpecimen(const CellSpec& sp
   batch.scale_factor = value("mech_scale_factor");
   batch.hinge_compliance_mm_per_n = value("mech_hinge_compliance_mm_per_n");
   batch.friction_n = value("mech_friction_n");
+  mechanism::MechanismFatigue fatigue;
+  fatigue.life_cycles = value("mech_fatigue_life_cycles");
+  fatigue.exponent = value("mech_fatigue_exponent");
+  fatigue.stiffness_loss = value("mech_fatigue_stiffness_loss");
+  fatigue.compliance_mm_per_n = value("mech_fatigue_compliance_mm_per_n");
+  fatigue.scatter_pct = value("mech_fatigue_scatter_pct");
   const mechanism::MechanismSpec m = mechanismOf(spec);
   try {
-    return std::make_shared<mechanism::VirtualMechanism>(
-        m, slotOptionsOf(spec), mechanism::scatterMechanismDeviation(batch, m, seed, specimen_id), 0,
-        markerIdsOf(spec, m));
+    const auto deviation = mechanism::scatterMechanismDeviation(batch, m, seed, specimen_id);
+    if (fatigue.life_cycles > 0) {
+      return std::make_shared<mechanism::WearingMechanism>(
+          m, slotOptionsOf(spec), deviation, mechanism::scatterHingeLives(fatigue, m, seed, specimen_id), 0,
+          markerIdsOf(spec, m));
+    }
+    return std::make_shared<mechanism::VirtualMechanism>(m, slotOptionsOf(spec), deviation, 0,
+                                                         markerIdsOf(spec, m));
   } catch (const mechanism::MechanismError& e) {
     throw ParamError(e.what());
   }

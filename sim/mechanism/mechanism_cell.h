@@ -26,7 +26,10 @@ class MechanismType final : public CellType {
   std::vector<ParamSpec> params(const std::string& model, const std::string& material) const override;
   std::vector<ListParamSpec> listParams() const override;
   bool needsDesign() const override { return true; }
-  std::vector<std::string> methods() const override { return {"motion"}; }
+  std::vector<std::string> methods() const override { return {"motion", "durability"}; }
+  std::string cycle() const override {
+    return "the handle driven from rest through its stroke and back to rest";
+  }
   // Parses the design (MechanismError -> ParamError with the simulator's message), fills the defaults and
   // checks the stage axis (a direction the handle cannot move along, a path without direction or advance).
   CellSpec resolve(CellSpec given) const override;
@@ -34,8 +37,12 @@ class MechanismType final : public CellType {
   CellPrediction predict(const CellSpec& spec, double travel_mm) const override;
   double strokeMm(const CellSpec& spec) const override;
   // mech_hinge_scatter_pct (0..100, 10), mech_scale_factor (0.5..2, 1.01), mech_hinge_compliance_mm_per_n
-  // (0..1, 0.02), mech_friction_n (0..10, 0.02).
+  // (0..1, 0.02), mech_friction_n (0..10, 0.02); hinge fatigue (sim/mechanism/mechanism_wear.h):
+  // mech_fatigue_life_cycles (0..1e12, 50000; 0 = none), mech_fatigue_exponent (1..20, 3),
+  // mech_fatigue_stiffness_loss (0..0.95, 0.3), mech_fatigue_compliance_mm_per_n (0..10, 0.2),
+  // mech_fatigue_scatter_pct (0..100, 20).
   std::vector<ParamSpec> worldParams() const override;
+  // A VirtualMechanism, or a WearingMechanism where mech_fatigue_life_cycles > 0.
   std::shared_ptr<SpecimenModel> virtualSpecimen(const CellSpec& spec, const ParamValues& world,
                                                  std::uint64_t seed, std::int64_t specimen_id) const override;
 };

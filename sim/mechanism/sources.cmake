@@ -1,5 +1,5 @@
 # Mechanism simulator: grid model, constraint graph, enumeration, Ipopt motion (reduced and direct formulations),
-# the slot drive of the bench, the virtual printed mechanism and the mechanism cell type.
+# the slot drive of the bench, the virtual printed mechanism, its hinge wear and the mechanism cell type.
 target_sources(metabench_sim PRIVATE
   ipopt_lock.cpp
   mechanism/mechanism.cpp
@@ -13,6 +13,7 @@ target_sources(metabench_sim PRIVATE
   mechanism/align.cpp
   mechanism/slot.cpp
   mechanism/virtual_mechanism.cpp
+  mechanism/mechanism_wear.cpp
   mechanism/mechanism_cell.cpp
 )
 target_link_libraries(metabench_sim PUBLIC nlohmann_json::nlohmann_json)

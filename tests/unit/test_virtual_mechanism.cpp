@@ -297,7 +297,7 @@ TEST(Align, ComparesPathsJointly) {
 TEST(MechanismType, ResolvesPredictsAndBuildsTheVirtualPrint) {
   const metabench::sim::CellType& t = cellType("mechanism");
   EXPECT_TRUE(t.needsDesign());
-  EXPECT_EQ(t.methods(), std::vector<std::string>{"motion"});
+  EXPECT_EQ(t.methods(), std::vector<std::string>({"motion", "durability"}));
   CellSpec given{"mechanism", "", "", {{"cell_size_mm", 10}}, {}, readFile(kFourBar)};
   const CellSpec s = t.resolve(given);
   EXPECT_EQ(s.params.at("hinge_stiffness_nmm"), 5);
