@@ -1,6 +1,7 @@
 // Live marker tracking during runs.
 #include "daemon/capture.h"
 
+#include <algorithm>
 #include <cmath>
 #include <optional>
 #include <stdexcept>
@@ -38,7 +39,7 @@ struct Capture::Impl {
   int failures = 0;
   bool dead = false;
 
-  Impl(Bench& b, RecordBus& r, std::int64_t id, double start)
+  Impl(Bench& b, RecordBus& r, std::int64_t id, double start, double rate_hz)
       : bench(b), bus(r), run_id(id), t0(start), tracker(trackerSettings(b.tracking())) {
     const TrackingSettings& t = b.tracking();
     if (!t.calibration.empty()) {
@@ -49,6 +50,7 @@ struct Capture::Impl {
       }
     }
     double rate = t.frame_rate_hz > 0 ? t.frame_rate_hz : b.camera()->frameRateHz();
+    if (rate_hz > 0) rate = rate > 0 ? std::min(rate, rate_hz) : rate_hz;
     period_s = rate > 0 ? 1.0 / rate : 1.0 / 30.0;
     next_due_s = b.clock().now_s();
   }
@@ -58,8 +60,11 @@ struct Capture::Impl {
   }
 };
 
-Capture::Capture(Bench& bench, RecordBus& bus, std::int64_t run_id, double t0_s, RunObserver* observer)
-    : impl_(std::make_unique<Impl>(bench, bus, run_id, t0_s)) {
+Capture::Capture(Bench& bench, RecordBus& bus, std::int64_t run_id, double t0_s, RunObserver* observer,
+                 double frame_rate_hz, std::int64_t first_frame)
+    : impl_(std::make_unique<Impl>(bench, bus, run_id, t0_s, frame_rate_hz)),
+      first_frame_(first_frame),
+      frames_(first_frame) {
   impl_->observer = observer;
 }
 
@@ -72,13 +77,19 @@ void Capture::start() {
     while (!stop_.load() && !impl_->dead) {
       impl_->bench.clock().sleepUntil(impl_->next_due_s);
       if (stop_.load()) break;
+      if (!active_.load()) {
+        impl_->next_due_s += impl_->period_s;  // looks again a frame later
+        continue;
+      }
       grabOne();
     }
   });
 }
 
 void Capture::pump() {
-  if (impl_->dead || impl_->bench.clock().now_s() < impl_->next_due_s) return;
+  if (!active_.load(std::memory_order_relaxed) || impl_->dead ||
+      impl_->bench.clock().now_s() < impl_->next_due_s)
+    return;
   grabOne();
 }
 

@@ -22,14 +22,19 @@ namespace metabench::daemon {
 class Capture {
  public:
   // Throws std::runtime_error (bad dictionary, unreadable calibration) before the run starts. `observer`
-  // (may be null) sees every published observation too.
-  Capture(Bench& bench, RecordBus& bus, std::int64_t run_id, double t0_s, RunObserver* observer = nullptr);
+  // (may be null) sees every published observation too. `frame_rate_hz` > 0 grabs at that rate, at most the
+  // [tracking] (camera) rate; frames are numbered from `first_frame` (a resumed run goes on numbering).
+  Capture(Bench& bench, RecordBus& bus, std::int64_t run_id, double t0_s, RunObserver* observer = nullptr,
+          double frame_rate_hz = 0, std::int64_t first_frame = 0);
   ~Capture();
   void start();
   // Simulated time only: grab and track if a frame is due. Sampler thread.
   void pump();
   void stop() noexcept;
-  std::int64_t frames() const { return frames_.load(); }
+  // Whether frames are grabbed (on from the start): a cycling plan tracks only some cycles. Any thread; a
+  // grab under way when it goes off is finished.
+  void setActive(bool active) { active_ = active; }
+  std::int64_t frames() const { return frames_.load() - first_frame_; }
   std::int64_t observations() const { return observations_.load(); }
 
  private:
@@ -37,6 +42,8 @@ class Capture {
   void grabOne();
   std::unique_ptr<Impl> impl_;
   std::atomic<bool> stop_{false};
+  std::atomic<bool> active_{true};
+  std::int64_t first_frame_ = 0;
   std::atomic<std::int64_t> frames_{0};
   std::atomic<std::int64_t> observations_{0};
   std::thread thread_;

@@ -300,6 +300,7 @@ struct Executor::Loop {
 
   void beginCycle(std::int32_t c) {
     cycle = c;
+    if (capture && plan.track.cycles_only) capture->setActive(plan.track.tracks(c));
     keep_raw = plan.raw.keeps(c);
     if (keep_raw) {
       for (std::size_t i = 0; i < ring_cycles; ++i) ring[i].clear();  // stored ones come after these
@@ -363,6 +364,7 @@ struct Executor::Loop {
       }
     }
     cycle = -1;
+    if (capture && plan.track.cycles_only) capture->setActive(false);
     keep_raw = true;
     flushRing();
     event("stop", result.stop_reason + " at cycle " + std::to_string(result.last_cycle) + ": " + stop_detail);
@@ -443,7 +445,11 @@ ExecutionResult Executor::execute(std::int64_t run_id, const Plan& plan, const s
   if (run_id != 0 && bench_.tracking().enabled && bench_.camera() &&
       bench_.camera()->state() == drivers::DeviceState::kReady) {
     try {
-      capture = std::make_unique<Capture>(bench_, bus_, run_id, loop.t0, observer);
+      capture = std::make_unique<Capture>(bench_, bus_, run_id, loop.t0, observer,
+                                          plan.track.cycles_only ? plan.track.frame_rate_hz : 0.0,
+                                          resume ? resume->next_frame : 0);
+      // A plan that tracks only some cycles starts with the camera idle (beginCycle switches it).
+      if (plan.track.cycles_only) capture->setActive(false);
       if (!bench_.simulatedTime()) capture->start();
       loop.capture = capture.get();
     } catch (const std::exception& e) {

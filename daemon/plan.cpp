@@ -115,6 +115,11 @@ bool RawPolicy::keeps(std::int32_t cycle) const {
   return cycle % decade == 0;
 }
 
+bool TrackPolicy::tracks(std::int32_t cycle) const {
+  if (!cycles_only) return true;
+  return cycle >= 0 && RawPolicy{every, 0}.keeps(cycle);
+}
+
 Step tareStep() {
   Step s;
   s.kind = StepKind::kTare;
@@ -126,16 +131,19 @@ Step tareStep() {
 nlohmann::json Plan::toJson() const {
   nlohmann::json steps_json = nlohmann::json::array();
   for (const auto& s : steps) steps_json.push_back(s.toJson());
-  return {{"steps", steps_json},
-          {"sample_rate_hz", sample_rate_hz},
-          {"frame_compliance_mm_per_n", frame_compliance_mm_per_n},
-          {"max_stiffness_n_per_mm", max_stiffness_n_per_mm},
-          {"raw", {{"every", raw.every}, {"keep_last", raw.keep_last}}},
-          {"limits",
-           {{"max_force_n", limits.max_force_n},
-            {"min_position_mm", limits.min_position_mm},
-            {"max_position_mm", limits.max_position_mm},
-            {"max_speed_mm_s", limits.max_speed_mm_s}}}};
+  nlohmann::json j{{"steps", steps_json},
+                   {"sample_rate_hz", sample_rate_hz},
+                   {"frame_compliance_mm_per_n", frame_compliance_mm_per_n},
+                   {"max_stiffness_n_per_mm", max_stiffness_n_per_mm},
+                   {"raw", {{"every", raw.every}, {"keep_last", raw.keep_last}}},
+                   {"limits",
+                    {{"max_force_n", limits.max_force_n},
+                     {"min_position_mm", limits.min_position_mm},
+                     {"max_position_mm", limits.max_position_mm},
+                     {"max_speed_mm_s", limits.max_speed_mm_s}}}};
+  if (track.cycles_only)
+    j["track"] = {{"cycles_only", true}, {"every", track.every}, {"frame_rate_hz", track.frame_rate_hz}};
+  return j;
 }
 
 double Plan::pathLengthMm(double start_mm, double contact_mm) const {

@@ -77,6 +77,19 @@ struct RawPolicy {
   bool keeps(std::int32_t cycle) const;
 };
 
+// Which cycles of a cycling run the camera tracks, and how often it grabs then. Rendering and tracking a
+// 1280 x 720 frame costs about 10 ms of wall time, so a durability run of a mechanism tracks some cycles at a
+// few frames each rather than every frame of every cycle; the other cycles have no path error.
+struct TrackPolicy {
+  bool cycles_only =
+      false;  // false: the whole run at the [tracking] rate (every plan but a cycling mechanism's)
+  std::int32_t every =
+      0;  // which cycles: 0 logarithmic as RawPolicy (0-10, 20, 30 .. 100, 200 ..), N every Nth
+  double frame_rate_hz = 0;  // grabs per second during a tracked cycle; 0 = the [tracking] (camera) rate
+  // Whether the camera grabs in `cycle` (-1: outside the cycles).
+  bool tracks(std::int32_t cycle) const;
+};
+
 struct Plan {
   std::vector<Step> steps;
   RunLimits limits;
@@ -87,6 +100,7 @@ struct Plan {
   // the load frame), for the dry run's overshoot rule; 0 = not predicted (the rule is not applied).
   double max_stiffness_n_per_mm = 0;
   RawPolicy raw;  // for kCycle steps
+  TrackPolicy track;
 
   nlohmann::json toJson() const;
   // Total stage travel of the plan assuming contact at `contact_mm` (for progress and time estimates).
@@ -99,6 +113,7 @@ struct ResumePoint {
   std::int64_t next_seq = 0;
   double t_offset_s = 0;          // the run clock at the resumption
   std::optional<double> turn_mm;  // relative to contact
+  std::int64_t next_frame = 0;    // the first tracks frame number of the resumed execution
 };
 
 class Bench;
