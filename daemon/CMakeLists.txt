@@ -17,6 +17,7 @@ add_library(metabench_daemon
   storage.cpp
   methods/durability_method.cpp
   methods/fold_method.cpp
+  methods/mechanism_cycles.cpp
   methods/methods.cpp
   methods/motion_method.cpp
   methods/spring_method.cpp

@@ -1,6 +1,9 @@
 // The live buffer behind the API's stream of samples.
 #include "daemon/record_bus.h"
 
+#include <cmath>
+#include <limits>
+
 #include <chrono>
 
 namespace metabench::daemon {
@@ -37,6 +40,9 @@ void LiveBuffer::onCycle(const CycleRecord& cycle) {
   if (cycle.run_id != run_id_) return;
   cycle_done_ = cycle.cycle;
   charge_force_n_ = cycle.charge_force_n;
+  handle_force_max_n_ = cycle.handle_force_max_n;
+  // The newest path error (a mechanism's untracked cycles have none).
+  if (std::isfinite(cycle.path_rms_mm)) path_rms_mm_ = cycle.path_rms_mm;
   double now = wallSeconds();
   if (rate_c0_ < 0) {
     rate_c0_ = cycle.cycle;
@@ -54,6 +60,7 @@ void LiveBuffer::setCycles(std::int32_t done, std::int32_t total) {
   cycling_ = true;
   cycle_done_ = done;
   cycle_total_ = total;
+  handle_force_max_n_ = path_rms_mm_ = std::numeric_limits<double>::quiet_NaN();
   rate_c0_ = -1;
   cycles_per_s_ = 0;
 }
@@ -116,6 +123,10 @@ nlohmann::json LiveBuffer::poll(std::int64_t run_id, std::int64_t after, std::si
   if (cycling_) {
     nlohmann::json c{{"done", cycle_done_}, {"total", cycle_total_}, {"cycles_per_s", cycles_per_s_}};
     c["charge_force_n"] = cycle_done_ >= 0 ? nlohmann::json(charge_force_n_) : nlohmann::json();
+    // Mechanisms: the last cycle's peak handle force and the newest path error (null: none).
+    auto value = [](double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(); };
+    c["handle_force_max_n"] = value(handle_force_max_n_);
+    c["path_rms_mm"] = value(path_rms_mm_);
     c["eta_s"] =
         cycles_per_s_ > 0 ? nlohmann::json((cycle_total_ - cycle_done_) / cycles_per_s_) : nlohmann::json();
     out["cycle"] = std::move(c);

@@ -4,6 +4,7 @@
 
 #include <condition_variable>
 #include <deque>
+#include <limits>
 #include <mutex>
 #include <vector>
 
@@ -63,7 +64,7 @@ class LiveBuffer final : public RecordSubscriber {
   // Samples of `run_id` with seq > after (at most `limit`), waiting up to wait_ms for new ones.
   // Returns {"run": id, "state": .., "step": .., "steps": .., "progress": 0..1, "samples": [[seq, t_s,
   // position_mm, force_n, phase], ...], "events": [...], "last_seq": n}, and for cycling runs "cycle":
-  // {"done", "total", "charge_force_n", "cycles_per_s", "eta_s"}.
+  // {"done", "total", "charge_force_n", "handle_force_max_n", "path_rms_mm", "cycles_per_s", "eta_s"}.
   nlohmann::json poll(std::int64_t run_id, std::int64_t after, std::size_t limit, int wait_ms);
 
  private:
@@ -81,6 +82,8 @@ class LiveBuffer final : public RecordSubscriber {
   bool cycling_ = false;
   std::int32_t cycle_done_ = -1, cycle_total_ = 0;
   double charge_force_n_ = 0;
+  double handle_force_max_n_ = std::numeric_limits<double>::quiet_NaN();
+  double path_rms_mm_ = std::numeric_limits<double>::quiet_NaN();
   double rate_t0_ = 0;
   std::int32_t rate_c0_ = -1;
   double cycles_per_s_ = 0;

@@ -3,6 +3,8 @@
 #pragma once
 
 #include <cstdint>
+#include <limits>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -32,8 +34,11 @@ struct SampleRecord {
 };
 
 // The summary of one completed cycle of a cycling run, computed online by the method's observer, with the
-// executor's checkpoint at that cycle boundary (stored with it in one transaction).
+// executor's checkpoint at that cycle boundary (stored with it in one transaction). NaN (and an empty
+// `snapped`, a negative `markers_tracked`) is stored as NULL: a spring's cycle has no path error, a
+// mechanism's no snap.
 struct CycleRecord {
+  static constexpr double kNone = std::numeric_limits<double>::quiet_NaN();
   std::int64_t run_id = 0;
   std::int32_t cycle = 0;
   double t_s = 0;  // run clock at the end of the cycle
@@ -43,7 +48,13 @@ struct CycleRecord {
   double energy_in_mj = 0;
   double energy_out_mj = 0;
   double hysteresis_mj = 0;
-  bool snapped = false;
+  std::optional<bool> snapped = false;
+  // Mechanisms: the tracked paths of the cycle against the prediction (NaN on a cycle not tracked), the
+  // handle's peak force, and how many of the specimen's markers were seen (-1: the cycle was not tracked).
+  double path_rms_mm = kNone;
+  double path_max_mm = kNone;
+  double handle_force_max_n = kNone;
+  int markers_tracked = -1;
   std::string checkpoint;  // JSON: what a resumed run continues from
 };
 

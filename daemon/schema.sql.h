@@ -153,12 +153,41 @@ CREATE TABLE IF NOT EXISTS tracks_truth (
 ) WITHOUT ROWID;
 )SQL";
 
+// Version 6: durability cycles of mechanisms. Each cycle's path error against the prediction, the handle's
+// peak force and the markers seen; `snapped` may be NULL (a mechanism does not snap). SQLite cannot drop a
+// NOT NULL constraint in place, so the table is rebuilt with its rows.
+inline constexpr const char* kMigrationV6 = R"SQL(
+CREATE TABLE cycles_v6 (
+  run_id             INTEGER NOT NULL,
+  cycle              INTEGER NOT NULL,     -- 0 (characterisation), 1, 2, ... without gaps or duplicates
+  t_s                REAL NOT NULL,        -- run clock at the end of the cycle
+  charge_force_n     REAL,                 -- springs: largest push force of the cycle
+  trigger_force_n    REAL,                 -- springs: largest pull on the way back (NULL: no pull lobe)
+  stroke_mm          REAL,                 -- springs: deflection of the second stable state (NULL: none)
+  energy_in_mj       REAL,                 -- work done on the specimen over the cycle
+  energy_out_mj      REAL,                 -- work the specimen gave back
+  hysteresis_mj      REAL,                 -- energy_in - energy_out (the loop's area)
+  snapped            INTEGER,              -- springs: 1 when it snapped through and back; NULL for mechanisms
+  path_rms_mm        REAL,                 -- mechanisms: RMS of tracked - aligned predicted positions (NULL: not tracked)
+  path_max_mm        REAL,                 -- mechanisms: the largest such distance
+  handle_force_max_n REAL,                 -- mechanisms: largest |force| while driving the handle
+  markers_tracked    INTEGER,              -- mechanisms: markers seen in the cycle (NULL: not tracked)
+  PRIMARY KEY (run_id, cycle)
+) WITHOUT ROWID;
+INSERT INTO cycles_v6(run_id, cycle, t_s, charge_force_n, trigger_force_n, stroke_mm, energy_in_mj,
+                      energy_out_mj, hysteresis_mj, snapped)
+  SELECT run_id, cycle, t_s, charge_force_n, trigger_force_n, stroke_mm, energy_in_mj, energy_out_mj,
+         hysteresis_mj, snapped FROM cycles;
+DROP TABLE cycles;
+ALTER TABLE cycles_v6 RENAME TO cycles;
+)SQL";
+
 struct Migration {
   int to_version;
   const char* sql;
 };
 // Applied in order to a database whose schema_version is below `to_version`.
 inline constexpr Migration kMigrations[] = {
-    {2, kMigrationV2}, {3, kMigrationV3}, {4, kMigrationV4}, {5, kMigrationV5}};
+    {2, kMigrationV2}, {3, kMigrationV3}, {4, kMigrationV4}, {5, kMigrationV5}, {6, kMigrationV6}};
 
 }  // namespace metabench::daemon

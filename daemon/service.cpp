@@ -51,6 +51,26 @@ nlohmann::json specimenRow(Statement& q) {
           {"design", q.isNull(10) ? nlohmann::json() : nlohmann::json::parse(q.text(10), nullptr, false)}};
 }
 
+// The columns of a cycles page and of the report data, in this order (new columns go at the end).
+constexpr const char* kCycleColumns =
+    "cycle, t_s, charge_force_n, trigger_force_n, stroke_mm, energy_in_mj, energy_out_mj, hysteresis_mj, "
+    "snapped, path_rms_mm, path_max_mm, handle_force_max_n, markers_tracked";
+
+nlohmann::json cycleColumnNames() {
+  return {"cycle",          "t_s",          "charge_force_n", "trigger_force_n",
+          "stroke_mm",      "energy_in_mj", "energy_out_mj",  "hysteresis_mj",
+          "snapped",        "path_rms_mm",  "path_max_mm",    "handle_force_max_n",
+          "markers_tracked"};
+}
+
+// A row of a statement selecting kCycleColumns; NULL stays null.
+nlohmann::json cycleRow(Statement& q) {
+  auto real = [&](int col) { return q.isNull(col) ? nlohmann::json() : nlohmann::json(q.real(col)); };
+  auto integer = [&](int col) { return q.isNull(col) ? nlohmann::json() : nlohmann::json(q.integer(col)); };
+  return {q.integer(0), q.real(1),  real(2), real(3),  real(4),  real(5),    real(6),
+          real(7),      integer(8), real(9), real(10), real(11), integer(12)};
+}
+
 }  // namespace
 
 void insertResults(sqlite3* db, std::int64_t run_id, const std::vector<ResultRow>& rows) {
@@ -209,6 +229,12 @@ Service::StoredProgress Service::storedProgress(std::int64_t id) {
       double now = std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
       if (wall > 0 && now > wall) out.downtime_s = now - wall;
     }
+    // Tracks frames go on numbering after every stored one (the unfinished cycle's included).
+    Statement f(db,
+                "SELECT max(m) FROM (SELECT max(frame) AS m FROM tracks WHERE run_id=?1 UNION ALL "
+                "SELECT max(frame) FROM tracks_truth WHERE run_id=?1)");
+    f.bind(1, id);
+    if (f.step() && !f.isNull(0)) out.point.next_frame = f.integer(0) + 1;
     out.point.next_cycle = out.last_cycle + 1;
     // The run clock goes on past everything stored, plus the time the bench stood still.
     out.point.t_offset_s = t_s + out.downtime_s;
@@ -1026,21 +1052,13 @@ nlohmann::json Service::resumeRun(std::int64_t id) {
 nlohmann::json Service::runCycles(std::int64_t id, std::int64_t after, int limit) {
   getRun(id);
   return storage_->read([=](sqlite3* db) {
-    Statement q(db,
-                "SELECT cycle, t_s, charge_force_n, trigger_force_n, stroke_mm, energy_in_mj, energy_out_mj, "
-                "hysteresis_mj, snapped FROM cycles WHERE run_id=? AND cycle>? ORDER BY cycle LIMIT ?");
+    Statement q(db, (std::string("SELECT ") + kCycleColumns +
+                     " FROM cycles WHERE run_id=? AND cycle>? ORDER BY cycle LIMIT ?")
+                        .c_str());
     q.bind(1, id).bind(2, after).bind(3, static_cast<std::int64_t>(limit));
     nlohmann::json rows = nlohmann::json::array();
-    auto value = [&](int col) { return q.isNull(col) ? nlohmann::json() : nlohmann::json(q.real(col)); };
-    while (q.step()) {
-      rows.push_back({q.integer(0), q.real(1), value(2), value(3), value(4), value(5), value(6), value(7),
-                      q.integer(8)});
-    }
-    return nlohmann::json{{"run", id},
-                          {"columns",
-                           {"cycle", "t_s", "charge_force_n", "trigger_force_n", "stroke_mm", "energy_in_mj",
-                            "energy_out_mj", "hysteresis_mj", "snapped"}},
-                          {"rows", rows}};
+    while (q.step()) rows.push_back(cycleRow(q));
+    return nlohmann::json{{"run", id}, {"columns", cycleColumnNames()}, {"rows", rows}};
   });
 }
 
@@ -1310,19 +1328,18 @@ nlohmann::json Service::reportData(std::int64_t id) {
       std::int64_t count = n.integer(0), last = n.isNull(1) ? -1 : n.integer(1);
       Statement q(
           db,
-          "SELECT cycle, t_s, charge_force_n, trigger_force_n, stroke_mm, energy_in_mj, energy_out_mj, "
-          "hysteresis_mj, snapped FROM cycles WHERE run_id=? ORDER BY cycle");
+          (std::string("SELECT ") + kCycleColumns + " FROM cycles WHERE run_id=? ORDER BY cycle").c_str());
       q.bind(1, id);
-      auto value = [&](int col) { return q.isNull(col) ? nlohmann::json() : nlohmann::json(q.real(col)); };
-      long last_bin = -1;
+      long last_bin = -1, last_tracked_bin = -1;
       while (q.step()) {
         std::int64_t c = q.integer(0);
-        // At most ~500 rows per decade of cycles (all of them for short runs), and always the last.
+        // At most ~500 rows per decade of cycles (all of them for short runs), and always the last. A
+        // mechanism's tracked cycles (they alone carry a path error) are thinned on their own.
         long bin = static_cast<long>(std::floor(500.0 * std::log10(static_cast<double>(c) + 1.0)));
-        if (count > 5000 && bin == last_bin && c != last) continue;
-        last_bin = bin;
-        rows.push_back(
-            {c, q.real(1), value(2), value(3), value(4), value(5), value(6), value(7), q.integer(8)});
+        long& previous = q.isNull(12) ? last_bin : last_tracked_bin;
+        if (count > 5000 && bin == previous && c != last) continue;
+        previous = bin;
+        rows.push_back(cycleRow(q));
       }
       // The cycles whose raw samples were kept: the first, a middle one and the last.
       std::vector<std::int64_t> kept;
@@ -1367,20 +1384,22 @@ nlohmann::json Service::reportData(std::int64_t id) {
       resumes.push_back({{"cycle", std::atoll(detail.c_str() + pos + marker.size())}, {"t_s", e["t_s"]}});
     }
     out["resumes"] = resumes;
-    out["cycles"] = {{"columns",
-                      {"cycle", "t_s", "charge_force_n", "trigger_force_n", "stroke_mm", "energy_in_mj",
-                       "energy_out_mj", "hysteresis_mj", "snapped"}},
-                     {"rows", data["rows"]}};
+    out["cycles"] = {{"columns", cycleColumnNames()}, {"rows", data["rows"]}};
     out["raw"] = data["raw"];
+    // A mechanism's run: its force is the peak handle force, and the path error has a stop threshold too.
+    const bool mechanism = specimen.value("type", "") == "mechanism";
+    const char* reference_name = mechanism ? "reference_handle_force_n" : "reference_charge_force_n";
     nlohmann::json reference;
-    if (run["results"].contains("reference_charge_force_n"))
-      reference = run["results"]["reference_charge_force_n"].value("measured", nlohmann::json());
+    if (run["results"].contains(reference_name))
+      reference = run["results"][reference_name].value("measured", nlohmann::json());
     double pct = run["params"].value("stop_drop_pct", 0.0);
-    out["reference_charge_force_n"] = reference;
+    out["specimen_kind"] = mechanism ? "mechanism" : "spring";
+    out[reference_name] = reference;
     out["stop_drop_pct"] = pct;
     out["stop_threshold_n"] = reference.is_number() && pct > 0
                                   ? nlohmann::json((1 - pct / 100) * reference.get<double>())
                                   : nlohmann::json();
+    if (mechanism) out["stop_path_rms_mm"] = run["params"].value("stop_path_rms_mm", 0.0);
     return out;
   }
   auto samples = runSamples(id, -1, 10000000);

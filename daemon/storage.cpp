@@ -394,7 +394,8 @@ void Storage::writeCycles(std::vector<CycleRecord>& cycles) {
   if (cycles.empty()) return;
   Statement insert(writer_,
                    "INSERT INTO cycles(run_id, cycle, t_s, charge_force_n, trigger_force_n, stroke_mm, "
-                   "energy_in_mj, energy_out_mj, hysteresis_mj, snapped) VALUES(?,?,?,?,?,?,?,?,?,?)");
+                   "energy_in_mj, energy_out_mj, hysteresis_mj, snapped, path_rms_mm, path_max_mm, "
+                   "handle_force_max_n, markers_tracked) VALUES(?,?,?,?,?,?,?,?,?,?,?,?,?,?)");
   auto real = [&](int index, double v) {
     if (std::isfinite(v)) {
       insert.bind(index, v);
@@ -410,7 +411,19 @@ void Storage::writeCycles(std::vector<CycleRecord>& cycles) {
     real(7, c.energy_in_mj);
     real(8, c.energy_out_mj);
     real(9, c.hysteresis_mj);
-    insert.bind(10, static_cast<std::int64_t>(c.snapped ? 1 : 0));
+    if (c.snapped) {
+      insert.bind(10, static_cast<std::int64_t>(*c.snapped ? 1 : 0));
+    } else {
+      insert.bindNull(10);
+    }
+    real(11, c.path_rms_mm);
+    real(12, c.path_max_mm);
+    real(13, c.handle_force_max_n);
+    if (c.markers_tracked >= 0) {
+      insert.bind(14, static_cast<std::int64_t>(c.markers_tracked));
+    } else {
+      insert.bindNull(14);
+    }
     insert.step();
     insert.reset();
   }

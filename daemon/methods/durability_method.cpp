@@ -5,7 +5,10 @@
 #include <cmath>
 #include <sstream>
 
+#include "daemon/methods/mechanism_cycles.h"
 #include "daemon/methods/virtual_specimen.h"
+#include "sim/mechanism/mechanism_cell.h"
+#include "sim/mechanism/mechanism_wear.h"
 
 namespace metabench::daemon {
 
@@ -20,7 +23,8 @@ std::string fmt(double v) {
   return out.str();
 }
 
-std::vector<sim::ParamSpec> makeParams() {
+// A spring's durability run: the stroke parameters of `spring`, the cycling ones and the snap criteria.
+std::vector<sim::ParamSpec> makeSpringParams() {
   std::vector<sim::ParamSpec> out = springStrokeParams();
   for (auto& spec : out) {
     if (spec.name == "speed_mm_s") {
@@ -28,31 +32,52 @@ std::vector<sim::ParamSpec> makeParams() {
       spec.help = "cycling speed (displacement control)";
     }
   }
-  std::vector<sim::ParamSpec> own = {
-      {"cycles", 0, 1, 1e7, "required: the number of cycles after the characterisation cycle 0"},
-      {"dwell_s", 0, 0, 3600, "pause at each turning point"},
-      {"stop_drop_pct", 0, 0, 100,
-       "stop when stop_consecutive cycles in a row have a charge force this far below the reference; 0 = "
-       "off"},
-      {"stop_consecutive", 3, 1, 1000, "cycles in a row below the drop threshold that stop the run"},
-      {"ref_cycles", 10, 1, 1000, "the reference charge force is the mean of cycles 1..ref_cycles"},
-      {"stop_on_no_snap", 1, 0, 1, "stop at the first cycle that does not snap both ways (1 = on)"},
+  const std::vector<sim::ParamSpec> cycling = durabilityCyclingParams();
+  out.insert(out.end(), cycling.begin(), cycling.end());
+  const std::vector<sim::ParamSpec> own = {
+      {"stop_on_no_snap", 1, 0, 1, "springs: stop at the first cycle that does not snap both ways (1 = on)"},
       {"break_force_n", 0, 0, 1e6,
-       "a cycle whose charge force stays below this counts as broken and stops the run; 0 = 20 % of the "
-       "predicted charge force"},
-      {"max_duration_h", 0, 0, 1e5, "stop at the end of the cycle that passes this run time; 0 = no limit"},
-      {"raw_every", 0, 0, 1e7,
-       "cycles whose raw samples are kept: 0 or 'log' = cycles 0-10, 20, 30 .. 100, 200 .. 1000, 2000 ..; "
-       "N = every Nth cycle"},
-      {"raw_keep_last", 20, 0, 1000, "also keep the raw samples of this many cycles before the run ends"},
+       "springs: a cycle whose charge force stays below this counts as broken and stops the run; 0 = 20 % of "
+       "the predicted charge force"},
   };
   out.insert(out.end(), own.begin(), own.end());
   return out;
 }
 
-const std::vector<sim::ParamSpec>& durabilityParams() {
-  static const std::vector<sim::ParamSpec> params = makeParams();
+const std::vector<sim::ParamSpec>& springDurabilityParams() {
+  static const std::vector<sim::ParamSpec> params = makeSpringParams();
   return params;
+}
+
+// Both lists, for `metabench methods`: the spring's, then the mechanism's own keys.
+const std::vector<sim::ParamSpec>& allDurabilityParams() {
+  static const std::vector<sim::ParamSpec> params = [] {
+    std::vector<sim::ParamSpec> out = springDurabilityParams();
+    for (const auto& spec : mechanismDurabilityParams()) {
+      bool known = false;
+      for (const auto& s : out) known = known || s.name == spec.name;
+      if (!known) out.push_back(spec);
+    }
+    return out;
+  }();
+  return params;
+}
+
+bool has(const std::vector<sim::ParamSpec>& specs, const std::string& name) {
+  for (const auto& s : specs)
+    if (s.name == name) return true;
+  return false;
+}
+
+// A parameter of the other kind of durability run is refused with what it is for.
+void refuseOtherKinds(const sim::ParamValues& given, const std::vector<sim::ParamSpec>& own,
+                      const SpecimenInfo& specimen, const char* belongs_to) {
+  for (const auto& [key, value] : given) {
+    if (!has(own, key) && has(allDurabilityParams(), key)) {
+      throw MethodError("parameter '" + key + "' of the durability method applies to " + belongs_to +
+                        ", not to " + specimen.label + " (a " + specimen.cell_type + ")");
+    }
+  }
 }
 
 std::optional<double> number(const nlohmann::json& j, const char* key) {
@@ -62,21 +87,82 @@ std::optional<double> number(const nlohmann::json& j, const char* key) {
 
 }  // namespace
 
+std::vector<sim::ParamSpec> durabilityCyclingParams() {
+  return {
+      {"cycles", 0, 1, 1e7, "required: the number of cycles after the characterisation cycle 0"},
+      {"dwell_s", 0, 0, 3600, "pause at each turning point"},
+      {"stop_drop_pct", 0, 0, 100,
+       "stop when stop_consecutive cycles in a row have a charge force (springs) or peak handle force "
+       "(mechanisms) this far below the reference; 0 = off"},
+      {"stop_consecutive", 3, 1, 1000, "cycles in a row beyond a stop threshold that stop the run"},
+      {"ref_cycles", 10, 1, 1000, "the reference force is the mean of cycles 1..ref_cycles"},
+      {"max_duration_h", 0, 0, 1e5, "stop at the end of the cycle that passes this run time; 0 = no limit"},
+      {"raw_every", 0, 0, 1e7,
+       "cycles whose raw samples are kept: 0 or 'log' = cycles 0-10, 20, 30 .. 100, 200 .. 1000, 2000 ..; "
+       "N = every Nth cycle"},
+      {"raw_keep_last", 20, 0, 1000, "also keep the raw samples of this many cycles before the run ends"},
+  };
+}
+
+void ReferenceDrop::add(double force_n) {
+  if (n_ < ref_cycles_) {
+    sum_ += force_n;
+    ++n_;
+    early_.push_back(force_n);
+    if (n_ == ref_cycles_) {
+      reference_ = sum_ / n_;
+      // Cycles 1..ref_cycles are judged now that the reference is known: the trailing run below it counts.
+      consecutive_ = 0;
+      for (auto it = early_.rbegin(); it != early_.rend() && *it < threshold(); ++it) ++consecutive_;
+      early_.clear();
+      early_.shrink_to_fit();
+    }
+    return;
+  }
+  consecutive_ = force_n < threshold() ? consecutive_ + 1 : 0;
+}
+
+double ReferenceDrop::mean() const {
+  return std::isfinite(reference_) ? reference_ : n_ > 0 ? sum_ / n_ : kNaN;
+}
+
+void ReferenceDrop::save(nlohmann::json& j) const {
+  j["ref_sum_n"] = sum_;
+  j["ref_n"] = n_;
+  j["consecutive"] = consecutive_;
+  j["reference_n"] = std::isfinite(reference_) ? nlohmann::json(reference_) : nlohmann::json();
+  if (!early_.empty()) j["early_n"] = early_;
+}
+
+void ReferenceDrop::load(const nlohmann::json& j) {
+  sum_ = j.value("ref_sum_n", 0.0);
+  n_ = j.value("ref_n", 0);
+  consecutive_ = j.value("consecutive", 0);
+  reference_ = number(j, "reference_n").value_or(kNaN);
+  early_.clear();
+  if (j.contains("early_n")) early_ = j["early_n"].get<std::vector<double>>();
+}
+
 const std::vector<sim::ParamSpec>& DurabilityMethod::params() const {
-  return durabilityParams();
+  return allDurabilityParams();
 }
 
 std::optional<double> DurabilityMethod::paramWord(const std::string& name, const std::string& word) const {
-  if (name == "raw_every" && word == "log") return 0.0;
+  if ((name == "raw_every" || name == "track_every") && word == "log") return 0.0;
   if (name == "stop_on_no_snap" && (word == "on" || word == "off")) return word == "on" ? 1.0 : 0.0;
   return std::nullopt;
 }
 
 Prepared DurabilityMethod::prepare(const SpecimenInfo& specimen, const sim::ParamValues& given,
                                    Bench& bench) const {
+  if (specimen.cell_type == sim::MechanismType().name()) {
+    refuseOtherKinds(given, mechanismDurabilityParams(), specimen, "bistable springs");
+    return prepareMechanismDurability(specimen, given, bench);
+  }
+  refuseOtherKinds(given, springDurabilityParams(), specimen, "mechanisms");
   sim::ParamValues p;
   try {
-    p = sim::resolveParams(durabilityParams(), given);
+    p = sim::resolveParams(springDurabilityParams(), given);
   } catch (const sim::ParamError& e) {
     throw MethodError(e.what());
   }
@@ -137,6 +223,17 @@ Prepared DurabilityMethod::prepare(const SpecimenInfo& specimen, const sim::Para
 
 void DurabilityMethod::mount(const SpecimenInfo& specimen, const Prepared& prepared, Bench& bench,
                              const ResumePoint* resume) const {
+  if (specimen.cell_type == sim::MechanismType().name()) {
+    auto print = virtualPrint(specimen, bench.worldSettings());
+    bench.world()->mount(print, prepared.params.at("rest_mm").get<double>());  // mounting resets it
+    // A resumed run meets the print with the wear of the full strokes it has been through.
+    auto* wearing = dynamic_cast<sim::mechanism::WearingMechanism*>(print.get());
+    if (resume && resume->next_cycle > 0 && wearing) {
+      std::lock_guard lock(bench.world()->mutex());
+      wearing->wearCycles(resume->next_cycle, prepared.params.at("stroke_mm").get<double>());
+    }
+    return;
+  }
   auto spring = virtualSpring(specimen, bench.worldSettings());
   bench.world()->mount(spring, bench.worldSettings().contact_mm);  // a fresh print (mounting resets it)
   if (resume && resume->next_cycle > 0) {
@@ -159,8 +256,20 @@ std::vector<ResultRow> DurabilityMethod::analyse(const SpecimenInfo&, const Prep
   throw std::logic_error("durability results come from its observer");
 }
 
-std::unique_ptr<RunObserver> DurabilityMethod::observer(const SpecimenInfo&, const Prepared& prepared) const {
+std::unique_ptr<RunObserver> DurabilityMethod::observer(const SpecimenInfo& specimen,
+                                                        const Prepared& prepared) const {
   const auto& p = prepared.params;
+  if (specimen.cell_type == sim::MechanismType().name()) {
+    MechanismCycleCriteria m;
+    m.stop_path_rms_mm = p.at("stop_path_rms_mm");
+    m.stop_drop_pct = p.at("stop_drop_pct");
+    m.stop_consecutive = p.at("stop_consecutive").get<int>();
+    m.ref_cycles = p.at("ref_cycles").get<int>();
+    m.max_duration_s = p.at("max_duration_h").get<double>() * 3600.0;
+    m.track = prepared.plan.track;
+    return std::make_unique<MechanismCycleObserver>(
+        motionPredictionFrom(prepared.predicted_curve.at("paths")), m);
+  }
   DurabilityCriteria c;
   c.stop_drop_pct = p["stop_drop_pct"];
   c.stop_consecutive = p["stop_consecutive"].get<int>();
@@ -223,37 +332,25 @@ CycleEnd DurabilityObserver::onCycleEnd(std::int32_t cycle, double t_s) {
                    fmt(c_.turn_tolerance * 100) + " %); check the specimen and its parameters";
       return out;
     }
-  } else if (ref_n_ < c_.ref_cycles) {
-    ref_sum_ += charge;
-    ++ref_n_;
-    early_.push_back(charge);
-    if (ref_n_ == c_.ref_cycles) {
-      reference_ = ref_sum_ / ref_n_;
-      // Cycles 1..ref_cycles are judged now that the reference is known: the trailing run below it counts.
-      const double threshold = (1 - c_.stop_drop_pct / 100) * reference_;
-      consecutive_ = 0;
-      for (auto it = early_.rbegin(); it != early_.rend() && *it < threshold; ++it) ++consecutive_;
-      early_.clear();
-      early_.shrink_to_fit();
-    }
   } else {
-    const double threshold = (1 - c_.stop_drop_pct / 100) * reference_;
-    consecutive_ = charge < threshold ? consecutive_ + 1 : 0;
+    drop_.add(charge);
   }
 
   if (charge < c_.break_force_n) {
     out.stop = "break";
     out.detail =
         "charge force " + fmt(charge) + " N stayed below break_force_n " + fmt(c_.break_force_n) + " N";
-  } else if (c_.stop_on_no_snap && !r.snapped) {
+  } else if (c_.stop_on_no_snap && !sum.snapped()) {
     out.stop = "no_snap";
     out.detail = std::string("the spring did not snap ") +
                  (!sum.snapped_through ? "through on the push" : "back on the return") + " (charge force " +
                  fmt(charge) + " N)";
-  } else if (c_.stop_drop_pct > 0 && std::isfinite(reference_) && consecutive_ >= c_.stop_consecutive) {
+  } else if (c_.stop_drop_pct > 0 && std::isfinite(drop_.reference()) &&
+             drop_.consecutive() >= c_.stop_consecutive) {
     out.stop = "force_drop";
-    out.detail = std::to_string(consecutive_) + " cycles in a row below " + fmt(100 - c_.stop_drop_pct) +
-                 " % of the reference " + fmt(reference_) + " N (this cycle " + fmt(charge) + " N)";
+    out.detail = std::to_string(drop_.consecutive()) + " cycles in a row below " +
+                 fmt(100 - c_.stop_drop_pct) + " % of the reference " + fmt(drop_.reference()) +
+                 " N (this cycle " + fmt(charge) + " N)";
   } else if (c_.max_duration_s > 0 && t_s >= c_.max_duration_s) {
     out.stop = "duration";
     out.detail = "run time " + fmt(t_s / 3600) + " h reached max_duration_h " + fmt(c_.max_duration_s / 3600);
@@ -262,14 +359,9 @@ CycleEnd DurabilityObserver::onCycleEnd(std::int32_t cycle, double t_s) {
 }
 
 nlohmann::json DurabilityObserver::state() const {
-  nlohmann::json j{{"last_cycle", last_cycle_},
-                   {"first_charge_n", first_charge_},
-                   {"last_charge_n", last_charge_},
-                   {"ref_sum_n", ref_sum_},
-                   {"ref_n", ref_n_},
-                   {"consecutive", consecutive_}};
-  j["reference_n"] = std::isfinite(reference_) ? nlohmann::json(reference_) : nlohmann::json();
-  if (!early_.empty()) j["early_n"] = early_;
+  nlohmann::json j{
+      {"last_cycle", last_cycle_}, {"first_charge_n", first_charge_}, {"last_charge_n", last_charge_}};
+  drop_.save(j);
   auto value = [](double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(); };
   j["first"] = {value(first_row_.charge_force_n), value(first_row_.trigger_force_n),
                 value(first_row_.stroke_mm)};
@@ -281,12 +373,7 @@ void DurabilityObserver::restore(const nlohmann::json& j) {
   last_cycle_ = j.value("last_cycle", -1);
   first_charge_ = j.value("first_charge_n", 0.0);
   last_charge_ = j.value("last_charge_n", 0.0);
-  ref_sum_ = j.value("ref_sum_n", 0.0);
-  ref_n_ = j.value("ref_n", 0);
-  consecutive_ = j.value("consecutive", 0);
-  reference_ = number(j, "reference_n").value_or(kNaN);
-  early_.clear();
-  if (j.contains("early_n")) early_ = j["early_n"].get<std::vector<double>>();
+  drop_.load(j);
   if (j.contains("first") && j["first"].is_array() && j["first"].size() == 3) {
     auto at = [&](int i) { return j["first"][i].is_number() ? j["first"][i].get<double>() : kNaN; };
     first_row_.charge_force_n = at(0);
@@ -300,7 +387,7 @@ std::vector<ResultRow> DurabilityObserver::results() const {
     if (!std::isfinite(x)) return std::nullopt;
     return x;
   };
-  double reference = std::isfinite(reference_) ? reference_ : ref_n_ > 0 ? ref_sum_ / ref_n_ : kNaN;
+  const double reference = drop_.mean();
   double drop = std::isfinite(reference) && reference > 0 && last_cycle_ >= 1
                     ? (reference - last_charge_) / reference * 100.0
                     : kNaN;

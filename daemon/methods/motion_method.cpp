@@ -49,6 +49,10 @@ const std::vector<sim::ParamSpec>& MotionMethod::params() const {
   return kMotionParams;
 }
 
+const std::vector<sim::ParamSpec>& mechanismStrokeParams() {
+  return kMotionParams;
+}
+
 MotionPrediction motionPredictionFrom(const nlohmann::json& paths) {
   MotionPrediction p;
   bool first = true;
@@ -222,21 +226,45 @@ std::vector<ResultRow> MotionObserver::results() const {
 
 Prepared MotionMethod::prepare(const SpecimenInfo& specimen, const sim::ParamValues& given,
                                Bench& bench) const {
-  const sim::MechanismType type;
-  if (specimen.cell_type != type.name()) {
-    throw MethodError("the motion method needs a mechanism specimen; " + specimen.label + " is a " +
-                      specimen.cell_type);
-  }
   sim::ParamValues p;
   try {
     p = sim::resolveParams(kMotionParams, given);
   } catch (const sim::ParamError& e) {
     throw MethodError(e.what());
   }
+  MechanismStroke drive = planMechanismStroke(specimen, p, bench, name());
+  Prepared out = std::move(drive.prepared);
+  Plan& plan = out.plan;
+  const auto& q = out.params;
+  Step engage = moveStep(Phase::kApproach, drive.rest_mm, false, q.at("approach_speed_mm_s"),
+                         "handle at rest on the pin");
+  engage.sets_contact = true;
+  plan.steps = {
+      moveStep(Phase::kSetup, drive.start_mm, false, q.at("approach_speed_mm_s"),
+               "go behind the rest position", false),
+      tareStep(),
+      engage,
+      moveStep(Phase::kPush, drive.stroke_mm, true, q.at("speed_mm_s"),
+               "drive the handle through the stroke"),
+      moveStep(Phase::kReturn, 0, true, q.at("speed_mm_s"), "drive it back to rest"),
+      moveStep(Phase::kRetract, drive.start_mm, false, q.at("approach_speed_mm_s"),
+               "leave the rest position"),
+  };
+  if (std::string why = checkPlan(plan, bench); !why.empty()) throw MethodError(why);
+  return out;
+}
+
+MechanismStroke planMechanismStroke(const SpecimenInfo& specimen, sim::ParamValues p, Bench& bench,
+                                    const std::string& method) {
+  const sim::MechanismType type;
+  if (specimen.cell_type != type.name()) {
+    throw MethodError("the " + method + " method needs a mechanism specimen; " + specimen.label + " is a " +
+                      specimen.cell_type);
+  }
   if (!bench.camera() || !bench.tracking().enabled) {
-    throw MethodError(
-        "the motion method tracks the mechanism's markers: the bench needs a camera device and a "
-        "[tracking] table");
+    throw MethodError("the " + method +
+                      " method tracks the mechanism's markers: the bench needs a camera device and a "
+                      "[tracking] table");
   }
   const auto& cfg = bench.config();
   if (p["rest_mm"] == kAutoRest) {
@@ -326,7 +354,8 @@ Prepared MotionMethod::prepare(const SpecimenInfo& specimen, const sim::ParamVal
   const double k_series = cfg.frame_compliance_mm_per_n > 0 && k_max > 0
                               ? 1.0 / (1.0 / k_max + cfg.frame_compliance_mm_per_n)
                               : k_max;
-  Prepared out;
+  MechanismStroke result;
+  Prepared& out = result.prepared;
   Plan& plan = out.plan;
   plan.sample_rate_hz = p["sample_rate_hz"];
   plan.frame_compliance_mm_per_n = cfg.frame_compliance_mm_per_n;
@@ -335,18 +364,6 @@ Prepared MotionMethod::prepare(const SpecimenInfo& specimen, const sim::ParamVal
   plan.limits.max_position_mm = rest + stroke + 0.5;
   plan.limits.max_speed_mm_s = std::max(p["speed_mm_s"], p["approach_speed_mm_s"]);
   plan.max_stiffness_n_per_mm = k_series;
-  Step engage =
-      moveStep(Phase::kApproach, rest, false, p["approach_speed_mm_s"], "handle at rest on the pin");
-  engage.sets_contact = true;
-  plan.steps = {
-      moveStep(Phase::kSetup, start, false, p["approach_speed_mm_s"], "go behind the rest position", false),
-      tareStep(),
-      engage,
-      moveStep(Phase::kPush, stroke, true, p["speed_mm_s"], "drive the handle through the stroke"),
-      moveStep(Phase::kReturn, 0, true, p["speed_mm_s"], "drive it back to rest"),
-      moveStep(Phase::kRetract, start, false, p["approach_speed_mm_s"], "leave the rest position"),
-  };
-  if (std::string why = checkPlan(plan, bench); !why.empty()) throw MethodError(why);
   out.params = p;
   // Predicted: the nominal mechanism along the slot (its paths compare with themselves exactly).
   nlohmann::json paths = nlohmann::json::object(), curve = nlohmann::json::array();
@@ -391,7 +408,10 @@ Prepared MotionMethod::prepare(const SpecimenInfo& specimen, const sim::ParamVal
         out.truth.push_back({key, "sim_truth", it->second, "mm"});
     }
   }
-  return out;
+  result.rest_mm = rest;
+  result.start_mm = start;
+  result.stroke_mm = stroke;
+  return result;
 }
 
 void MotionMethod::mount(const SpecimenInfo& specimen, const Prepared& prepared, Bench& bench,

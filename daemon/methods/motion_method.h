@@ -31,6 +31,29 @@ class MotionMethod final : public Method {
                                         const Prepared& prepared) const override;
 };
 
+// What driving a mechanism's handle through its stroke needs, shared by the motion and the durability method:
+// the parameters resolved and checked against the bench, the prediction, and a plan with its limits, rate
+// and stiffness but without steps (each method adds its own and runs checkPlan).
+struct MechanismStroke {
+  // params (rest_mm, stroke_mm, max_force_n and sample_rate_hz resolved), predicted_curve ({"push", "return",
+  // "paths", "outline"}), predicted, truth (simulated bench), dry_run.
+  Prepared prepared;
+  double rest_mm = 0;    // stage position where the pin holds the handle at rest
+  double start_mm = 0;   // behind it by clearance_mm: tare without load
+  double stroke_mm = 0;  // handle travel from rest
+};
+// The parameters of driving a mechanism (the motion method's): speed_mm_s, approach_speed_mm_s, rest_mm,
+// clearance_mm, stroke_mm, max_force_n, sample_rate_hz.
+const std::vector<sim::ParamSpec>& mechanismStrokeParams();
+// `p`: resolved with at least the keys of mechanismStrokeParams() (others are kept). Checks, naming `method`
+// in its messages (README "The motion method"): a mechanism specimen, a camera and [tracking], rest_mm
+// (default on the simulated bench: [world] contact_mm), a simulator that converges over the stroke, the
+// predicted handle force under max_force_n (0: twice the peak, at least 1 N, at most the bench limit), the
+// stroke inside the stage travel, on the simulated bench every marker in the camera's view. Throws
+// MethodError.
+MechanismStroke planMechanismStroke(const SpecimenInfo& specimen, sim::ParamValues p, Bench& bench,
+                                    const std::string& method);
+
 // The predicted paths the observer compares with: per tracked vertex (marker) its position in the bench
 // frame (mm, x along the stage axis from the handle's rest) at each handle travel s.
 struct MotionPrediction {

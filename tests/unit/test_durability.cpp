@@ -99,7 +99,9 @@ TEST(DurabilityObserver, SummarisesACycleOnline) {
   double valley = 0;
   for (int i = 0; i < 100; ++i) valley = std::min(valley, curve(4.0 * i / 99, {}));
   EXPECT_DOUBLE_EQ(r.trigger_force_n, -0.8 * valley);
-  EXPECT_TRUE(r.snapped);
+  EXPECT_EQ(r.snapped, true);
+  EXPECT_TRUE(std::isnan(r.path_rms_mm));  // a spring's cycle has no path error
+  EXPECT_LT(r.markers_tracked, 0);
   // The second stable state: where the push comes back up through zero after the pull lobe (~3.0-3.5 mm).
   EXPECT_GT(r.stroke_mm, 2.9);
   EXPECT_LT(r.stroke_mm, 3.6);
@@ -162,7 +164,7 @@ TEST(DurabilityObserver, NoSnapBreakAndDurationStops) {
     EXPECT_TRUE(feedCycle(obs, 1, {}, t).stop.empty());
     CycleEnd end = feedCycle(obs, 2, {9, 3, false}, t);
     EXPECT_EQ(end.stop, "no_snap");
-    EXPECT_FALSE(end.row.snapped);
+    EXPECT_EQ(end.row.snapped, false);
     EXPECT_TRUE(std::isnan(end.row.trigger_force_n));
   }
   {

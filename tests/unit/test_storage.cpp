@@ -87,7 +87,13 @@ TEST(Storage, MigratesAVersion1DatabaseKeepingItsRuns) {
   }
   {
     Storage s(path);
-    EXPECT_EQ(scalar(s, "SELECT CAST(value AS INTEGER) FROM meta WHERE key='schema_version'"), 5);
+    EXPECT_EQ(scalar(s, "SELECT CAST(value AS INTEGER) FROM meta WHERE key='schema_version'"), 6);
+    // Version 6: a mechanism cycle's path error, peak handle force and markers; `snapped` may be NULL.
+    EXPECT_EQ(scalar(s,
+                     "SELECT count(*) FROM pragma_table_info('cycles') WHERE name IN ('path_rms_mm', "
+                     "'path_max_mm', 'handle_force_max_n', 'markers_tracked')"),
+              4);
+    EXPECT_EQ(scalar(s, "SELECT \"notnull\" FROM pragma_table_info('cycles') WHERE name='snapped'"), 0);
     // Version 5: a specimen's design document.
     EXPECT_EQ(scalar(s, "SELECT count(*) FROM pragma_table_info('specimens') WHERE name='design'"), 1);
     EXPECT_EQ(scalar(s, "SELECT count(*) FROM sqlite_master WHERE type='table' AND name='predictions'"), 1);
@@ -113,6 +119,50 @@ TEST(Storage, MigratesAVersion1DatabaseKeepingItsRuns) {
   EXPECT_EQ(scalar(again, "SELECT CAST(value AS INTEGER) FROM meta WHERE key='schema_version'"),
             kSchemaVersion);
   EXPECT_EQ(scalar(again, "SELECT count(*) FROM predictions"), 1);
+}
+
+TEST(Storage, MigratesVersion5CyclesKeepingEveryRow) {
+  auto path = tempDb("v5.db");
+  {
+    // A version-5 database with a spring's durability cycles.
+    sqlite3* db = nullptr;
+    ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
+    exec(db, kSchemaV1);
+    for (const auto& m : kMigrations) {
+      if (m.to_version <= 5) exec(db, m.sql);
+    }
+    exec(db, "INSERT INTO meta(key, value) VALUES('schema_version', '5')");
+    exec(db,
+         "INSERT INTO cycles(run_id, cycle, t_s, charge_force_n, trigger_force_n, stroke_mm, energy_in_mj, "
+         "energy_out_mj, hysteresis_mj, snapped) VALUES(7, 0, 1.5, 2.5, NULL, 3.1, 4, 3, 1, 1), "
+         "(7, 1, 3.0, 2.4, 0.9, 3.0, 4, 3, 1, 0)");
+    sqlite3_close(db);
+  }
+  Storage s(path);
+  EXPECT_EQ(scalar(s, "SELECT CAST(value AS INTEGER) FROM meta WHERE key='schema_version'"), 6);
+  EXPECT_EQ(scalar(s, "SELECT count(*) FROM cycles WHERE run_id=7"), 2);
+  EXPECT_EQ(scalar(s, "SELECT count(*) FROM cycles WHERE run_id=7 AND trigger_force_n IS NULL AND snapped=1"),
+            1);
+  EXPECT_EQ(scalar(s, "SELECT count(*) FROM cycles WHERE run_id=7 AND snapped=0 AND charge_force_n=2.4"), 1);
+  // The old rows have no path error; a mechanism's cycle stores one, without a snap.
+  EXPECT_EQ(scalar(s, "SELECT count(*) FROM cycles WHERE path_rms_mm IS NULL AND markers_tracked IS NULL"),
+            2);
+  CycleRecord c;
+  c.run_id = 8;
+  c.cycle = 0;
+  c.charge_force_n = c.trigger_force_n = c.stroke_mm = CycleRecord::kNone;
+  c.snapped.reset();
+  c.path_rms_mm = 0.05;
+  c.path_max_mm = 0.12;
+  c.handle_force_max_n = 1.1;
+  c.markers_tracked = 4;
+  s.submitCycle(c);
+  s.flush();
+  EXPECT_EQ(
+      scalar(s,
+             "SELECT count(*) FROM cycles WHERE run_id=8 AND snapped IS NULL AND charge_force_n IS NULL "
+             "AND path_rms_mm=0.05 AND path_max_mm=0.12 AND handle_force_max_n=1.1 AND markers_tracked=4"),
+      1);
 }
 
 TEST(Storage, SamplesAreBatchedAndAllArrive) {

@@ -15,6 +15,9 @@ metabench_test(test_fold_method LABEL unit SOURCES unit/test_fold_method.cpp LIB
 metabench_test(test_recording_import LABEL unit SOURCES unit/test_recording_import.cpp LIBS metabench_daemon)
 metabench_test(test_motion_method LABEL unit SOURCES unit/test_motion_method.cpp LIBS metabench_daemon opencv_calib3d)
 target_compile_definitions(test_motion_method PRIVATE METABENCH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+metabench_test(test_mechanism_durability LABEL unit SOURCES unit/test_mechanism_durability.cpp
+  LIBS metabench_daemon opencv_calib3d)
+target_compile_definitions(test_mechanism_durability PRIVATE METABENCH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 metabench_test(test_durability_report LABEL unit SOURCES unit/test_durability_report.cpp
   LIBS metabench_analysis opencv_core opencv_imgcodecs)
 metabench_test(test_durability_cli LABEL unit SOURCES unit/test_durability_cli.cpp
