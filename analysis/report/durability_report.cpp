@@ -219,6 +219,94 @@ void drawEnergyPanel(Canvas& c, const DurabilityReportData& r, const CycleAxis& 
   if (r.cycles.empty()) emptyNote(c, f, "no completed cycles");
 }
 
+// A mechanism's force panel: the peak handle force per cycle with its reference and stop threshold.
+void drawHandleForcePanel(Canvas& c, const DurabilityReportData& r, const CycleAxis& cx) {
+  const Frame& f = kForceFrame;
+  std::vector<double> values = {r.reference_charge_force_n, r.stop_threshold_n};
+  for (const auto& row : r.cycles) values.push_back(row.handle_force_max_n);
+  const plot::Axis y = plot::linearAxis(values, f.bottom(), f.y, true, 0.08);
+  heading(c, f, "Peak handle force per cycle");
+  drawCycleGrid(c, f, cx, y);
+  plot::drawAxisTitles(c, f, kCycleTitle, "force [N]");
+  c.clip(f.x, f.y, f.w, f.h);
+  std::vector<MarginLabel> labels;
+  if (std::isfinite(r.reference_charge_force_n)) {
+    const double py = y.map(r.reference_charge_force_n);
+    c.polyline({{f.x, py}, {f.right(), py}}, {kReference, 1.4});
+    labels.push_back({py, "reference", plot::sig3(r.reference_charge_force_n) + " N peak force", kReference});
+  }
+  if (std::isfinite(r.stop_threshold_n)) {
+    const double py = y.map(r.stop_threshold_n);
+    c.polyline({{f.x, py}, {f.right(), py}}, {kThreshold, 1.6, true});
+    std::string value = plot::sig3(r.stop_threshold_n) + " N";
+    if (std::isfinite(r.stop_drop_pct)) value += format(" (-%g %%)", r.stop_drop_pct);
+    labels.push_back({py, "stop threshold", value, kThreshold});
+  }
+  drawResumes(c, f, cx, r, true);
+  plot::drawBrokenLine(c, cycleSeries(r, cx, y, &DurabilityCycle::handle_force_max_n), {kCharge, 1.8});
+  c.clearClip();
+  drawMarginLabels(c, f, labels);
+  std::vector<plot::LegendEntry> legend;
+  if (any(r, &DurabilityCycle::handle_force_max_n)) legend.push_back({"peak handle force", kCharge});
+  plot::drawLegendRow(c, f.x + 230, f.y - 12, legend);
+  if (r.cycles.empty()) emptyNote(c, f, "no completed cycles");
+}
+
+// A mechanism's path panel: the path error of the tracked cycles, joined from one to the next (the cycles
+// between were not tracked), with the stop threshold and the tracked cycles that saw no marker.
+void drawPathPanel(Canvas& c, const DurabilityReportData& r, const CycleAxis& cx) {
+  const Frame& f = kEnergyFrame;
+  std::vector<double> values = {r.stop_path_rms_mm > 0 ? r.stop_path_rms_mm : kNaN};
+  for (const auto& row : r.cycles) {
+    values.push_back(row.path_rms_mm);
+    values.push_back(row.path_max_mm);
+  }
+  const plot::Axis y = plot::linearAxis(values, f.bottom(), f.y, true, 0.08);
+  heading(c, f, "Path error per tracked cycle");
+  drawCycleGrid(c, f, cx, y);
+  plot::drawAxisTitles(c, f, kCycleTitle, "path error [mm]");
+  c.clip(f.x, f.y, f.w, f.h);
+  std::vector<MarginLabel> labels;
+  if (r.stop_path_rms_mm > 0) {
+    const double py = y.map(r.stop_path_rms_mm);
+    c.polyline({{f.x, py}, {f.right(), py}}, {kThreshold, 1.6, true});
+    labels.push_back({py, "stop threshold", plot::sig3(r.stop_path_rms_mm) + " mm RMS", kThreshold});
+  }
+  drawResumes(c, f, cx, r, false);
+  auto tracked = [&](double DurabilityCycle::*field) {
+    std::vector<Point> out;
+    for (const auto& row : r.cycles) {
+      if (std::isfinite(row.*field)) out.push_back({cx.x(row.cycle), y.map(row.*field)});
+    }
+    return out;
+  };
+  const std::vector<Point> rms = tracked(&DurabilityCycle::path_rms_mm);
+  plot::drawBrokenLine(c, tracked(&DurabilityCycle::path_max_mm), {kHysteresis, 1.3});
+  plot::drawBrokenLine(c, rms, {kCharge, 1.8});
+  if (rms.size() <= 60) {
+    for (const auto& p : rms) plot::drawDot(c, p.x, p.y, kCharge, true, 3);
+  }
+  bool blind = false;
+  for (const auto& row : r.cycles) {
+    if (row.markers_tracked == 0) {
+      plot::drawMarker(c, cx.x(row.cycle), f.bottom() - 8, kNoSnap);
+      blind = true;
+    }
+  }
+  c.clearClip();
+  drawMarginLabels(c, f, labels);
+  std::vector<plot::LegendEntry> legend;
+  if (!rms.empty()) legend.push_back({"path error (RMS)", kCharge});
+  if (any(r, &DurabilityCycle::path_max_mm)) legend.push_back({"largest", kHysteresis});
+  if (blind) legend.push_back({"no marker seen", kNoSnap, false, plot::LegendSample::kTriangle});
+  plot::drawLegendRow(c, f.x + 230, f.y - 12, legend);
+  if (r.cycles.empty()) {
+    emptyNote(c, f, "no completed cycles");
+  } else if (rms.empty()) {
+    emptyNote(c, f, "no tracked cycle with a path error");
+  }
+}
+
 std::string cycleName(const DurabilityRawCycle& raw) {
   return "cycle " + plot::grouped(raw.cycle) + (raw.label.empty() ? "" : " (" + raw.label + ")");
 }
@@ -235,9 +323,10 @@ void drawRawPanel(Canvas& c, const DurabilityReportData& r) {
   }
   const plot::Axis x = plot::linearAxis(d, f.x, f.right(), false, 0.03);
   const plot::Axis y = plot::linearAxis(force, f.bottom(), f.y, true, 0.08);
-  heading(c, f, "Force over deflection, raw cycles");
+  heading(c, f, r.mechanism ? "Force over handle travel, raw cycles" : "Force over deflection, raw cycles");
   plot::drawGrid(c, f, x, y);
-  plot::drawAxisTitles(c, f, "deflection d [mm]", "force F [N]  (push > 0)");
+  plot::drawAxisTitles(c, f, r.mechanism ? "handle travel s [mm]" : "deflection d [mm]",
+                       "force F [N]  (push > 0)");
   c.clip(f.x, f.y, f.w, f.h);
   for (std::size_t i = 0; i < r.raw.size(); ++i) {
     std::vector<Point> pts;
@@ -302,20 +391,50 @@ void drawSideColumn(Canvas& c, const DurabilityReportData& r) {
     if (std::isfinite(r.stop_drop_pct)) threshold += format("  (-%g %% of reference)", r.stop_drop_pct);
   }
   const double last_t = r.cycles.empty() ? kNaN : r.cycles.back().t_s;
-  std::vector<std::pair<std::string, std::string>> rows = {
-      {"cycles completed", cyclesText(r)},
-      {"stop reason", r.stop_reason.empty() ? "-" : r.stop_reason},
-      {"reference charge force", std::isfinite(r.reference_charge_force_n)
+  std::vector<std::pair<std::string, std::string>> rows;
+  if (r.mechanism) {
+    const auto [force_first, force_last] = ends(r, &DurabilityCycle::handle_force_max_n);
+    const auto [path_first, path_last] = ends(r, &DurabilityCycle::path_rms_mm);
+    std::string drop = "-";
+    if (force_last && std::isfinite(r.reference_charge_force_n) && r.reference_charge_force_n != 0) {
+      drop = format("%+.1f %%", 100 * (force_last->handle_force_max_n - r.reference_charge_force_n) /
+                                    std::abs(r.reference_charge_force_n));
+    }
+    const long long tracked = std::count_if(r.cycles.begin(), r.cycles.end(),
+                                            [](const DurabilityCycle& c) { return c.markers_tracked >= 0; });
+    rows = {
+        {"cycles completed", cyclesText(r)},
+        {"stop reason", r.stop_reason.empty() ? "-" : r.stop_reason},
+        {"reference peak force", std::isfinite(r.reference_charge_force_n)
                                      ? plot::sig3(r.reference_charge_force_n) + " N"
                                      : std::string("-")},
-      {"stop threshold", threshold},
-      {"charge force, first", valueAt(charge_first, &DurabilityCycle::charge_force_n, "N")},
-      {"charge force, last", valueAt(charge_last, &DurabilityCycle::charge_force_n, "N")},
-      {"last vs reference", change},
-      {"hysteresis, first", valueAt(hyst_first, &DurabilityCycle::hysteresis_mj, "mJ")},
-      {"hysteresis, last", valueAt(hyst_last, &DurabilityCycle::hysteresis_mj, "mJ")},
-      {"time at the last cycle", plot::duration(last_t)},
-  };
+        {"force stop threshold", threshold},
+        {"peak force, first", valueAt(force_first, &DurabilityCycle::handle_force_max_n, "N")},
+        {"peak force, last", valueAt(force_last, &DurabilityCycle::handle_force_max_n, "N")},
+        {"last vs reference", drop},
+        {"path error, first", valueAt(path_first, &DurabilityCycle::path_rms_mm, "mm")},
+        {"path error, last", valueAt(path_last, &DurabilityCycle::path_rms_mm, "mm")},
+        {"path stop threshold",
+         r.stop_path_rms_mm > 0 ? plot::sig3(r.stop_path_rms_mm) + " mm RMS" : std::string("off")},
+        {"tracked cycles drawn", plot::grouped(tracked)},
+        {"time at the last cycle", plot::duration(last_t)},
+    };
+  } else {
+    rows = {
+        {"cycles completed", cyclesText(r)},
+        {"stop reason", r.stop_reason.empty() ? "-" : r.stop_reason},
+        {"reference charge force", std::isfinite(r.reference_charge_force_n)
+                                       ? plot::sig3(r.reference_charge_force_n) + " N"
+                                       : std::string("-")},
+        {"stop threshold", threshold},
+        {"charge force, first", valueAt(charge_first, &DurabilityCycle::charge_force_n, "N")},
+        {"charge force, last", valueAt(charge_last, &DurabilityCycle::charge_force_n, "N")},
+        {"last vs reference", change},
+        {"hysteresis, first", valueAt(hyst_first, &DurabilityCycle::hysteresis_mj, "mJ")},
+        {"hysteresis, last", valueAt(hyst_last, &DurabilityCycle::hysteresis_mj, "mJ")},
+        {"time at the last cycle", plot::duration(last_t)},
+    };
+  }
   if (!r.resumed_at.empty()) {
     // In thinned cycles the first row after a resume may lie a few cycles past it: "~" when the row before
     // it is not the cycle before.
@@ -351,7 +470,8 @@ Color stopColor(const std::string& reason) {
 
 void drawReport(Canvas& c, const DurabilityReportData& r) {
   const double x0 = kLeft - 56;
-  std::string title = "Durability   run " + std::to_string(r.run_id);
+  std::string title = std::string(r.mechanism ? "Durability (mechanism)" : "Durability") + "   run " +
+                      std::to_string(r.run_id);
   if (!r.specimen.empty()) title += "   " + r.specimen;
   c.text(x0, 34, title, 20, kInk, Anchor::kStart, true);
   const std::string cycles =
@@ -359,7 +479,7 @@ void drawReport(Canvas& c, const DurabilityReportData& r) {
   c.text(x0, 58, cycles, 15, kInk, Anchor::kStart, true);
   const double after = x0 + c.textWidth(cycles, 15, true) + 24;
   // The reason in words, with its code where the words differ from it ("aborted" needs no "(aborted)").
-  const std::string words = durabilityStopReasonText(r.stop_reason);
+  const std::string words = durabilityStopReasonText(r.stop_reason, r.mechanism);
   const std::string stop = r.stop_reason.empty()    ? std::string("not stopped")
                            : words == r.stop_reason ? "stopped: " + words
                                                     : "stopped: " + words + " (" + r.stop_reason + ")";
@@ -367,8 +487,13 @@ void drawReport(Canvas& c, const DurabilityReportData& r) {
   if (!r.subtitle.empty()) c.text(x0, 78, r.subtitle, 12, kGrey, Anchor::kStart);
 
   const CycleAxis cx(r);
-  drawForcePanel(c, r, cx);
-  drawEnergyPanel(c, r, cx);
+  if (r.mechanism) {
+    drawHandleForcePanel(c, r, cx);
+    drawPathPanel(c, r, cx);
+  } else {
+    drawForcePanel(c, r, cx);
+    drawEnergyPanel(c, r, cx);
+  }
   drawRawPanel(c, r);
   drawSideColumn(c, r);
 
@@ -379,20 +504,26 @@ void drawReport(Canvas& c, const DurabilityReportData& r) {
                      (r.cycles.size() == 1 ? " cycle summary drawn" : " cycle summaries drawn");
   if (stored > static_cast<std::int64_t>(r.cycles.size()))
     foot += " of " + plot::grouped(stored) + " (thinned, log-spaced)";
-  foot += ". Energies in mJ = N mm.";
+  foot += r.mechanism
+              ? ". Path errors: tracked markers against the prediction after one similarity alignment "
+                "per cycle; only tracked cycles have one."
+              : ". Energies in mJ = N mm.";
   c.text(x0, kHeight - 34, foot, 11, kGrey, Anchor::kStart);
   if (!r.note.empty()) c.text(x0, kHeight - 18, r.note, 11, kGrey, Anchor::kStart);
 }
 
 }  // namespace
 
-std::string durabilityStopReasonText(const std::string& reason) {
+std::string durabilityStopReasonText(const std::string& reason, bool mechanism) {
+  if (mechanism && reason == "force_drop") return "peak handle force fell below the stop threshold";
   struct Entry {
     const char* code;
     const char* text;
   };
   static const Entry kTexts[] = {
       {"force_drop", "charge force fell below the stop threshold"},
+      {"path_error", "the path error stayed above the stop threshold"},
+      {"no_markers", "a tracked cycle saw none of the markers"},
       {"no_snap", "the spring no longer snapped through"},
       {"break", "the specimen broke"},
       {"cycles_done", "all planned cycles done"},

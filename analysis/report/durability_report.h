@@ -1,5 +1,6 @@
-// Report picture of a durability run (a bistable spring cycled many times): per-cycle forces and energies
-// over the cycle number, and the raw force-deflection curves of a few kept cycles (SVG or PNG).
+// Report picture of a durability run (a bistable spring or a mechanism cycled many times): per-cycle forces
+// and energies (a mechanism: peak handle force and path error) over the cycle number, and the raw
+// force-deflection curves of a few kept cycles (SVG or PNG).
 #pragma once
 
 #include <cstdint>
@@ -24,6 +25,12 @@ struct DurabilityCycle {
   double energy_out_mj = kNone;
   double hysteresis_mj = kNone;
   std::optional<bool> snapped;  // absent = not known
+  // Mechanisms: the path error of a tracked cycle (NaN on the others), the handle's peak force, the markers
+  // seen (-1: not tracked).
+  double path_rms_mm = kNone;
+  double path_max_mm = kNone;
+  double handle_force_max_n = kNone;
+  int markers_tracked = -1;
 };
 
 // The raw force-deflection curve of one cycle whose samples were kept.
@@ -43,6 +50,10 @@ struct DurabilityReportData {
   std::int64_t last_cycle = -1;   // the last completed cycle; -1 = none
   std::int64_t cycles_total = 0;  // N, the planned test cycles (the last planned cycle); 0 = not known
   std::string stop_reason;        // as stored: force_drop, no_snap, break, cycles_done, ...; "" = none
+  // A mechanism's run: its force is the peak handle force (reference_charge_force_n and stop_threshold_n are
+  // then that force's), and the path error has a threshold of its own.
+  bool mechanism = false;
+  double stop_path_rms_mm = DurabilityCycle::kNone;  // NaN or 0 = off
   double reference_charge_force_n = DurabilityCycle::kNone;
   double stop_threshold_n = DurabilityCycle::kNone;  // the charge force that ends the run
   double stop_drop_pct = DurabilityCycle::kNone;     // the threshold as a drop from the reference, in %
@@ -54,13 +65,16 @@ struct DurabilityReportData {
 };
 
 // A short explanation of a stop reason for people ("the specimen broke"); an unknown code is returned as it
-// is, "" as "not stopped".
-std::string durabilityStopReasonText(const std::string& stop_reason);
+// is, "" as "not stopped". `mechanism`: the force of force_drop is the peak handle force.
+std::string durabilityStopReasonText(const std::string& stop_reason, bool mechanism = false);
 
 // The picture (1100 × 1180 px): charge and trigger force over the cycle number (log axis from cycle 1,
 // the characterisation cycle 0 left of an axis break) with the reference level and the dashed stop threshold;
 // energy in, out and hysteresis over the cycle number; both with a line where the run was resumed; the raw
-// curves overlaid beside a table of key figures.
+// curves overlaid beside a table of key figures. A mechanism's run shows the peak handle force with its
+// reference and threshold instead of the spring's forces, and the path error (RMS and largest, tracked cycles
+// joined, with the dashed stop_path_rms_mm and a triangle where a tracked cycle saw no marker) instead of the
+// energies; its raw curves are force over handle travel.
 std::string durabilityReportSvg(const DurabilityReportData& report);
 std::vector<unsigned char> durabilityReportPng(const DurabilityReportData& report, double scale = 1.5);
 // Writes SVG or PNG, chosen by the extension of `path` (.svg / .png, case-insensitive). Throws

@@ -103,7 +103,10 @@ void printRun(const nlohmann::json& run) {
               << ")\n";
   }
   if (run.contains("stop_reason") && run["stop_reason"].is_string()) {
-    const std::string reason = run["stop_reason"], text = analysis::durabilityStopReasonText(reason);
+    // A mechanism's durability run has a reference peak handle force rather than a charge force.
+    const bool mechanism = run.contains("results") && run["results"].contains("reference_handle_force_n");
+    const std::string reason = run["stop_reason"],
+                      text = analysis::durabilityStopReasonText(reason, mechanism);
     std::cout << "  stop reason: " << reason << (text != reason ? " (" + text + ")" : std::string()) << "\n";
   }
   if (run.contains("resumable") && run["resumable"].is_boolean() && run["resumable"].get<bool>()) {
@@ -151,10 +154,11 @@ void printRun(const nlohmann::json& run) {
 }
 
 // The progress line of a cycling run from the live answer's "cycle" ({"done": last completed cycle or -1,
-// "total": the last planned cycle N, "charge_force_n", "cycles_per_s", "eta_s"}): "cycle 1234 of 100000
-// (1.2 %)  3.21 cycles/s  8 h 34 min left  charge 2.345 N", where cycle k is the last completed one (cycle 0
-// characterises the specimen, the test cycles 1..N follow). `percent` is set to the whole per cent done
-// (-1 when the total is not known).
+// "total": the last planned cycle N, "charge_force_n", "handle_force_max_n", "path_rms_mm", "cycles_per_s",
+// "eta_s"}): "cycle 1234 of 100000 (1.2 %)  3.21 cycles/s  8 h 34 min left  charge 2.345 N", where cycle k is
+// the last completed one (cycle 0 characterises the specimen, the test cycles 1..N follow); a mechanism's
+// run ends in "peak 1.234 N  path 0.045 mm" instead (its last peak handle force and newest path error).
+// `percent` is set to the whole per cent done (-1 when the total is not known).
 std::string cycleLine(const nlohmann::json& cycle, int& percent) {
   auto number = [&](const char* key) {
     return cycle.contains(key) && cycle[key].is_number() ? cycle[key].get<double>() : NAN;
@@ -184,9 +188,19 @@ std::string cycleLine(const nlohmann::json& cycle, int& percent) {
     line += "  - cycles/s";  // the daemon measures the rate over a second or more
   }
   line += std::isfinite(eta) ? "  " + analysis::plot::duration(eta) + " left" : std::string("  time left -");
+  const double peak = number("handle_force_max_n"), path = number("path_rms_mm");
   if (std::isfinite(charge)) {
     std::snprintf(buf, sizeof buf, "  charge %.3f N", charge);
     line += buf;
+  } else if (std::isfinite(peak)) {
+    std::snprintf(buf, sizeof buf, "  peak %.3f N", peak);
+    line += buf;
+    if (std::isfinite(path)) {
+      std::snprintf(buf, sizeof buf, "  path %.3f mm", path);
+      line += buf;
+    } else {
+      line += "  path -";
+    }
   } else {
     line += "  charge -";
   }

@@ -90,7 +90,12 @@ analysis::DurabilityReportData durabilityReportFrom(const nlohmann::json& data) 
   }
   r.stop_reason = textOr(data, "stop_reason");
   if (r.stop_reason.empty()) r.stop_reason = textOr(run, "stop_reason");
-  r.reference_charge_force_n = numberOr(data, "reference_charge_force_n");
+  // A mechanism's run: the peak handle force takes the charge force's place, and the path error has a
+  // threshold of its own.
+  r.mechanism = textOr(data, "specimen_kind") == "mechanism";
+  r.reference_charge_force_n =
+      numberOr(data, r.mechanism ? "reference_handle_force_n" : "reference_charge_force_n");
+  r.stop_path_rms_mm = numberOr(data, "stop_path_rms_mm");
   r.stop_threshold_n = numberOr(data, "stop_threshold_n");
   r.stop_drop_pct = numberOr(data, "stop_drop_pct");
 
@@ -116,6 +121,11 @@ analysis::DurabilityReportData durabilityReportFrom(const nlohmann::json& data) 
     c.energy_in_mj = number(row, "energy_in_mj");
     c.energy_out_mj = number(row, "energy_out_mj");
     c.hysteresis_mj = number(row, "hysteresis_mj");
+    c.path_rms_mm = number(row, "path_rms_mm");
+    c.path_max_mm = number(row, "path_max_mm");
+    c.handle_force_max_n = number(row, "handle_force_max_n");
+    const double markers = number(row, "markers_tracked");
+    c.markers_tracked = std::isfinite(markers) ? static_cast<int>(markers) : -1;
     if (const nlohmann::json* snapped = value(row, "snapped")) {
       if (snapped->is_boolean()) c.snapped = snapped->get<bool>();
       if (snapped->is_number()) c.snapped = snapped->get<double>() != 0;

@@ -76,7 +76,8 @@ void sendError(httplib::Response& res, int status, const std::string& code, cons
 //   5  completed durability run, stopped on force_drop after cycle 12 344 of 100 000; 25 cycle rows
 //   6  report data of a kind this client does not draw
 //   7  interrupted and resumable;  8  a run that is not resumable;  9  no such run
-//   11 resumed with --wait, 12 started by `run --wait`: their live answers count cycles up to 100 of 100.
+//   11 resumed with --wait, 12 started by `run --wait`: their live answers count cycles up to 100 of 100;
+//   13 a mechanism's run resumed with --wait: its live answers have a peak handle force and path error.
 class FakeDaemon {
  public:
   FakeDaemon() {
@@ -87,7 +88,7 @@ class FakeDaemon {
       const int id = std::stoi(req.matches[1]);
       if (id == 5) return sendJson(res, run5Record());
       if (id == 7) return sendJson(res, runRecord(7, "interrupted", nullptr, 1234, 100000, true));
-      if (id == 11 || id == 12)
+      if (id == 11 || id == 12 || id == 13)
         return sendJson(res, runRecord(id, "completed", "cycles_done", 100, 100, false));
       sendError(res, 404, "not-found", "no run " + std::to_string(id));
     });
@@ -144,9 +145,9 @@ class FakeDaemon {
         return sendError(res, 401, "unauthorised", "token");
       const int id = std::stoi(req.matches[1]);
       if (id == 7) return sendJson(res, runRecord(7, "queued", nullptr, 1234, 100000, false));
-      if (id == 11) {
+      if (id == 11 || id == 13) {
         polls_ = 0;
-        return sendJson(res, runRecord(11, "queued", nullptr, -1, 100, false));
+        return sendJson(res, runRecord(id, "queued", nullptr, -1, 100, false));
       }
       if (id == 8)
         return sendError(res, 409, "not-resumable",
@@ -168,6 +169,13 @@ class FakeDaemon {
         cycle.update({{"charge_force_n", nullptr}, {"cycles_per_s", 0}, {"eta_s", nullptr}});
       } else {
         cycle.update({{"charge_force_n", 2.3}, {"cycles_per_s", 4.0}, {"eta_s", (100 - done) / 4.0}});
+      }
+      if (id == 13) {
+        // A mechanism: no charge force; its path error only once a tracked cycle has one.
+        cycle["charge_force_n"] = nullptr;
+        const int p = std::min(poll, 4);  // the answer after the end repeats the last cycle's
+        cycle["handle_force_max_n"] = p == 0 ? json(nullptr) : json(1.161 - 0.001 * p);
+        cycle["path_rms_mm"] = p < 2 ? json(nullptr) : json(0.04 + 0.01 * p);
       }
       sendJson(res, {{"run", id},
                      {"active", true},
@@ -344,6 +352,16 @@ TEST_F(DurabilityCli, ResumeWaitShowsTheCycleProgress) {
   EXPECT_NE(r.out.find("cycles 100 of 100 completed (after the characterisation cycle 0)"), std::string::npos)
       << r.out;
   EXPECT_NE(r.out.find("stop reason: cycles_done (all planned cycles done)"), std::string::npos) << r.out;
+}
+
+TEST_F(DurabilityCli, AMechanismsProgressShowsItsPeakForceAndPathError) {
+  const auto r = run("resume 13 --wait");
+  ASSERT_EQ(r.status, 0) << r.err;
+  const auto progress = lines(r.err);
+  ASSERT_EQ(progress.size(), 5u) << r.err;
+  EXPECT_EQ(progress[0], "cycle 0 of 100 (characterising)  - cycles/s  time left -  charge -");
+  EXPECT_EQ(progress[1], "cycle 25 of 100 (25.0 %)  4 cycles/s  19 s left  peak 1.160 N  path -");
+  EXPECT_EQ(progress[2], "cycle 50 of 100 (50.0 %)  4 cycles/s  13 s left  peak 1.159 N  path 0.060 mm");
 }
 
 TEST_F(DurabilityCli, RunWaitShowsTheCycleProgress) {

@@ -332,3 +332,75 @@ TEST_F(DurabilityReportFiles, OtherExtensionsAreRefused) {
   EXPECT_THROW(analysis::writeDurabilityReport(degradingRun(), (dir_ / "missing" / "report.svg").string()),
                std::runtime_error);
 }
+
+// A mechanism's run: 40 cycles, every other one tracked, the path error growing as the hinges wear, the
+// peak handle force falling; cycle 30 was tracked and saw no marker.
+analysis::DurabilityReportData mechanismRun() {
+  analysis::DurabilityReportData r;
+  r.run_id = 21;
+  r.specimen = "FOUR-BAR";
+  r.mechanism = true;
+  r.last_cycle = 40;
+  r.cycles_total = 5000;
+  r.stop_reason = "path_error";
+  r.reference_charge_force_n = 1.16;
+  r.stop_drop_pct = 30;
+  r.stop_threshold_n = 1.16 * 0.7;
+  r.stop_path_rms_mm = 0.1;
+  for (int cycle = 0; cycle <= 40; ++cycle) {
+    DurabilityCycle c;
+    c.cycle = cycle;
+    c.t_s = 3.9 * (cycle + 1);
+    c.handle_force_max_n = 1.16 * (1 - 0.005 * cycle);
+    c.energy_in_mj = 5.3;
+    c.energy_out_mj = 4.9;
+    c.hysteresis_mj = 0.4;
+    if (cycle % 2 == 0) {
+      c.markers_tracked = cycle == 30 ? 0 : 4;
+      if (cycle != 30) {
+        c.path_rms_mm = 0.044 + 0.0016 * cycle;
+        c.path_max_mm = 2.6 * c.path_rms_mm;
+      }
+    }
+    r.cycles.push_back(c);
+  }
+  analysis::DurabilityRawCycle raw;
+  raw.cycle = 0;
+  raw.label = "first";
+  for (int i = 0; i <= 50; ++i) raw.points.push_back({0.2 * i, 0.1 * 0.2 * i});
+  r.raw.push_back(raw);
+  return r;
+}
+
+TEST_F(DurabilityReportFiles, MechanismRunShowsPeakForceAndPathError) {
+  const auto r = mechanismRun();
+  const std::string svg = writeBoth(r);
+  EXPECT_TRUE(hasText(svg, "Durability (mechanism)   run 21   FOUR-BAR"));
+  EXPECT_TRUE(hasText(svg, "stopped: the path error stayed above the stop threshold (path_error)"));
+  EXPECT_TRUE(hasText(svg, "Peak handle force per cycle"));
+  EXPECT_TRUE(hasText(svg, "Path error per tracked cycle"));
+  EXPECT_EQ(count(svg, ">path error [mm]<"), 1u);
+  EXPECT_EQ(count(svg, ">energy [mJ]<"), 0u);  // the path panel takes the energy panel's place
+  EXPECT_TRUE(hasText(svg, "handle travel s [mm]"));
+  for (const char* label : {"peak handle force", "path error (RMS)", "largest", "no marker seen",
+                            "0.100 mm RMS", "1.16 N peak force", "0.812 N (-30 %)"}) {
+    EXPECT_TRUE(hasText(svg, label)) << label;
+  }
+  // Key figures: first and last path error of the tracked cycles, the tracked cycles drawn.
+  EXPECT_TRUE(hasText(svg, "path error, first"));
+  EXPECT_TRUE(hasText(svg, "0.0440 mm  (cycle 0)"));
+  EXPECT_TRUE(hasText(svg, "0.108 mm  (cycle 40)"));
+  EXPECT_TRUE(hasText(svg, "tracked cycles drawn"));
+  EXPECT_TRUE(hasText(svg, "21"));
+  // The two thresholds are the dashed data lines (the other dashes are the axis breaks).
+  auto off = r;
+  off.stop_path_rms_mm = 0;
+  off.stop_threshold_n = kNaN;
+  EXPECT_EQ(count(svg, "stroke-dasharray") - count(analysis::durabilityReportSvg(off), "stroke-dasharray"),
+            2u);
+  // The tracked cycles' path error is one joined line over the cycles between (untracked: no value).
+  EXPECT_GT(count(svg, "<circle"), 15u);
+  EXPECT_EQ(analysis::durabilityStopReasonText("force_drop", true),
+            "peak handle force fell below the stop threshold");
+  EXPECT_EQ(analysis::durabilityStopReasonText("no_markers"), "a tracked cycle saw none of the markers");
+}
