@@ -49,8 +49,8 @@ MotionPrediction prediction() {
 
 // One cycle: the push from 0 to 10 mm over 1 s and the return over the next second (100 samples each), with
 // the force `k` s on the push and 0.8 k s on the return; `frames` frames per stroke of both markers, marker 1
-// `bend` · (s/10)^2 mm off its path across it (a worn mechanism's growing deviation); frames of marker 1
-// only when `only_marker_0` is false. Returns the cycle's end.
+// `bend` · (s/10)^2 mm off its path across it (a worn mechanism's growing deviation); no frames at all
+// without `markers`. feedCycle() returns the cycle's end.
 struct CycleFeed {
   double k = 0.1;
   double bend = 0;
@@ -309,7 +309,9 @@ TEST(MechanismCycleObserver, ARestoredObserverDecidesLikeOneThatNeverStopped) {
   for (std::size_t i = 0; i < a.size(); ++i) {
     EXPECT_EQ(a[i].name, b[i].name);
     ASSERT_EQ(a[i].value.has_value(), b[i].value.has_value()) << a[i].name;
-    if (a[i].value) EXPECT_NEAR(*a[i].value, *b[i].value, 1e-12) << a[i].name;
+    if (a[i].value) {
+      EXPECT_NEAR(*a[i].value, *b[i].value, 1e-12) << a[i].name;
+    }
   }
   EXPECT_THROW(resumed.restore(nlohmann::json::array()), std::runtime_error);
 }
