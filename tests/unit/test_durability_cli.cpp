@@ -77,7 +77,8 @@ void sendError(httplib::Response& res, int status, const std::string& code, cons
 //   6  report data of a kind this client does not draw
 //   7  interrupted and resumable;  8  a run that is not resumable;  9  no such run
 //   11 resumed with --wait, 12 started by `run --wait`: their live answers count cycles up to 100 of 100;
-//   13 a mechanism's run resumed with --wait: its live answers have a peak handle force and path error.
+//   13 a mechanism's run resumed with --wait: its live answers have a peak handle force and path error;
+//   14 report data of a mechanism's durability run.
 class FakeDaemon {
  public:
   FakeDaemon() {
@@ -117,6 +118,32 @@ class FakeDaemon {
       const int id = std::stoi(req.matches[1]);
       if (id == 6)
         return sendJson(res, {{"kind", "mystery"}, {"run", runRecord(6, "completed", nullptr, 0, 1, false)}});
+      if (id == 14) {
+        // A mechanism's run: every other cycle tracked, the path error growing.
+        const json columns = {"cycle",          "t_s",          "charge_force_n", "trigger_force_n",
+                              "stroke_mm",      "energy_in_mj", "energy_out_mj",  "hysteresis_mj",
+                              "snapped",        "path_rms_mm",  "path_max_mm",    "handle_force_max_n",
+                              "markers_tracked"};
+        json rows = json::array();
+        for (int c = 0; c <= 12; ++c) {
+          const bool tracked = c % 2 == 0;
+          rows.push_back({c, 3.9 * (c + 1), nullptr, nullptr, nullptr, 5.3, 4.9, 0.4, nullptr,
+                          tracked ? json(0.044 + 0.005 * c) : json(nullptr),
+                          tracked ? json(0.11 + 0.013 * c) : json(nullptr), 1.16 - 0.017 * c,
+                          tracked ? json(4) : json(nullptr)});
+        }
+        return sendJson(res, {{"kind", "durability"},
+                              {"specimen_kind", "mechanism"},
+                              {"run", runRecord(14, "completed", "path_error", 12, 300, false)},
+                              {"specimen", {{"id", 4}, {"label", "FOUR-BAR"}, {"type", "mechanism"}}},
+                              {"cycles", {{"columns", columns}, {"rows", rows}}},
+                              {"reference_handle_force_n", 1.08},
+                              {"stop_threshold_n", nullptr},
+                              {"stop_drop_pct", 0},
+                              {"stop_path_rms_mm", 0.1},
+                              {"stop_reason", "path_error"},
+                              {"raw", json::array()}});
+      }
       if (id != 5) return sendError(res, 404, "not-found", "no run");
       json rows = json::array();
       for (int c = 0; c < kCycleRows; ++c) rows.push_back(cycleRow(c));
@@ -413,4 +440,14 @@ TEST_F(DurabilityCli, ReportDrawsDurabilityData) {
   EXPECT_EQ(r.status, 1);
   EXPECT_NE(r.err.find("no report picture for 'mystery' runs"), std::string::npos) << r.err;
   EXPECT_FALSE(std::filesystem::exists(dir_ / "run6.svg"));
+  // A mechanism's run gets its peak force and path error panels from the new columns.
+  const auto mech = dir_ / "run14.svg";
+  r = run("report 14 -o " + mech.string());
+  ASSERT_EQ(r.status, 0) << r.err;
+  const std::string picture = readFile(mech);
+  EXPECT_NE(picture.find(">Durability (mechanism)   run 14   FOUR-BAR<"), std::string::npos);
+  EXPECT_NE(picture.find(">Path error per tracked cycle<"), std::string::npos);
+  EXPECT_NE(picture.find(">0.104 mm  (cycle 12)<"), std::string::npos);  // the last tracked path error
+  EXPECT_NE(picture.find(">0.100 mm RMS<"), std::string::npos);
+  EXPECT_NE(picture.find(">1.08 N<"), std::string::npos);  // the reference peak force
 }
