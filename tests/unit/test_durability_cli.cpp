@@ -76,7 +76,9 @@ void sendError(httplib::Response& res, int status, const std::string& code, cons
 //   5  completed durability run, stopped on force_drop after cycle 12 344 of 100 000; 25 cycle rows
 //   6  report data of a kind this client does not draw
 //   7  interrupted and resumable;  8  a run that is not resumable;  9  no such run
-//   11 resumed with --wait, 12 started by `run --wait`: their live answers count cycles up to 100 of 100.
+//   11 resumed with --wait, 12 started by `run --wait`: their live answers count cycles up to 100 of 100;
+//   13 a mechanism's run resumed with --wait: its live answers have a peak handle force and path error;
+//   14 report data of a mechanism's durability run.
 class FakeDaemon {
  public:
   FakeDaemon() {
@@ -87,7 +89,7 @@ class FakeDaemon {
       const int id = std::stoi(req.matches[1]);
       if (id == 5) return sendJson(res, run5Record());
       if (id == 7) return sendJson(res, runRecord(7, "interrupted", nullptr, 1234, 100000, true));
-      if (id == 11 || id == 12)
+      if (id == 11 || id == 12 || id == 13)
         return sendJson(res, runRecord(id, "completed", "cycles_done", 100, 100, false));
       sendError(res, 404, "not-found", "no run " + std::to_string(id));
     });
@@ -116,6 +118,32 @@ class FakeDaemon {
       const int id = std::stoi(req.matches[1]);
       if (id == 6)
         return sendJson(res, {{"kind", "mystery"}, {"run", runRecord(6, "completed", nullptr, 0, 1, false)}});
+      if (id == 14) {
+        // A mechanism's run: every other cycle tracked, the path error growing.
+        const json columns = {"cycle",          "t_s",          "charge_force_n", "trigger_force_n",
+                              "stroke_mm",      "energy_in_mj", "energy_out_mj",  "hysteresis_mj",
+                              "snapped",        "path_rms_mm",  "path_max_mm",    "handle_force_max_n",
+                              "markers_tracked"};
+        json rows = json::array();
+        for (int c = 0; c <= 12; ++c) {
+          const bool tracked = c % 2 == 0;
+          rows.push_back({c, 3.9 * (c + 1), nullptr, nullptr, nullptr, 5.3, 4.9, 0.4, nullptr,
+                          tracked ? json(0.044 + 0.005 * c) : json(nullptr),
+                          tracked ? json(0.11 + 0.013 * c) : json(nullptr), 1.16 - 0.017 * c,
+                          tracked ? json(4) : json(nullptr)});
+        }
+        return sendJson(res, {{"kind", "durability"},
+                              {"specimen_kind", "mechanism"},
+                              {"run", runRecord(14, "completed", "path_error", 12, 300, false)},
+                              {"specimen", {{"id", 4}, {"label", "FOUR-BAR"}, {"type", "mechanism"}}},
+                              {"cycles", {{"columns", columns}, {"rows", rows}}},
+                              {"reference_handle_force_n", 1.08},
+                              {"stop_threshold_n", nullptr},
+                              {"stop_drop_pct", 0},
+                              {"stop_path_rms_mm", 0.1},
+                              {"stop_reason", "path_error"},
+                              {"raw", json::array()}});
+      }
       if (id != 5) return sendError(res, 404, "not-found", "no run");
       json rows = json::array();
       for (int c = 0; c < kCycleRows; ++c) rows.push_back(cycleRow(c));
@@ -144,9 +172,9 @@ class FakeDaemon {
         return sendError(res, 401, "unauthorised", "token");
       const int id = std::stoi(req.matches[1]);
       if (id == 7) return sendJson(res, runRecord(7, "queued", nullptr, 1234, 100000, false));
-      if (id == 11) {
+      if (id == 11 || id == 13) {
         polls_ = 0;
-        return sendJson(res, runRecord(11, "queued", nullptr, -1, 100, false));
+        return sendJson(res, runRecord(id, "queued", nullptr, -1, 100, false));
       }
       if (id == 8)
         return sendError(res, 409, "not-resumable",
@@ -168,6 +196,13 @@ class FakeDaemon {
         cycle.update({{"charge_force_n", nullptr}, {"cycles_per_s", 0}, {"eta_s", nullptr}});
       } else {
         cycle.update({{"charge_force_n", 2.3}, {"cycles_per_s", 4.0}, {"eta_s", (100 - done) / 4.0}});
+      }
+      if (id == 13) {
+        // A mechanism: no charge force; its path error only once a tracked cycle has one.
+        cycle["charge_force_n"] = nullptr;
+        const int p = std::min(poll, 4);  // the answer after the end repeats the last cycle's
+        cycle["handle_force_max_n"] = p == 0 ? json(nullptr) : json(1.161 - 0.001 * p);
+        cycle["path_rms_mm"] = p < 2 ? json(nullptr) : json(0.04 + 0.01 * p);
       }
       sendJson(res, {{"run", id},
                      {"active", true},
@@ -346,6 +381,16 @@ TEST_F(DurabilityCli, ResumeWaitShowsTheCycleProgress) {
   EXPECT_NE(r.out.find("stop reason: cycles_done (all planned cycles done)"), std::string::npos) << r.out;
 }
 
+TEST_F(DurabilityCli, AMechanismsProgressShowsItsPeakForceAndPathError) {
+  const auto r = run("resume 13 --wait");
+  ASSERT_EQ(r.status, 0) << r.err;
+  const auto progress = lines(r.err);
+  ASSERT_EQ(progress.size(), 5u) << r.err;
+  EXPECT_EQ(progress[0], "cycle 0 of 100 (characterising)  - cycles/s  time left -  charge -");
+  EXPECT_EQ(progress[1], "cycle 25 of 100 (25.0 %)  4 cycles/s  19 s left  peak 1.160 N  path -");
+  EXPECT_EQ(progress[2], "cycle 50 of 100 (50.0 %)  4 cycles/s  13 s left  peak 1.159 N  path 0.060 mm");
+}
+
 TEST_F(DurabilityCli, RunWaitShowsTheCycleProgress) {
   const auto r = run("run durability --specimen 3 --wait");
   ASSERT_EQ(r.status, 0) << r.err;
@@ -395,4 +440,14 @@ TEST_F(DurabilityCli, ReportDrawsDurabilityData) {
   EXPECT_EQ(r.status, 1);
   EXPECT_NE(r.err.find("no report picture for 'mystery' runs"), std::string::npos) << r.err;
   EXPECT_FALSE(std::filesystem::exists(dir_ / "run6.svg"));
+  // A mechanism's run gets its peak force and path error panels from the new columns.
+  const auto mech = dir_ / "run14.svg";
+  r = run("report 14 -o " + mech.string());
+  ASSERT_EQ(r.status, 0) << r.err;
+  const std::string picture = readFile(mech);
+  EXPECT_NE(picture.find(">Durability (mechanism)   run 14   FOUR-BAR<"), std::string::npos);
+  EXPECT_NE(picture.find(">Path error per tracked cycle<"), std::string::npos);
+  EXPECT_NE(picture.find(">0.104 mm  (cycle 12)<"), std::string::npos);  // the last tracked path error
+  EXPECT_NE(picture.find(">0.100 mm RMS<"), std::string::npos);
+  EXPECT_NE(picture.find(">1.08 N<"), std::string::npos);  // the reference peak force
 }

@@ -15,6 +15,9 @@ metabench_test(test_fold_method LABEL unit SOURCES unit/test_fold_method.cpp LIB
 metabench_test(test_recording_import LABEL unit SOURCES unit/test_recording_import.cpp LIBS metabench_daemon)
 metabench_test(test_motion_method LABEL unit SOURCES unit/test_motion_method.cpp LIBS metabench_daemon opencv_calib3d)
 target_compile_definitions(test_motion_method PRIVATE METABENCH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+metabench_test(test_mechanism_durability LABEL unit SOURCES unit/test_mechanism_durability.cpp
+  LIBS metabench_daemon opencv_calib3d)
+target_compile_definitions(test_mechanism_durability PRIVATE METABENCH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 metabench_test(test_durability_report LABEL unit SOURCES unit/test_durability_report.cpp
   LIBS metabench_analysis opencv_core opencv_imgcodecs)
 metabench_test(test_durability_cli LABEL unit SOURCES unit/test_durability_cli.cpp
@@ -24,6 +27,7 @@ add_dependencies(test_durability_cli metabench)
 metabench_test(test_fold_model LABEL unit SOURCES unit/test_fold_model.cpp LIBS metabench_sim)
 metabench_test(test_slot_drive LABEL unit SOURCES unit/test_slot_drive.cpp LIBS metabench_sim)
 metabench_test(test_virtual_mechanism LABEL unit SOURCES unit/test_virtual_mechanism.cpp LIBS metabench_sim)
+metabench_test(test_mechanism_wear LABEL unit SOURCES unit/test_mechanism_wear.cpp LIBS metabench_sim)
 metabench_test(test_cell_types LABEL unit SOURCES unit/test_cell_types.cpp LIBS metabench_sim)
 metabench_test(test_recording_csv LABEL unit SOURCES unit/test_recording_csv.cpp LIBS metabench_analysis)
 metabench_test(test_fold_detector LABEL unit SOURCES unit/test_fold_detector.cpp LIBS metabench_analysis)
