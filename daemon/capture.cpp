@@ -38,6 +38,23 @@ struct Capture::Impl {
   double next_due_s = 0;
   int failures = 0;
   bool dead = false;
+  // Without a plane calibration, millimetres from the marker size: one scale for the run, the marker size
+  // over the median side of its first kScaleObservations observations (until then, of those so far), so
+  // that a marker at rest stays at rest instead of following each observation's own noisy side.
+  static constexpr std::size_t kScaleObservations = 200;
+  std::vector<double> sides_px;
+  double mm_per_px = 0;
+
+  double markerScale(double side_px) {
+    if (sides_px.size() < kScaleObservations) {
+      sides_px.push_back(side_px);
+      std::vector<double> sorted = sides_px;
+      auto mid = sorted.begin() + static_cast<std::ptrdiff_t>(sorted.size() / 2);
+      std::nth_element(sorted.begin(), mid, sorted.end());
+      mm_per_px = bench.tracking().marker_size_mm / *mid;
+    }
+    return mm_per_px;
+  }
 
   Impl(Bench& b, RecordBus& r, std::int64_t id, double start, double rate_hz)
       : bench(b), bus(r), run_id(id), t0(start), tracker(trackerSettings(b.tracking())) {
@@ -148,7 +165,7 @@ void Capture::grabOne() {
       r.x_mm = mm.x;
       r.y_mm = mm.y;
     } else if (c.bench.tracking().marker_size_mm > 0 && m.side_px > 0) {
-      double scale = c.bench.tracking().marker_size_mm / m.side_px;
+      const double scale = c.markerScale(m.side_px);
       r.has_mm = true;
       r.x_mm = m.centre_px.x * scale;
       r.y_mm = m.centre_px.y * scale;

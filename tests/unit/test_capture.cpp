@@ -5,6 +5,8 @@
 #include <sqlite3.h>
 #include <unistd.h>
 
+#include <algorithm>
+#include <cmath>
 #include <filesystem>
 #include <map>
 #include <mutex>
@@ -83,8 +85,10 @@ TEST(Capture, TracksFollowTheStageOnTheRunClock) {
 
   // Mean marker position in mm during each hold, per marker.
   struct Stat {
-    double sum = 0;
+    double sum = 0, sum2 = 0;
     int n = 0;
+    void add(double v) { sum += v, sum2 += v * v, ++n; }
+    double sd() const { return n > 1 ? std::sqrt(std::max(0.0, (sum2 - sum * sum / n) / (n - 1))) : 0.0; }
   };
   std::map<int, Stat> first, second;
   double max_t = 0;
@@ -100,8 +104,7 @@ TEST(Capture, TracksFollowTheStageOnTheRunClock) {
       max_t = std::max(max_t, t);
       EXPECT_FALSE(q.isNull(2));
       // The holds are 1 s each; the stage is at rest in the second half of each.
-      if (t > run_end - 0.5)
-        second[static_cast<int>(q.integer(1))].sum += q.real(2), second[q.integer(1)].n++;
+      if (t > run_end - 0.5) second[static_cast<int>(q.integer(1))].add(q.real(2));
     }
     daemon::Statement s1(
         db, "SELECT t_s FROM samples WHERE run_id=1 AND phase=5 ORDER BY seq LIMIT 1 OFFSET 250");
@@ -109,7 +112,7 @@ TEST(Capture, TracksFollowTheStageOnTheRunClock) {
     double mid_first = s1.real(0);
     daemon::Statement q1(db, "SELECT marker_id, x_mm FROM tracks WHERE run_id=1 AND t_s BETWEEN ? AND ?");
     q1.bind(1, mid_first).bind(2, mid_first + 0.5);
-    while (q1.step()) first[static_cast<int>(q1.integer(0))].sum += q1.real(1), first[q1.integer(0)].n++;
+    while (q1.step()) first[static_cast<int>(q1.integer(0))].add(q1.real(1));
     EXPECT_LE(max_t, run_end + 0.1);  // tracks sit on the samples' clock
     return 0;
   });
@@ -120,6 +123,9 @@ TEST(Capture, TracksFollowTheStageOnTheRunClock) {
     ASSERT_GT(second[id].n, 5) << id;
     double step_mm = second[id].sum / second[id].n - first[id].sum / first[id].n;
     EXPECT_NEAR(step_mm, 5.0, 0.1) << "marker " << id;
+    // At rest a marker stands still in mm too: the scale from the marker size is one scale for the run (the
+    // median side of the first observations), not each observation's own noisy side.
+    EXPECT_LT(second[id].sd(), 0.01) << "marker " << id;  // 0.025 mm with each observation's own scale
   }
   std::filesystem::remove_all(dir);
 }
