@@ -121,8 +121,14 @@ RenderedFrame renderPatterns(cv::Size size, const std::vector<PlanarPattern>& pa
   if (size.width <= 0 || size.height <= 0) throw std::invalid_argument("renderPatterns: empty image size");
   if (opt.supersample < 1) throw std::invalid_argument("renderPatterns: supersample must be >= 1");
   const int w = size.width, h = size.height;
-  cv::Mat1f scene(size, static_cast<float>(opt.background));
-  cv::Mat1s owner(size, static_cast<short>(-1));  // index of the pattern that owns each pixel centre
+  // Scratch images kept per thread and reused frame after frame: a sim camera renders at its frame rate, and
+  // fresh multi-megabyte buffers every frame cost more in page faults than the drawing itself.
+  thread_local cv::Mat1f scene;
+  thread_local cv::Mat1s owner;  // index of the pattern that owns each pixel centre
+  scene.create(size);
+  scene.setTo(static_cast<float>(opt.background));
+  owner.create(size);
+  owner.setTo(static_cast<short>(-1));
   RenderedFrame out;
   std::vector<long> drawn(patterns.size(), 0);  // pixel centres inside pattern + quiet zone when drawn
   std::vector<long> area(patterns.size(), 0);   // ... of which it still owns
@@ -293,7 +299,8 @@ RenderedFrame renderPatterns(cv::Size size, const std::vector<PlanarPattern>& pa
   if (opt.blur_sigma_px > 0)
     cv::GaussianBlur(scene, scene, cv::Size(0, 0), opt.blur_sigma_px, 0, cv::BORDER_REPLICATE);
   if (opt.noise_sigma > 0) {
-    cv::Mat1f noise(size);
+    thread_local cv::Mat1f noise;
+    noise.create(size);
     cv::RNG rng(opt.seed);
     rng.fill(noise, cv::RNG::NORMAL, 0.0, opt.noise_sigma);
     scene += noise;
