@@ -2,6 +2,7 @@
 #include "daemon/executor.h"
 
 #include "daemon/capture.h"
+#include "daemon/format.h"
 
 #include <spdlog/spdlog.h>
 
@@ -14,13 +15,6 @@
 namespace metabench::daemon {
 
 namespace {
-
-std::string fmt(double v) {
-  std::ostringstream out;
-  out.precision(6);
-  out << v;
-  return out.str();
-}
 
 constexpr std::size_t kChunk = 64;
 
@@ -171,7 +165,7 @@ struct Executor::Loop {
   bool runMove(const Step& step, double target) {
     auto sent = bench.safety().move(target, step.speed_mm_s);
     if (!sent)
-      return fail(Outcome::kFailed, "move to " + fmt(target) + " mm refused: " + sent.error().describe());
+      return fail(Outcome::kFailed, "move to " + fmt(target, 6) + " mm refused: " + sent.error().describe());
     auto start = bench.stage().status();
     double from = start ? start.value().position_mm : target;
     double distance = std::abs(target - from);
@@ -188,7 +182,7 @@ struct Executor::Loop {
       if (step.observer_ends && observer && observer->endStep()) {
         bench.stage().stop();
         event("stop-condition", step.label + ": ended by the method at stage position " +
-                                    fmt(status.position_mm) + " mm, " + fmt(force) + " N");
+                                    fmt(status.position_mm, 6) + " mm, " + fmt(force, 6) + " N");
         return settle(step);
       }
       if (step.kind == StepKind::kMoveUntil) {
@@ -199,10 +193,10 @@ struct Executor::Loop {
           if (step.sets_contact) {
             result.contact_found = true;
             result.contact_mm = status.position_mm;
-            event("contact", "at " + fmt(status.position_mm) + " mm, " + fmt(force) + " N");
+            event("contact", "at " + fmt(status.position_mm, 6) + " mm, " + fmt(force, 6) + " N");
           } else {
             event("stop-condition",
-                  step.label + ": " + fmt(force) + " N at " + fmt(status.position_mm) + " mm");
+                  step.label + ": " + fmt(force, 6) + " N at " + fmt(status.position_mm, 6) + " mm");
           }
           if (!settle(step)) return false;
           if (step.sets_turn) turn_mm = lastPosition() - result.contact_mm;
@@ -216,8 +210,8 @@ struct Executor::Loop {
         bool settled = started || bench.clock().now_s() - sent_s > 0.2;
         bool at_target = std::abs(status.position_mm - target) <= plan.arrival_tolerance_mm;
         if (settled && step.kind == StepKind::kMoveUntil && step.must_trigger) {
-          return fail(Outcome::kFailed, step.label + ": force never reached " + fmt(step.until_force_n) +
-                                            " N up to " + fmt(status.position_mm) + " mm");
+          return fail(Outcome::kFailed, step.label + ": force never reached " + fmt(step.until_force_n, 6) +
+                                            " N up to " + fmt(status.position_mm, 6) + " mm");
         }
         if (at_target) {
           if (step.sets_turn && !turn_mm) turn_mm = status.position_mm - result.contact_mm;
@@ -225,18 +219,19 @@ struct Executor::Loop {
             // A known engagement point (a mechanism's handle at rest on its pin), not a force criterion.
             result.contact_found = true;
             result.contact_mm = status.position_mm;
-            event("contact", step.label + ": at " + fmt(status.position_mm) + " mm, " + fmt(force) + " N");
+            event("contact",
+                  step.label + ": at " + fmt(status.position_mm, 6) + " mm, " + fmt(force, 6) + " N");
           }
           return true;
         }
         if (settled) {
-          return fail(Outcome::kFailed,
-                      "stage stopped at " + fmt(status.position_mm) + " mm, short of " + fmt(target) + " mm");
+          return fail(Outcome::kFailed, "stage stopped at " + fmt(status.position_mm, 6) + " mm, short of " +
+                                            fmt(target, 6) + " mm");
         }
       }
       if (bench.clock().now_s() > deadline) {
-        return fail(Outcome::kFailed, "move to " + fmt(target) + " mm did not finish in time (at " +
-                                          fmt(status.position_mm) + " mm)");
+        return fail(Outcome::kFailed, "move to " + fmt(target, 6) + " mm did not finish in time (at " +
+                                          fmt(status.position_mm, 6) + " mm)");
       }
     }
   }

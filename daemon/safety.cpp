@@ -6,6 +6,8 @@
 
 #include <spdlog/spdlog.h>
 
+#include "daemon/format.h"
+
 namespace metabench::daemon {
 
 namespace {
@@ -14,13 +16,6 @@ std::int64_t steadyNs() {
   return std::chrono::duration_cast<std::chrono::nanoseconds>(
              std::chrono::steady_clock::now().time_since_epoch())
       .count();
-}
-
-std::string fmt(double v) {
-  std::ostringstream out;
-  out.precision(6);
-  out << v;
-  return out.str();
 }
 
 }  // namespace
@@ -53,19 +48,19 @@ std::string SafetySupervisor::validate(const RunLimits& limits) const {
   double machine_force = machineMaxForceN();
   if (!(limits.max_force_n > 0)) return "max_force_n must be positive";
   if (limits.max_force_n > machine_force) {
-    return "max_force_n " + fmt(limits.max_force_n) + " N exceeds the bench force limit " +
-           fmt(machine_force) + " N (gauge '" + gauge_.name() + "' capacity " + fmt(gauge_.capacityN()) +
-           " N)";
+    return "max_force_n " + fmt(limits.max_force_n, 6) + " N exceeds the bench force limit " +
+           fmt(machine_force, 6) + " N (gauge '" + gauge_.name() + "' capacity " +
+           fmt(gauge_.capacityN(), 6) + " N)";
   }
   // The window a run may occupy is the stage's whole travel; the margin applies to move targets (move()).
   drivers::TravelLimits t = stage_.travel();
   if (limits.min_position_mm < t.min_mm || limits.max_position_mm > t.max_mm) {
-    return "travel window [" + fmt(limits.min_position_mm) + ", " + fmt(limits.max_position_mm) +
-           "] mm exceeds stage '" + stage_.name() + "' travel [" + fmt(t.min_mm) + ", " + fmt(t.max_mm) +
-           "] mm";
+    return "travel window [" + fmt(limits.min_position_mm, 6) + ", " + fmt(limits.max_position_mm, 6) +
+           "] mm exceeds stage '" + stage_.name() + "' travel [" + fmt(t.min_mm, 6) + ", " +
+           fmt(t.max_mm, 6) + "] mm";
   }
   if (!(limits.max_speed_mm_s > 0) || limits.max_speed_mm_s > t.max_speed_mm_s) {
-    return "speed " + fmt(limits.max_speed_mm_s) + " mm/s is outside (0, " + fmt(t.max_speed_mm_s) +
+    return "speed " + fmt(limits.max_speed_mm_s, 6) + " mm/s is outside (0, " + fmt(t.max_speed_mm_s, 6) +
            "] mm/s of stage '" + stage_.name() + "'";
   }
   return "";
@@ -89,13 +84,13 @@ std::string SafetySupervisor::checkOvershoot(double speed_mm_s, double check_rat
   double overshoot = std::abs(stiffness_n_per_mm) * d.total();
   double allowed = config_.overshoot_margin_pct / 100.0 * max_force_n;
   if (!(overshoot <= allowed) || !(max_force_n + overshoot <= gauge_.capacityN())) {
-    return "at " + fmt(speed_mm_s) + " mm/s with readings checked at " + fmt(check_rate_hz) +
-           " Hz the stage can travel " + fmt(d.total()) + " mm past a limit reading (" +
-           fmt(d.between_checks_mm) + " mm between checks, " + fmt(d.latency_mm) + " mm stop latency, " +
-           fmt(d.braking_mm) + " mm braking); with the predicted stiffness " + fmt(stiffness_n_per_mm) +
-           " N/mm the force could overshoot max_force_n " + fmt(max_force_n) + " N by " + fmt(overshoot) +
-           " N, more than the " + fmt(config_.overshoot_margin_pct) + " % margin (" + fmt(allowed) +
-           " N) or the gauge capacity " + fmt(gauge_.capacityN()) +
+    return "at " + fmt(speed_mm_s, 6) + " mm/s with readings checked at " + fmt(check_rate_hz, 6) +
+           " Hz the stage can travel " + fmt(d.total(), 6) + " mm past a limit reading (" +
+           fmt(d.between_checks_mm, 6) + " mm between checks, " + fmt(d.latency_mm, 6) +
+           " mm stop latency, " + fmt(d.braking_mm, 6) + " mm braking); with the predicted stiffness " +
+           fmt(stiffness_n_per_mm, 6) + " N/mm the force could overshoot max_force_n " + fmt(max_force_n, 6) +
+           " N by " + fmt(overshoot, 6) + " N, more than the " + fmt(config_.overshoot_margin_pct, 6) +
+           " % margin (" + fmt(allowed, 6) + " N) or the gauge capacity " + fmt(gauge_.capacityN(), 6) +
            " N; lower the speed or raise [bench] sample_rate_hz";
   }
   return "";
@@ -142,14 +137,14 @@ drivers::Status SafetySupervisor::move(double target_mm, double speed_mm_s) {
   drivers::TravelLimits t = machineTravel();
   if (!std::isfinite(target_mm) || target_mm < std::max(t.min_mm, limits.min_position_mm) ||
       target_mm > std::min(t.max_mm, limits.max_position_mm)) {
-    return drivers::DeviceError{drivers::Errc::kOutOfRange, "target " + fmt(target_mm) +
+    return drivers::DeviceError{drivers::Errc::kOutOfRange, "target " + fmt(target_mm, 6) +
                                                                 " mm is outside the run's travel window [" +
-                                                                fmt(limits.min_position_mm) + ", " +
-                                                                fmt(limits.max_position_mm) + "] mm"};
+                                                                fmt(limits.min_position_mm, 6) + ", " +
+                                                                fmt(limits.max_position_mm, 6) + "] mm"};
   }
   if (!(speed_mm_s > 0) || speed_mm_s > std::min(t.max_speed_mm_s, limits.max_speed_mm_s)) {
     return drivers::DeviceError{drivers::Errc::kOutOfRange,
-                                "speed " + fmt(speed_mm_s) + " mm/s is not allowed"};
+                                "speed " + fmt(speed_mm_s, 6) + " mm/s is not allowed"};
   }
   return stage_.moveTo(target_mm, speed_mm_s);
 }
@@ -172,20 +167,21 @@ std::optional<Trip> SafetySupervisor::check(const drivers::ForceSample& force, d
   if (recovery && std::abs(force.force_n) > l.recovery_ceiling_n) {
     // Recovery off a loaded specimen: the force may start above the run limits (stale-reading and overload
     // included, the gauge is saturated); it must not rise.
-    trip = {"force-limit", "force " + fmt(force.force_n) + " N rose above " + fmt(l.recovery_ceiling_n) +
-                               " N during a recovery move"};
+    trip = {"force-limit", "force " + fmt(force.force_n, 6) + " N rose above " +
+                               fmt(l.recovery_ceiling_n, 6) + " N during a recovery move"};
   } else if (!recovery && age_s * 1e3 > config_.max_reading_age_ms) {
-    trip = {"stale-reading", "gauge '" + gauge_.name() + "' reading is " + fmt(age_s * 1e3) +
-                                 " ms old when checked (limit " + fmt(config_.max_reading_age_ms) + " ms)"};
+    trip = {"stale-reading", "gauge '" + gauge_.name() + "' reading is " + fmt(age_s * 1e3, 6) +
+                                 " ms old when checked (limit " + fmt(config_.max_reading_age_ms, 6) +
+                                 " ms)"};
   } else if (!recovery && force.overload) {
-    trip = {"overload", "gauge '" + gauge_.name() + "' reports overload at " + fmt(force.force_n) + " N"};
+    trip = {"overload", "gauge '" + gauge_.name() + "' reports overload at " + fmt(force.force_n, 6) + " N"};
   } else if (!recovery && std::abs(force.force_n) > l.max_force_n) {
     trip = {"force-limit",
-            "force " + fmt(force.force_n) + " N exceeds max_force_n " + fmt(l.max_force_n) + " N"};
+            "force " + fmt(force.force_n, 6) + " N exceeds max_force_n " + fmt(l.max_force_n, 6) + " N"};
   } else if (outside) {
-    trip = {"travel-limit", "position " + fmt(position_mm) + " mm is outside the " +
+    trip = {"travel-limit", "position " + fmt(position_mm, 6) + " mm is outside the " +
                                 (recovery ? "recovery move's" : "run's") + " travel window [" +
-                                fmt(l.min_position_mm) + ", " + fmt(l.max_position_mm) + "] mm"};
+                                fmt(l.min_position_mm, 6) + ", " + fmt(l.max_position_mm, 6) + "] mm"};
   } else if (estopped_.load(std::memory_order_relaxed)) {
     stage_.stop();
     return Trip{"estop", estopReason(), 0};
@@ -253,7 +249,8 @@ void SafetySupervisor::watchdogLoop() {
     if (!armed_ || estopped_) continue;
     std::int64_t silent = steadyNs() - last_feed_ns_.load(std::memory_order_relaxed);
     if (silent > limit_ns) {
-      estop("sampler silent for " + fmt(silent * 1e-6) + " ms (limit " + fmt(config_.watchdog_ms) + " ms)",
+      estop("sampler silent for " + fmt(silent * 1e-6, 6) + " ms (limit " + fmt(config_.watchdog_ms, 6) +
+                " ms)",
             "watchdog");
     }
   }

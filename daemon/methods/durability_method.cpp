@@ -5,6 +5,7 @@
 #include <cmath>
 #include <sstream>
 
+#include "daemon/format.h"
 #include "daemon/methods/mechanism_cycles.h"
 #include "daemon/methods/virtual_specimen.h"
 #include "sim/mechanism/mechanism_cell.h"
@@ -15,13 +16,6 @@ namespace metabench::daemon {
 namespace {
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
-
-std::string fmt(double v) {
-  std::ostringstream out;
-  out.precision(4);
-  out << v;
-  return out.str();
-}
 
 // A spring's durability run: the stroke parameters of `spring`, the cycling ones and the snap criteria.
 std::vector<sim::ParamSpec> makeSpringParams() {

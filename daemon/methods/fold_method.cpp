@@ -7,19 +7,13 @@
 #include <map>
 #include <sstream>
 
+#include "daemon/format.h"
 #include "daemon/methods/virtual_specimen.h"
 #include "sim/fold/fold_cell.h"
 
 namespace metabench::daemon {
 
 namespace {
-
-std::string fmt(double v) {
-  std::ostringstream out;
-  out.precision(4);
-  out << v;
-  return out.str();
-}
 
 const std::vector<sim::ParamSpec> kFoldParams = {
     {"speed_mm_s", 0.5, 0.001, 100, "compression speed (displacement control)"},

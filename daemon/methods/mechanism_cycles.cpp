@@ -5,18 +5,12 @@
 #include <cmath>
 #include <sstream>
 
+#include "daemon/format.h"
 #include "sim/mechanism/align.h"
 
 namespace metabench::daemon {
 
 namespace {
-
-std::string fmt(double v) {
-  std::ostringstream out;
-  out.precision(4);
-  out << v;
-  return out.str();
-}
 
 std::vector<sim::ParamSpec> makeParams() {
   std::vector<sim::ParamSpec> out = mechanismStrokeParams();

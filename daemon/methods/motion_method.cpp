@@ -7,6 +7,7 @@
 #include <map>
 #include <sstream>
 
+#include "daemon/format.h"
 #include "daemon/methods/virtual_specimen.h"
 #include "drivers/camera/sim_camera.h"
 #include "sim/mechanism/align.h"
@@ -16,13 +17,6 @@
 namespace metabench::daemon {
 
 namespace {
-
-std::string fmt(double v) {
-  std::ostringstream out;
-  out.precision(4);
-  out << v;
-  return out.str();
-}
 
 constexpr double kAutoRest = -1e9;
 

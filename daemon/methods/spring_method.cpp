@@ -6,19 +6,13 @@
 #include <sstream>
 
 #include "analysis/spring/spring_features.h"
+#include "daemon/format.h"
 #include "daemon/methods/virtual_specimen.h"
 #include "sim/spring/spring_cell.h"
 
 namespace metabench::daemon {
 
 namespace {
-
-std::string fmt(double v) {
-  std::ostringstream out;
-  out.precision(4);
-  out << v;
-  return out.str();
-}
 
 const std::vector<sim::ParamSpec> kSpringParams = {
     {"speed_mm_s", 1.0, 0.001, 1000, "stroke speed (displacement control)"},
