@@ -504,10 +504,8 @@ void drawReport(Canvas& c, const DurabilityReportData& r) {
                      (r.cycles.size() == 1 ? " cycle summary drawn" : " cycle summaries drawn");
   if (stored > static_cast<std::int64_t>(r.cycles.size()))
     foot += " of " + plot::grouped(stored) + " (thinned, log-spaced)";
-  foot += r.mechanism
-              ? ". Path errors: tracked markers against the prediction after one similarity alignment "
-                "per cycle; only tracked cycles have one."
-              : ". Energies in mJ = N mm.";
+  // A mechanism's key-figure table reaches down to this line: its footer stays short of the table.
+  foot += r.mechanism ? "." : ". Energies in mJ = N mm.";
   c.text(x0, kHeight - 34, foot, 11, kGrey, Anchor::kStart);
   if (!r.note.empty()) c.text(x0, kHeight - 18, r.note, 11, kGrey, Anchor::kStart);
 }
