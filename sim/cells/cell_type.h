@@ -28,6 +28,9 @@ struct CellSpec {
   // A design document the type needs beyond numbers (a mechanism's JSON file, stored with the specimen);
   // empty for types without one.
   std::string design;
+  // The calibration the predictor applies: values of the type's calibrationParams() (missing ones take their
+  // identity defaults). Empty: the nominal model.
+  ParamValues calibration;
 };
 
 // A list parameter: one value per element (a fold row's hinge thickness per cell), all in [min, max].
@@ -90,6 +93,14 @@ class CellType {
   // The longest stroke from contact the type's test needs (the predictor's full stroke).
   virtual double strokeMm(const CellSpec& spec) const = 0;
 
+  // What a calibration of `model` ("" = default) fits: effective corrections of the as-printed part (a
+  // modulus factor, a loss factor, ...), each defaulting to the value that leaves the nominal prediction
+  // unchanged. predict() applies CellSpec::calibration through them. Empty: the type cannot be calibrated.
+  virtual std::vector<ParamSpec> calibrationParams(const std::string& model) const { return {}; }
+  // The version of the predictor behind calibrationParams(); a calibration records it, and one fitted for
+  // another version is not applied (its numbers mean something else).
+  virtual int modelVersion(const std::string& model) const { return 1; }
+
   // The [world] keys that shape this type's virtual prints (batch deviations), with their defaults.
   virtual std::vector<ParamSpec> worldParams() const = 0;
   // The virtual print of `spec` (resolved) on the simulated bench: `world` holds worldParams() values
@@ -111,6 +122,11 @@ std::string cellTypeNames();
 
 // `key` of `world`, else its default in `specs` (a type's worldParams()); ParamError for a key not in specs.
 double worldValue(const std::vector<ParamSpec>& specs, const ParamValues& world, const std::string& key);
+
+// `calibration` overlaid on the defaults of `type`'s calibrationParams(model); ParamError naming an unknown
+// or out-of-range key.
+ParamValues resolveCalibration(const CellType& type, const std::string& model,
+                               const ParamValues& calibration);
 
 // Checks `lists` against `specs`: every key known, at least one value each, each value finite and in range.
 // Throws ParamError naming the key and the element ("hinge_thickness_mm[2] = -0.1 ...").

@@ -44,6 +44,18 @@ double worldValue(const std::vector<ParamSpec>& specs, const ParamValues& world,
   throw ParamError("no [world] key '" + key + "'");
 }
 
+ParamValues resolveCalibration(const CellType& type, const std::string& model,
+                               const ParamValues& calibration) {
+  const auto specs = type.calibrationParams(model);
+  if (specs.empty() && !calibration.empty())
+    throw ParamError("the " + type.name() + " predictor has no calibration parameters");
+  try {
+    return resolveParams(specs, calibration);
+  } catch (const ParamError& e) {
+    throw ParamError(std::string("calibration: ") + e.what());
+  }
+}
+
 void checkLists(const std::vector<ListParamSpec>& specs, const ParamLists& lists) {
   for (const auto& [key, values] : lists) {
     const ListParamSpec* spec = nullptr;

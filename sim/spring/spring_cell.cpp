@@ -29,18 +29,48 @@ std::unique_ptr<SpringModel> springModelOf(const CellSpec& spec) {
   return makeSpringModel(spec.model.empty() ? kDefaultSpringModel : spec.model, spec.params);
 }
 
+std::vector<ParamSpec> BistableSpringType::calibrationParams(const std::string&) const {
+  // The same for both models: every spring model has youngs_modulus_mpa and thickness_mm.
+  return {
+      {"modulus_factor", 1, 0.2, 5, "as-printed Young's modulus / nominal youngs_modulus_mpa"},
+      {"thickness_factor", 1, 0.5, 2, "as-printed thickness / nominal thickness_mm"},
+      {"loss_factor", 0, 0, 0.9,
+       "hysteresis loss factor: the push needs (1 + loss) and the return gives (1 - loss) of the elastic "
+       "force"},
+      {"loss_width_mm", 0.05, 0.001, 5, "travel over which the loss turns round after a reversal"},
+  };
+}
+
+SpringDeviation springCalibrationDeviation(const ParamValues& c) {
+  SpringDeviation d;
+  d.youngs_factor = c.at("modulus_factor");
+  d.thickness_factor = c.at("thickness_factor");
+  d.hysteresis_eta = c.at("loss_factor");
+  d.hysteresis_width_mm = c.at("loss_width_mm");
+  d.viscous_n_s_per_mm = 0;
+  d.fatigue_life_cycles = 0;
+  return d;
+}
+
+std::unique_ptr<VirtualSpring> springPredictorOf(const CellSpec& spec) {
+  const BistableSpringType type;
+  const std::string model = spec.model.empty() ? kDefaultSpringModel : spec.model;
+  return std::make_unique<VirtualSpring>(
+      model, spec.params, springCalibrationDeviation(resolveCalibration(type, model, spec.calibration)));
+}
+
 CellPrediction BistableSpringType::predict(const CellSpec& spec, double travel_mm) const {
-  auto model = springModelOf(spec);
+  auto predictor = springPredictorOf(spec);
   CellPrediction out;
-  out.travel_mm = travel_mm > 0 ? travel_mm : model->travelMm();
-  auto [push, back] = springStroke(*model, out.travel_mm, 400);
+  out.travel_mm = travel_mm > 0 ? travel_mm : predictor->trueModel().travelMm();
+  auto [push, back] = predictor->quasiStaticStroke(out.travel_mm, 400);
   for (const auto& [d, f] : push) out.push.push_back({d, f});
   for (const auto& [d, f] : back) out.back.push_back({d, f});
   return out;
 }
 
 double BistableSpringType::strokeMm(const CellSpec& spec) const {
-  return springModelOf(spec)->travelMm();
+  return springPredictorOf(spec)->trueModel().travelMm();
 }
 
 std::vector<ParamSpec> BistableSpringType::worldParams() const {

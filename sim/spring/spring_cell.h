@@ -22,6 +22,7 @@ class BistableSpringType final : public CellType {
   CellSpec resolve(CellSpec given) const override;
   CellPrediction predict(const CellSpec& spec, double travel_mm) const override;
   double strokeMm(const CellSpec& spec) const override;
+  std::vector<ParamSpec> calibrationParams(const std::string& model) const override;
   std::vector<ParamSpec> worldParams() const override;
   std::shared_ptr<SpecimenModel> virtualSpecimen(const CellSpec& spec, const ParamValues& world,
                                                  std::uint64_t seed, std::int64_t specimen_id) const override;
@@ -29,6 +30,13 @@ class BistableSpringType final : public CellType {
 
 // The nominal model of a resolved spring spec.
 std::unique_ptr<SpringModel> springModelOf(const CellSpec& spec);
+// The calibrated predictor of a resolved spring spec: its nominal model with the calibration's modulus and
+// thickness factors and its loss model (the hysteresis of VirtualSpring with the calibration's loss factor
+// and width), without damping or fatigue. An empty calibration gives the nominal model's curve exactly.
+std::unique_ptr<VirtualSpring> springPredictorOf(const CellSpec& spec);
+// The deviation a spring calibration stands for (resolved values of calibrationParams()).
+SpringDeviation springCalibrationDeviation(const ParamValues& calibration);
+
 // The batch deviation the [world] values describe (missing keys take their defaults), before this print's
 // scatter.
 SpringDeviation springBatchDeviation(const ParamValues& world);

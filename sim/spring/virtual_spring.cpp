@@ -95,10 +95,19 @@ VirtualSpring::VirtualSpring(const std::string& model, const ParamValues& nomina
   // Throws ParamError (naming the key) if a deviation pushes a value out of the model's range.
   model_ = makeSpringModel(model, printed);
 
-  // The fatigue references from the undamaged elastic curve along a push to travelMm(): the charge peak
-  // (k_ref = its force / its deflection) and the second stable state (a_ref), where the force comes back up
-  // through zero after the pull lobe.
+  // Without fatigue (a predictor) there is nothing to refer damage to, and construction stays cheap.
   const double travel_mm = model_->travelMm();
+  reference_mm_ = travel_mm;
+  reference_slope_n_per_mm_ = 0;
+  if (deviation.fatigue_life_cycles > 0) findFatigueReferences(travel_mm);
+  reversal_mm_ = kReversalFraction * reference_mm_;
+  reset();
+}
+
+void VirtualSpring::findFatigueReferences(double travel_mm) {
+  // From the undamaged elastic curve along a push to travel_mm: the charge peak (k_ref = its force / its
+  // deflection) and the second stable state (a_ref), where the force comes back up through zero after the
+  // pull lobe.
   constexpr int kScan = 4000;
   SpringState state;
   double peak_n = 0, peak_mm = 0, prev_n = model_->forceN(0, state), stable_mm = 0;
@@ -119,8 +128,6 @@ VirtualSpring::VirtualSpring(const std::string& model, const ParamValues& nomina
   }
   reference_mm_ = stable_mm > 0 ? stable_mm : travel_mm;
   reference_slope_n_per_mm_ = peak_mm > 0 ? peak_n / peak_mm : 0;
-  reversal_mm_ = kReversalFraction * reference_mm_;
-  reset();
 }
 
 void VirtualSpring::applyDamage() {
@@ -242,6 +249,13 @@ VirtualSpring::quasiStaticStroke(double travel_mm, int n_points) const {
     back.emplace_back(d, evaluate(d, 0, m));
   }
   return {forward, back};
+}
+
+void VirtualSpring::quasiStaticForces(const std::vector<double>& path_mm,
+                                      std::vector<double>& force_n) const {
+  Memory m;
+  force_n.resize(path_mm.size());
+  for (std::size_t i = 0; i < path_mm.size(); ++i) force_n[i] = evaluate(path_mm[i], 0, m);
 }
 
 }  // namespace metabench::sim

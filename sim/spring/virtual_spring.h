@@ -105,8 +105,12 @@ class VirtualSpring final : public SpecimenModel {
   // forward/back as (d_mm, f_n), back in the order travelled.
   std::pair<std::vector<std::pair<double, double>>, std::vector<std::pair<double, double>>> quasiStaticStroke(
       double travel_mm, int n_points) const;
+  // The same along any path of deflections (in the order travelled, from a fresh copy at rest): the
+  // quasi-static force at each, written to `force_n` (resized). The loss follows the path's own reversals.
+  void quasiStaticForces(const std::vector<double>& path_mm, std::vector<double>& force_n) const;
 
  private:
+  void findFatigueReferences(double travel_mm);
   struct Memory {
     SpringState spring;
     double hysteresis = 0;  // s

@@ -1,0 +1,5 @@
+# Calibration fits: bounded robust least squares and the residuals of each cell type's predictor.
+target_sources(metabench_analysis PRIVATE
+  calibration/fit.cpp
+  calibration/spring_fit.cpp
+)

@@ -1,0 +1,207 @@
+// The calibration fitter: recovers known parameters, flags what the data cannot identify, refuses bad
+// problems; the spring residuals recover a virtual print's stiffness, geometry and loss.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <random>
+
+#include "analysis/calibration/fit.h"
+#include "analysis/calibration/spring_fit.h"
+#include "sim/spring/spring_cell.h"
+
+namespace metabench::analysis {
+namespace {
+
+TEST(CalibrationFit, RecoversAnExponentialDecayWithItsUncertainty) {
+  // y = a exp(-t / tau) + noise: a known answer with a textbook standard error.
+  std::mt19937 rng(7);
+  std::normal_distribution<double> noise(0, 0.01);
+  std::vector<double> t, y;
+  for (int i = 0; i < 200; ++i) {
+    t.push_back(i * 0.05);
+    y.push_back(3.0 * std::exp(-t.back() / 2.5) + noise(rng));
+  }
+  FitProblem p;
+  p.params = {{"a", 1, 0.01, 100, true}, {"tau", 1, 0.01, 100, true}};
+  p.residuals = [&](const std::vector<double>& x, Eigen::VectorXd& r) {
+    r.resize(t.size());
+    for (std::size_t i = 0; i < t.size(); ++i) r[i] = x[0] * std::exp(-t[i] / x[1]) - y[i];
+  };
+  p.block_ends = {50, 100, 150, 200};  // four independent series
+  const FitResult f = fitLeastSquares(p);
+  ASSERT_TRUE(f.converged);
+  EXPECT_NEAR(f.value[0], 3.0, 4 * f.sigma[0]);
+  EXPECT_NEAR(f.value[1], 2.5, 4 * f.sigma[1]);
+  EXPECT_GT(f.sigma[0], 0.001);
+  EXPECT_LT(f.sigma[0], 0.02);
+  EXPECT_NEAR(f.rms, 0.01, 0.002);
+  EXPECT_GT(f.rms_start, 10 * f.rms);
+  EXPECT_TRUE(f.unidentified.empty());
+  ASSERT_EQ(f.block_rms.size(), 4u);
+  // A larger amplitude with a shorter decay time fits almost as well: negatively correlated.
+  EXPECT_LT(f.correlation(0, 1), -0.1);
+  EXPECT_GT(f.correlation(0, 1), -1.0);
+}
+
+TEST(CalibrationFit, AProductTheDataCannotSplitIsFlaggedAndOneFactorHeld) {
+  // y = a b t: only the product is determined.
+  std::vector<double> t, y;
+  for (int i = 1; i <= 50; ++i) {
+    t.push_back(i);
+    y.push_back(6.0 * i);
+  }
+  FitProblem p;
+  p.params = {{"a", 1, 0.1, 10, true}, {"b", 1.5, 0.1, 10, true}};
+  p.residuals = [&](const std::vector<double>& x, Eigen::VectorXd& r) {
+    r.resize(t.size());
+    for (std::size_t i = 0; i < t.size(); ++i) r[i] = x[0] * x[1] * t[i] - y[i];
+  };
+  const FitResult f = fitLeastSquares(p);
+  ASSERT_EQ(f.unidentified.size(), 1u);
+  const auto& dir = f.unidentified[0];
+  ASSERT_EQ(dir.weights.size(), 2u);
+  // log a - log b (or its negative) is the direction without information.
+  EXPECT_NEAR(std::abs(dir.weights[0].second), std::sqrt(0.5), 1e-3);
+  EXPECT_LT(dir.weights[0].second * dir.weights[1].second, 0);
+  const int held = dir.held == "a" ? 0 : 1;
+  EXPECT_TRUE(f.held[held]);
+  EXPECT_FALSE(f.held[1 - held]);
+  EXPECT_EQ(f.value[held], p.params[held].start);  // held at its start, not moved
+  EXPECT_TRUE(std::isnan(f.sigma[held]));
+  EXPECT_NEAR(f.value[0] * f.value[1], 6.0, 1e-6);  // the product is fitted
+}
+
+TEST(CalibrationFit, FewerRunsThanParametersPlusOneCannotTellTheBatchFromAPrint) {
+  // Two series (two prints), each y = a exp(-t / tau) with its own a: with two parameters and two clusters
+  // only one direction is spanned by the prints' scores; the other is flagged and held.
+  std::vector<double> t, y;
+  for (int k = 0; k < 2; ++k)
+    for (int i = 0; i < 100; ++i) {
+      t.push_back(i * 0.05);
+      y.push_back((k == 0 ? 2.9 : 3.1) * std::exp(-t.back() / 2.5));
+    }
+  FitProblem p;
+  p.params = {{"a", 1, 0.01, 100, true}, {"tau", 1, 0.01, 100, true}};
+  p.residuals = [&](const std::vector<double>& x, Eigen::VectorXd& r) {
+    r.resize(t.size());
+    for (std::size_t i = 0; i < t.size(); ++i) r[i] = x[0] * std::exp(-t[i] / x[1]) - y[i];
+  };
+  p.block_ends = {100, 200};
+  const FitResult two = fitLeastSquares(p);
+  ASSERT_EQ(two.unidentified.size(), 1u);
+  EXPECT_EQ(std::count(two.held.begin(), two.held.end(), true), 1);
+  p.block_ends = {200};  // one print: nothing can be told apart from its own scatter
+  const FitResult one = fitLeastSquares(p);
+  EXPECT_EQ(std::count(one.held.begin(), one.held.end(), true), 2);
+  p.block_ends = {};  // no clusters: the noise alone decides (exact data here)
+  EXPECT_TRUE(fitLeastSquares(p).unidentified.empty());
+}
+
+TEST(CalibrationFit, BoundsAreRespectedAndReported) {
+  FitProblem p;
+  p.params = {{"k", 1, 0.5, 2, true}};
+  p.residuals = [](const std::vector<double>& x, Eigen::VectorXd& r) {
+    r.resize(10);
+    for (int i = 0; i < 10; ++i) r[i] = x[0] * (i + 1) - 5.0 * (i + 1);  // wants k = 5
+  };
+  const FitResult f = fitLeastSquares(p);
+  EXPECT_NEAR(f.value[0], 2.0, 1e-9);
+  EXPECT_TRUE(f.at_bound[0]);
+}
+
+TEST(CalibrationFit, SeveralStartsFindTheGlobalMinimum) {
+  // The frequency of a sine: every other frequency is a local minimum of the squared error.
+  std::vector<double> t, y;
+  for (int i = 0; i < 400; ++i) {
+    t.push_back(i * 0.025);
+    y.push_back(std::sin(4.2 * t.back()));
+  }
+  FitProblem p;
+  p.params = {{"omega", 1.0, 0.5, 6, true}};
+  p.residuals = [&](const std::vector<double>& x, Eigen::VectorXd& r) {
+    r.resize(t.size());
+    for (std::size_t i = 0; i < t.size(); ++i) r[i] = std::sin(x[0] * t[i]) - y[i];
+  };
+  FitOptions many;
+  many.extra_starts = 12;
+  const FitResult one = fitLeastSquares(p);
+  const FitResult best = fitLeastSquares(p, many);
+  EXPECT_GT(std::abs(one.value[0] - 4.2), 0.5);  // stuck in a local minimum near its start
+  EXPECT_EQ(best.starts, 13);
+  EXPECT_NEAR(best.value[0], 4.2, 1e-6);
+  EXPECT_LT(best.rms, 1e-6);
+}
+
+TEST(CalibrationFit, RefusesProblemsItCannotSolve) {
+  FitProblem p;
+  EXPECT_THROW(fitLeastSquares(p), std::invalid_argument);  // no parameters
+  p.params = {{"k", 1, 0, 2, true}};
+  p.residuals = [](const std::vector<double>&, Eigen::VectorXd& r) { r = Eigen::VectorXd::Zero(5); };
+  EXPECT_THROW(fitLeastSquares(p), std::invalid_argument);  // log space with min 0
+  p.params = {{"k", 3, 0.5, 2, true}};
+  EXPECT_THROW(fitLeastSquares(p), std::invalid_argument);  // start outside
+  p.params = {{"a", 1, 0.5, 2, true}, {"b", 1, 0.5, 2, true}};
+  p.residuals = [](const std::vector<double>&, Eigen::VectorXd& r) { r = Eigen::VectorXd::Zero(1); };
+  EXPECT_THROW(fitLeastSquares(p), std::invalid_argument);  // fewer residuals than parameters
+  p.residuals = [](const std::vector<double>&, Eigen::VectorXd& r) {
+    r = Eigen::VectorXd::Constant(4, std::nan(""));
+  };
+  EXPECT_THROW(fitLeastSquares(p), std::invalid_argument);  // not finite at the start
+}
+
+// A virtual print pushed to its travel and back, quasi-statically, as a run's samples.
+SpringRunData printedRun(const sim::ParamValues& geometry, const sim::SpringDeviation& deviation,
+                         double noise_n, std::uint32_t seed) {
+  sim::CellSpec spec = sim::BistableSpringType().resolve({"bistable_spring", "", "", geometry, {}, "", {}});
+  sim::VirtualSpring print(spec.model, spec.params, deviation);
+  auto [push, back] = print.quasiStaticStroke(print.trueModel().travelMm(), 1500);
+  std::mt19937 rng(seed);
+  std::normal_distribution<double> n(0, noise_n);
+  SpringRunData run;
+  run.spec = spec;
+  for (const auto& s : {push, back}) {
+    for (auto [d, f] : s) {
+      run.path_mm.push_back(d);
+      run.force_n.push_back(f + (noise_n > 0 ? n(rng) : 0));
+    }
+  }
+  return run;
+}
+
+TEST(SpringCalibrationFit, RecoversStiffnessGeometryAndLossOfAPrintedBatch) {
+  sim::SpringDeviation truth;
+  truth.youngs_factor = 1.17;
+  truth.thickness_factor = 1.03;
+  truth.hysteresis_eta = 0.16;
+  truth.hysteresis_width_mm = 0.06;
+  truth.viscous_n_s_per_mm = 0;
+  truth.fatigue_life_cycles = 0;
+  std::vector<SpringRunData> runs;
+  const double angles[] = {20, 30, 40};
+  const double lengths[] = {0.45, 0.65, 0.85};
+  std::uint32_t seed = 1;
+  for (double a : angles)
+    for (double l : lengths)
+      runs.push_back(printedRun({{"arm_angle_deg", a}, {"bridge_length_ratio", l}}, truth, 0.005, seed++));
+  const FitProblem p =
+      springFitProblem(runs, {"modulus_factor", "thickness_factor", "loss_factor", "loss_width_mm"}, {});
+  const FitResult f = fitLeastSquares(p);
+  ASSERT_TRUE(f.converged);
+  EXPECT_TRUE(f.unidentified.empty());
+  EXPECT_NEAR(f.value[0], 1.17, 0.01);
+  EXPECT_NEAR(f.value[1], 1.03, 0.005);
+  EXPECT_NEAR(f.value[2], 0.16, 0.005);
+  EXPECT_NEAR(f.value[3], 0.06, 0.01);
+  EXPECT_NEAR(f.rms, 0.005, 0.001);  // down to the noise
+  EXPECT_GT(f.rms_start, 20 * f.rms);
+  for (double s : f.sigma) EXPECT_GT(s, 0);
+  EXPECT_EQ(f.block_rms.size(), runs.size());
+}
+
+TEST(SpringCalibrationFit, UnknownParameterIsRefusedByName) {
+  EXPECT_THROW(springFitProblem({}, {"stiffness"}, {}), sim::ParamError);
+}
+
+}  // namespace
+}  // namespace metabench::analysis
