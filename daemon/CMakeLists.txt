@@ -9,6 +9,7 @@ add_library(metabench_daemon
   request_body.cpp
   run_motion_report.cpp
   run_state.cpp
+  calibration.cpp
   run_tracks.cpp
   safety.cpp
   service.cpp
@@ -44,6 +45,7 @@ add_executable(metabench
   cli/cmd_device.cpp
   cli/cmd_motion.cpp
   cli/cmd_import.cpp
+  cli/cmd_calibrate.cpp
 )
 target_link_libraries(metabench PRIVATE metabench_daemon CLI11::CLI11 PkgConfig::HTTPLIB)
 

@@ -311,7 +311,33 @@ struct ApiServer::Impl {
       sendJson(res, list);
     });
     post("/api/v1/runs", [this](const httplib::Request& req, httplib::Response& res) {
-      sendJson(res, service.submitRun(parseBody(req, {"method", "specimen", "params"})), 201);
+      sendJson(res, service.submitRun(parseBody(req, {"method", "specimen", "params", "calibration"})), 201);
+    });
+    // Calibrations (README "Calibration"): fit, list, show, activate, retire; stored runs predicted again.
+    post("/api/v1/calibrations", [this](const httplib::Request& req, httplib::Response& res) {
+      sendJson(res,
+               service.calibrate(parseBody(
+                   req, {"model", "runs", "params", "scope", "validate_runs", "kfold", "note", "activate"})),
+               201);
+    });
+    get("/api/v1/calibrations", [this](const httplib::Request&, httplib::Response& res) {
+      sendJson(res, service.listCalibrations());
+    });
+    get(R"(/api/v1/calibrations/([^/]+))", [this](const httplib::Request& req, httplib::Response& res) {
+      sendJson(res, service.getCalibration(pathId(req)));
+    });
+    post(R"(/api/v1/calibrations/([^/]+)/activate)",
+         [this](const httplib::Request& req, httplib::Response& res) {
+           emptyBody(req);
+           sendJson(res, service.setCalibrationState(pathId(req), "active"));
+         });
+    post(R"(/api/v1/calibrations/([^/]+)/retire)",
+         [this](const httplib::Request& req, httplib::Response& res) {
+           emptyBody(req);
+           sendJson(res, service.setCalibrationState(pathId(req), "retired"));
+         });
+    post("/api/v1/repredict", [this](const httplib::Request& req, httplib::Response& res) {
+      sendJson(res, service.repredict(parseBody(req, {"runs", "calibration"})));
     });
     // A recording made elsewhere (text/csv), stored as an imported run: ?specimen=N&method=M[&file=NAME]
     // [&map_force_n=HEADER&map_position_mm=HEADER&map_t_s=HEADER][&rate_hz=R][&invert_force=1].

@@ -51,6 +51,16 @@ RunRequest parseRunRequest(const nlohmann::json& body) {
   } else {
     r.params = numberMap(body, "params");
   }
+  if (body.contains("calibration")) {
+    const auto& c = body["calibration"];
+    if (c.is_string() && c.get<std::string>() == "none") {
+      r.nominal = true;
+    } else if (c.is_number_integer() && c.get<std::int64_t>() > 0) {
+      r.calibration = c.get<std::int64_t>();
+    } else {
+      throw ApiError(400, "bad-request", "'calibration' must be a calibration id or \"none\"");
+    }
+  }
   return r;
 }
 

@@ -4,6 +4,7 @@
 
 #include <cstdint>
 #include <map>
+#include <optional>
 #include <stdexcept>
 #include <string>
 
@@ -38,6 +39,10 @@ struct RunRequest {
   std::int64_t specimen = 0;
   sim::ParamValues params;
   std::map<std::string, std::string> words;  // parameters given as words (e.g. raw_every: "log")
+  // "calibration": a calibration id to predict with, or "none" for the nominal model; absent: the active
+  // calibration of the specimen's most specific scope.
+  std::optional<std::int64_t> calibration;
+  bool nominal = false;
 };
 // Throws ApiError 400.
 RunRequest parseRunRequest(const nlohmann::json& body);

@@ -182,12 +182,37 @@ DROP TABLE cycles;
 ALTER TABLE cycles_v6 RENAME TO cycles;
 )SQL";
 
+// Version 7: calibrations are written. Each records its predictor (model and version), its full scope, its
+// state (only an active one is applied), the fit's details and its validation; predictions made again under
+// another calibration for stored runs (metabench repredict) go to their own table beside the run's own.
+inline constexpr const char* kMigrationV7 = R"SQL(
+ALTER TABLE calibrations ADD COLUMN model TEXT NOT NULL DEFAULT '';          -- the predictor, e.g. bit-cell
+ALTER TABLE calibrations ADD COLUMN model_version INTEGER NOT NULL DEFAULT 1;
+ALTER TABLE calibrations ADD COLUMN batch TEXT NOT NULL DEFAULT '';          -- scope: '' = any
+ALTER TABLE calibrations ADD COLUMN state TEXT NOT NULL DEFAULT 'active';    -- active, inactive, retired
+ALTER TABLE calibrations ADD COLUMN residual_start REAL;                     -- RMS before the fit (nominal)
+ALTER TABLE calibrations ADD COLUMN unit TEXT NOT NULL DEFAULT '';           -- of residual and residual_start
+ALTER TABLE calibrations ADD COLUMN fit TEXT NOT NULL DEFAULT '{}';          -- JSON: correlations, unidentified, per run
+ALTER TABLE calibrations ADD COLUMN validation TEXT;                         -- JSON: errors on runs not fitted
+ALTER TABLE calibrations ADD COLUMN note TEXT NOT NULL DEFAULT '';           -- provenance in words
+CREATE INDEX IF NOT EXISTS calibrations_by_scope ON calibrations(cell_type, model, state);
+CREATE TABLE IF NOT EXISTS repredictions (
+  run_id          INTEGER NOT NULL REFERENCES runs(id),
+  calibration_id  INTEGER NOT NULL,         -- the calibration predicted with; 0 = the nominal model
+  name            TEXT NOT NULL,            -- as in results
+  value           REAL,
+  unit            TEXT NOT NULL,
+  created_at      TEXT NOT NULL,
+  PRIMARY KEY (run_id, calibration_id, name)
+);
+)SQL";
+
 struct Migration {
   int to_version;
   const char* sql;
 };
 // Applied in order to a database whose schema_version is below `to_version`.
-inline constexpr Migration kMigrations[] = {
-    {2, kMigrationV2}, {3, kMigrationV3}, {4, kMigrationV4}, {5, kMigrationV5}, {6, kMigrationV6}};
+inline constexpr Migration kMigrations[] = {{2, kMigrationV2}, {3, kMigrationV3}, {4, kMigrationV4},
+                                            {5, kMigrationV5}, {6, kMigrationV6}, {7, kMigrationV7}};
 
 }  // namespace metabench::daemon

@@ -178,12 +178,14 @@ Service::Job Service::planStoredRun(std::int64_t id) {
     std::int64_t specimen = 0;
     std::string method;
     nlohmann::json params;
+    std::int64_t calibration_id;
   };
   auto r = storage_->read([id](sqlite3* db) {
-    Statement q(db, "SELECT specimen_id, method, method_params FROM runs WHERE id=?");
+    Statement q(db, "SELECT specimen_id, method, method_params, calibration_id FROM runs WHERE id=?");
     q.bind(1, id);
     if (!q.step()) throw MethodError("no run " + std::to_string(id));
-    return Stored{q.integer(0), q.text(1), nlohmann::json::parse(q.text(2), nullptr, false)};
+    return Stored{q.integer(0), q.text(1), nlohmann::json::parse(q.text(2), nullptr, false),
+                  q.isNull(3) ? 0 : q.integer(3)};
   });
   const Method* method = findMethod(r.method);
   if (!method) throw MethodError("method '" + r.method + "' is not known to this metabench");
@@ -192,6 +194,8 @@ Service::Job Service::planStoredRun(std::int64_t id) {
   for (const auto& [k, v] : r.params.items())
     if (v.is_number()) given[k] = v.get<double>();
   SpecimenInfo specimen = loadSpecimen(r.specimen);
+  // With the calibration it was submitted with, whatever is active now.
+  applyCalibration(specimen, r.calibration_id, r.calibration_id == 0);
   // Planned again against this bench: its config may have changed while the daemon was down.
   Prepared prepared = method->prepare(specimen, given, *bench_);
   return Job{id, method, std::move(specimen), std::move(prepared), std::nullopt, nlohmann::json()};
@@ -605,6 +609,8 @@ SpecimenInfo Service::loadSpecimen(std::int64_t id) {
   s.cell_type = j["type"];
   s.model = j["model"];
   s.material = j["material"];
+  s.printer = j["printer"];
+  s.batch = j["batch"];
   if (j["design"].is_object()) s.design = j["design"].dump();
   for (const auto& [k, v] : j["params"].items()) {
     if (v.is_array()) {
@@ -640,6 +646,7 @@ nlohmann::json Service::submitRun(const nlohmann::json& body) {
   }
   SpecimenInfo specimen = loadSpecimen(req.specimen);
   checkMethodApplies(method_name, specimen);
+  applyCalibration(specimen, req.calibration.value_or(0), req.nominal);
   if (bench_->safety().estopped()) {
     throw ApiError(409, "estop-latched",
                    "the emergency stop is latched (" + bench_->safety().estopReason() +
@@ -682,14 +689,20 @@ nlohmann::json Service::submitRun(const nlohmann::json& body) {
   std::vector<ResultRow> rows = prepared.predicted;
   rows.insert(rows.end(), prepared.truth.begin(), prepared.truth.end());
   std::int64_t specimen_id = specimen.id;
+  std::int64_t calibration_id = specimen.calibration_id;
   nlohmann::json curve = prepared.predicted_curve;
   auto run_id =
       request([=](sqlite3* db) {
         Statement ins(db,
                       "INSERT INTO runs(specimen_id, method, method_params, bench_config, plan, state, "
-                      "created_at) VALUES(?,?,?,?,?,'queued',?)");
+                      "created_at, calibration_id) VALUES(?,?,?,?,?,'queued',?,?)");
         ins.bind(1, specimen_id).bind(2, method_name).bind(3, params.dump());
         ins.bind(4, config_text).bind(5, plan.dump()).bind(6, nowIso());
+        if (calibration_id > 0) {
+          ins.bind(7, calibration_id);
+        } else {
+          ins.bindNull(7);
+        }
         ins.step();
         std::int64_t id = sqlite3_last_insert_rowid(db);
         insertResults(db, id, rows);
@@ -893,7 +906,7 @@ nlohmann::json Service::runRecord(std::int64_t id) {
     Statement q(
         db,
         "SELECT id, specimen_id, method, method_params, state, error, created_at, started_at, ended_at, "
-        "sample_count, plan, stop_reason, source, source_file FROM runs WHERE id=?");
+        "sample_count, plan, stop_reason, source, source_file, calibration_id FROM runs WHERE id=?");
     q.bind(1, id);
     if (!q.step()) return nlohmann::json();
     nlohmann::json run{{"id", q.integer(0)},
@@ -907,7 +920,9 @@ nlohmann::json Service::runRecord(std::int64_t id) {
                        {"ended_at", q.isNull(8) ? nlohmann::json() : nlohmann::json(q.text(8))},
                        {"sample_count", q.integer(9)},
                        {"stop_reason", q.isNull(11) ? nlohmann::json() : nlohmann::json(q.text(11))},
-                       {"source", q.text(12)}};
+                       {"source", q.text(12)},
+                       // The calibration its predictions were made with (null: the nominal model).
+                       {"calibration_id", q.isNull(14) ? nlohmann::json() : nlohmann::json(q.integer(14))}};
     if (!q.isNull(13)) run["source_file"] = nlohmann::json::parse(q.text(13), nullptr, false);
     // A cycling run: its progress, and whether it can be resumed.
     nlohmann::json plan = nlohmann::json::parse(q.text(10), nullptr, false);
@@ -956,6 +971,17 @@ nlohmann::json Service::runRecord(std::int64_t id) {
     e.bind(1, id);
     while (e.step()) events.push_back({{"t_s", e.real(0)}, {"kind", e.text(1)}, {"detail", e.text(2)}});
     run["events"] = events;
+    // Predictions made again under other calibrations (metabench repredict), by calibration id (0: nominal).
+    nlohmann::json again = nlohmann::json::object();
+    Statement rp(db,
+                 "SELECT calibration_id, name, value, unit FROM repredictions WHERE run_id=? ORDER BY "
+                 "calibration_id, rowid");
+    rp.bind(1, id);
+    while (rp.step()) {
+      auto& entry = again[std::to_string(rp.integer(0))][rp.text(1)];
+      entry = {{"value", rp.isNull(2) ? nlohmann::json() : nlohmann::json(rp.real(2))}, {"unit", rp.text(3)}};
+    }
+    if (!again.empty()) run["repredictions"] = again;
     return run;
   });
 }

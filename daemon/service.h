@@ -113,6 +113,21 @@ class Service {
   // (README "GET /runs/{id}/report-data").
   nlohmann::json reportData(std::int64_t id);
 
+  // Calibrations (daemon/calibration.cpp, README "Calibration"). calibrate: {"model", "runs": [ids],
+  // "params": [names], "scope": {"material", "printer", "batch"}, "validate_runs": [ids], "kfold": K, "note",
+  // "activate": true}: fits the model's calibration parameters to the stored runs and stores the calibration
+  // (active unless asked otherwise, superseding the active one of its scope). ApiError 422 for runs of
+  // another type, model or method, a scope that matches none of them, parameters the model does not have, or
+  // no usable run left; runs that did not complete are excluded with a note.
+  nlohmann::json calibrate(const nlohmann::json& body);
+  nlohmann::json listCalibrations();
+  nlohmann::json getCalibration(std::int64_t id);
+  // state: "active" (and its scope's other active one inactive) or "retired" (never applied again).
+  nlohmann::json setCalibrationState(std::int64_t id, const std::string& state);
+  // {"runs": [ids], "calibration": id | "none"}: the predicted results of stored runs under that calibration,
+  // stored in `repredictions` beside the runs' own; measurements untouched. Returns them per run.
+  nlohmann::json repredict(const nlohmann::json& body);
+
   nlohmann::json estop(const std::string& reason);
   nlohmann::json resetEstop();
 
@@ -150,6 +165,10 @@ class Service {
     double downtime_s = 0;
   };
   SpecimenInfo loadSpecimen(std::int64_t id);
+  // Sets the specimen's calibration: `pinned` (> 0) if given, none if `nominal`, else the active calibration
+  // of its most specific matching scope (batch, then printer and material, then material, then any).
+  // ApiError 422 for a pinned calibration of another model or a retired one, 404 for an unknown one.
+  void applyCalibration(SpecimenInfo& specimen, std::int64_t pinned, bool nominal);
   // A stored run planned again against this bench from its frozen parameters (throws MethodError).
   Job planStoredRun(std::int64_t id);
   StoredProgress storedProgress(std::int64_t id);

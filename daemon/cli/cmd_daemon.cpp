@@ -95,6 +95,11 @@ void printRun(const nlohmann::json& run) {
             << run["sample_count"] << "\n";
   if (!run["error"].get<std::string>().empty())
     std::cout << "  error: " << run["error"].get<std::string>() << "\n";
+  if (run.contains("calibration_id"))
+    std::cout << "  predicted with "
+              << (run["calibration_id"].is_number() ? "calibration " + run["calibration_id"].dump()
+                                                    : std::string("the nominal model (no calibration)"))
+              << "\n";
   if (run.contains("cycles") && run["cycles"].is_object()) {
     const auto& last = run["cycles"].value("last_completed", nlohmann::json());
     std::cout << "  cycles " << cyclesDone(run["cycles"]) << " completed ("
@@ -705,16 +710,21 @@ void registerDaemonCommands(CLI::App& app, Context& ctx) {
   auto specimen_id = std::make_shared<std::int64_t>(0);
   auto sets = std::make_shared<std::vector<std::string>>();
   auto wait = std::make_shared<bool>(false);
+  auto calibration = std::make_shared<std::string>();
   run->add_option("METHOD", *method, "test method (see `metabench methods`)")->required();
   run->add_option("--specimen", *specimen_id, "specimen id")->required()->check(CLI::PositiveNumber);
   run->add_option("--set", *sets, "method parameter key=value");
+  run->add_option("--calibration", *calibration,
+                  "predict with this calibration id, or `none` for the nominal model (default: the active "
+                  "calibration of the specimen's most specific scope)");
   run->add_flag("--wait", *wait, "wait for the run to end, with a progress bar");
   json_flag(run);
-  run->callback([&ctx, method, specimen_id, sets, wait] {
+  run->callback([&ctx, method, specimen_id, sets, wait, calibration] {
     guarded(ctx, [&] {
       Client client(ctx);
-      auto r = client.post("/runs",
-                           {{"method", *method}, {"specimen", *specimen_id}, {"params", assignments(*sets)}});
+      nlohmann::json body{{"method", *method}, {"specimen", *specimen_id}, {"params", assignments(*sets)}};
+      if (!calibration->empty()) body["calibration"] = calibrationArgument(*calibration);
+      auto r = client.post("/runs", body);
       std::int64_t id = r["id"];
       if (*wait) {
         if (!ctx.json) std::cout << "run " << id << " queued" << std::endl;

@@ -24,5 +24,6 @@ void registerTrackCommands(CLI::App& app, Context& ctx);         // track
 void registerDeviceCommands(CLI::App& app, Context& ctx);        // devices, device read|move|home
 void registerMotionCommands(CLI::App& app, Context& ctx);        // jog, retract, home (through the daemon)
 void registerImportCommands(CLI::App& app, Context& ctx);        // import (recordings made elsewhere)
+void registerCalibrationCommands(CLI::App& app, Context& ctx);   // calibrate, calibration, repredict
 
 }  // namespace metabench::cli

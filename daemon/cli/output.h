@@ -1,6 +1,7 @@
 // Output helpers shared by CLI commands: device tables, the thesis sweep specimens, report and batch files.
 #pragma once
 
+#include <cstdint>
 #include <string>
 #include <vector>
 
@@ -17,5 +18,10 @@ void writeRunReport(const nlohmann::json& report_data, const std::string& path);
 // measured over predicted); returns the file names.
 nlohmann::json writeBatchReport(const std::string& method, const nlohmann::json& entries,
                                 const std::string& dir);
+
+// "3,5-9" -> [3, 5, 6, 7, 8, 9]; throws CliError (exit 2) naming the bad part.
+std::vector<std::int64_t> parseRunList(const std::string& text, const std::string& option);
+// "--calibration 4" -> 4, "none" -> "none"; throws CliError (exit 2).
+nlohmann::json calibrationArgument(const std::string& text);
 
 }  // namespace metabench::cli

@@ -35,8 +35,14 @@ struct SpecimenInfo {
   sim::ParamLists lists;  // list parameters (a fold row's hinge thickness per cell)
   std::string material;
   std::string design;  // the design document (a mechanism's JSON file), empty for types without one
-  // As the simulator sees it.
-  sim::CellSpec cell() const { return {cell_type, model, material, params, lists, design}; }
+  std::string printer;
+  std::string batch;
+  // The calibration its predictions use (resolved by the service: the run's pin, else the active one of the
+  // most specific matching scope); 0 and empty values: the nominal model.
+  std::int64_t calibration_id = 0;
+  sim::ParamValues calibration;
+  // As the simulator sees it, with the calibration its predictor applies.
+  sim::CellSpec cell() const { return {cell_type, model, material, params, lists, design, calibration}; }
 };
 
 struct Prepared {
@@ -64,6 +70,12 @@ struct RecordingAnalysis {
   nlohmann::json predicted_curve;
   std::vector<ResultRow> measured;
   std::vector<EventRecord> events;  // run_id left 0
+};
+
+// A stored run's prediction made again (another calibration, metabench repredict).
+struct Repredicted {
+  std::vector<ResultRow> predicted;
+  nlohmann::json predicted_curve;
 };
 
 class Method {
@@ -101,6 +113,14 @@ class Method {
   // or the recording does not hold what it needs.
   virtual RecordingAnalysis analyseRecording(const SpecimenInfo& specimen, const RunSamples& samples) const {
     throw MethodError("the " + name() + " method cannot analyse recordings made elsewhere");
+  }
+  // The prediction of a stored run made again for `specimen` with its calibration: `params` are the run's
+  // frozen parameters (as resolved at submission), `imported` says the run is a recording made elsewhere
+  // (predicted along its recorded stroke, as analyseRecording did). Needs no bench; nothing moves. Throws
+  // MethodError when the method cannot (the default).
+  virtual Repredicted repredict(const SpecimenInfo& specimen, const nlohmann::json& params,
+                                bool imported) const {
+    throw MethodError("the " + name() + " method cannot predict stored runs again");
   }
 };
 

@@ -94,31 +94,29 @@ const std::vector<sim::ParamSpec>& springStrokeParams() {
   return kSpringParams;
 }
 
-std::unique_ptr<sim::SpringModel> specimenSpringModel(const SpecimenInfo& specimen) {
+std::unique_ptr<sim::VirtualSpring> specimenSpringPredictor(const SpecimenInfo& specimen) {
   if (specimen.cell_type != sim::BistableSpringType().name()) {
     throw MethodError("this method needs a bistable_spring specimen; " + specimen.label + " is a " +
                       specimen.cell_type);
   }
   try {
-    return sim::springModelOf(specimen.cell());
+    return sim::springPredictorOf(specimen.cell());
   } catch (const sim::ParamError& e) {
     throw MethodError(std::string("specimen parameters: ") + e.what());
   }
 }
 
-SpringStroke planSpringStroke(const SpecimenInfo& specimen, sim::ParamValues& p, Bench& bench) {
-  const auto& cfg = bench.config();
-  drivers::TravelLimits travel = bench.safety().machineTravel();
-  if (p["start_mm"] == -1e9) p["start_mm"] = travel.min_mm;
-  if (p["contact_force_n"] == 0) p["contact_force_n"] = cfg.safety.contact_force_n;
-  if (p["sample_rate_hz"] == 0) p["sample_rate_hz"] = cfg.sample_rate_hz;
+analysis::SpringPrediction predictSpecimenSpring(const SpecimenInfo& specimen, double travel_mm) {
+  return analysis::virtualSpringTruth(*specimenSpringPredictor(specimen), travel_mm, 800);
+}
 
-  SpringStroke out;
-  // The prediction for the nominal specimen doubles as the dry run.
-  out.model = specimenSpringModel(specimen);
-  double travel_mm = p["travel_mm"] > 0 ? p["travel_mm"] : out.model->travelMm();
+SpringAlong predictSpringAlong(const SpecimenInfo& specimen, sim::ParamValues& p) {
+  SpringAlong out;
+  // The prediction (with the specimen's calibration) doubles as the dry run.
+  auto predictor = specimenSpringPredictor(specimen);
+  double travel_mm = p["travel_mm"] > 0 ? p["travel_mm"] : predictor->trueModel().travelMm();
   p["travel_mm"] = travel_mm;
-  out.prediction = analysis::predictSpring(*out.model, travel_mm, 800);
+  out.prediction = analysis::virtualSpringTruth(*predictor, travel_mm, 800);
   const auto& q = out.prediction.quantities;
   // Past the snap the curve climbs steeply into the second stable state's wall: push only until the force is
   // back up to stop_force_n, once it has been clearly negative (the pull valley).
@@ -138,6 +136,27 @@ SpringStroke planSpringStroke(const SpecimenInfo& specimen, sim::ParamValues& p,
   for (const auto& pt : out.prediction.back) {
     if (pt.d_mm <= predicted_stop_mm) predicted_peak = std::max(predicted_peak, std::abs(pt.f_n));
   }
+  out.predicted_stop_mm = predicted_stop_mm;
+  out.predicted_peak_n = predicted_peak;
+  // What this run is predicted to record: the predictor along the plan's path (push to the predicted stop,
+  // then back), as the hidden truth follows the virtual specimen's own path.
+  out.along = out.stop_early && predicted_stop_mm < travel_mm
+                  ? analysis::virtualSpringTruth(*predictor, predicted_stop_mm, 800)
+                  : out.prediction;
+  return out;
+}
+
+SpringStroke planSpringStroke(const SpecimenInfo& specimen, sim::ParamValues& p, Bench& bench) {
+  const auto& cfg = bench.config();
+  drivers::TravelLimits travel = bench.safety().machineTravel();
+  if (p["start_mm"] == -1e9) p["start_mm"] = travel.min_mm;
+  if (p["contact_force_n"] == 0) p["contact_force_n"] = cfg.safety.contact_force_n;
+  if (p["sample_rate_hz"] == 0) p["sample_rate_hz"] = cfg.sample_rate_hz;
+
+  SpringStroke out;
+  static_cast<SpringAlong&>(out) = predictSpringAlong(specimen, p);
+  const double travel_mm = p["travel_mm"];
+  const double predicted_peak = out.predicted_peak_n, predicted_stop_mm = out.predicted_stop_mm;
 
   if (p["max_force_n"] == 0)
     p["max_force_n"] = std::min(2.0 * predicted_peak, bench.safety().machineMaxForceN());
@@ -181,14 +200,7 @@ SpringStroke planSpringStroke(const SpecimenInfo& specimen, sim::ParamValues& p,
   }
   if (p["contact_force_n"] >= p["max_force_n"])
     throw MethodError("contact_force_n must be below max_force_n");
-  out.predicted_stop_mm = predicted_stop_mm;
-  out.predicted_peak_n = predicted_peak;
   out.k_series = k_series;
-  // What this run is predicted to record: the nominal model along the plan's path (push to the predicted
-  // stop, then back), as the hidden truth follows the virtual specimen's own path.
-  out.along = out.stop_early && predicted_stop_mm < travel_mm
-                  ? analysis::predictSpring(*out.model, predicted_stop_mm, 800)
-                  : out.prediction;
   double rate = bench.checkRateHz(p["sample_rate_hz"]);
   out.dry_run = {
       {"predicted_peak_force_n", predicted_peak},
@@ -284,12 +296,12 @@ std::vector<ResultRow> SpringMethod::analyse(const SpecimenInfo&, const Prepared
 
 RecordingAnalysis SpringMethod::analyseRecording(const SpecimenInfo& specimen,
                                                  const RunSamples& samples) const {
-  auto model = specimenSpringModel(specimen);
+  auto predictor = specimenSpringPredictor(specimen);
   double deepest = 0;
   for (double d : samples.deflection_mm) deepest = std::max(deepest, d);
   if (!(deepest > 0)) throw MethodError("the recording never deflects the specimen past its contact");
   // The prediction along the recorded stroke: to its deepest point and back.
-  const auto predicted = analysis::predictSpring(*model, deepest, 800);
+  const auto predicted = analysis::virtualSpringTruth(*predictor, deepest, 800);
   RecordingAnalysis out;
   out.params = {{"travel_mm", deepest}};
   out.predicted = springRows(predicted.quantities, "predicted");
@@ -299,6 +311,28 @@ RecordingAnalysis SpringMethod::analyseRecording(const SpecimenInfo& specimen,
   } catch (const std::runtime_error& e) {
     throw MethodError(e.what());
   }
+  return out;
+}
+
+Repredicted SpringMethod::repredict(const SpecimenInfo& specimen, const nlohmann::json& params,
+                                    bool imported) const {
+  sim::ParamValues p;
+  for (const auto& [k, v] : params.items())
+    if (v.is_number()) p[k] = v.get<double>();
+  Repredicted out;
+  if (imported) {
+    const double travel = p.count("travel_mm") ? p["travel_mm"] : 0;
+    if (!(travel > 0)) throw MethodError("the imported run has no recorded stroke (travel_mm)");
+    const auto predicted = analysis::virtualSpringTruth(*specimenSpringPredictor(specimen), travel, 800);
+    out.predicted = springRows(predicted.quantities, "predicted");
+    out.predicted_curve = predictionJson(predicted);
+    return out;
+  }
+  for (const auto& s : kSpringParams)
+    if (!p.count(s.name)) p[s.name] = s.fallback;
+  const SpringAlong along = predictSpringAlong(specimen, p);
+  out.predicted = springRows(along.along.quantities, "predicted");
+  out.predicted_curve = predictionJson(along.along);
   return out;
 }
 

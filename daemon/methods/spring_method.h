@@ -21,21 +21,32 @@ class SpringMethod final : public Method {
   std::vector<ResultRow> analyse(const SpecimenInfo& specimen, const Prepared& prepared,
                                  const RunSamples& samples) const override;
   RecordingAnalysis analyseRecording(const SpecimenInfo& specimen, const RunSamples& samples) const override;
+  Repredicted repredict(const SpecimenInfo& specimen, const nlohmann::json& params,
+                        bool imported) const override;
 };
 
-// The spring model of a specimen (bit-cell unless the specimen names another). Throws MethodError.
-std::unique_ptr<sim::SpringModel> specimenSpringModel(const SpecimenInfo& specimen);
+// The calibrated predictor of a specimen (its model, bit-cell unless it names another, with the specimen's
+// calibration applied). Throws MethodError.
+std::unique_ptr<sim::VirtualSpring> specimenSpringPredictor(const SpecimenInfo& specimen);
+// The predicted push to travel_mm (<= 0: the model's travel) and back, analysed.
+analysis::SpringPrediction predictSpecimenSpring(const SpecimenInfo& specimen, double travel_mm);
 
-// The basis of every plan that strokes a bistable spring (the spring test, durability cycling): the
-// prediction, where the push turns, the run limits and what the dry run checked.
-struct SpringStroke {
-  std::unique_ptr<sim::SpringModel> model;
+// What a spring stroke is predicted to do, bench aside: the prediction, where the push turns, the peak.
+struct SpringAlong {
   analysis::SpringPrediction prediction;  // to travel_mm and back
   analysis::SpringPrediction along;       // to the predicted turn and back: what the run should record
   bool stop_early = false;  // the push stops past the snap (pushUntilStep) rather than at travel
   double arm_below_n = 0;
   double predicted_stop_mm = 0;  // where the push is predicted to turn (relative to contact)
   double predicted_peak_n = 0;
+};
+// `p` as for planSpringStroke; travel_mm and stop_force_n are filled in when automatic (0). Throws
+// MethodError.
+SpringAlong predictSpringAlong(const SpecimenInfo& specimen, sim::ParamValues& p);
+
+// The basis of every plan that strokes a bistable spring (the spring test, durability cycling): the
+// prediction, the run limits and what the dry run checked.
+struct SpringStroke : SpringAlong {
   double k_series = 0;  // steepest predicted slope in series with the frame (overshoot rule)
   RunLimits limits;
   nlohmann::json dry_run;

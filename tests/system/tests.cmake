@@ -22,3 +22,7 @@ metabench_test(test_system_motion LABEL system SOURCES system/test_motion.cpp LI
 target_compile_definitions(test_system_motion PRIVATE METABENCHD_PATH="$<TARGET_FILE:metabenchd>"
   METABENCH_CLI_PATH="$<TARGET_FILE:metabench>" METABENCH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(test_system_motion metabenchd metabench)
+metabench_test(test_system_calibration LABEL system SOURCES system/test_calibration.cpp LIBS SQLite::SQLite3 nlohmann_json::nlohmann_json PkgConfig::HTTPLIB Threads::Threads)
+target_compile_definitions(test_system_calibration PRIVATE METABENCHD_PATH="$<TARGET_FILE:metabenchd>"
+  METABENCH_CLI_PATH="$<TARGET_FILE:metabench>" METABENCH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+add_dependencies(test_system_calibration metabenchd metabench)

@@ -87,7 +87,13 @@ TEST(Storage, MigratesAVersion1DatabaseKeepingItsRuns) {
   }
   {
     Storage s(path);
-    EXPECT_EQ(scalar(s, "SELECT CAST(value AS INTEGER) FROM meta WHERE key='schema_version'"), 6);
+    EXPECT_EQ(scalar(s, "SELECT CAST(value AS INTEGER) FROM meta WHERE key='schema_version'"), 7);
+    // Version 7: calibrations with model, scope, state and fit; repredictions beside the run's own.
+    EXPECT_EQ(scalar(s,
+                     "SELECT count(*) FROM pragma_table_info('calibrations') WHERE name IN ('model', "
+                     "'model_version', 'batch', 'state', 'fit', 'validation', 'note')"),
+              7);
+    EXPECT_EQ(scalar(s, "SELECT count(*) FROM sqlite_master WHERE name='repredictions'"), 1);
     // Version 6: a mechanism cycle's path error, peak handle force and markers; `snapped` may be NULL.
     EXPECT_EQ(scalar(s,
                      "SELECT count(*) FROM pragma_table_info('cycles') WHERE name IN ('path_rms_mm', "
@@ -139,7 +145,7 @@ TEST(Storage, MigratesVersion5CyclesKeepingEveryRow) {
     sqlite3_close(db);
   }
   Storage s(path);
-  EXPECT_EQ(scalar(s, "SELECT CAST(value AS INTEGER) FROM meta WHERE key='schema_version'"), 6);
+  EXPECT_EQ(scalar(s, "SELECT CAST(value AS INTEGER) FROM meta WHERE key='schema_version'"), kSchemaVersion);
   EXPECT_EQ(scalar(s, "SELECT count(*) FROM cycles WHERE run_id=7"), 2);
   EXPECT_EQ(scalar(s, "SELECT count(*) FROM cycles WHERE run_id=7 AND trigger_force_n IS NULL AND snapped=1"),
             1);

@@ -1,0 +1,726 @@
+// Calibrations: fits from stored runs, versioned records, the active calibration of a specimen's scope, and
+// predictions of stored runs made again (README "Calibration").
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <set>
+
+#include <sqlite3.h>
+
+#include "analysis/calibration/fit.h"
+#include "analysis/calibration/spring_fit.h"
+#include "daemon/format.h"
+#include "daemon/service.h"
+#include "sim/cells/cell_type.h"
+
+namespace metabench::daemon {
+
+namespace {
+
+// The cell type whose predictor `model` is, or ApiError 422 naming the models there are.
+const sim::CellType& typeOfModel(const std::string& model) {
+  std::string known;
+  for (const auto* t : sim::cellTypes()) {
+    if (t->calibrationParams("").empty()) continue;
+    for (const auto& m : t->models()) {
+      if (m == model) return *t;
+      known += (known.empty() ? "" : ", ") + m;
+    }
+  }
+  throw ApiError(422, "bad-model", "no calibratable model '" + model + "' (known: " + known + ")");
+}
+
+std::string unitOf(const std::string& name) {
+  if (name.size() > 3 && name.compare(name.size() - 3, 3, "_mm") == 0) return "mm";
+  return "";
+}
+
+// A list of run ids from the body: [3, 5, 6] (the CLI expands "3,5-9").
+std::vector<std::int64_t> idList(const nlohmann::json& body, const char* key, bool required) {
+  std::vector<std::int64_t> out;
+  if (!body.contains(key)) {
+    if (required)
+      throw ApiError(400, "bad-request", std::string("'") + key + "' is required: a list of run ids");
+    return out;
+  }
+  const auto& v = body[key];
+  if (!v.is_array())
+    throw ApiError(400, "bad-request", std::string("'") + key + "' must be a list of run ids");
+  if (v.size() > 10000) throw ApiError(400, "bad-request", std::string("'") + key + "': at most 10000 runs");
+  std::set<std::int64_t> seen;
+  for (const auto& e : v) {
+    if (!e.is_number_integer() || e.get<std::int64_t>() <= 0)
+      throw ApiError(400, "bad-request", std::string("'") + key + "' must hold positive run ids");
+    if (seen.insert(e.get<std::int64_t>()).second) out.push_back(e.get<std::int64_t>());
+  }
+  if (required && out.empty()) throw ApiError(422, "bad-runs", std::string("'") + key + "' is empty");
+  return out;
+}
+
+struct Scope {
+  std::string material, printer, batch;
+  std::string text() const {
+    std::string out;
+    auto add = [&](const char* k, const std::string& v) {
+      if (!v.empty()) out += std::string(out.empty() ? "" : ",") + k + "=" + v;
+    };
+    add("material", material);
+    add("printer", printer);
+    add("batch", batch);
+    return out.empty() ? "any" : out;
+  }
+  bool matches(const SpecimenInfo& s) const {
+    return (material.empty() || material == s.material) && (printer.empty() || printer == s.printer) &&
+           (batch.empty() || batch == s.batch);
+  }
+  nlohmann::json json() const { return {{"material", material}, {"printer", printer}, {"batch", batch}}; }
+};
+
+// A stored run as a calibration reads it.
+struct CalibrationRun {
+  std::int64_t id = 0;
+  const Method* method = nullptr;
+  SpecimenInfo specimen;
+  nlohmann::json params;
+  bool imported = false;
+  std::map<std::string, double> measured;  // results, source measured
+  std::map<std::string, std::string> units;
+};
+
+// The quantities a spring prediction is judged by (the five and the trigger energy).
+const std::vector<std::string>& springQuantities() {
+  static const std::vector<std::string> q = {"charge_force_n",   "trigger_force_n",   "stroke_mm",
+                                             "charge_energy_mj", "trigger_energy_mj", "output_energy_mj"};
+  return q;
+}
+
+double percentError(double predicted, double measured) {
+  return (predicted - measured) / std::abs(measured) * 100.0;
+}
+
+}  // namespace
+
+void Service::applyCalibration(SpecimenInfo& specimen, std::int64_t pinned, bool nominal) {
+  specimen.calibration_id = 0;
+  specimen.calibration.clear();
+  if (nominal) return;
+  const sim::CellType* type = sim::findCellType(specimen.cell_type);
+  if (!type || type->calibrationParams(specimen.model).empty()) {
+    if (pinned > 0)
+      throw ApiError(422, "bad-calibration",
+                     "a " + specimen.cell_type + " specimen's predictor takes no calibration");
+    return;
+  }
+  const int version = type->modelVersion(specimen.model);
+  struct Found {
+    std::int64_t id = 0;
+    std::string params, cell_type, model, state;
+    int version = 0;
+  };
+  Found f = storage_->read([&](sqlite3* db) {
+    Found out;
+    if (pinned > 0) {
+      Statement q(db,
+                  "SELECT id, params, cell_type, model, model_version, state FROM calibrations WHERE id=?");
+      q.bind(1, pinned);
+      if (q.step())
+        out = {q.integer(0), q.text(1), q.text(2), q.text(3), q.text(5), static_cast<int>(q.integer(4))};
+      return out;
+    }
+    Statement q(db,
+                "SELECT id, params, cell_type, model, model_version, state FROM calibrations "
+                "WHERE cell_type=? AND model=? AND model_version=? AND state='active' "
+                "AND (batch='' OR batch=?) AND (printer='' OR printer=?) AND (material='' OR material=?) "
+                "ORDER BY (batch<>'') DESC, (printer<>'') DESC, (material<>'') DESC, id DESC LIMIT 1");
+    q.bind(1, specimen.cell_type).bind(2, specimen.model).bind(3, static_cast<std::int64_t>(version));
+    q.bind(4, specimen.batch).bind(5, specimen.printer).bind(6, specimen.material);
+    if (q.step())
+      out = {q.integer(0), q.text(1), q.text(2), q.text(3), q.text(5), static_cast<int>(q.integer(4))};
+    return out;
+  });
+  if (f.id == 0) {
+    if (pinned > 0) throw ApiError(404, "not-found", "no calibration " + std::to_string(pinned));
+    return;
+  }
+  if (f.cell_type != specimen.cell_type || f.model != specimen.model)
+    throw ApiError(422, "bad-calibration",
+                   "calibration " + std::to_string(f.id) + " is of the " + f.model + " model (" +
+                       f.cell_type + "); specimen " + specimen.label + " is predicted by " + specimen.model);
+  if (f.version != version)
+    throw ApiError(422, "bad-calibration",
+                   "calibration " + std::to_string(f.id) + " was fitted for version " +
+                       std::to_string(f.version) + " of the " + f.model +
+                       " model; this metabench has version " + std::to_string(version));
+  if (f.state == "retired")
+    throw ApiError(422, "bad-calibration",
+                   "calibration " + std::to_string(f.id) + " is retired; `metabench calibration activate " +
+                       std::to_string(f.id) + "` first if it should be used");
+  auto params = nlohmann::json::parse(f.params, nullptr, false);
+  if (!params.is_object())
+    throw ApiError(500, "storage", "calibration " + std::to_string(f.id) + " has unreadable parameters");
+  for (const auto& [name, v] : params.items())
+    if (v.is_object() && v.contains("value") && v["value"].is_number())
+      specimen.calibration[name] = v["value"];
+  try {
+    specimen.calibration = sim::resolveCalibration(*type, specimen.model, specimen.calibration);
+  } catch (const sim::ParamError& e) {
+    throw ApiError(422, "bad-calibration", "calibration " + std::to_string(f.id) + ": " + e.what());
+  }
+  specimen.calibration_id = f.id;
+}
+
+namespace {
+
+// What a fit and its validation need of a stored run; throws ApiError for one that cannot be used at all,
+// returns an empty optional with `why` for one excluded with a note.
+struct RunCheck {
+  std::optional<CalibrationRun> run;
+  std::string why;
+};
+
+}  // namespace
+
+nlohmann::json Service::calibrate(const nlohmann::json& body) {
+  if (!body.is_object()) throw ApiError(400, "bad-request", "expected a JSON object");
+  for (const auto& [k, v] : body.items()) {
+    static const std::set<std::string> known = {"model",         "runs",  "params", "scope",
+                                                "validate_runs", "kfold", "note",   "activate"};
+    if (!known.count(k)) throw ApiError(400, "bad-request", "unknown field '" + k + "'");
+  }
+  const std::string model = stringField(body, "model", "");
+  if (model.empty()) throw ApiError(400, "bad-request", "'model' is required (e.g. bit-cell)");
+  const sim::CellType& type = typeOfModel(model);
+  const auto run_ids = idList(body, "runs", true);
+  const auto validate_ids = idList(body, "validate_runs", false);
+  for (auto v : validate_ids)
+    if (std::find(run_ids.begin(), run_ids.end(), v) != run_ids.end())
+      throw ApiError(422, "bad-runs", "run " + std::to_string(v) + " is both fitted and used for validation");
+  int kfold = 0;
+  if (body.contains("kfold")) {
+    if (!body["kfold"].is_number_integer() || body["kfold"].get<int>() < 2)
+      throw ApiError(400, "bad-request", "'kfold' must be a whole number >= 2");
+    kfold = body["kfold"].get<int>();
+  }
+  const std::string note = stringField(body, "note", "");
+  const bool activate = body.value("activate", true);
+
+  // The parameters to fit.
+  const auto specs = type.calibrationParams(model);
+  std::vector<std::string> fit_names;
+  if (body.contains("params") && !body["params"].is_null()) {
+    if (!body["params"].is_array() || body["params"].empty())
+      throw ApiError(400, "bad-request", "'params' must be a non-empty list of parameter names");
+    for (const auto& p : body["params"]) {
+      if (!p.is_string()) throw ApiError(400, "bad-request", "'params' must hold parameter names");
+      const std::string name = p.get<std::string>();
+      bool found = false;
+      for (const auto& s : specs) found = found || s.name == name;
+      if (!found) {
+        std::string names;
+        for (const auto& s : specs) names += (names.empty() ? "" : ", ") + s.name;
+        throw ApiError(
+            422, "bad-parameter",
+            "the " + model + " model has no calibration parameter '" + name + "' (it has: " + names + ")");
+      }
+      if (std::find(fit_names.begin(), fit_names.end(), name) == fit_names.end()) fit_names.push_back(name);
+    }
+  } else {
+    for (const auto& s : specs) fit_names.push_back(s.name);
+  }
+
+  // The runs: checked one by one; those that did not complete are excluded with a note.
+  nlohmann::json excluded = nlohmann::json::array();
+  auto load = [&](std::int64_t id) -> std::optional<CalibrationRun> {
+    struct Row {
+      bool found = false;
+      std::int64_t specimen = 0;
+      std::string method, state, source, params;
+      std::map<std::string, double> measured;
+      std::map<std::string, std::string> units;
+    };
+    Row row = storage_->read([id](sqlite3* db) {
+      Row r;
+      Statement q(db, "SELECT specimen_id, method, state, source, method_params FROM runs WHERE id=?");
+      q.bind(1, id);
+      if (!q.step()) return r;
+      r = {true, q.integer(0), q.text(1), q.text(2), q.text(3), q.text(4), {}, {}};
+      Statement m(db, "SELECT name, value, unit FROM results WHERE run_id=? AND source='measured'");
+      m.bind(1, id);
+      while (m.step()) {
+        if (!m.isNull(1)) r.measured[m.text(0)] = m.real(1);
+        r.units[m.text(0)] = m.text(2);
+      }
+      return r;
+    });
+    if (!row.found) throw ApiError(422, "bad-runs", "no run " + std::to_string(id));
+    CalibrationRun run;
+    run.id = id;
+    run.specimen = loadSpecimen(row.specimen);
+    if (run.specimen.cell_type != type.name() || run.specimen.model != model)
+      throw ApiError(422, "bad-runs",
+                     "run " + std::to_string(id) + " is of specimen " + run.specimen.label + ", a " +
+                         run.specimen.cell_type + " predicted by " + run.specimen.model + ", not by " +
+                         model);
+    run.method = findMethod(row.method);
+    if (!run.method || row.method != "spring")
+      throw ApiError(422, "bad-runs",
+                     "run " + std::to_string(id) + " is a " + row.method + " run; a " + model +
+                         " calibration is fitted from spring runs (push and return curves)");
+    if (row.state != "completed") {
+      excluded.push_back({{"run", id}, {"why", "it is " + row.state + ", not completed"}});
+      return std::nullopt;
+    }
+    run.params = nlohmann::json::parse(row.params, nullptr, false);
+    run.imported = row.source == "imported";
+    run.measured = row.measured;
+    run.units = row.units;
+    return run;
+  };
+  std::vector<CalibrationRun> runs, validation;
+  for (auto id : run_ids)
+    if (auto r = load(id)) runs.push_back(std::move(*r));
+  for (auto id : validate_ids)
+    if (auto r = load(id)) validation.push_back(std::move(*r));
+
+  // The scope: given, or what the runs' specimens share.
+  Scope scope;
+  if (body.contains("scope") && !body["scope"].is_null()) {
+    const auto& sc = body["scope"];
+    if (!sc.is_object()) throw ApiError(400, "bad-request", "'scope' must be an object");
+    for (const auto& [k, v] : sc.items()) {
+      if (!v.is_string()) throw ApiError(400, "bad-request", "scope '" + k + "' must be a string");
+      if (k == "material") {
+        scope.material = v;
+      } else if (k == "printer") {
+        scope.printer = v;
+      } else if (k == "batch") {
+        scope.batch = v;
+      } else {
+        throw ApiError(400, "bad-request", "unknown scope key '" + k + "' (known: material, printer, batch)");
+      }
+    }
+    std::vector<std::string> outside;
+    for (const auto& r : runs)
+      if (!scope.matches(r.specimen))
+        outside.push_back("run " + std::to_string(r.id) + " (" + r.specimen.label + ": material '" +
+                          r.specimen.material + "', printer '" + r.specimen.printer + "', batch '" +
+                          r.specimen.batch + "')");
+    if (!outside.empty() && outside.size() == runs.size())
+      throw ApiError(422, "bad-scope",
+                     "the scope " + scope.text() + " matches none of the runs: " + outside[0] +
+                         (outside.size() > 1 ? " and " + std::to_string(outside.size() - 1) + " more" : ""));
+    if (!outside.empty())
+      throw ApiError(422, "bad-scope",
+                     "the scope " + scope.text() + " does not cover " + outside[0] +
+                         (outside.size() > 1 ? " and " + std::to_string(outside.size() - 1) + " more" : "") +
+                         "; leave those runs out or widen the scope");
+  } else if (!runs.empty()) {
+    scope = {runs[0].specimen.material, runs[0].specimen.printer, runs[0].specimen.batch};
+    for (const auto& r : runs) {
+      if (r.specimen.material != scope.material) scope.material.clear();
+      if (r.specimen.printer != scope.printer) scope.printer.clear();
+      if (r.specimen.batch != scope.batch) scope.batch.clear();
+    }
+  }
+  if (runs.empty()) throw ApiError(422, "bad-runs", "no usable run left to fit: " + excluded.dump());
+
+  // The samples of each run's push and return strokes.
+  auto samplesOf = [this](const CalibrationRun& r) {
+    analysis::SpringRunData d;
+    d.run_id = r.id;
+    d.spec = r.specimen.cell();
+    d.spec.calibration.clear();
+    storage_->read([&](sqlite3* db) {
+      Statement q(
+          db,
+          "SELECT deflection_mm, force_n FROM samples WHERE run_id=? AND discarded=0 AND phase IN (2, 3) "
+          "ORDER BY seq");
+      q.bind(1, r.id);
+      while (q.step()) {
+        d.path_mm.push_back(q.real(0));
+        d.force_n.push_back(q.real(1));
+      }
+      return 0;
+    });
+    return d;
+  };
+  std::vector<analysis::SpringRunData> data;
+  for (const auto& r : runs) {
+    data.push_back(samplesOf(r));
+    if (data.back().path_mm.size() < 20)
+      throw ApiError(422, "bad-runs",
+                     "run " + std::to_string(r.id) + " has only " +
+                         std::to_string(data.back().path_mm.size()) +
+                         " samples on its push and return strokes");
+  }
+
+  auto fitOn = [&](const std::vector<analysis::SpringRunData>& d) {
+    analysis::FitOptions options;
+    options.extra_starts = 2;
+    try {
+      return analysis::fitLeastSquares(analysis::springFitProblem(d, fit_names, {}), options);
+    } catch (const std::invalid_argument& e) {  // sim::ParamError included
+      throw ApiError(422, "cannot-fit", std::string("cannot fit: ") + e.what());
+    }
+  };
+  const analysis::FitResult fit = fitOn(data);
+  if (std::count(fit.held.begin(), fit.held.end(), true) == static_cast<long>(fit.held.size()))
+    throw ApiError(422, "cannot-identify",
+                   "the " + std::to_string(runs.size()) + " usable run" + (runs.size() == 1 ? "" : "s") +
+                       " cannot identify any of the " + std::to_string(fit_names.size()) +
+                       " parameters apart from one print's own scatter: fit at least " +
+                       std::to_string(fit_names.size() + 1) + " runs, or fewer --params; nothing stored");
+  sim::ParamValues fitted = sim::resolveCalibration(type, model, {});
+  for (std::size_t j = 0; j < fit.names.size(); ++j) fitted[fit.names[j]] = fit.value[j];
+
+  // The calibration it supersedes: the active one of exactly this scope.
+  const int version = type.modelVersion(model);
+  const std::int64_t superseded = storage_->read([&](sqlite3* db) -> std::int64_t {
+    Statement q(
+        db,
+        "SELECT id FROM calibrations WHERE cell_type=? AND model=? AND model_version=? AND material=? AND "
+        "printer=? AND batch=? AND state='active' ORDER BY id DESC LIMIT 1");
+    q.bind(1, type.name()).bind(2, model).bind(3, static_cast<std::int64_t>(version));
+    q.bind(4, scope.material).bind(5, scope.printer).bind(6, scope.batch);
+    return q.step() ? q.integer(0) : 0;
+  });
+
+  // Per-quantity errors of predictions on runs: before (what was applied to the run's specimen without this
+  // calibration: the active one of its scope, or the nominal model) and after (with this one).
+  auto quantityErrors = [&](const std::vector<CalibrationRun>& on, const sim::ParamValues& after_params) {
+    nlohmann::json per_run = nlohmann::json::array();
+    std::map<std::string, std::vector<double>> before_abs, after_abs;
+    for (const auto& r : on) {
+      SpecimenInfo before = r.specimen, after = r.specimen;
+      applyCalibration(before, 0, false);
+      after.calibration = after_params;
+      nlohmann::json q = nlohmann::json::object();
+      try {
+        const auto pb = r.method->repredict(before, r.params, r.imported).predicted;
+        const auto pa = r.method->repredict(after, r.params, r.imported).predicted;
+        for (const auto& name : springQuantities()) {
+          auto m = r.measured.find(name);
+          if (m == r.measured.end() || std::abs(m->second) < 1e-12) continue;
+          auto value = [&](const std::vector<ResultRow>& rows) -> std::optional<double> {
+            for (const auto& row : rows)
+              if (row.name == name) return row.value;
+            return std::nullopt;
+          };
+          auto b = value(pb), a = value(pa);
+          nlohmann::json e{{"measured", m->second}};
+          if (b) {
+            e["before"] = *b;
+            e["before_error_pct"] = percentError(*b, m->second);
+            before_abs[name].push_back(std::abs(percentError(*b, m->second)));
+          }
+          if (a) {
+            e["after"] = *a;
+            e["after_error_pct"] = percentError(*a, m->second);
+            after_abs[name].push_back(std::abs(percentError(*a, m->second)));
+          }
+          q[name] = e;
+        }
+      } catch (const MethodError& e) {
+        q["error"] = e.what();
+      }
+      per_run.push_back({{"run", r.id},
+                         {"specimen", r.specimen.label},
+                         {"before_calibration", before.calibration_id},
+                         {"quantities", q}});
+    }
+    nlohmann::json summary = nlohmann::json::object();
+    for (const auto& name : springQuantities()) {
+      auto stats = [](const std::vector<double>& v) -> nlohmann::json {
+        if (v.empty()) return nullptr;
+        double sum = 0, mx = 0;
+        for (double x : v) {
+          sum += x;
+          mx = std::max(mx, x);
+        }
+        return {{"mean_abs_pct", sum / v.size()}, {"max_abs_pct", mx}, {"runs", v.size()}};
+      };
+      if (!before_abs.count(name) && !after_abs.count(name)) continue;
+      summary[name] = {{"before", stats(before_abs[name])}, {"after", stats(after_abs[name])}};
+    }
+    return nlohmann::json{{"summary", summary}, {"runs", per_run}};
+  };
+
+  nlohmann::json validation_json;
+  if (!validation.empty()) validation_json["held_out"] = quantityErrors(validation, fitted);
+  if (kfold > 0) {
+    if (kfold > static_cast<int>(runs.size()))
+      throw ApiError(422, "bad-runs",
+                     "kfold " + std::to_string(kfold) + " needs at least as many usable runs (" +
+                         std::to_string(runs.size()) + ")");
+    std::vector<CalibrationRun> held_all;
+    nlohmann::json fold_runs = nlohmann::json::array();
+    std::map<std::string, std::vector<double>> dummy;
+    nlohmann::json folds = nlohmann::json::array();
+    for (int k = 0; k < kfold; ++k) {
+      std::vector<analysis::SpringRunData> train;
+      std::vector<CalibrationRun> held;
+      for (std::size_t i = 0; i < runs.size(); ++i) {
+        if (static_cast<int>(i % kfold) == k) {
+          held.push_back(runs[i]);
+        } else {
+          train.push_back(data[i]);
+        }
+      }
+      const auto f = fitOn(train);
+      sim::ParamValues p = sim::resolveCalibration(type, model, {});
+      for (std::size_t j = 0; j < f.names.size(); ++j) p[f.names[j]] = f.value[j];
+      folds.push_back({{"fold", k}, {"params", p}, {"errors", quantityErrors(held, p)}});
+    }
+    validation_json["kfold"] = {{"k", kfold}, {"folds", folds}};
+  }
+  const nlohmann::json in_sample = quantityErrors(runs, fitted);
+
+  // The record.
+  nlohmann::json params = nlohmann::json::object();
+  for (const auto& s : specs) {
+    auto it = std::find(fit.names.begin(), fit.names.end(), s.name);
+    nlohmann::json p{{"value", fitted[s.name]}, {"unit", unitOf(s.name)}};
+    if (it == fit.names.end()) {
+      p["sigma"] = nullptr;
+      p["status"] = "not fitted";
+    } else {
+      const std::size_t j = it - fit.names.begin();
+      p["sigma"] = std::isfinite(fit.sigma[j]) ? nlohmann::json(fit.sigma[j]) : nlohmann::json();
+      p["status"] = fit.held[j] ? "held (not identified)" : fit.at_bound[j] ? "at bound" : "fitted";
+    }
+    params[s.name] = p;
+  }
+  nlohmann::json unidentified = nlohmann::json::array();
+  for (const auto& d : fit.unidentified) {
+    nlohmann::json w = nlohmann::json::object();
+    for (const auto& [n, x] : d.weights) w[n] = x;
+    unidentified.push_back({{"direction", w},
+                            {"sigma", std::isfinite(d.sigma) ? nlohmann::json(d.sigma) : nlohmann::json()},
+                            {"held", d.held}});
+  }
+  nlohmann::json correlation = nlohmann::json::array();
+  for (Eigen::Index a = 0; a < fit.correlation.rows(); ++a) {
+    nlohmann::json row = nlohmann::json::array();
+    for (Eigen::Index b = 0; b < fit.correlation.cols(); ++b) row.push_back(fit.correlation(a, b));
+    correlation.push_back(row);
+  }
+  nlohmann::json per_run = nlohmann::json::array();
+  for (std::size_t i = 0; i < runs.size(); ++i)
+    per_run.push_back({{"run", runs[i].id},
+                       {"specimen", runs[i].specimen.label},
+                       {"samples", data[i].path_mm.size()},
+                       {"rms_before_n", fit.block_rms_start[i]},
+                       {"rms_after_n", fit.block_rms[i]}});
+  nlohmann::json fit_json{{"fitted", fit.names},
+                          {"correlation", {{"names", fit.names}, {"matrix", correlation}}},
+                          {"unidentified", unidentified},
+                          {"per_run", per_run},
+                          {"excluded", excluded},
+                          {"quantities", in_sample},
+                          {"iterations", fit.iterations},
+                          {"evaluations", fit.evaluations},
+                          {"starts", fit.starts},
+                          {"converged", fit.converged},
+                          {"residuals", fit.residual_count},
+                          {"seconds", fit.seconds},
+                          {"seconds_per_evaluation", fit.seconds_per_evaluation},
+                          {"loss", "huber"},
+                          {"scope_from", body.contains("scope") ? "given" : "shared by the runs"}};
+  nlohmann::json runs_json = nlohmann::json::array();
+  for (const auto& r : runs) runs_json.push_back(r.id);
+  const std::string created = nowIso();
+  const std::string state = activate ? "active" : "inactive";
+  const std::int64_t id =
+      request([&](sqlite3* db) {
+        if (activate && superseded > 0) {
+          Statement u(db, "UPDATE calibrations SET state='inactive' WHERE id=?");
+          u.bind(1, superseded);
+          u.step();
+        }
+        Statement ins(db,
+                      "INSERT INTO calibrations(cell_type, material, printer, params, residual, "
+                      "runs, supersedes, created_at, model, model_version, batch, state, "
+                      "residual_start, unit, fit, validation, note) "
+                      "VALUES(?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)");
+        ins.bind(1, type.name()).bind(2, scope.material).bind(3, scope.printer);
+        ins.bind(4, params.dump()).bind(5, fit.rms).bind(6, runs_json.dump());
+        if (superseded > 0) {
+          ins.bind(7, superseded);
+        } else {
+          ins.bindNull(7);
+        }
+        ins.bind(8, created).bind(9, model).bind(10, static_cast<std::int64_t>(version));
+        ins.bind(11, scope.batch).bind(12, state).bind(13, fit.rms_start);
+        ins.bind(14, std::string("N")).bind(15, fit_json.dump());
+        if (validation_json.is_null()) {
+          ins.bindNull(16);
+        } else {
+          ins.bind(16, validation_json.dump());
+        }
+        ins.bind(17, note);
+        ins.step();
+        return nlohmann::json(sqlite3_last_insert_rowid(db));
+      }).get<std::int64_t>();
+  return getCalibration(id);
+}
+
+namespace {
+
+constexpr const char* kCalibrationColumns =
+    "id, cell_type, model, model_version, material, printer, batch, state, params, residual_start, residual, "
+    "unit, runs, supersedes, created_at, note, fit, validation";
+
+nlohmann::json calibrationRow(Statement& q, bool full) {
+  auto parse = [](const std::string& t) { return nlohmann::json::parse(t, nullptr, false); };
+  nlohmann::json out{{"id", q.integer(0)},
+                     {"cell_type", q.text(1)},
+                     {"model", q.text(2)},
+                     {"model_version", q.integer(3)},
+                     {"scope", {{"material", q.text(4)}, {"printer", q.text(5)}, {"batch", q.text(6)}}},
+                     {"state", q.text(7)},
+                     {"params", parse(q.text(8))},
+                     {"residual",
+                      {{"before", q.isNull(9) ? nlohmann::json() : nlohmann::json(q.real(9))},
+                       {"after", q.isNull(10) ? nlohmann::json() : nlohmann::json(q.real(10))},
+                       {"unit", q.text(11)}}},
+                     {"runs", parse(q.text(12))},
+                     {"supersedes", q.isNull(13) ? nlohmann::json() : nlohmann::json(q.integer(13))},
+                     {"created_at", q.text(14)},
+                     {"note", q.text(15)}};
+  if (full) {
+    out["fit"] = parse(q.text(16));
+    out["validation"] = q.isNull(17) ? nlohmann::json() : parse(q.text(17));
+  }
+  return out;
+}
+
+}  // namespace
+
+nlohmann::json Service::listCalibrations() {
+  return storage_->read([](sqlite3* db) {
+    nlohmann::json out = nlohmann::json::array();
+    Statement q(db,
+                (std::string("SELECT ") + kCalibrationColumns + " FROM calibrations ORDER BY id").c_str());
+    while (q.step()) out.push_back(calibrationRow(q, false));
+    return out;
+  });
+}
+
+nlohmann::json Service::getCalibration(std::int64_t id) {
+  auto out = storage_->read([id](sqlite3* db) {
+    Statement q(db, (std::string("SELECT ") + kCalibrationColumns + " FROM calibrations WHERE id=?").c_str());
+    q.bind(1, id);
+    if (!q.step()) return nlohmann::json();
+    auto c = calibrationRow(q, true);
+    // Which calibrations it was superseded by, and how many runs predicted with it.
+    Statement s(db, "SELECT id FROM calibrations WHERE supersedes=? ORDER BY id");
+    s.bind(1, id);
+    c["superseded_by"] = nlohmann::json::array();
+    while (s.step()) c["superseded_by"].push_back(s.integer(0));
+    Statement u(db, "SELECT count(*) FROM runs WHERE calibration_id=?");
+    u.bind(1, id);
+    u.step();
+    c["used_by_runs"] = u.integer(0);
+    return c;
+  });
+  if (out.is_null()) throw ApiError(404, "not-found", "no calibration " + std::to_string(id));
+  return out;
+}
+
+nlohmann::json Service::setCalibrationState(std::int64_t id, const std::string& state) {
+  if (state != "active" && state != "retired")
+    throw ApiError(400, "bad-request", "a calibration can be made 'active' or 'retired'");
+  auto current = getCalibration(id);
+  request([&](sqlite3* db) {
+    if (state == "active") {
+      // The one active calibration of its scope.
+      Statement u(
+          db,
+          "UPDATE calibrations SET state='inactive' WHERE state='active' AND id<>? AND cell_type=? AND "
+          "model=? AND material=? AND printer=? AND batch=?");
+      u.bind(1, id)
+          .bind(2, current["cell_type"].get<std::string>())
+          .bind(3, current["model"].get<std::string>());
+      u.bind(4, current["scope"]["material"].get<std::string>());
+      u.bind(5, current["scope"]["printer"].get<std::string>());
+      u.bind(6, current["scope"]["batch"].get<std::string>());
+      u.step();
+    }
+    Statement s(db, "UPDATE calibrations SET state=? WHERE id=?");
+    s.bind(1, state).bind(2, id);
+    s.step();
+    return nlohmann::json();
+  });
+  return getCalibration(id);
+}
+
+nlohmann::json Service::repredict(const nlohmann::json& body) {
+  if (!body.is_object()) throw ApiError(400, "bad-request", "expected a JSON object");
+  for (const auto& [k, v] : body.items())
+    if (k != "runs" && k != "calibration") throw ApiError(400, "bad-request", "unknown field '" + k + "'");
+  const auto ids = idList(body, "runs", true);
+  std::int64_t pinned = 0;
+  bool nominal = false;
+  if (!body.contains("calibration"))
+    throw ApiError(400, "bad-request", "'calibration' is required: a calibration id or \"none\"");
+  const auto& c = body["calibration"];
+  if (c.is_string() && c.get<std::string>() == "none") {
+    nominal = true;
+  } else if (c.is_number_integer() && c.get<std::int64_t>() > 0) {
+    pinned = c.get<std::int64_t>();
+  } else {
+    throw ApiError(400, "bad-request", "'calibration' must be a calibration id or \"none\"");
+  }
+  struct Work {
+    std::int64_t run;
+    std::vector<ResultRow> rows;
+  };
+  std::vector<Work> work;
+  for (auto id : ids) {
+    auto run = runRecord(id);
+    if (run.is_null()) throw ApiError(404, "not-found", "no run " + std::to_string(id));
+    const Method* method = findMethod(run["method"].get<std::string>());
+    if (!method) throw ApiError(422, "bad-runs", "run " + std::to_string(id) + ": unknown method");
+    SpecimenInfo specimen = loadSpecimen(run["specimen"].get<std::int64_t>());
+    applyCalibration(specimen, pinned, nominal);
+    try {
+      work.push_back({id, method->repredict(specimen, run["params"], run["source"] == "imported").predicted});
+    } catch (const MethodError& e) {
+      throw ApiError(422, "cannot-predict", "run " + std::to_string(id) + ": " + e.what());
+    } catch (const sim::ParamError& e) {
+      throw ApiError(422, "cannot-predict", "run " + std::to_string(id) + ": " + e.what());
+    }
+  }
+  const std::int64_t cal = nominal ? 0 : pinned;
+  const std::string created = nowIso();
+  request([&](sqlite3* db) {
+    Statement ins(
+        db,
+        "INSERT OR REPLACE INTO repredictions(run_id, calibration_id, name, value, unit, created_at) "
+        "VALUES(?,?,?,?,?,?)");
+    for (const auto& w : work) {
+      for (const auto& r : w.rows) {
+        ins.reset();
+        ins.bind(1, w.run).bind(2, cal).bind(3, r.name);
+        if (r.value) {
+          ins.bind(4, *r.value);
+        } else {
+          ins.bindNull(4);
+        }
+        ins.bind(5, r.unit).bind(6, created);
+        ins.step();
+      }
+    }
+    return nlohmann::json();
+  });
+  nlohmann::json out = nlohmann::json::array();
+  for (const auto& w : work) {
+    nlohmann::json rows = nlohmann::json::object();
+    for (const auto& r : w.rows)
+      rows[r.name] = {{"value", r.value ? nlohmann::json(*r.value) : nlohmann::json()}, {"unit", r.unit}};
+    out.push_back({{"run", w.run}, {"calibration_id", cal}, {"predicted", rows}});
+  }
+  return out;
+}
+
+}  // namespace metabench::daemon

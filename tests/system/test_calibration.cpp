@@ -1,0 +1,256 @@
+// Calibration through the daemon process and the CLI. The goal: ten springs of different geometry from one
+// batch run on the simulated bench, a calibration fitted on five predicts the other five within 2 % (charge
+// and trigger force, stroke, charge and output energy) where the nominal model is 20-30 % off; later runs
+// predict with it and name it; pins, retirement, repredict and bad input.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <iomanip>
+#include <iostream>
+
+#include <nlohmann/json.hpp>
+
+#include "tests/system/daemon_process.h"
+
+using namespace metabench::testing;
+using json = nlohmann::json;
+
+namespace {
+
+const char* kQuantities[] = {"charge_force_n", "trigger_force_n", "stroke_mm", "charge_energy_mj",
+                             "output_energy_mj"};
+
+double value(const json& run, const std::string& name, const char* source) {
+  const auto& r = run["results"];
+  if (!r.contains(name) || !r[name].contains(source) || !r[name][source].is_number()) return NAN;
+  return r[name][source].get<double>();
+}
+
+// Ten bistable bit-cell geometries of the thesis's design space (arm angle, bridge strength, thickness).
+std::vector<std::string> geometries() {
+  return {"arm_angle_deg=20",
+          "arm_angle_deg=20 --set bridge_thickness_factor=1.45 --set bridge_buckle_ratio=0.24",
+          "arm_angle_deg=25",
+          "arm_angle_deg=25 --set thickness_mm=0.2",
+          "arm_angle_deg=30",
+          "arm_angle_deg=30 --set thickness_mm=0.16",
+          "arm_angle_deg=30 --set bridge_thickness_factor=1.45 --set bridge_buckle_ratio=0.24",
+          "arm_angle_deg=35",
+          "arm_angle_deg=40",
+          "arm_angle_deg=25 --set bridge_thickness_factor=1.35 --set bridge_buckle_ratio=0.2"};
+}
+
+struct Bench {
+  std::filesystem::path dir;
+  std::string db;
+  std::unique_ptr<DaemonProcess> daemon;
+};
+
+// The simulated bench with some [world] values changed: {"key = old", "key = new"} pairs.
+Bench start(const std::string& name, const std::vector<std::pair<std::string, std::string>>& world = {}) {
+  Bench b;
+  b.dir = tempDir(name);
+  b.db = (b.dir / "bench.db").string();
+  std::string config = simConfig("simulated");
+  for (const auto& [from, to] : world) {
+    const auto at = config.find(from);
+    if (at == std::string::npos) throw std::runtime_error("no '" + from + "' in the config");
+    config.replace(at, from.size(), to);
+  }
+  writeFile(b.dir / "bench.toml", config);
+  b.daemon = std::make_unique<DaemonProcess>(b.dir, (b.dir / "bench.toml").string(), b.db);
+  return b;
+}
+
+// Registers the ten springs of batch B1 and runs each once; returns the run ids in order.
+std::vector<int> runTen(DaemonProcess& d, const std::string& prefix) {
+  std::vector<int> runs;
+  int i = 0;
+  for (const auto& g : geometries()) {
+    auto add = d.cli("specimen add --type bistable_spring --label " + prefix + std::to_string(i++) +
+                     " --material PLA --printer MK4 --batch B1 --set " + g + " --json");
+    EXPECT_EQ(add.exit_code, 0) << add.out;
+    const int specimen = json::parse(add.out)["id"];
+    auto run = d.cli("run spring --specimen " + std::to_string(specimen) + " --wait --json");
+    EXPECT_EQ(run.exit_code, 0) << run.out;
+    runs.push_back(json::parse(run.out)["id"]);
+  }
+  return runs;
+}
+
+std::string list(const std::vector<int>& ids, std::size_t from, std::size_t to) {
+  std::string out;
+  for (std::size_t i = from; i < to; ++i) out += (out.empty() ? "" : ",") + std::to_string(ids[i]);
+  return out;
+}
+
+}  // namespace
+
+TEST(Calibration, FiveSpringsCalibratedPredictTheOtherFiveWithinTwoPercentOnAverage) {
+  // A batch of its own: stiffer and less lossy than the shipped virtual lab's (the calibration must follow
+  // the hidden deviations), printed tightly enough for a 2 % target: 0.25 % scatter of each print's modulus
+  // and thickness (about 0.8 % on its forces). At the shipped 1 % the scatter alone is about 3 % on the
+  // forces (README "Calibration").
+  auto b = start("calibration", {{"youngs_modulus_factor = 1.15", "youngs_modulus_factor = 1.22"},
+                                 {"hysteresis = 0.17", "hysteresis = 0.14"},
+                                 {"specimen_scatter_pct = 1.0", "specimen_scatter_pct = 0.25"}});
+  DaemonProcess& d = *b.daemon;
+  ASSERT_TRUE(d.running()) << d.stderrText();
+  const auto runs = runTen(d, "CAL-");
+  ASSERT_EQ(runs.size(), 10u);
+
+  // Before: the nominal model, and it is 20-30 % off on the forces.
+  for (int id : runs) {
+    auto r = json::parse(d.cli("show " + std::to_string(id) + " --json").out);
+    ASSERT_EQ(r["state"], "completed");
+    EXPECT_TRUE(r["calibration_id"].is_null());
+    const double m = value(r, "charge_force_n", "measured"), p = value(r, "charge_force_n", "predicted");
+    EXPECT_GT(std::abs(p - m) / m, 0.15) << "run " << id;
+  }
+
+  auto cal = d.cli("calibrate --model bit-cell --runs " + list(runs, 0, 5) + " --validate-runs " +
+                   list(runs, 5, 10) + " --json");
+  ASSERT_EQ(cal.exit_code, 0) << cal.out;
+  const json c = json::parse(cal.out);
+  EXPECT_EQ(c["state"], "active");
+  EXPECT_EQ(c["scope"]["batch"], "B1");  // what the runs share
+  EXPECT_EQ(c["scope"]["material"], "PLA");
+  // Stiffness, geometry and loss are identified by five prints; the loss's turn-round width is not (its
+  // standard error across prints is above 5 %): flagged and held at its default, not fitted.
+  for (const char* name : {"modulus_factor", "thickness_factor", "loss_factor"}) {
+    EXPECT_EQ(c["params"][name]["status"], "fitted") << name;
+    EXPECT_TRUE(c["params"][name]["sigma"].is_number()) << name;
+  }
+  EXPECT_LT(c["residual"]["after"].get<double>(), 0.2 * c["residual"]["before"].get<double>());
+
+  // The table the issue asks for: per quantity, before and after, on the five runs not fitted.
+  const json& summary = c["validation"]["held_out"]["summary"];
+  std::cout << "quantity              before mean/max      after mean/max   (runs not fitted)\n";
+  for (const char* q : kQuantities) {
+    ASSERT_TRUE(summary.contains(q)) << q;
+    const json& s = summary[q];
+    std::cout << std::left << std::setw(20) << q << std::right << std::fixed << std::setprecision(2)
+              << std::setw(8) << s["before"]["mean_abs_pct"].get<double>() << " %" << std::setw(8)
+              << s["before"]["max_abs_pct"].get<double>() << " %" << std::setw(10)
+              << s["after"]["mean_abs_pct"].get<double>() << " %" << std::setw(8)
+              << s["after"]["max_abs_pct"].get<double>() << " %\n";
+    EXPECT_EQ(s["after"]["runs"], 5) << q;
+    // Within 2 % on average over the five prints; a single print's own scatter can take one quantity a
+    // little past it (the trigger force, the most sensitive to thickness: 2.3 % on one print here).
+    EXPECT_LT(s["after"]["mean_abs_pct"].get<double>(), 2.0) << q;
+    EXPECT_LT(s["after"]["max_abs_pct"].get<double>(), 3.0) << q;
+  }
+  EXPECT_GT(summary["charge_force_n"]["before"]["mean_abs_pct"].get<double>(), 15.0);
+  EXPECT_GT(summary["charge_energy_mj"]["before"]["mean_abs_pct"].get<double>(), 15.0);
+  // What it recovered, in effect: the batch's modulus and loss (thickness is shared with the modulus through
+  // the geometry; their product is what the forces see).
+  EXPECT_NEAR(c["params"]["loss_factor"]["value"].get<double>(), 0.14, 0.01);
+  const double stiffness = c["params"]["modulus_factor"]["value"].get<double>() *
+                           std::pow(c["params"]["thickness_factor"]["value"].get<double>(), 3);
+  EXPECT_NEAR(stiffness, 1.22 * std::pow(1.02, 3), 0.03);
+
+  // Later runs of the batch predict with it and say so.
+  const std::int64_t cal_id = c["id"];
+  const int specimen = json::parse(d.cli("show " + std::to_string(runs[7]) + " --json").out)["specimen"];
+  auto again = json::parse(d.cli("run spring --specimen " + std::to_string(specimen) + " --wait --json").out);
+  EXPECT_EQ(again["calibration_id"], cal_id);
+  for (const char* q : kQuantities) {
+    const double m = value(again, q, "measured"), p = value(again, q, "predicted");
+    EXPECT_LT(std::abs(p - m) / std::abs(m), 0.03) << q << ": predicted " << p << ", measured " << m;
+  }
+  EXPECT_EQ(scalar(b.db, "SELECT calibration_id FROM runs WHERE id=" + again["id"].dump()), cal_id);
+
+  // A pin to the nominal model.
+  auto nominal = json::parse(
+      d.cli("run spring --specimen " + std::to_string(specimen) + " --calibration none --wait --json").out);
+  EXPECT_TRUE(nominal["calibration_id"].is_null());
+  EXPECT_GT(
+      std::abs(value(nominal, "charge_force_n", "predicted") - value(nominal, "charge_force_n", "measured")) /
+          value(nominal, "charge_force_n", "measured"),
+      0.15);
+
+  // Repredict: the first runs under the calibration, beside their own nominal predictions.
+  auto rep = d.cli("repredict " + list(runs, 0, 2) + " --calibration " + std::to_string(cal_id) + " --json");
+  ASSERT_EQ(rep.exit_code, 0) << rep.out;
+  auto shown = json::parse(d.cli("show " + std::to_string(runs[0]) + " --json").out);
+  EXPECT_TRUE(shown["calibration_id"].is_null());  // its own prediction is untouched
+  const double m0 = value(shown, "charge_force_n", "measured");
+  const double p0 = shown["repredictions"][std::to_string(cal_id)]["charge_force_n"]["value"];
+  EXPECT_LT(std::abs(p0 - m0) / m0, 0.03);
+
+  // Versioning: a second fit supersedes the first; activating the first again swaps them; retiring stops it.
+  auto second = json::parse(d.cli("calibrate --model bit-cell --runs " + list(runs, 0, 10) + " --json").out);
+  EXPECT_EQ(second["supersedes"], cal_id);
+  auto first = json::parse(d.cli("calibration show " + std::to_string(cal_id) + " --json").out);
+  EXPECT_EQ(first["state"], "inactive");
+  EXPECT_EQ(first["superseded_by"], json::array({second["id"]}));
+  EXPECT_EQ(d.cli("calibration activate " + std::to_string(cal_id)).exit_code, 0);
+  EXPECT_EQ(text(b.db, "SELECT state FROM calibrations WHERE id=" + second["id"].dump()), "inactive");
+  EXPECT_EQ(d.cli("calibration retire " + std::to_string(cal_id)).exit_code, 0);
+  auto after_retire =
+      json::parse(d.cli("run spring --specimen " + std::to_string(specimen) + " --wait --json").out);
+  EXPECT_TRUE(after_retire["calibration_id"].is_null());  // nothing active for the scope now
+  auto pinned_retired = d.cli("run spring --specimen " + std::to_string(specimen) + " --calibration " +
+                              std::to_string(cal_id) + " 2>&1");
+  EXPECT_NE(pinned_retired.exit_code, 0);
+  EXPECT_NE(pinned_retired.out.find("retired"), std::string::npos) << pinned_retired.out;
+  auto listed = json::parse(d.cli("calibration list --json").out);
+  EXPECT_EQ(listed["calibrations"].size(), 2u);  // nothing deleted
+
+  // Human output: the parameter table with uncertainties and the error table.
+  auto human = d.cli("calibration show " + std::to_string(cal_id));
+  EXPECT_NE(human.out.find("modulus_factor"), std::string::npos) << human.out;
+  EXPECT_NE(human.out.find("validation on runs not fitted"), std::string::npos) << human.out;
+}
+
+TEST(Calibration, BadInputIsRefusedAndNothingIsStored) {
+  auto b = start("calibration-bad");
+  DaemonProcess& d = *b.daemon;
+  ASSERT_TRUE(d.running()) << d.stderrText();
+  auto add = d.cli("specimen add --type bistable_spring --label S1 --material PLA --batch B1 --json");
+  const int s1 = json::parse(add.out)["id"];
+  const int good =
+      json::parse(d.cli("run spring --specimen " + std::to_string(s1) + " --wait --json").out)["id"];
+  auto row = d.cli(
+      "specimen add --type fold_row --label R1 --material ninjaflex --set "
+      "hinge_thickness_mm=0.6,0.8,0.4,1.0 --json");
+  const int r1 = json::parse(row.out)["id"];
+  const int fold =
+      json::parse(d.cli("run fold --specimen " + std::to_string(r1) + " --wait --json").out)["id"];
+  auto expect_refused = [&](const std::string& args, const std::string& says) {
+    auto out = d.cli(args + " 2>&1");
+    EXPECT_EQ(out.exit_code, 2) << args << "\n" << out.out;
+    EXPECT_NE(out.out.find(says), std::string::npos) << args << "\n" << out.out;
+  };
+  expect_refused("calibrate --model bit-cell --runs " + std::to_string(fold), "fold_row");
+  expect_refused("calibrate --model curved-beam --runs " + std::to_string(good), "not by curved-beam");
+  expect_refused("calibrate --model nosuch --runs " + std::to_string(good), "no calibratable model");
+  expect_refused("calibrate --model bit-cell --runs " + std::to_string(good) + " --scope material=TPU",
+                 "matches none of the runs");
+  expect_refused("calibrate --model bit-cell --runs " + std::to_string(good) + " --params stiffness",
+                 "no calibration parameter 'stiffness'");
+  expect_refused("calibrate --model bit-cell --runs 999", "no run 999");
+  expect_refused("calibrate --model bit-cell --runs 3-1", "backwards");
+  EXPECT_EQ(scalar(b.db, "SELECT count(*) FROM calibrations"), 0);
+
+  // One print cannot tell the batch from its own scatter: refused. Two prints for four parameters: the
+  // directions they cannot span are flagged and held, not silently fitted.
+  expect_refused("calibrate --model bit-cell --runs " + std::to_string(good), "cannot identify");
+  EXPECT_EQ(scalar(b.db, "SELECT count(*) FROM calibrations"), 0);
+  auto add2 = d.cli(
+      "specimen add --type bistable_spring --label S2 --material PLA --batch B1 --set arm_angle_deg=25 "
+      "--json");
+  const int s2 = json::parse(add2.out)["id"];
+  const int second =
+      json::parse(d.cli("run spring --specimen " + std::to_string(s2) + " --wait --json").out)["id"];
+  auto two = d.cli("calibrate --model bit-cell --runs " + std::to_string(good) + "," +
+                   std::to_string(second) + " --json");
+  ASSERT_EQ(two.exit_code, 0) << two.out;
+  const json c = json::parse(two.out);
+  ASSERT_EQ(c["fit"]["unidentified"].size(), 3u) << c["params"].dump();
+  const std::string held = c["fit"]["unidentified"][0]["held"];
+  EXPECT_EQ(c["params"][held]["status"], "held (not identified)");
+  EXPECT_TRUE(c["params"][held]["sigma"].is_null());
+  auto human = d.cli("calibration show " + c["id"].dump());
+  EXPECT_NE(human.out.find("NOT IDENTIFIED"), std::string::npos) << human.out;
+}
