@@ -111,11 +111,12 @@ void printCalibration(const nlohmann::json& c, bool full) {
   if (!c.value("note", "").empty()) std::cout << "  note: " << c["note"].get<std::string>() << "\n";
   std::cout << "  " << std::left << std::setw(20) << "parameter" << std::right << std::setw(12) << "value"
             << std::setw(12) << "± sigma"
-            << "  status\n";
+            << "  " << std::left << std::setw(24) << "status"
+            << "unit\n";
   for (const auto& [name, p] : c["params"].items()) {
     std::cout << "  " << std::left << std::setw(20) << name << std::right << std::setw(12)
-              << num(p["value"], 5) << std::setw(12) << num(p["sigma"], 2) << "  " << p.value("status", "")
-              << " " << p.value("unit", "") << "\n";
+              << num(p["value"], 5) << std::setw(12) << num(p["sigma"], 2) << "  " << std::left
+              << std::setw(24) << p.value("status", "") << p.value("unit", "") << "\n";
   }
   const auto& r = c["residual"];
   std::cout << "  residual RMS " << num(r["before"]) << " -> " << num(r["after"]) << " "
@@ -126,7 +127,9 @@ void printCalibration(const nlohmann::json& c, bool full) {
     std::cout << "  NOT IDENTIFIED by these runs: ";
     bool first = true;
     for (const auto& [n, w] : u["direction"].items()) {
-      std::cout << (first ? "" : " + ") << num(w, 2) << "·" << n;
+      const double x = w.get<double>();
+      if (std::abs(x) < 0.05) continue;  // the direction's main parts only
+      std::cout << (first ? (x < 0 ? "-" : "") : (x < 0 ? " - " : " + ")) << num(std::abs(x), 2) << "·" << n;
       first = false;
     }
     std::cout << "  (held " << u["held"].get<std::string>() << " at its default instead of fitting it)\n";
