@@ -8,7 +8,7 @@
 #include <sqlite3.h>
 
 #include "analysis/calibration/fit.h"
-#include "analysis/calibration/spring_fit.h"
+#include "daemon/calibration_kinds.h"
 #include "daemon/format.h"
 #include "daemon/service.h"
 #include "sim/cells/cell_type.h"
@@ -76,29 +76,18 @@ struct Scope {
   nlohmann::json json() const { return {{"material", material}, {"printer", printer}, {"batch", batch}}; }
 };
 
-// A stored run as a calibration reads it.
-struct CalibrationRun {
-  std::int64_t id = 0;
-  const Method* method = nullptr;
-  SpecimenInfo specimen;
-  nlohmann::json params;
-  bool imported = false;
-  std::map<std::string, double> measured;  // results, source measured
-  std::map<std::string, std::string> units;
-};
-
-// The quantities a spring prediction is judged by (the five and the trigger energy).
-const std::vector<std::string>& springQuantities() {
-  static const std::vector<std::string> q = {"charge_force_n",   "trigger_force_n",   "stroke_mm",
-                                             "charge_energy_mj", "trigger_energy_mj", "output_energy_mj"};
-  return q;
-}
-
 double percentError(double predicted, double measured) {
   return (predicted - measured) / std::abs(measured) * 100.0;
 }
 
 }  // namespace
+
+const CalibrationKind* springCalibrationKind();
+
+const CalibrationKind* calibrationKind(const std::string& cell_type) {
+  if (cell_type == "bistable_spring") return springCalibrationKind();
+  return nullptr;
+}
 
 void Service::applyCalibration(SpecimenInfo& specimen, std::int64_t pinned, bool nominal) {
   specimen.calibration_id = 0;
@@ -190,6 +179,8 @@ nlohmann::json Service::calibrate(const nlohmann::json& body) {
   const std::string model = stringField(body, "model", "");
   if (model.empty()) throw ApiError(400, "bad-request", "'model' is required (e.g. bit-cell)");
   const sim::CellType& type = typeOfModel(model);
+  const CalibrationKind* kind = calibrationKind(type.name());
+  if (!kind) throw ApiError(422, "bad-model", "the " + type.name() + " cell type cannot be calibrated yet");
   const auto run_ids = idList(body, "runs", true);
   const auto validate_ids = idList(body, "validate_runs", false);
   for (auto v : validate_ids)
@@ -261,11 +252,14 @@ nlohmann::json Service::calibrate(const nlohmann::json& body) {
                      "run " + std::to_string(id) + " is of specimen " + run.specimen.label + ", a " +
                          run.specimen.cell_type + " predicted by " + run.specimen.model + ", not by " +
                          model);
+    run.method_name = row.method;
     run.method = findMethod(row.method);
-    if (!run.method || row.method != "spring")
+    const auto fitted_methods = kind->methods();
+    if (!run.method ||
+        std::find(fitted_methods.begin(), fitted_methods.end(), row.method) == fitted_methods.end())
       throw ApiError(422, "bad-runs",
                      "run " + std::to_string(id) + " is a " + row.method + " run; a " + model +
-                         " calibration is fitted from spring runs (push and return curves)");
+                         " calibration is fitted from " + fitted_methods[0] + " runs (" + kind->fits() + ")");
     if (row.state != "completed") {
       excluded.push_back({{"run", id}, {"why", "it is " + row.state + ", not completed"}});
       return std::nullopt;
@@ -273,7 +267,8 @@ nlohmann::json Service::calibrate(const nlohmann::json& body) {
     run.params = nlohmann::json::parse(row.params, nullptr, false);
     run.imported = row.source == "imported";
     run.measured = row.measured;
-    run.units = row.units;
+    run.specimen.calibration.clear();
+    run.specimen.calibration_id = 0;
     return run;
   };
   std::vector<CalibrationRun> runs, validation;
@@ -324,41 +319,15 @@ nlohmann::json Service::calibrate(const nlohmann::json& body) {
   }
   if (runs.empty()) throw ApiError(422, "bad-runs", "no usable run left to fit: " + excluded.dump());
 
-  // The samples of each run's push and return strokes.
-  auto samplesOf = [this](const CalibrationRun& r) {
-    analysis::SpringRunData d;
-    d.run_id = r.id;
-    d.spec = r.specimen.cell();
-    d.spec.calibration.clear();
-    storage_->read([&](sqlite3* db) {
-      Statement q(
-          db,
-          "SELECT deflection_mm, force_n FROM samples WHERE run_id=? AND discarded=0 AND phase IN (2, 3) "
-          "ORDER BY seq");
-      q.bind(1, r.id);
-      while (q.step()) {
-        d.path_mm.push_back(q.real(0));
-        d.force_n.push_back(q.real(1));
-      }
-      return 0;
-    });
-    return d;
-  };
-  std::vector<analysis::SpringRunData> data;
-  for (const auto& r : runs) {
-    data.push_back(samplesOf(r));
-    if (data.back().path_mm.size() < 20)
-      throw ApiError(422, "bad-runs",
-                     "run " + std::to_string(r.id) + " has only " +
-                         std::to_string(data.back().path_mm.size()) +
-                         " samples on its push and return strokes");
-  }
+  // What the fit reads of each run.
+  std::vector<std::any> data;
+  for (const auto& r : runs) data.push_back(kind->load(*storage_, r));
 
-  auto fitOn = [&](const std::vector<analysis::SpringRunData>& d) {
+  auto fitOn = [&](const std::vector<std::any>& d) {
     analysis::FitOptions options;
     options.extra_starts = 2;
     try {
-      return analysis::fitLeastSquares(analysis::springFitProblem(d, fit_names, {}), options);
+      return analysis::fitLeastSquares(kind->problem(d, fit_names), options);
     } catch (const std::invalid_argument& e) {  // sim::ParamError included
       throw ApiError(422, "cannot-fit", std::string("cannot fit: ") + e.what());
     }
@@ -398,7 +367,7 @@ nlohmann::json Service::calibrate(const nlohmann::json& body) {
       try {
         const auto pb = r.method->repredict(before, r.params, r.imported).predicted;
         const auto pa = r.method->repredict(after, r.params, r.imported).predicted;
-        for (const auto& name : springQuantities()) {
+        for (const auto& name : kind->quantities()) {
           auto m = r.measured.find(name);
           if (m == r.measured.end() || std::abs(m->second) < 1e-12) continue;
           auto value = [&](const std::vector<ResultRow>& rows) -> std::optional<double> {
@@ -429,7 +398,7 @@ nlohmann::json Service::calibrate(const nlohmann::json& body) {
                          {"quantities", q}});
     }
     nlohmann::json summary = nlohmann::json::object();
-    for (const auto& name : springQuantities()) {
+    for (const auto& name : kind->quantities()) {
       auto stats = [](const std::vector<double>& v) -> nlohmann::json {
         if (v.empty()) return nullptr;
         double sum = 0, mx = 0;
@@ -457,7 +426,7 @@ nlohmann::json Service::calibrate(const nlohmann::json& body) {
     std::map<std::string, std::vector<double>> dummy;
     nlohmann::json folds = nlohmann::json::array();
     for (int k = 0; k < kfold; ++k) {
-      std::vector<analysis::SpringRunData> train;
+      std::vector<std::any> train;
       std::vector<CalibrationRun> held;
       for (std::size_t i = 0; i < runs.size(); ++i) {
         if (static_cast<int>(i % kfold) == k) {
@@ -508,9 +477,9 @@ nlohmann::json Service::calibrate(const nlohmann::json& body) {
   for (std::size_t i = 0; i < runs.size(); ++i)
     per_run.push_back({{"run", runs[i].id},
                        {"specimen", runs[i].specimen.label},
-                       {"samples", data[i].path_mm.size()},
-                       {"rms_before_n", fit.block_rms_start[i]},
-                       {"rms_after_n", fit.block_rms[i]}});
+                       {"residuals", kind->residualCount(data[i])},
+                       {"rms_before", fit.block_rms_start[i]},
+                       {"rms_after", fit.block_rms[i]}});
   nlohmann::json fit_json{{"fitted", fit.names},
                           {"correlation", {{"names", fit.names}, {"matrix", correlation}}},
                           {"unidentified", unidentified},
@@ -551,7 +520,7 @@ nlohmann::json Service::calibrate(const nlohmann::json& body) {
         }
         ins.bind(8, created).bind(9, model).bind(10, static_cast<std::int64_t>(version));
         ins.bind(11, scope.batch).bind(12, state).bind(13, fit.rms_start);
-        ins.bind(14, std::string("N")).bind(15, fit_json.dump());
+        ins.bind(14, kind->residualUnit()).bind(15, fit_json.dump());
         if (validation_json.is_null()) {
           ins.bindNull(16);
         } else {

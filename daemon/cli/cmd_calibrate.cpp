@@ -148,11 +148,11 @@ void printCalibration(const nlohmann::json& c, bool full) {
   }
   for (const auto& e : fit.value("excluded", nlohmann::json::array()))
     std::cout << "  excluded run " << e["run"] << ": " << e["why"].get<std::string>() << "\n";
-  std::cout << "  per run (residual RMS before -> after, N):";
+  std::cout << "  per run (residual RMS before -> after, " << c["residual"].value("unit", "") << "):";
   int n = 0;
   for (const auto& r : fit.value("per_run", nlohmann::json::array())) {
-    std::cout << (n++ % 4 == 0 ? "\n    " : "   ") << "run " << r["run"] << " " << num(r["rms_before_n"], 3)
-              << " -> " << num(r["rms_after_n"], 3);
+    std::cout << (n++ % 4 == 0 ? "\n    " : "   ") << "run " << r["run"] << " " << num(r["rms_before"], 3)
+              << " -> " << num(r["rms_after"], 3);
   }
   std::cout << "\n  fit: " << fit.value("iterations", 0) << " iterations, " << fit.value("evaluations", 0)
             << " residual evaluations of " << fit.value("residuals", 0) << " residuals, "

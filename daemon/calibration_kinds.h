@@ -1,0 +1,53 @@
+// What a calibration of one cell type needs from the daemon: which runs it fits, what it reads of each run,
+// its residuals, and the quantities its validation compares. One per calibratable cell type
+// (daemon/calibration_*.cpp); the service (daemon/calibration.cpp) does the rest the same way for all.
+#pragma once
+
+#include <any>
+#include <map>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "analysis/calibration/fit.h"
+#include "daemon/methods/method.h"
+#include "daemon/storage.h"
+
+namespace metabench::daemon {
+
+// A stored run as a calibration reads it.
+struct CalibrationRun {
+  std::int64_t id = 0;
+  std::string method_name;
+  const Method* method = nullptr;
+  SpecimenInfo specimen;  // its calibration cleared
+  nlohmann::json params;  // the run's frozen method parameters
+  bool imported = false;
+  std::map<std::string, double> measured;  // results, source measured
+};
+
+class CalibrationKind {
+ public:
+  virtual ~CalibrationKind() = default;
+  // The runs of these methods can be fitted (the first is named in refusals).
+  virtual std::vector<std::string> methods() const = 0;
+  // What a fit reads of this kind of run, in words ("push and return curves").
+  virtual std::string fits() const = 0;
+  // The results the validation compares, measured against predicted.
+  virtual std::vector<std::string> quantities() const = 0;
+  // The unit of the residuals ("N").
+  virtual std::string residualUnit() const = 0;
+  // What the fit needs of one run, read from storage; throws ApiError 422 when the run lacks it.
+  virtual std::any load(Storage& storage, const CalibrationRun& run) const = 0;
+  // How many residuals that is (for the per-run table).
+  virtual std::size_t residualCount(const std::any& data) const = 0;
+  // The residuals over `data` (in run order, one block per run) for fitting `names`.
+  virtual analysis::FitProblem problem(const std::vector<std::any>& data,
+                                       const std::vector<std::string>& names) const = 0;
+};
+
+// nullptr for a cell type that cannot be calibrated (yet).
+const CalibrationKind* calibrationKind(const std::string& cell_type);
+
+}  // namespace metabench::daemon
