@@ -11,6 +11,7 @@ add_library(metabench_daemon
   run_state.cpp
   calibration.cpp
   calibration_spring.cpp
+  calibration_frame.cpp
   run_tracks.cpp
   safety.cpp
   service.cpp
@@ -19,6 +20,7 @@ add_library(metabench_daemon
   storage.cpp
   methods/durability_method.cpp
   methods/fold_method.cpp
+  methods/frame_method.cpp
   methods/mechanism_cycles.cpp
   methods/methods.cpp
   methods/motion_method.cpp

@@ -320,6 +320,9 @@ struct ApiServer::Impl {
                    req, {"model", "runs", "params", "scope", "validate_runs", "kfold", "note", "activate"})),
                201);
     });
+    post("/api/v1/calibrations/frame", [this](const httplib::Request& req, httplib::Response& res) {
+      sendJson(res, service.calibrateFrame(parseBody(req, {"params", "stiffness_n_per_mm", "note"})), 201);
+    });
     get("/api/v1/calibrations", [this](const httplib::Request&, httplib::Response& res) {
       sendJson(res, service.listCalibrations());
     });

@@ -134,4 +134,20 @@ Bench::~Bench() {
   for (auto& [role, device] : devices_) device->close();
 }
 
+double Bench::frameComplianceMmPerN() const {
+  std::lock_guard lock(frame_mutex_);
+  return frame_calibration_id_ > 0 ? frame_compliance_mm_per_n_ : config_.frame_compliance_mm_per_n;
+}
+
+std::int64_t Bench::frameCalibrationId() const {
+  std::lock_guard lock(frame_mutex_);
+  return frame_calibration_id_;
+}
+
+void Bench::setFrameCalibration(std::int64_t id, double compliance_mm_per_n) {
+  std::lock_guard lock(frame_mutex_);
+  frame_calibration_id_ = id;
+  frame_compliance_mm_per_n_ = compliance_mm_per_n;
+}
+
 }  // namespace metabench::daemon

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <map>
 #include <memory>
+#include <mutex>
 #include <string>
 #include <vector>
 
@@ -73,7 +74,18 @@ class Bench {
   double checkRateHz(double record_rate_hz) const { return std::max(config_.sample_rate_hz, record_rate_hz); }
   const std::map<std::string, std::unique_ptr<drivers::Device>>& devices() const { return devices_; }
 
+  // The load-frame compliance every run subtracts: the active frame calibration's (`metabench
+  // calibrate-frame`), else the config's frame_compliance_mm_per_n. Thread-safe.
+  double frameComplianceMmPerN() const;
+  // The frame calibration in use (0: the config's value).
+  std::int64_t frameCalibrationId() const;
+  // Sets it (id 0 and any value: back to the config's).
+  void setFrameCalibration(std::int64_t id, double compliance_mm_per_n);
+
  private:
+  mutable std::mutex frame_mutex_;
+  std::int64_t frame_calibration_id_ = 0;
+  double frame_compliance_mm_per_n_ = 0;
   config::BenchConfig config_;
   std::string config_text_;
   std::unique_ptr<sim::Clock> clock_;

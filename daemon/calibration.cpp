@@ -12,6 +12,9 @@
 #include "daemon/format.h"
 #include "daemon/service.h"
 #include "sim/cells/cell_type.h"
+#include "sim/stop/rigid_stop.h"
+
+#include <spdlog/spdlog.h>
 
 namespace metabench::daemon {
 
@@ -83,9 +86,11 @@ double percentError(double predicted, double measured) {
 }  // namespace
 
 const CalibrationKind* springCalibrationKind();
+const CalibrationKind* frameCalibrationKind();
 
 const CalibrationKind* calibrationKind(const std::string& cell_type) {
   if (cell_type == "bistable_spring") return springCalibrationKind();
+  if (cell_type == "rigid_stop") return frameCalibrationKind();
   return nullptr;
 }
 
@@ -327,7 +332,9 @@ nlohmann::json Service::calibrate(const nlohmann::json& body) {
     analysis::FitOptions options;
     options.extra_starts = 2;
     try {
-      return analysis::fitLeastSquares(kind->problem(d, fit_names), options);
+      auto problem = kind->problem(d, fit_names);
+      problem.blocks_are_clusters = kind->runsArePrints();
+      return analysis::fitLeastSquares(problem, options);
     } catch (const std::invalid_argument& e) {  // sim::ParamError included
       throw ApiError(422, "cannot-fit", std::string("cannot fit: ") + e.what());
     }
@@ -530,7 +537,73 @@ nlohmann::json Service::calibrate(const nlohmann::json& body) {
         ins.step();
         return nlohmann::json(sqlite3_last_insert_rowid(db));
       }).get<std::int64_t>();
+  if (type.name() == "rigid_stop") loadFrameCalibration();
   return getCalibration(id);
+}
+
+void Service::loadFrameCalibration() {
+  struct Active {
+    std::int64_t id = 0;
+    double value = 0;
+  };
+  const Active a = storage_->read([](sqlite3* db) {
+    Active out;
+    Statement q(
+        db,
+        "SELECT id, params FROM calibrations WHERE cell_type='rigid_stop' AND state='active' ORDER BY id "
+        "DESC LIMIT 1");
+    if (q.step()) {
+      const auto params = nlohmann::json::parse(q.text(1), nullptr, false);
+      if (params.is_object() && params.contains("frame_compliance_mm_per_n") &&
+          params["frame_compliance_mm_per_n"].value("value", nlohmann::json()).is_number()) {
+        out = {q.integer(0), params["frame_compliance_mm_per_n"]["value"].get<double>()};
+      }
+    }
+    return out;
+  });
+  bench_->setFrameCalibration(a.id, a.value);
+  if (a.id > 0) spdlog::info("frame compliance {} mm/N from calibration {}", a.value, a.id);
+}
+
+nlohmann::json Service::calibrateFrame(const nlohmann::json& body) {
+  if (!body.is_object()) throw ApiError(400, "bad-request", "expected a JSON object");
+  for (const auto& [k, v] : body.items())
+    if (k != "params" && k != "stiffness_n_per_mm" && k != "note")
+      throw ApiError(400, "bad-request", "unknown field '" + k + "'");
+  constexpr const char* kLabel = "load-frame-stop";
+  // The rigid stop: the one registered under its label, else a new one.
+  std::int64_t specimen = storage_->read([&](sqlite3* db) -> std::int64_t {
+    Statement q(db, "SELECT id, cell_type FROM specimens WHERE label=?");
+    q.bind(1, std::string(kLabel));
+    if (!q.step()) return 0;
+    if (q.text(1) != "rigid_stop")
+      throw ApiError(
+          409, "conflict",
+          std::string("specimen '") + kLabel + "' exists but is a " + q.text(1) + ", not a rigid_stop");
+    return q.integer(0);
+  });
+  if (specimen == 0) {
+    nlohmann::json add{{"type", "rigid_stop"},
+                       {"label", kLabel},
+                       {"notes", "the block the frame method pushes to calibrate the load frame"}};
+    if (body.contains("stiffness_n_per_mm"))
+      add["params"] = {{"stiffness_n_per_mm", body["stiffness_n_per_mm"]}};
+    specimen = addSpecimen(add)["id"];
+  }
+  nlohmann::json run_body{{"method", "frame"}, {"specimen", specimen}};
+  if (body.contains("params")) run_body["params"] = body["params"];
+  const std::int64_t run = submitRun(run_body)["id"];
+  const auto done = waitRun(run, 3600);
+  if (done["state"] != "completed")
+    throw ApiError(
+        409, "run-failed",
+        "the frame run " + std::to_string(run) + " ended " + done["state"].get<std::string>() +
+            (done["error"].get<std::string>().empty() ? "" : ": " + done["error"].get<std::string>()) +
+            "; no frame calibration stored");
+  nlohmann::json cal{{"model", sim::kRigidStopModel}, {"runs", {run}}};
+  cal["note"] = body.value("note", std::string("metabench calibrate-frame: run ") + std::to_string(run) +
+                                       " against the rigid stop " + kLabel);
+  return {{"run", getRun(run)}, {"calibration", calibrate(cal)}};
 }
 
 namespace {
@@ -620,6 +693,7 @@ nlohmann::json Service::setCalibrationState(std::int64_t id, const std::string& 
     s.step();
     return nlohmann::json();
   });
+  if (current["cell_type"] == "rigid_stop") loadFrameCalibration();
   return getCalibration(id);
 }
 

@@ -42,6 +42,9 @@ class CalibrationKind {
   virtual std::any load(Storage& storage, const CalibrationRun& run) const = 0;
   // How many residuals that is (for the per-run table).
   virtual std::size_t residualCount(const std::any& data) const = 0;
+  // Whether each run is a print of its own (its residuals one cluster: fewer runs than parameters + 1 cannot
+  // tell the batch from one print). False for an instrument's calibration.
+  virtual bool runsArePrints() const { return true; }
   // The residuals over `data` (in run order, one block per run) for fitting `names`.
   virtual analysis::FitProblem problem(const std::vector<std::any>& data,
                                        const std::vector<std::string>& names) const = 0;

@@ -154,6 +154,7 @@ Service::Service(std::unique_ptr<Bench> bench, std::unique_ptr<Storage> storage)
   bus_.subscribe(&storage_subscriber_);
   bus_.subscribe(&live_);
   for (auto id : storage_->recoveredRuns()) spdlog::warn("storage: run {} was interrupted by a restart", id);
+  loadFrameCalibration();
   requeueStoredRuns();
   worker_ = std::thread([this] { workerLoop(); });
   monitor_ = std::thread([this] { monitorLoop(); });

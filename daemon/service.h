@@ -127,6 +127,12 @@ class Service {
   // {"runs": [ids], "calibration": id | "none"}: the predicted results of stored runs under that calibration,
   // stored in `repredictions` beside the runs' own; measurements untouched. Returns them per run.
   nlohmann::json repredict(const nlohmann::json& body);
+  // `metabench calibrate-frame`: {"params": {frame method parameters}, "stiffness_n_per_mm"?, "note"?}.
+  // Registers the rigid stop (specimen `load-frame-stop`, a rigid_stop) if there is none, runs the `frame`
+  // method on it through the usual queue and supervisor, waits for it, fits the load frame's compliance and
+  // stores it as the active frame calibration, which every later run's deflection uses. Returns
+  // {"run", "calibration"}. ApiError as for runs and calibrations; 409 when the run does not complete.
+  nlohmann::json calibrateFrame(const nlohmann::json& body);
 
   nlohmann::json estop(const std::string& reason);
   nlohmann::json resetEstop();
@@ -169,6 +175,8 @@ class Service {
   // of its most specific matching scope (batch, then printer and material, then material, then any).
   // ApiError 422 for a pinned calibration of another model or a retired one, 404 for an unknown one.
   void applyCalibration(SpecimenInfo& specimen, std::int64_t pinned, bool nominal);
+  // The active frame calibration (a rigid_stop calibration) onto the bench; none: the config's compliance.
+  void loadFrameCalibration();
   // A stored run planned again against this bench from its frozen parameters (throws MethodError).
   Job planStoredRun(std::int64_t id);
   StoredProgress storedProgress(std::int64_t id);

@@ -306,7 +306,7 @@ class Fitter {
         // J_b' W r_b varies from print to print (cluster-robust sandwich, small-sample factor G / (G - 1)).
         std::size_t from = 0, clusters = 0;
         Eigen::MatrixXd B = Eigen::MatrixXd::Zero(nf, nf);
-        for (std::size_t end : p_.block_ends) {
+        for (std::size_t end : p_.blocks_are_clusters ? p_.block_ends : std::vector<std::size_t>{}) {
           if (end > from) {
             const auto rows = static_cast<Eigen::Index>(end - from);
             const Eigen::VectorXd g = Js.middleRows(from, rows).transpose() *

@@ -27,6 +27,9 @@ struct FitProblem {
   std::vector<FitParameter> params;
   std::function<void(const std::vector<double>& x, Eigen::VectorXd& r)> residuals;
   std::vector<std::size_t> block_ends;
+  // Whether the blocks are independent units of their own scatter (prints): then the standard errors include
+  // the block-to-block part, and fewer blocks than parameters + 1 leave directions unidentified.
+  bool blocks_are_clusters = true;
 };
 
 struct FitOptions {

@@ -9,6 +9,7 @@
 #include "daemon/cli/client.h"
 #include "daemon/cli/commands.h"
 #include "daemon/cli/output.h"
+#include "sim/params.h"
 
 namespace metabench::cli {
 
@@ -287,6 +288,58 @@ void registerCalibrationCommands(CLI::App& app, Context& ctx) {
         });
       });
     }
+  }
+  {
+    auto sets = std::make_shared<std::vector<std::string>>();
+    auto stiffness = std::make_shared<double>(0);
+    auto note = std::make_shared<std::string>();
+    auto* cmd = app.add_subcommand(
+        "calibrate-frame",
+        "push a rigid stop to a low force and back; store the load frame's compliance for every later run");
+    cmd->add_option("--set", *sets, "frame method parameter key=value (max_force_n, speed_mm_s, ...)");
+    cmd->add_option("--stiffness", *stiffness,
+                    "stiffness of the rigid stop in N/mm when it is first registered")
+        ->check(CLI::PositiveNumber);
+    cmd->add_option("--note", *note, "provenance in words, stored with the calibration");
+    cmd->add_flag("--json", ctx.json, "machine-readable JSON on stdout");
+    cmd->callback([&ctx, sets, stiffness, note] {
+      guarded(ctx, [&] {
+        nlohmann::json params = nlohmann::json::object();
+        for (const auto& text : *sets) {
+          try {
+            auto [k, v] = sim::parseAssignment(text);
+            params[k] = v;
+          } catch (const std::exception& e) {
+            throw CliError(e.what(), 2);
+          }
+        }
+        nlohmann::json body{{"params", params}};
+        if (*stiffness > 0) body["stiffness_n_per_mm"] = *stiffness;
+        if (!note->empty()) body["note"] = *note;
+        if (!ctx.json) std::cout << "pushing the rigid stop (load-frame-stop) ..." << std::endl;
+        auto out = Client(ctx).post("/calibrations/frame", body, 3600);
+        if (ctx.json) {
+          std::cout << out.dump(2) << std::endl;
+          return;
+        }
+        const auto& results = out["run"]["results"];
+        auto measured = [&](const char* name) {
+          return results.contains(name) ? results[name].value("measured", nlohmann::json())
+                                        : nlohmann::json();
+        };
+        std::cout << "run " << out["run"]["id"] << ": push " << num(measured("frame_compliance_mm_per_n"))
+                  << " mm/N, return " << num(measured("frame_compliance_return_mm_per_n"))
+                  << " mm/N, linearity R² " << num(measured("linearity_r2"), 6) << "\n";
+        if (results.contains("frame_compliance_mm_per_n") &&
+            results["frame_compliance_mm_per_n"].contains("predicted"))
+          std::cout << "  compliance in use before: "
+                    << num(results["frame_compliance_mm_per_n"]["predicted"]) << " mm/N\n";
+        printCalibration(out["calibration"], false);
+        std::cout << "  every later run subtracts "
+                  << num(out["calibration"]["params"]["frame_compliance_mm_per_n"]["value"])
+                  << " mm/N × force from the stage travel\n";
+      });
+    });
   }
   {
     auto runs = std::make_shared<std::vector<std::string>>();

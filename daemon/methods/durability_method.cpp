@@ -173,7 +173,7 @@ Prepared DurabilityMethod::prepare(const SpecimenInfo& specimen, const sim::Para
   Prepared out;
   Plan& plan = out.plan;
   plan.sample_rate_hz = p["sample_rate_hz"];
-  plan.frame_compliance_mm_per_n = bench.config().frame_compliance_mm_per_n;
+  plan.frame_compliance_mm_per_n = bench.frameComplianceMmPerN();
   plan.limits = stroke.limits;
   plan.max_stiffness_n_per_mm = stroke.k_series;
   plan.raw.every = static_cast<std::int32_t>(p["raw_every"]);

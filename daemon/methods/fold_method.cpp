@@ -312,14 +312,14 @@ Prepared FoldMethod::prepare(const SpecimenInfo& specimen, const sim::ParamValue
                       " samples per mm; fold detection needs at least 20 (raise sample_rate_hz or lower "
                       "speed_mm_s)");
   }
-  const double k_series = cfg.frame_compliance_mm_per_n > 0 && k_specimen > 0
-                              ? 1.0 / (1.0 / k_specimen + cfg.frame_compliance_mm_per_n)
+  const double k_series = bench.frameComplianceMmPerN() > 0 && k_specimen > 0
+                              ? 1.0 / (1.0 / k_specimen + bench.frameComplianceMmPerN())
                               : k_specimen;
 
   Prepared out;
   Plan& plan = out.plan;
   plan.sample_rate_hz = p["sample_rate_hz"];
-  plan.frame_compliance_mm_per_n = cfg.frame_compliance_mm_per_n;
+  plan.frame_compliance_mm_per_n = bench.frameComplianceMmPerN();
   plan.limits.max_force_n = p["max_force_n"];
   plan.limits.min_position_mm = bench.stage().travel().min_mm;
   plan.limits.max_position_mm =

@@ -1,6 +1,7 @@
 // The method table: one line per test method.
 #include "daemon/methods/durability_method.h"
 #include "daemon/methods/fold_method.h"
+#include "daemon/methods/frame_method.h"
 #include "daemon/methods/method.h"
 #include "daemon/methods/motion_method.h"
 #include "daemon/methods/spring_method.h"
@@ -14,6 +15,7 @@ const std::vector<std::unique_ptr<Method>>& methods() {
     t.push_back(std::make_unique<DurabilityMethod>());
     t.push_back(std::make_unique<FoldMethod>());
     t.push_back(std::make_unique<MotionMethod>());
+    t.push_back(std::make_unique<FrameMethod>());
     return t;
   }();
   return table;

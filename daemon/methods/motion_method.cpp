@@ -345,14 +345,14 @@ MechanismStroke planMechanismStroke(const SpecimenInfo& specimen, sim::ParamValu
       }
     }
   }
-  const double k_series = cfg.frame_compliance_mm_per_n > 0 && k_max > 0
-                              ? 1.0 / (1.0 / k_max + cfg.frame_compliance_mm_per_n)
+  const double k_series = bench.frameComplianceMmPerN() > 0 && k_max > 0
+                              ? 1.0 / (1.0 / k_max + bench.frameComplianceMmPerN())
                               : k_max;
   MechanismStroke result;
   Prepared& out = result.prepared;
   Plan& plan = out.plan;
   plan.sample_rate_hz = p["sample_rate_hz"];
-  plan.frame_compliance_mm_per_n = cfg.frame_compliance_mm_per_n;
+  plan.frame_compliance_mm_per_n = bench.frameComplianceMmPerN();
   plan.limits.max_force_n = p["max_force_n"];
   plan.limits.min_position_mm = bench.stage().travel().min_mm;
   plan.limits.max_position_mm = rest + stroke + 0.5;

@@ -173,8 +173,8 @@ SpringStroke planSpringStroke(const SpecimenInfo& specimen, sim::ParamValues& p,
   };
   slopes(out.prediction.forward);
   slopes(out.prediction.back);
-  double k_series = cfg.frame_compliance_mm_per_n > 0 && k_specimen > 0
-                        ? 1.0 / (1.0 / k_specimen + cfg.frame_compliance_mm_per_n)
+  double k_series = bench.frameComplianceMmPerN() > 0 && k_specimen > 0
+                        ? 1.0 / (1.0 / k_specimen + bench.frameComplianceMmPerN())
                         : k_specimen;
   // Enough recorded samples for the analysis: at least 100 over the push stroke.
   double stroke_samples = travel_mm / p["speed_mm_s"] * p["sample_rate_hz"];
@@ -247,7 +247,7 @@ Prepared SpringMethod::prepare(const SpecimenInfo& specimen, const sim::ParamVal
   Prepared out;
   Plan& plan = out.plan;
   plan.sample_rate_hz = p["sample_rate_hz"];
-  plan.frame_compliance_mm_per_n = bench.config().frame_compliance_mm_per_n;
+  plan.frame_compliance_mm_per_n = bench.frameComplianceMmPerN();
   plan.limits = stroke.limits;
   plan.max_stiffness_n_per_mm = stroke.k_series;
   double start = p["start_mm"];

@@ -6,6 +6,7 @@
 #include "sim/fold/fold_cell.h"
 #include "sim/mechanism/mechanism_cell.h"
 #include "sim/spring/spring_cell.h"
+#include "sim/stop/rigid_stop.h"
 
 namespace metabench::sim {
 
@@ -13,7 +14,8 @@ const std::vector<const CellType*>& cellTypes() {
   static const BistableSpringType spring;
   static const FoldRowType fold_row;
   static const MechanismType mechanism;
-  static const std::vector<const CellType*> table{&spring, &fold_row, &mechanism};
+  static const RigidStopType rigid_stop;
+  static const std::vector<const CellType*> table{&spring, &fold_row, &mechanism, &rigid_stop};
   return table;
 }
 
