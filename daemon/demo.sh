@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The demo: every method on the simulated bench, end to end through the daemon: a bistable-spring
-# characterization, a durability run, a fold row and a tracked mechanism motion run.
+# characterization, a durability run, a calibration (load frame, then a batch of springs), a fold row and a
+# tracked mechanism motion run.
 # Usage: demo.sh OUTDIR   (METABENCH_BIN: folder holding metabench and metabenchd)
 set -euo pipefail
 out=${1:-demo}
@@ -54,6 +55,22 @@ run=$("$mb" runs --limit 1 --json | sed -n 's/^ *"id": \([0-9]*\),*/\1/p' | head
 "$mb" report "$run" -o "$out/durability-report.png"
 "$mb" export "$run" --what cycles -o "$out/durability-cycles.csv"
 echo
+echo "== calibration: the load frame first, then six springs of one batch; fit on four, check on the other two"
+start_daemon calibration config/bench.sim.toml --time simulated
+"$mb" calibrate-frame
+runs=()
+for geometry in "arm_angle_deg=20" "arm_angle_deg=25" "arm_angle_deg=30" "arm_angle_deg=35" "arm_angle_deg=40" \
+  "arm_angle_deg=30 --set thickness_mm=0.2"; do
+  id=$("$mb" specimen add --type bistable_spring --material PLA --batch demo-cal --set $geometry --json |
+    sed -n 's/^  "id": \([0-9]*\),*/\1/p')
+  runs+=("$("$mb" run spring --specimen "$id" --wait --json | sed -n 's/^  "id": \([0-9]*\),*/\1/p' | head -1)")
+done
+"$mb" calibrate --model bit-cell --runs "${runs[0]},${runs[1]},${runs[2]},${runs[3]}" \
+  --validate-runs "${runs[4]},${runs[5]}" --note "demo batch"
+echo
+echo "== a new run of the batch predicts with the calibration"
+"$mb" run spring --specimen "$id" --wait
+echo
 echo "== fold row: the thesis's four cells (hinges 0.6, 0.8, 0.4, 1.0 mm), compressed until every cell has folded"
 id=$("$mb" specimen add --type fold_row --label DEMO-ROW --material ninjaflex --batch demo \
   --set hinge_thickness_mm=0.6,0.8,0.4,1.0 --json | sed -n 's/^  "id": \([0-9]*\),*/\1/p')
@@ -95,5 +112,5 @@ run=$("$mb" runs --limit 1 --json | sed -n 's/^ *"id": \([0-9]*\),*/\1/p' | head
 echo
 echo "Results are in $out/: spring-report.svg, spring-report.png (the picture), spring-samples.csv (raw samples),"
 echo "durability-report.png and durability-cycles.csv (per-cycle table), fold-report.png and fold-samples.csv,"
-echo "motion-report.png and motion-tracks.csv (tracked and true marker paths), demo.db, durability.db and"
-echo "motion.db (SQLite; see README 'Database schema')."
+echo "motion-report.png and motion-tracks.csv (tracked and true marker paths), demo.db, durability.db,"
+echo "calibration.db and motion.db (SQLite; see README 'Database schema')."

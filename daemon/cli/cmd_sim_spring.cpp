@@ -15,7 +15,9 @@
 
 #include "analysis/report/spring_report.h"
 #include "analysis/spring/spring_features.h"
+#include "daemon/cli/client.h"
 #include "daemon/cli/commands.h"
+#include "sim/spring/spring_cell.h"
 #include "sim/spring/spring_model.h"
 #include "sim/spring/virtual_spring.h"
 
@@ -30,8 +32,9 @@ struct SpringOptions {
   double travel_mm = 0;
   int points = 400;
   bool json = false;
-  long virtual_seed = -1;  // >= 0: also run a virtual specimen with this seed
-  double noise_n = 0.003;  // gauge noise for the virtual run
+  long virtual_seed = -1;   // >= 0: also run a virtual specimen with this seed
+  double noise_n = 0.003;   // gauge noise for the virtual run
+  std::string calibration;  // a stored calibration id to predict with (read from the daemon)
 };
 
 nlohmann::json number(double v) {
@@ -85,7 +88,40 @@ int runSpring(const SpringOptions& o, const Context& ctx) {
     std::cerr << "metabench sim spring: " << e.what() << "\n";
     return 2;
   }
-  const auto prediction = analysis::predictSpring(*model, o.travel_mm, o.points);
+  // A stored calibration, from the daemon: its model must be this one.
+  sim::ParamValues calibration;
+  std::int64_t calibration_id = 0;
+  if (!o.calibration.empty()) {
+    std::size_t used = 0;
+    long long id = 0;
+    try {
+      id = std::stoll(o.calibration, &used);
+    } catch (const std::exception&) {
+      used = 0;
+    }
+    if (used != o.calibration.size() || id <= 0) {
+      std::cerr << "metabench sim spring: --calibration expects a calibration id, got '" << o.calibration
+                << "'\n";
+      return 2;
+    }
+    nlohmann::json c;
+    try {
+      c = Client(ctx).get("/calibrations/" + std::to_string(id));
+    } catch (const CliError& e) {
+      std::cerr << "metabench sim spring: " << e.what() << "\n";
+      return e.exitCode();
+    }
+    if (c.value("model", "") != o.model) {
+      std::cerr << "metabench sim spring: calibration " << id << " is of the " << c.value("model", "?")
+                << " model, not " << o.model << "\n";
+      return 2;
+    }
+    for (const auto& [name, v] : c["params"].items())
+      if (v.is_object() && v["value"].is_number()) calibration[name] = v["value"].get<double>();
+    calibration_id = id;
+  }
+  sim::CellSpec spec{"bistable_spring", o.model, "", given, {}, "", calibration};
+  const auto prediction = analysis::virtualSpringTruth(*sim::springPredictorOf(spec), o.travel_mm, o.points);
   std::optional<analysis::SpringPrediction> measured;
   if (o.virtual_seed >= 0) {
     // A virtual specimen (hidden as-printed deviation and hysteresis) read through a gauge with Gaussian
@@ -128,14 +164,20 @@ int runSpring(const SpringOptions& o, const Context& ctx) {
     nlohmann::json curve = nlohmann::json::array();
     for (const auto& p : prediction.forward) curve.push_back({p.d_mm, p.f_n});
     for (const auto& p : prediction.back) curve.push_back({p.d_mm, p.f_n});
-    nlohmann::json out = {{"model", o.model},
-                          {"parameters", model->params()},
-                          {"results", quantitiesJson(prediction.quantities)},
-                          {"curve", curve}};
+    nlohmann::json out = {
+        {"model", o.model},
+        {"parameters", model->params()},
+        {"results", quantitiesJson(prediction.quantities)},
+        {"calibration_id", calibration_id > 0 ? nlohmann::json(calibration_id) : nlohmann::json()},
+        {"curve", curve}};
     if (measured) out["virtual_results"] = quantitiesJson(measured->quantities);
     std::cout << out.dump() << "\n";
   } else {
     printHuman(o.model, model->params(), prediction);
+    std::cout << "\npredicted with "
+              << (calibration_id > 0 ? "calibration " + std::to_string(calibration_id)
+                                     : std::string("the nominal model (no calibration)"))
+              << "\n";
     if (measured) {
       const auto& m = measured->quantities;
       std::cout << "\nvirtual specimen (seed " << o.virtual_seed << ", noise " << o.noise_n << " N)\n";
@@ -216,6 +258,8 @@ void registerSimSpringCommands(CLI::App& sim, Context& ctx) {
   spring
       ->add_option("--noise-n", opts->noise_n, "gauge noise of the virtual measurement in N (default 0.003)")
       ->check(CLI::NonNegativeNumber);
+  spring->add_option("--calibration", opts->calibration,
+                     "predict with this stored calibration (its parameters read from the daemon)");
   auto list = std::make_shared<bool>(false);
   spring->add_flag("--list-params", *list, "print the model's parameters with defaults and ranges");
   spring->callback([opts, &ctx, list]() {

@@ -170,6 +170,16 @@ TEST(Calibration, FiveSpringsCalibratedPredictTheOtherFiveWithinTwoPercentOnAver
   }
   EXPECT_EQ(scalar(b.db, "SELECT calibration_id FROM runs WHERE id=" + again["id"].dump()), cal_id);
 
+  // The offline predictor reads the same calibration and gives the same charge force as the run's prediction.
+  auto offline =
+      d.cli("sim spring --set " + geometries()[7] + " --calibration " + std::to_string(cal_id) + " --json");
+  ASSERT_EQ(offline.exit_code, 0) << offline.out;
+  const json sim = json::parse(offline.out);
+  EXPECT_EQ(sim["calibration_id"], cal_id);
+  EXPECT_NEAR(sim["results"]["charge_force_n"].get<double>(), value(again, "charge_force_n", "predicted"),
+              0.005 * value(again, "charge_force_n", "predicted"));
+  EXPECT_EQ(d.cli("sim spring --model curved-beam --calibration " + std::to_string(cal_id)).exit_code, 2);
+
   // A pin to the nominal model.
   auto nominal = json::parse(
       d.cli("run spring --specimen " + std::to_string(specimen) + " --calibration none --wait --json").out);
