@@ -1,6 +1,8 @@
 // The fold row cell type.
 #include "sim/fold/fold_cell.h"
 
+#include <sstream>
+
 #include "sim/fold/virtual_fold_row.h"
 
 namespace metabench::sim {
@@ -45,7 +47,49 @@ CellSpec FoldRowType::resolve(CellSpec given) const {
 }
 
 FoldRowModel foldRowModelOf(const CellSpec& spec) {
-  return FoldRowModel(spec.material.empty() ? kDefaultFoldMaterial : spec.material, spec.params, spec.lists);
+  FoldRowModel nominal(spec.material.empty() ? kDefaultFoldMaterial : spec.material, spec.params, spec.lists);
+  if (spec.calibration.empty()) return nominal;
+  return foldRowCalibrated(nominal, spec.calibration);
+}
+
+std::vector<ParamSpec> FoldRowType::calibrationParams(const std::string&) const {
+  // What fold forces and compressions can tell apart (README.md, "Calibration"): the modulus scales every
+  // force alike, a hinge offset changes thin and thick hinges' forces differently (dF/dt grows with t^2),
+  // and only the compressions see the compression at the fold (they do not depend on the modulus at all).
+  return {
+      {"modulus_factor", 1, 0.2, 5,
+       "as-printed modulus / youngs_modulus_mpa: every fold force and stiffness scales with it"},
+      {"hinge_offset_mm", 0, -0.25, 0.25, "as-printed hinge = nominal + offset, every cell"},
+      {"prefold_factor", 1, 0.2, 5,
+       "compression of a cell at its fold / prefold_compression_mm: the compressions, not the forces"},
+  };
+}
+
+FoldRowModel foldRowCalibrated(const FoldRowModel& nominal, const ParamValues& calibration) {
+  const FoldRowType type;
+  const ParamValues c = resolveCalibration(type, "fold-row", calibration);
+  ParamValues params = nominal.params();
+  params["youngs_modulus_mpa"] *= c.at("modulus_factor");
+  params["prefold_compression_mm"] *= c.at("prefold_factor");
+  const double offset = c.at("hinge_offset_mm");
+  std::vector<double> hinges = nominal.hingeThicknessMm();
+  const double member = params.at("member_thickness_mm");
+  for (std::size_t i = 0; i < hinges.size(); ++i) {
+    const double t = hinges[i] + offset;
+    if (!(t > 0) || t >= member) {
+      std::ostringstream msg;
+      msg << "calibration: hinge_offset_mm = " << offset << " makes cell " << i << "'s hinge " << t
+          << " mm (nominal " << hinges[i] << " mm), which is "
+          << (t > 0 ? "not thinner than member_thickness_mm" : "not positive");
+      throw ParamError(msg.str());
+    }
+    hinges[i] = t;
+  }
+  try {
+    return FoldRowModel(nominal.material(), params, {{kHingeThicknessKey, hinges}});
+  } catch (const ParamError& e) {
+    throw ParamError(std::string("calibrated fold row: ") + e.what());
+  }
 }
 
 CellPrediction FoldRowType::predict(const CellSpec& spec, double travel_mm) const {
@@ -72,6 +116,8 @@ std::vector<ParamSpec> FoldRowType::worldParams() const {
   const FoldRowDeviation d;
   return {
       {"fold_modulus_factor", d.modulus_factor, 0.2, 5, "as-printed modulus / nominal"},
+      {"fold_hinge_offset_mm", d.hinge_offset_mm, -0.2, 0.2,
+       "systematic error of every printed hinge (printed = nominal + offset + its own scatter)"},
       {"fold_hinge_scatter_mm", d.hinge_scatter_mm, 0, 0.5,
        "standard deviation of each printed hinge's thickness error (0.4 mm nozzle: about 0.02-0.05, "
        "assumed)"},
@@ -89,6 +135,7 @@ std::shared_ptr<SpecimenModel> FoldRowType::virtualSpecimen(const CellSpec& spec
   auto value = [&](const char* key) { return worldValue(specs, world, key); };
   FoldRowDeviation batch;
   batch.modulus_factor = value("fold_modulus_factor");
+  batch.hinge_offset_mm = value("fold_hinge_offset_mm");
   batch.hinge_scatter_mm = value("fold_hinge_scatter_mm");
   batch.relaxation_fraction = value("fold_relaxation_fraction");
   batch.relaxation_s = value("fold_relaxation_s");

@@ -20,12 +20,20 @@ class FoldRowType final : public CellType {
   CellSpec resolve(CellSpec given) const override;
   CellPrediction predict(const CellSpec& spec, double travel_mm) const override;
   double strokeMm(const CellSpec& spec) const override;
+  // modulus_factor, hinge_offset_mm, prefold_factor (README.md, "Calibration"): one set for the only model.
+  std::vector<ParamSpec> calibrationParams(const std::string& model) const override;
   std::vector<ParamSpec> worldParams() const override;
   std::shared_ptr<SpecimenModel> virtualSpecimen(const CellSpec& spec, const ParamValues& world,
                                                  std::uint64_t seed, std::int64_t specimen_id) const override;
 };
 
-// The nominal row model of a resolved fold-row spec. Throws ParamError.
+// The row model the predictor uses for a resolved fold-row spec: the nominal row with spec.calibration
+// applied (foldRowCalibrated); an empty calibration gives the nominal row exactly. Throws ParamError.
 FoldRowModel foldRowModelOf(const CellSpec& spec);
+// `nominal` with a fold-row calibration (values of calibrationParams(); missing ones take their identity
+// defaults): the modulus times modulus_factor, every hinge plus hinge_offset_mm, prefold_compression_mm
+// times prefold_factor. Throws ParamError for an unknown or out-of-range key, or an offset that leaves a
+// hinge not positive or not thinner than the members (naming the cell).
+FoldRowModel foldRowCalibrated(const FoldRowModel& nominal, const ParamValues& calibration);
 
 }  // namespace metabench::sim

@@ -26,12 +26,16 @@ void require(bool ok, const std::string& message) {
 constexpr double kMinHingeShare = 0.5;
 // Largest hinge scatter taken as a print's (beyond it the row is not the design any more).
 constexpr double kMaxHingeScatterMm = 0.5;
+// Largest systematic hinge error of a batch.
+constexpr double kMaxHingeOffsetMm = 0.2;
 
 const FoldRowDeviation& checked(const FoldRowDeviation& d, std::size_t cells) {
   require(d.modulus_factor > 0 && std::isfinite(d.modulus_factor),
           "modulus_factor must be > 0, got " + num(d.modulus_factor));
   require(d.hinge_scatter_mm >= 0 && d.hinge_scatter_mm <= kMaxHingeScatterMm,
           "hinge_scatter_mm must be in [0, 0.5] mm, got " + num(d.hinge_scatter_mm));
+  require(std::abs(d.hinge_offset_mm) <= kMaxHingeOffsetMm,
+          "hinge_offset_mm must be in [-0.2, 0.2] mm, got " + num(d.hinge_offset_mm));
   require(d.relaxation_fraction >= 0 && d.relaxation_fraction <= 0.9,
           "relaxation_fraction must be in [0, 0.9], got " + num(d.relaxation_fraction));
   require(d.relaxation_s > 0 && std::isfinite(d.relaxation_s),
@@ -67,9 +71,18 @@ FoldRowDeviation scatterFoldRowDeviation(const FoldRowDeviation& batch,
                                          std::int64_t specimen_id) {
   require(batch.hinge_scatter_mm >= 0 && batch.hinge_scatter_mm <= kMaxHingeScatterMm,
           "hinge_scatter_mm must be in [0, 0.5] mm, got " + num(batch.hinge_scatter_mm));
+  require(std::abs(batch.hinge_offset_mm) <= kMaxHingeOffsetMm,
+          "hinge_offset_mm must be in [-0.2, 0.2] mm, got " + num(batch.hinge_offset_mm));
   FoldRowDeviation d = batch;
   d.hinge_error_mm.assign(nominal_hinges_mm.size(), 0.0);
-  if (batch.hinge_scatter_mm == 0) return d;
+  auto clamped = [&](double error, std::size_t i) {
+    return std::max(error, -(1 - kMinHingeShare) * nominal_hinges_mm[i]);
+  };
+  if (batch.hinge_scatter_mm == 0) {
+    for (std::size_t i = 0; i < nominal_hinges_mm.size(); ++i)
+      d.hinge_error_mm[i] = clamped(batch.hinge_offset_mm, i);
+    return d;
+  }
   // A stream of its own (the seed mixed with a fixed tag), apart from the spring draws of the same
   // specimen; then one state per cell from the cell index, so a cell's draw does not depend on the others.
   std::uint64_t state = seed ^ 0x666f6c64726f7721ULL;
@@ -80,7 +93,7 @@ FoldRowDeviation scatterFoldRowDeviation(const FoldRowDeviation& batch,
     splitMix64(cell_state);
     const double r = std::sqrt(-2.0 * std::log(unitOpen(cell_state)));
     const double z = std::clamp(r * std::cos(2.0 * M_PI * unitOpen(cell_state)), -3.0, 3.0);
-    d.hinge_error_mm[i] = std::max(batch.hinge_scatter_mm * z, -(1 - kMinHingeShare) * nominal_hinges_mm[i]);
+    d.hinge_error_mm[i] = clamped(batch.hinge_offset_mm + batch.hinge_scatter_mm * z, i);
   }
   return d;
 }
@@ -192,6 +205,7 @@ std::map<std::string, double> VirtualFoldRow::truth() const {
   out["cell_count"] = static_cast<double>(hinges.size());
   out["modulus_mpa"] = printed_.params().at("youngs_modulus_mpa");
   out["modulus_factor"] = deviation_.modulus_factor;
+  out["hinge_offset_mm"] = deviation_.hinge_offset_mm;
   out["hinge_scatter_mm"] = deviation_.hinge_scatter_mm;
   out["relaxation_fraction"] = deviation_.relaxation_fraction;
   out["relaxation_s"] = deviation_.relaxation_s;

@@ -17,6 +17,10 @@ namespace metabench::sim {
 // How a printed row differs from its nominal design, and its losses.
 struct FoldRowDeviation {
   double modulus_factor = 1.08;  // as-printed modulus / nominal (> 0)
+  // Systematic error of every printed hinge of the batch (mm, in [-0.2, 0.2]): a nozzle that over- or
+  // under-extrudes thin walls by about the same amount whatever their width. scatterFoldRowDeviation adds
+  // it to each cell's own draw.
+  double hinge_offset_mm = 0;
   // Standard deviation of a hinge's thickness error (mm, >= 0): the batch value from which
   // scatterFoldRowDeviation draws each cell's error. A 0.4 mm nozzle prints thin walls to about
   // ±0.02–0.05 mm (an assumption, README.md).
@@ -30,10 +34,11 @@ struct FoldRowDeviation {
 };
 
 // One print of a batch: `batch` with hinge_error_mm filled, one value per cell of `nominal_hinges_mm`: cell i
-// gets hinge_scatter_mm · z_i, z_i a standard normal truncated to ±3 drawn from (seed, specimen_id, i) alone
-// (the same print always gets the same hinges, on every platform; a longer row keeps the draws of the cells
-// it shares with a shorter one), clamped so the printed hinge keeps at least half its nominal thickness.
-// hinge_scatter_mm 0 gives zero errors. Throws ParamError for a scatter below 0, above 0.5 mm or not finite.
+// gets hinge_offset_mm + hinge_scatter_mm · z_i, z_i a standard normal truncated to ±3 drawn from (seed,
+// specimen_id, i) alone (the same print always gets the same hinges, on every platform; a longer row keeps
+// the draws of the cells it shares with a shorter one), clamped so the printed hinge keeps at least half its
+// nominal thickness. hinge_scatter_mm 0 gives every cell the offset alone. Throws ParamError for a scatter
+// below 0, above 0.5 mm or not finite, or an offset outside [-0.2, 0.2] mm.
 FoldRowDeviation scatterFoldRowDeviation(const FoldRowDeviation& batch,
                                          const std::vector<double>& nominal_hinges_mm, std::uint64_t seed,
                                          std::int64_t specimen_id);
@@ -68,9 +73,9 @@ class VirtualFoldRow final : public SpecimenModel {
   void reset() override;
   void setTime(double t_s) override { now_s_ = t_s, timed_ = true; }
   // The hidden values: hinge_<i>_mm per cell i (0-based, as printed), modulus_mpa (as printed),
-  // modulus_factor, hinge_scatter_mm, relaxation_fraction, relaxation_s, viscous_n_s_per_mm, cell_count;
-  // the quasi-static fold sequence of a monotonic compression from contact without frame compliance
-  // (quasiStatic()): fold_count, and for K = 1..fold_count in order of occurrence fold_K_force_n,
+  // modulus_factor, hinge_offset_mm, hinge_scatter_mm, relaxation_fraction, relaxation_s, viscous_n_s_per_mm,
+  // cell_count; the quasi-static fold sequence of a monotonic compression from contact without frame
+  // compliance (quasiStatic()): fold_count, and for K = 1..fold_count in order of occurrence fold_K_force_n,
   // fold_K_position_mm (compression from contact), fold_K_cell, fold_K_force_after_n;
   // stiffness_n_per_mm (the row's before its first fold); and the present state: folded_count.
   std::map<std::string, double> truth() const override;

@@ -385,31 +385,57 @@ seed = 42
 
 }  // namespace
 
+TEST(VirtualFoldRow, ABatchHingeOffsetShiftsEveryCellsOwnDraw) {
+  const std::vector<double> nominal = {0.6, 0.8, 0.4, 1.0};
+  sim::FoldRowDeviation batch;
+  const auto plain = sim::scatterFoldRowDeviation(batch, nominal, 42, 3);
+  batch.hinge_offset_mm = 0.05;
+  const auto shifted = sim::scatterFoldRowDeviation(batch, nominal, 42, 3);
+  for (std::size_t i = 0; i < nominal.size(); ++i)
+    EXPECT_NEAR(shifted.hinge_error_mm[i], plain.hinge_error_mm[i] + 0.05, 1e-12) << "cell " << i;
+  // Without scatter every cell gets the offset alone; the truth names it.
+  batch.hinge_scatter_mm = 0;
+  const auto row = print(nominal, 42, 3, batch);
+  for (std::size_t i = 0; i < nominal.size(); ++i)
+    EXPECT_NEAR(printedHinges(row)[i], nominal[i] + 0.05, 1e-12);
+  EXPECT_EQ(row.truth().at("hinge_offset_mm"), 0.05);
+  // Out of range: refused by name.
+  batch.hinge_offset_mm = 0.3;
+  try {
+    sim::scatterFoldRowDeviation(batch, nominal, 42, 3);
+    ADD_FAILURE() << "accepted an offset of 0.3 mm";
+  } catch (const sim::ParamError& e) {
+    EXPECT_NE(std::string(e.what()).find("hinge_offset_mm"), std::string::npos) << e.what();
+  }
+}
+
 TEST(VirtualFoldRow, WorldKeysAreReadAndRangeChecked) {
   const auto defaults = makeBench("");
   const auto& w = defaults->worldSettings();
   const sim::FoldRowDeviation d;
   EXPECT_EQ(w.cell("fold_modulus_factor"), d.modulus_factor);
   EXPECT_EQ(w.cell("fold_hinge_scatter_mm"), d.hinge_scatter_mm);
+  EXPECT_EQ(w.cell("fold_hinge_offset_mm"), d.hinge_offset_mm);
   EXPECT_EQ(w.cell("fold_relaxation_fraction"), d.relaxation_fraction);
   EXPECT_EQ(w.cell("fold_relaxation_s"), d.relaxation_s);
   EXPECT_EQ(w.cell("fold_marker_id_base"), 10);
 
   const auto set = makeBench(
       "fold_modulus_factor = 0.9\nfold_hinge_scatter_mm = 0.05\nfold_relaxation_fraction = 0.1\n"
-      "fold_relaxation_s = 2\nfold_marker_id_base = 30");
+      "fold_relaxation_s = 2\nfold_marker_id_base = 30\nfold_hinge_offset_mm = -0.04");
   const auto& s = set->worldSettings();
   EXPECT_EQ(s.cell("fold_modulus_factor"), 0.9);
   EXPECT_EQ(s.cell("fold_hinge_scatter_mm"), 0.05);
   EXPECT_EQ(s.cell("fold_relaxation_fraction"), 0.1);
   EXPECT_EQ(s.cell("fold_relaxation_s"), 2);
   EXPECT_EQ(s.cell("fold_marker_id_base"), 30);
+  EXPECT_EQ(s.cell("fold_hinge_offset_mm"), -0.04);
 
   for (const char* bad :
        {"fold_modulus_factor = 0", "fold_modulus_factor = 9", "fold_hinge_scatter_mm = -0.01",
         "fold_hinge_scatter_mm = 1", "fold_relaxation_fraction = 0.95", "fold_relaxation_fraction = -0.1",
         "fold_relaxation_s = 0", "fold_marker_id_base = -1", "fold_marker_id_base = 2.5",
-        "fold_marker_id_base = 5000"}) {
+        "fold_marker_id_base = 5000", "fold_hinge_offset_mm = 0.3", "fold_hinge_offset_mm = -0.25"}) {
     try {
       makeBench(bad);
       ADD_FAILURE() << "accepted: " << bad;
@@ -427,8 +453,8 @@ TEST(VirtualFoldRow, TheExampleBenchSetsTheFoldKeys) {
   ASSERT_TRUE(in) << path;
   std::stringstream text;
   text << in.rdbuf();
-  for (const char* key : {"fold_modulus_factor", "fold_hinge_scatter_mm", "fold_relaxation_fraction",
-                          "fold_relaxation_s", "fold_marker_id_base"}) {
+  for (const char* key : {"fold_modulus_factor", "fold_hinge_offset_mm", "fold_hinge_scatter_mm",
+                          "fold_relaxation_fraction", "fold_relaxation_s", "fold_marker_id_base"}) {
     EXPECT_NE(text.str().find(std::string("\n") + key + " = "), std::string::npos) << key;
   }
   auto root = config::Section::parse(text.str(), path);
@@ -437,6 +463,7 @@ TEST(VirtualFoldRow, TheExampleBenchSetsTheFoldKeys) {
   const auto defaults = makeBench("");
   EXPECT_EQ(w.cell("fold_modulus_factor"), defaults->worldSettings().cell("fold_modulus_factor"));
   EXPECT_EQ(w.cell("fold_hinge_scatter_mm"), defaults->worldSettings().cell("fold_hinge_scatter_mm"));
+  EXPECT_EQ(w.cell("fold_hinge_offset_mm"), defaults->worldSettings().cell("fold_hinge_offset_mm"));
   EXPECT_EQ(w.cell("fold_relaxation_fraction"), defaults->worldSettings().cell("fold_relaxation_fraction"));
   EXPECT_EQ(w.cell("fold_relaxation_s"), defaults->worldSettings().cell("fold_relaxation_s"));
   EXPECT_EQ(w.cell("fold_marker_id_base"), defaults->worldSettings().cell("fold_marker_id_base"));
