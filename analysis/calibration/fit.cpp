@@ -306,7 +306,8 @@ class Fitter {
         // J_b' W r_b varies from print to print (cluster-robust sandwich, small-sample factor G / (G - 1)).
         std::size_t from = 0, clusters = 0;
         Eigen::MatrixXd B = Eigen::MatrixXd::Zero(nf, nf);
-        for (std::size_t end : p_.block_ends) {
+        const std::vector<std::size_t> unclustered;
+        for (std::size_t end : p_.blocks_are_clusters ? p_.block_ends : unclustered) {
           if (end > from) {
             const auto rows = static_cast<Eigen::Index>(end - from);
             const Eigen::VectorXd g = Js.middleRows(from, rows).transpose() *
@@ -326,6 +327,7 @@ class Fitter {
                      std::numeric_limits<double>::infinity());
           if (clusters >= 2) cov_s += static_cast<double>(clusters) / (clusters - 1) * Ainv * B * Ainv;
         }
+        res.clusters = clusters;
         if (worst < 0) {
           Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eigC(cov_s);
           for (Eigen::Index i = 0; i < eigC.eigenvalues().size(); ++i)
@@ -387,6 +389,7 @@ class Fitter {
       res.block_rms.push_back(rms(best.r, from, end));
       from = end;
     }
+    res.clusters_are = p_.clusters_are;
     res.iterations = iterations_;
     res.evaluations = evaluations_;
     res.seconds_per_evaluation = evaluations_ ? eval_seconds_ / evaluations_ : 0;

@@ -27,6 +27,12 @@ struct FitProblem {
   std::vector<FitParameter> params;
   std::function<void(const std::vector<double>& x, Eigen::VectorXd& r)> residuals;
   std::vector<std::size_t> block_ends;
+  // Whether the blocks are the clusters of the standard errors (residuals of one block scatter together: one
+  // print) and of the rule that fewer blocks than parameters + 1 identify nothing; false: the blocks only
+  // group the residuals for FitResult::block_rms, and every residual is an independent observation (the
+  // noise part alone). `clusters_are` says what a cluster is (or why there are none), for the record.
+  bool blocks_are_clusters = true;
+  std::string clusters_are = "blocks";
 };
 
 struct FitOptions {
@@ -70,6 +76,9 @@ struct FitResult {
   int starts = 0;
   bool converged = false;
   std::size_t residual_count = 0;
+  std::size_t clusters =
+      0;  // clusters the standard errors were computed over (0: none, residuals independent)
+  std::string clusters_are;  // FitProblem::clusters_are
 };
 
 // Throws std::invalid_argument for an empty problem, bad bounds (min > max, log-space min <= 0, a start

@@ -25,6 +25,7 @@ FitProblem springFitProblem(const std::vector<SpringRunData>& runs, const std::v
     end += run.force_n.size();
     problem.block_ends.push_back(end);
   }
+  problem.clusters_are = "runs (each spring one print)";
   // Shared by value: the problem outlives this call.
   auto data = std::make_shared<std::vector<SpringRunData>>(runs);
   problem.residuals = [data, fit, base, end](const std::vector<double>& x, Eigen::VectorXd& r) {
