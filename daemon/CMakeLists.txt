@@ -10,6 +10,7 @@ add_library(metabench_daemon
   run_motion_report.cpp
   run_state.cpp
   calibration.cpp
+  calibration_fold.cpp
   calibration_spring.cpp
   run_tracks.cpp
   safety.cpp

@@ -83,9 +83,11 @@ double percentError(double predicted, double measured) {
 }  // namespace
 
 const CalibrationKind* springCalibrationKind();
+const CalibrationKind* foldCalibrationKind();
 
 const CalibrationKind* calibrationKind(const std::string& cell_type) {
   if (cell_type == "bistable_spring") return springCalibrationKind();
+  if (cell_type == "fold_row") return foldCalibrationKind();
   return nullptr;
 }
 
@@ -491,6 +493,7 @@ nlohmann::json Service::calibrate(const nlohmann::json& body) {
                           {"starts", fit.starts},
                           {"converged", fit.converged},
                           {"residuals", fit.residual_count},
+                          {"clusters", {{"count", fit.clusters}, {"are", fit.clusters_are}}},
                           {"seconds", fit.seconds},
                           {"seconds_per_evaluation", fit.seconds_per_evaluation},
                           {"loss", "huber"},

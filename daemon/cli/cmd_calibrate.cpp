@@ -101,7 +101,38 @@ void printErrorTable(const nlohmann::json& errors, const std::string& title) {
   }
 }
 
-void printCalibration(const nlohmann::json& c, bool full) {
+// Where the fitted runs come from, for those not measured on this bench: an imported recording's file, a
+// dataset's file and the publication it cites. At most kMaxProvenanceRuns runs are looked up.
+constexpr std::size_t kMaxProvenanceRuns = 50;
+
+void printProvenance(const nlohmann::json& c, Client& client) {
+  if (!c["runs"].is_array()) return;
+  std::size_t looked = 0;
+  for (const auto& id : c["runs"]) {
+    if (looked++ == kMaxProvenanceRuns) {
+      std::cout << "  (the other runs' sources: `metabench show RUN`)\n";
+      break;
+    }
+    nlohmann::json run;
+    try {
+      run = client.get("/runs/" + id.dump());
+    } catch (const CliError&) {
+      continue;
+    }
+    if (run.value("source", "") != "imported" || !run["source_file"].is_object()) continue;
+    const auto& f = run["source_file"];
+    std::cout << "  run " << id << " (specimen " << run["specimen"] << "): imported from "
+              << f.value("file", std::string("a file"));
+    if (f.value("kind", "") == "dataset" && f["source"].is_object()) {
+      std::cout << ", dataset '" << f.value("title", "") << "'\n    from "
+                << f["source"].value("citation", "") << ", " << f["source"].value("where", "") << "\n";
+    } else {
+      std::cout << " (a recording, " << f.value("rows", 0) << " rows)\n";
+    }
+  }
+}
+
+void printCalibration(const nlohmann::json& c, bool full, Client* client = nullptr) {
   std::cout << "calibration " << c["id"] << "  " << c["model"].get<std::string>() << " ("
             << c["cell_type"].get<std::string>() << ", model version " << c["model_version"] << ")  scope "
             << scopeText(c["scope"]) << "  " << c["state"].get<std::string>() << "\n";
@@ -109,6 +140,7 @@ void printCalibration(const nlohmann::json& c, bool full) {
   if (c["supersedes"].is_number()) std::cout << "  supersedes " << c["supersedes"];
   std::cout << "\n";
   if (!c.value("note", "").empty()) std::cout << "  note: " << c["note"].get<std::string>() << "\n";
+  if (full && client) printProvenance(c, *client);
   std::cout << "  " << std::left << std::setw(20) << "parameter" << std::right << std::setw(12) << "value"
             << std::setw(12) << "± sigma"
             << "  " << std::left << std::setw(24) << "status"
@@ -146,6 +178,9 @@ void printCalibration(const nlohmann::json& c, bool full) {
       std::cout << "\n";
     }
   }
+  if (fit.contains("clusters") && fit["clusters"].is_object())
+    std::cout << "  clusters of the standard errors: " << fit["clusters"].value("are", std::string("-"))
+              << "\n";
   for (const auto& e : fit.value("excluded", nlohmann::json::array()))
     std::cout << "  excluded run " << e["run"] << ": " << e["why"].get<std::string>() << "\n";
   std::cout << "  per run (residual RMS before -> after, " << c["residual"].value("unit", "") << "):";
@@ -223,8 +258,9 @@ void registerCalibrationCommands(CLI::App& app, Context& ctx) {
         if (!o->note.empty()) body["note"] = o->note;
         if (o->inactive) body["activate"] = false;
         nlohmann::json c;
+        Client client(ctx);
         try {
-          c = Client(ctx).post("/calibrations", body, 600);
+          c = client.post("/calibrations", body, 600);
         } catch (const CliError& e) {
           if (e.exitCode() == 1) throw CliError(e.what(), 2);  // refused input: nothing was stored
           throw;
@@ -232,7 +268,7 @@ void registerCalibrationCommands(CLI::App& app, Context& ctx) {
         if (ctx.json) {
           std::cout << c.dump(2) << std::endl;
         } else {
-          printCalibration(c, true);
+          printCalibration(c, true, &client);
         }
       });
     });
@@ -282,7 +318,7 @@ void registerCalibrationCommands(CLI::App& app, Context& ctx) {
           if (ctx.json) {
             std::cout << c.dump(2) << std::endl;
           } else {
-            printCalibration(c, verb == "show");
+            printCalibration(c, verb == "show", &client);
           }
         });
       });

@@ -411,6 +411,61 @@ RecordingAnalysis FoldMethod::analyseRecording(const SpecimenInfo& specimen,
   return out;
 }
 
+RecordingAnalysis foldResultsAnalysis(const SpecimenInfo& specimen,
+                                      const std::vector<AttributedFold>& folds) {
+  const sim::FoldRowType type;
+  if (specimen.cell_type != type.name()) {
+    throw MethodError("the fold method needs a fold_row specimen; " + specimen.label + " is a " +
+                      specimen.cell_type);
+  }
+  const std::size_t cells =
+      specimen.lists.count(sim::kHingeThicknessKey) ? specimen.lists.at(sim::kHingeThicknessKey).size() : 0;
+  for (const auto& f : folds)
+    if (f.cell >= static_cast<int>(cells))
+      throw MethodError("fold of cell " + std::to_string(f.cell) + ": " + specimen.label + " has " +
+                        std::to_string(cells) + " cells");
+  RecordingAnalysis out;
+  sim::ParamValues p = sim::resolveParams(kFoldParams, {});
+  Forecast f;
+  try {
+    f = forecast(type.predict(specimen.cell(), 0), p);
+  } catch (const sim::ParamError& e) {
+    throw MethodError(std::string("specimen parameters: ") + e.what());
+  }
+  out.params = {{"min_drop_n", p["min_drop_n"]}, {"stop_force_n", p["stop_force_n"]}};
+  out.predicted = f.rows;
+  out.predicted_curve = f.curve;
+  out.measured =
+      foldRows(folds, std::numeric_limits<double>::quiet_NaN(), f.order, "measured", f.order.size());
+  return out;
+}
+
+Repredicted FoldMethod::repredict(const SpecimenInfo& specimen, const nlohmann::json& params,
+                                  bool imported) const {
+  const sim::FoldRowType type;
+  if (specimen.cell_type != type.name()) {
+    throw MethodError("the fold method needs a fold_row specimen; " + specimen.label + " is a " +
+                      specimen.cell_type);
+  }
+  // A live run's path: its frozen compression and stop force. A recording or a dataset was predicted with
+  // the defaults (the model's whole compression, half its highest fold force): so again, for this prediction.
+  sim::ParamValues p = sim::resolveParams(kFoldParams, {});
+  if (!imported && params.is_object()) {
+    for (const char* key : {"compression_mm", "stop_force_n"})
+      if (params.contains(key) && params[key].is_number()) p[key] = params[key].get<double>();
+  }
+  Forecast f;
+  try {
+    f = forecast(type.predict(specimen.cell(), 0), p);
+  } catch (const sim::ParamError& e) {
+    throw MethodError(std::string("specimen parameters: ") + e.what());
+  }
+  Repredicted out;
+  out.predicted = f.rows;
+  out.predicted_curve = f.curve;
+  return out;
+}
+
 std::unique_ptr<RunObserver> FoldMethod::observer(const SpecimenInfo& specimen,
                                                   const Prepared& prepared) const {
   FoldCriteria c;

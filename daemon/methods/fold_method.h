@@ -27,6 +27,10 @@ class FoldMethod final : public Method {
   std::unique_ptr<RunObserver> observer(const SpecimenInfo& specimen,
                                         const Prepared& prepared) const override;
   RecordingAnalysis analyseRecording(const SpecimenInfo& specimen, const RunSamples& samples) const override;
+  // A live run: along its frozen compression_mm and stop_force_n, as prepare() predicted it; an imported
+  // one: as analyseRecording() (and foldResultsAnalysis()) did, the stop force from the new prediction.
+  Repredicted repredict(const SpecimenInfo& specimen, const nlohmann::json& params,
+                        bool imported) const override;
 };
 
 // A fold as the results report it: the detector's fold plus the cell it is attributed to.
@@ -59,6 +63,12 @@ std::vector<AttributedFold> attributeFolds(const std::vector<analysis::DetectedF
 std::vector<ResultRow> foldRows(const std::vector<AttributedFold>& folds, double stiffness_n_per_mm,
                                 const std::vector<int>& predicted_order, const std::string& source,
                                 std::size_t pad_to);
+
+// Folds measured elsewhere without samples (a published dataset: forces, perhaps compressions, the cells):
+// the measured result rows as a live run stores them (fold_count, fold_K_*, stiffness_n_per_mm null,
+// order_matches), beside the prediction for `specimen` as analyseRecording() makes it. Throws MethodError
+// for a specimen that is not a fold row or a fold whose cell the row has not.
+RecordingAnalysis foldResultsAnalysis(const SpecimenInfo& specimen, const std::vector<AttributedFold>& folds);
 
 // Sees every push sample, detects the folds online and ends the push once every cell has folded and the
 // force is past the stop force.
