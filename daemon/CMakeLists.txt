@@ -2,6 +2,7 @@
 add_library(metabench_daemon
   bench.cpp
   capture.cpp
+  dataset_import.cpp
   executor.cpp
   plan.cpp
   record_bus.cpp

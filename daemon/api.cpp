@@ -370,6 +370,15 @@ struct ApiServer::Impl {
           sendJson(res, service.importRecording(r), 201);
         },
         kMaxImportBytes);
+    // A dataset file (application/json, config/datasets/): published results stored as an imported run of
+    // its specimen, registered if needed: ?file=NAME[&specimen=N].
+    post("/api/v1/runs/import-dataset", [this](const httplib::Request& req, httplib::Response& res) {
+      requireMediaType(req, {"application/json"});
+      const std::string file = req.has_param("file") ? req.get_param_value("file") : "dataset.json";
+      const std::int64_t specimen =
+          req.has_param("specimen") ? queryInt(req, "specimen", 0, 1, INT64_MAX) : std::int64_t{0};
+      sendJson(res, service.importDataset(parseDataset(req.body, file), specimen), 201);
+    });
     get(R"(/api/v1/runs/([^/]+))", [this](const httplib::Request& req, httplib::Response& res) {
       sendJson(res, service.getRun(pathId(req)));
     });

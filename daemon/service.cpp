@@ -481,10 +481,6 @@ nlohmann::json Service::methodsInfo() const {
   return out;
 }
 
-namespace {
-
-// Inserts checked specimens in the caller's transaction, ids consecutive from max(id) + 1, an empty label
-// becoming S-NNNN. `where(line)` names a row in messages. Throws ApiError 409 for a label in use.
 nlohmann::json insertSpecimens(sqlite3* db, const std::vector<SpecimenFields>& rows,
                                const std::function<std::string(int)>& where) {
   std::vector<std::string> conflicts;
@@ -547,8 +543,6 @@ nlohmann::json insertSpecimens(sqlite3* db, const std::vector<SpecimenFields>& r
   }
   return added;
 }
-
-}  // namespace
 
 nlohmann::json Service::addSpecimen(const nlohmann::json& body) {
   std::vector<SpecimenFields> rows{checkSpecimen(body)};

@@ -20,6 +20,7 @@
 
 #include "analysis/recording/recording_csv.h"
 #include "daemon/bench.h"
+#include "daemon/dataset_import.h"
 #include "daemon/executor.h"
 #include "daemon/methods/method.h"
 #include "daemon/record_bus.h"
@@ -57,6 +58,11 @@ struct RecordingImport {
 // Shared by the service's sources.
 std::string nowIso();  // UTC, ISO 8601 with milliseconds
 void insertResults(sqlite3* db, std::int64_t run_id, const std::vector<ResultRow>& rows);
+// Inserts checked specimens in the caller's transaction, ids consecutive from max(id) + 1, an empty label
+// becoming S-NNNN. `where(line)` names a row in messages. Throws ApiError 409 for a label in use. Returns
+// [{"id", "label"}, ...].
+nlohmann::json insertSpecimens(sqlite3* db, const std::vector<SpecimenFields>& rows,
+                               const std::function<std::string(int)>& where);
 // ApiError 422 when `method_name` does not test the specimen's cell type (CellType::methods()).
 void checkMethodApplies(const std::string& method_name, const SpecimenInfo& specimen);
 // The samples of a recording as a run's: contact at the first sample reaching 2 % of the peak force
@@ -102,6 +108,12 @@ class Service {
   // ApiError 404 (no specimen), 422 (unknown method, a method that does not apply or cannot analyse
   // recordings, a bad file: the message names the line and column). Returns the run.
   nlohmann::json importRecording(const RecordingImport& request);
+  // Stores a checked dataset (daemon/dataset_import.h) as a completed run with source `imported` and no
+  // samples, its measured results beside the nominal prediction, in one transaction: the specimen
+  // `specimen_id` (> 0; ApiError 422 unless it is the dataset's), else the one labelled as the dataset's
+  // (ApiError 409 unless it is the same), else the dataset's specimen registered now. Returns the run, with
+  // "specimen_registered".
+  nlohmann::json importDataset(const Dataset& dataset, std::int64_t specimen_id = 0);
   // Per-cycle summaries with cycle > after, in order: {"run", "columns", "rows"}.
   nlohmann::json runCycles(std::int64_t id, std::int64_t after, int limit);
   // Samples from storage: [[seq, t_s, position_mm, force_n, deflection_mm, phase], ...] with seq > after.

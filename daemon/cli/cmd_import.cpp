@@ -1,5 +1,6 @@
 // `metabench import FILE.csv --specimen N --method fold|spring`: a recording made on another instrument,
-// stored as a run of the method and analysed exactly as a live run (the daemon parses and checks the file).
+// stored as a run of the method and analysed exactly as a live run (the daemon parses and checks the file);
+// `metabench import --dataset FILE.json`: published results stored as an imported run of their specimen.
 #include <fstream>
 #include <iomanip>
 #include <iostream>
@@ -14,6 +15,7 @@ namespace {
 
 struct ImportOptions {
   std::string file;
+  std::string dataset;
   std::int64_t specimen = 0;
   std::string method;
   std::vector<std::string> maps;
@@ -51,20 +53,96 @@ void printRun(const nlohmann::json& run) {
   }
 }
 
+// The file's text and its name without the folder (what the daemon names it by).
+std::pair<std::string, std::string> readFile(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw CliError("cannot open '" + path + "'", 2);
+  std::ostringstream text;
+  text << in.rdbuf();
+  if (!in && !in.eof()) throw CliError("cannot read '" + path + "'", 2);
+  std::string name = path;
+  if (auto slash = name.rfind('/'); slash != std::string::npos) name = name.substr(slash + 1);
+  return {text.str(), name};
+}
+
+// Posts and treats a refusal as bad input (exit 2): nothing was stored.
+nlohmann::json postRefusedIsBadInput(Context& ctx, const std::string& path, const std::string& body,
+                                     const char* media) {
+  try {
+    return Client(ctx).postText(path, body, media);
+  } catch (const CliError& e) {
+    if (e.exitCode() == 1) throw CliError(e.what(), 2);
+    throw;
+  }
+}
+
+void importRecording(Context& ctx, const ImportOptions& o) {
+  if (o.file.empty()) throw CliError("import: give a CSV FILE, or --dataset FILE.json", 2);
+  if (o.specimen == 0) throw CliError("import FILE.csv: --specimen is required", 2);
+  if (o.method.empty()) throw CliError("import FILE.csv: --method is required (fold, spring)", 2);
+  auto [text, name] = readFile(o.file);
+  std::string path = "/runs/import?specimen=" + std::to_string(o.specimen) +
+                     "&method=" + urlEncode(o.method) + "&file=" + urlEncode(name);
+  for (const auto& m : o.maps) {
+    auto [key, header] = parseMap(m);
+    path += "&map_" + key + "=" + urlEncode(header);
+  }
+  if (o.rate_hz > 0) {
+    std::ostringstream rate;
+    rate << std::setprecision(17) << o.rate_hz;
+    path += "&rate_hz=" + rate.str();
+  }
+  if (o.invert_force) path += "&invert_force=1";
+  const nlohmann::json run = postRefusedIsBadInput(ctx, path, text, "text/csv");
+  if (ctx.json) {
+    std::cout << run.dump(2) << std::endl;
+  } else {
+    printRun(run);
+  }
+}
+
+void importDataset(Context& ctx, const ImportOptions& o) {
+  if (!o.file.empty()) throw CliError("import --dataset takes no CSV FILE as well", 2);
+  if (!o.method.empty() || !o.maps.empty() || o.rate_hz > 0 || o.invert_force)
+    throw CliError(
+        "import --dataset: --method, --map, --rate-hz and --invert-force are for CSV recordings (the dataset "
+        "names its method)",
+        2);
+  auto [text, name] = readFile(o.dataset);
+  std::string path = "/runs/import-dataset?file=" + urlEncode(name);
+  if (o.specimen > 0) path += "&specimen=" + std::to_string(o.specimen);
+  const nlohmann::json run = postRefusedIsBadInput(ctx, path, text, "application/json");
+  if (ctx.json) {
+    std::cout << run.dump(2) << std::endl;
+    return;
+  }
+  const auto& source = run["source_file"];
+  if (run.value("specimen_registered", false))
+    std::cout << "registered specimen " << run["specimen"] << " (" << run.value("specimen_label", "")
+              << ")\n";
+  printRun(run);
+  std::cout << "  from " << source["source"].value("citation", "") << ", "
+            << source["source"].value("where", "") << "\n";
+}
+
 }  // namespace
 
 void registerImportCommands(CLI::App& app, Context& ctx) {
   auto o = std::make_shared<ImportOptions>();
   auto* import = app.add_subcommand(
       "import",
-      "store a force-displacement recording made elsewhere (CSV) as a run, analysed like a live one");
+      "store a force-displacement recording made elsewhere (CSV) as a run, analysed like a live one; or a "
+      "dataset of published results (--dataset)");
+  import->add_option("FILE", o->file,
+                     "CSV export: header row, then rows (see README \"Importing recordings\")");
+  import->add_option("--dataset", o->dataset,
+                     "a dataset file of published results (config/datasets/*.json): stored as an imported "
+                     "run of its specimen, registered if needed");
   import
-      ->add_option("FILE", o->file, "CSV export: header row, then rows (see README \"Importing recordings\")")
-      ->required();
-  import->add_option("--specimen", o->specimen, "specimen id the recording is of")
-      ->required()
+      ->add_option("--specimen", o->specimen,
+                   "specimen id the recording is of (with --dataset: use this one, not the dataset's own)")
       ->check(CLI::PositiveNumber);
-  import->add_option("--method", o->method, "method to analyse it as (fold, spring)")->required();
+  import->add_option("--method", o->method, "method to analyse it as (fold, spring)");
   import->add_option(
       "--map", o->maps,
       "COLUMN=\"header text\": read force_n, position_mm or t_s from that column (its unit from "
@@ -75,41 +153,15 @@ void registerImportCommands(CLI::App& app, Context& ctx) {
   import->add_flag("--json", ctx.json, "machine-readable JSON on stdout");
   import->callback([&ctx, o] {
     guarded(ctx, [&] {
-      std::ifstream in(o->file, std::ios::binary);
-  if (!in) throw CliError("cannot open '" + o->file + "'", 2);
-  std::ostringstream text;
-  text << in.rdbuf();
-  if (!in && !in.eof()) throw CliError("cannot read '" + o->file + "'", 2);
-  std::string name = o->file;
-  if (auto slash = name.rfind('/'); slash != std::string::npos) name = name.substr(slash + 1);
-  std::string path = "/runs/import?specimen=" + std::to_string(o->specimen) +
-                     "&method=" + urlEncode(o->method) + "&file=" + urlEncode(name);
-  for (const auto& m : o->maps) {
-    auto [key, header] = parseMap(m);
-    path += "&map_" + key + "=" + urlEncode(header);
-  }
-  if (o->rate_hz > 0) {
-    std::ostringstream rate;
-    rate << std::setprecision(17) << o->rate_hz;
-    path += "&rate_hz=" + rate.str();
-  }
-  if (o->invert_force) path += "&invert_force=1";
-  // A refused file is bad input (exit 2): nothing was stored.
-  nlohmann::json run;
-  try {
-    run = Client(ctx).postText(path, text.str(), "text/csv");
-  } catch (const CliError& e) {
-    if (e.exitCode() == 1) throw CliError(e.what(), 2);
-    throw;
-  }
-  if (ctx.json) {
-    std::cout << run.dump(2) << std::endl;
-  } else {
-    printRun(run);
-  }
-});
+      if (o->dataset.empty()) {
+        importRecording(ctx, *o);
+}
+else {
+  importDataset(ctx, *o);
+}
 }  // namespace metabench::cli
 );
+});
 }
 
 }  // namespace metabench::cli
