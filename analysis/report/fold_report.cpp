@@ -128,10 +128,14 @@ void drawComparisonPlot(Canvas& c, const FoldReportData& r) {
   }
   for (const auto* folds : {&r.measured_folds, &r.folds}) {
     for (const auto& m : *folds) {
-      x.push_back(m.position_mm);
+      if (std::isfinite(m.position_mm)) x.push_back(m.position_mm);
       y.push_back(m.force_n);
     }
   }
+  // A measured fold without its compression (a published force alone) is a level, not a point.
+  auto located = [](const FoldMark& m) { return std::isfinite(m.position_mm); };
+  const bool levels = std::any_of(r.measured_folds.begin(), r.measured_folds.end(),
+                                  [&](const FoldMark& m) { return !located(m) && std::isfinite(m.force_n); });
   const plot::Axis ax = plot::linearAxis(x, f.x, f.right(), true, 0.02);
   // Head room above the highest fold for its label.
   plot::Axis ay = plot::linearAxis(y, f.bottom(), f.y, true, 0.04);
@@ -150,8 +154,9 @@ void drawComparisonPlot(Canvas& c, const FoldReportData& r) {
   std::vector<plot::LegendEntry> legend;
   if (!r.measured.empty()) legend.push_back({r.measured_label, kMeasured});
   if (!r.curve.empty()) legend.push_back({r.predicted_label, kPredicted, true});
-  if (!r.measured_folds.empty())
+  if (std::any_of(r.measured_folds.begin(), r.measured_folds.end(), located))
     legend.push_back({r.measured_label + " fold", kMeasured, false, plot::LegendSample::kDot});
+  if (levels) legend.push_back({r.measured_label + " fold force (no compression)", kMeasured, true});
   if (!r.folds.empty())
     legend.push_back({r.predicted_label + " fold", kPredicted, false, plot::LegendSample::kRing});
   if (!legend.empty()) {
@@ -171,6 +176,13 @@ void drawComparisonPlot(Canvas& c, const FoldReportData& r) {
   // Markers before labels, so that no label covers a marker: the predicted folds as rings a little larger
   // than the measured dots, which keeps a ring visible round a dot drawn on top of it.
   std::vector<Point> dots;
+  for (const auto& m : r.measured_folds) {
+    if (located(m) || !std::isfinite(m.force_n)) continue;
+    const double py = ay.map(m.force_n);
+    const std::vector<Point> level{{f.x, py}, {f.right(), py}};
+    plot::drawBrokenLine(c, level, {kMeasured, 1.0, true});
+    layout.claimLine(level);
+  }
   for (const auto& m : r.folds) {
     const Point p{ax.map(m.position_mm), ay.map(m.force_n)};
     plot::drawDot(c, p.x, p.y, kPredicted, false, kPredictedRingR);
@@ -178,6 +190,11 @@ void drawComparisonPlot(Canvas& c, const FoldReportData& r) {
                   p.y + kPredictedRingR + 1});
   }
   for (const auto& m : r.measured_folds) {
+    if (!located(m)) {
+      // Labelled at the plot's right end, just above its level.
+      dots.push_back({f.right() - 4, ay.map(m.force_n)});
+      continue;
+    }
     const Point p{ax.map(m.position_mm), ay.map(m.force_n)};
     plot::drawDot(c, p.x, p.y, kMeasured, true, kMeasuredDotR);
     layout.claim(
@@ -187,6 +204,17 @@ void drawComparisonPlot(Canvas& c, const FoldReportData& r) {
   // Labels in fold order; one pushed away from its dot by a neighbour gets a leader line back to it.
   for (std::size_t k = 0; k < r.measured_folds.size(); ++k) {
     const std::string label = std::to_string(k + 1) + ": cell " + std::to_string(r.measured_folds[k].cell);
+    if (!located(r.measured_folds[k])) {
+      if (!std::isfinite(r.measured_folds[k].force_n)) continue;
+      const Point p = dots[k];
+      layout.place(c,
+                   {{p.x, p.y - 4, Anchor::kEnd},
+                    {p.x, p.y + 14, Anchor::kEnd},
+                    {p.x - 120, p.y - 4, Anchor::kEnd},
+                    {p.x - 240, p.y - 4, Anchor::kEnd}},
+                   label, 12, kMeasured, true);
+      continue;
+    }
     const plot::Leader leader{dots[k], kPredictedRingR + 2, kPredictedRingR + 10, {kMeasured, 0.8}};
     layout.place(c, foldLabelSpots(dots[k]), label, 12, kMeasured, true, &leader);
   }

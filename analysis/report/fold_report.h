@@ -36,9 +36,10 @@ struct FoldReportData {
 
 // The picture (1100 × 640 px). Prediction only: the curve with each fold marked and labelled "cell C", and
 // the folds in order. Compared: the measured curve (solid) over the predicted one (dashed), the measured
-// folds filled and labelled "K: cell C", the predicted ones hollow, a legend, and the table "folds, measured
-// vs predicted" (cells that differ highlighted, errors as plot::relativeErrorPct, "-" where one side has no
-// K-th fold).
+// folds filled and labelled "K: cell C" (one without a compression, a published force alone, as a dashed
+// level across the plot labelled at its right end), the predicted ones hollow, a legend, and the table
+// "folds, measured vs predicted" (cells that differ highlighted, errors as plot::relativeErrorPct, "-" where
+// one side has no K-th fold).
 std::string foldReportSvg(const FoldReportData& report);
 // The same picture as PNG bytes (rendered with OpenCV at `scale` × 1100 × 640 px).
 std::vector<unsigned char> foldReportPng(const FoldReportData& report, double scale = 1.5);

@@ -271,10 +271,18 @@ void writeFoldRunReport(const nlohmann::json& data, const std::string& path) {
   r.subtitle = specimen["material"].get<std::string>() + ", hinges " + hinges + " mm (cells 0.." +
                std::to_string(r.hinge_thickness_mm.empty() ? 0 : r.hinge_thickness_mm.size() - 1) +
                " from the left)";
-  r.note =
-      std::to_string(data["samples"].size()) + " samples; compression from contact" +
-      std::string(imported ? " as recorded in " + run["source_file"].value("file", std::string("the file"))
-                           : " (stage position - contact - frame compliance x force)");
+  const nlohmann::json source_file = run.contains("source_file") && run["source_file"].is_object()
+                                         ? run["source_file"]
+                                         : nlohmann::json::object();
+  if (source_file.value("kind", "") == "dataset" && source_file["source"].is_object()) {
+    // Published results: no samples, perhaps no compressions; say where they come from.
+    r.note = "no samples: the folds of dataset " + source_file.value("file", std::string("?")) + " (" +
+             source_file["source"].value("where", std::string("")) + ")";
+  } else {
+    r.note = std::to_string(data["samples"].size()) + " samples; compression from contact" +
+             std::string(imported ? " as recorded in " + source_file.value("file", std::string("the file"))
+                                  : " (stage position - contact - frame compliance x force)");
+  }
   if (!stored_curve) r.note += "; no predicted curve stored with this run";
   try {
     analysis::writeFoldReport(r, path);
