@@ -15,9 +15,12 @@
 namespace metabench::analysis {
 namespace {
 
-sim::CellSpec rowSpec(const std::vector<double>& hinges, const sim::ParamValues& params = {}) {
-  return sim::FoldRowType().resolve(
-      {"fold_row", "", "ninjaflex", params, {{sim::kHingeThicknessKey, hinges}}});
+sim::CellSpec rowSpec(const std::vector<double>& hinges) {
+  sim::CellSpec spec;
+  spec.type = "fold_row";
+  spec.material = "ninjaflex";
+  spec.lists = {{sim::kHingeThicknessKey, hinges}};
+  return sim::FoldRowType().resolve(spec);
 }
 
 // The folds of a print's quasi-static compression (what a slow run on a stiff frame measures).
