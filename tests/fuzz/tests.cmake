@@ -1,5 +1,6 @@
 # libFuzzer targets for the parsers of outside input other than the serial protocols (those are in
-# drivers/tests.cmake): config files, mechanism files, specimen CSVs, API request bodies. See README.md here.
+# drivers/tests.cmake): config files, mechanism files, specimen CSVs, API request bodies, dataset files. See
+# README.md here.
 if(METABENCH_FUZZ)
   metabench_fuzz(config fuzz/fuzz_config.cpp
     ${PROJECT_SOURCE_DIR}/config/section.cpp ${PROJECT_SOURCE_DIR}/config/bench_config.cpp)
@@ -21,6 +22,10 @@ if(METABENCH_FUZZ)
 
   metabench_fuzz(api_body fuzz/fuzz_api_body.cpp ${specimen_check_sources})
   target_link_libraries(fuzz_api_body PRIVATE metabench_sim nlohmann_json::nlohmann_json)
+
+  metabench_fuzz(dataset fuzz/fuzz_dataset.cpp ${specimen_check_sources}
+    ${PROJECT_SOURCE_DIR}/daemon/dataset_import.cpp)
+  target_link_libraries(fuzz_dataset PRIVATE metabench_sim nlohmann_json::nlohmann_json)
 endif()
 
 # Regression tests for what the fuzzers found; part of the normal suite.
