@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The demo: every method on the simulated bench, end to end through the daemon: a bistable-spring
-# characterization, a durability run, a fold row and a tracked mechanism motion run.
+# characterization, a durability run, a fold row (and the thesis's row imported and calibrated from its
+# dataset file) and a tracked mechanism motion run.
 # Usage: demo.sh OUTDIR   (METABENCH_BIN: folder holding metabench and metabenchd)
 set -euo pipefail
 out=${1:-demo}
@@ -61,6 +62,11 @@ id=$("$mb" specimen add --type fold_row --label DEMO-ROW --material ninjaflex --
 run=$("$mb" runs --limit 1 --json | sed -n 's/^ *"id": \([0-9]*\),*/\1/p' | head -1)
 "$mb" report "$run" -o "$out/fold-report.png"
 "$mb" export "$run" --format csv -o "$out/fold-samples.csv"
+echo
+echo "== the thesis's own row (Fig. 6.11) from its dataset file, and the NinjaFlex fold calibration fitted from it"
+run=$("$mb" import --dataset config/datasets/thesis_fig6_11_fold_row.json --json | sed -n 's/^  "id": \([0-9]*\),*/\1/p')
+"$mb" calibrate --model fold-row --runs "$run" --scope material=ninjaflex \
+  --note "the thesis's Fig. 6.11 row, config/datasets/thesis_fig6_11_fold_row.json"
 echo
 echo "== mechanism: a four-bar whose handle the stage drives through a pin in a slot, four markers tracked by a"
 echo "   tilted camera; a plate on the moving member hides one marker late in the stroke"

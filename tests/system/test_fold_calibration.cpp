@@ -125,6 +125,7 @@ TEST(FoldCalibration, FourRowsCalibratedPredictTheFoldForcesOfFourOthers) {
   EXPECT_NEAR(p["hinge_offset_mm"]["value"].get<double>(), 0.03,
               3 * p["hinge_offset_mm"]["sigma"].get<double>() + 0.01);
   EXPECT_NEAR(p["prefold_factor"]["value"].get<double>(), 1.0, 0.03);
+  std::cout << "residual RMS " << c["residual"]["before"] << " % -> " << c["residual"]["after"] << " %\n";
   EXPECT_LT(c["residual"]["after"].get<double>(), 0.2 * c["residual"]["before"].get<double>());
 
   // The figures: every fold force of the four rows not fitted, before and after.
