@@ -2,6 +2,7 @@
 add_library(metabench_daemon
   bench.cpp
   capture.cpp
+  dataset_import.cpp
   executor.cpp
   plan.cpp
   record_bus.cpp
@@ -10,6 +11,7 @@ add_library(metabench_daemon
   run_motion_report.cpp
   run_state.cpp
   calibration.cpp
+  calibration_fold.cpp
   calibration_spring.cpp
   calibration_frame.cpp
   run_tracks.cpp

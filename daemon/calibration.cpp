@@ -87,9 +87,11 @@ double percentError(double predicted, double measured) {
 
 const CalibrationKind* springCalibrationKind();
 const CalibrationKind* frameCalibrationKind();
+const CalibrationKind* foldCalibrationKind();
 
 const CalibrationKind* calibrationKind(const std::string& cell_type) {
   if (cell_type == "bistable_spring") return springCalibrationKind();
+  if (cell_type == "fold_row") return foldCalibrationKind();
   if (cell_type == "rigid_stop") return frameCalibrationKind();
   return nullptr;
 }
@@ -498,6 +500,7 @@ nlohmann::json Service::calibrate(const nlohmann::json& body) {
                           {"starts", fit.starts},
                           {"converged", fit.converged},
                           {"residuals", fit.residual_count},
+                          {"clusters", {{"count", fit.clusters}, {"are", fit.clusters_are}}},
                           {"seconds", fit.seconds},
                           {"seconds_per_evaluation", fit.seconds_per_evaluation},
                           {"loss", "huber"},
