@@ -335,7 +335,7 @@ nlohmann::json Service::calibrate(const nlohmann::json& body) {
     options.extra_starts = 2;
     try {
       auto problem = kind->problem(d, fit_names);
-      problem.blocks_are_clusters = kind->runsArePrints();
+      if (!kind->runsArePrints()) problem.blocks_are_clusters = false;
       return analysis::fitLeastSquares(problem, options);
     } catch (const std::invalid_argument& e) {  // sim::ParamError included
       throw ApiError(422, "cannot-fit", std::string("cannot fit: ") + e.what());
