@@ -86,8 +86,8 @@ double percentError(double predicted, double measured) {
 }  // namespace
 
 const CalibrationKind* springCalibrationKind();
-const CalibrationKind* frameCalibrationKind();
 const CalibrationKind* foldCalibrationKind();
+const CalibrationKind* frameCalibrationKind();
 
 const CalibrationKind* calibrationKind(const std::string& cell_type) {
   if (cell_type == "bistable_spring") return springCalibrationKind();
@@ -335,7 +335,12 @@ nlohmann::json Service::calibrate(const nlohmann::json& body) {
     options.extra_starts = 2;
     try {
       auto problem = kind->problem(d, fit_names);
-      if (!kind->runsArePrints()) problem.blocks_are_clusters = false;
+      // An instrument's runs are never clusters; a kind whose runs are prints may still decide per problem
+      // (a fold row with fewer rows than parameters + 1: its folds are the observations).
+      if (!kind->runsArePrints()) {
+        problem.blocks_are_clusters = false;
+        problem.clusters_are = "none: the runs measure one instrument, not prints";
+      }
       return analysis::fitLeastSquares(problem, options);
     } catch (const std::invalid_argument& e) {  // sim::ParamError included
       throw ApiError(422, "cannot-fit", std::string("cannot fit: ") + e.what());

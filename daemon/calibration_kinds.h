@@ -43,7 +43,9 @@ class CalibrationKind {
   // How many residuals that is (for the per-run table).
   virtual std::size_t residualCount(const std::any& data) const = 0;
   // Whether each run is a print of its own (its residuals one cluster: fewer runs than parameters + 1 cannot
-  // tell the batch from one print). False for an instrument's calibration.
+  // tell the batch from one print). False for an instrument's calibration: its blocks are never clusters.
+  // True leaves it to problem() (FitProblem::blocks_are_clusters: a fold row's folds are the observations
+  // when there are too few rows to be clusters).
   virtual bool runsArePrints() const { return true; }
   // The residuals over `data` (in run order, one block per run) for fitting `names`.
   virtual analysis::FitProblem problem(const std::vector<std::any>& data,

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The demo: every method on the simulated bench, end to end through the daemon: a bistable-spring
-# characterization, a durability run, a calibration (load frame, then a batch of springs), a fold row (and the
-# thesis's row imported and calibrated from its dataset file) and a tracked mechanism motion run.
+# characterization, a durability run, a calibration (load frame, then a batch of springs), a fold row (and
+# the thesis's row imported and calibrated from its dataset file) and a tracked mechanism motion run.
 # Usage: demo.sh OUTDIR   (METABENCH_BIN: folder holding metabench and metabenchd)
 set -euo pipefail
 out=${1:-demo}
