@@ -128,6 +128,7 @@ MechanismSpec parseMechanism(const std::string& json_text, const std::string& so
   bool any_solid = false;
   for (CellType t : spec.cells) any_solid = any_solid || t != CellType::kVoid;
   if (!any_solid) fail(source, "\"cells\" has only void cells");
+  if (doc.contains("name") && !doc["name"].is_string()) fail(source, "\"name\" must be a string");
   spec.name = doc.value("name", std::filesystem::path(source).stem().string());
 
   if (!doc.contains("anchors") || !doc["anchors"].is_array() || doc["anchors"].empty())
