@@ -11,6 +11,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <memory>
 #include <sstream>
 #include <stdexcept>
 #include <string>
@@ -168,5 +169,29 @@ class DaemonProcess {
   std::string url_;
   int port_ = 0;
 };
+
+// A daemon on a fresh simulated bench (simulated time) in its own folder.
+struct SimBench {
+  std::filesystem::path dir;
+  std::string db;
+  std::unique_ptr<DaemonProcess> daemon;
+};
+
+// The simulated bench with some [world] values changed: {"key = old", "key = new"} pairs.
+inline SimBench startSimBench(const std::string& name,
+                              const std::vector<std::pair<std::string, std::string>>& world = {}) {
+  SimBench b;
+  b.dir = tempDir(name);
+  b.db = (b.dir / "bench.db").string();
+  std::string config = simConfig("simulated");
+  for (const auto& [from, to] : world) {
+    const auto at = config.find(from);
+    if (at == std::string::npos) throw std::runtime_error("no '" + from + "' in the config");
+    config.replace(at, from.size(), to);
+  }
+  writeFile(b.dir / "bench.toml", config);
+  b.daemon = std::make_unique<DaemonProcess>(b.dir, (b.dir / "bench.toml").string(), b.db);
+  return b;
+}
 
 }  // namespace metabench::testing

@@ -40,28 +40,6 @@ std::vector<std::string> geometries() {
           "arm_angle_deg=25 --set bridge_thickness_factor=1.35 --set bridge_buckle_ratio=0.2"};
 }
 
-struct Bench {
-  std::filesystem::path dir;
-  std::string db;
-  std::unique_ptr<DaemonProcess> daemon;
-};
-
-// The simulated bench with some [world] values changed: {"key = old", "key = new"} pairs.
-Bench start(const std::string& name, const std::vector<std::pair<std::string, std::string>>& world = {}) {
-  Bench b;
-  b.dir = tempDir(name);
-  b.db = (b.dir / "bench.db").string();
-  std::string config = simConfig("simulated");
-  for (const auto& [from, to] : world) {
-    const auto at = config.find(from);
-    if (at == std::string::npos) throw std::runtime_error("no '" + from + "' in the config");
-    config.replace(at, from.size(), to);
-  }
-  writeFile(b.dir / "bench.toml", config);
-  b.daemon = std::make_unique<DaemonProcess>(b.dir, (b.dir / "bench.toml").string(), b.db);
-  return b;
-}
-
 // Registers the ten springs of batch B1 and runs each once; returns the run ids in order.
 std::vector<int> runTen(DaemonProcess& d, const std::string& prefix) {
   std::vector<int> runs;
@@ -91,9 +69,9 @@ TEST(Calibration, FiveSpringsCalibratedPredictTheOtherFiveWithinTwoPercentOnAver
   // the hidden deviations), printed tightly enough for a 2 % target: 0.25 % scatter of each print's modulus
   // and thickness (about 0.8 % on its forces). At the shipped 1 % the scatter alone is about 3 % on the
   // forces (README "Calibration").
-  auto b = start("calibration", {{"youngs_modulus_factor = 1.15", "youngs_modulus_factor = 1.22"},
-                                 {"hysteresis = 0.17", "hysteresis = 0.14"},
-                                 {"specimen_scatter_pct = 1.0", "specimen_scatter_pct = 0.25"}});
+  auto b = startSimBench("calibration", {{"youngs_modulus_factor = 1.15", "youngs_modulus_factor = 1.22"},
+                                         {"hysteresis = 0.17", "hysteresis = 0.14"},
+                                         {"specimen_scatter_pct = 1.0", "specimen_scatter_pct = 0.25"}});
   DaemonProcess& d = *b.daemon;
   ASSERT_TRUE(d.running()) << d.stderrText();
   // The load frame first, as a lab would: its compliance bends every measured curve (without this step the
@@ -224,7 +202,7 @@ TEST(Calibration, FiveSpringsCalibratedPredictTheOtherFiveWithinTwoPercentOnAver
 }
 
 TEST(Calibration, BadInputIsRefusedAndNothingIsStored) {
-  auto b = start("calibration-bad");
+  auto b = startSimBench("calibration-bad");
   DaemonProcess& d = *b.daemon;
   ASSERT_TRUE(d.running()) << d.stderrText();
   auto add = d.cli("specimen add --type bistable_spring --label S1 --material PLA --batch B1 --json");
@@ -276,7 +254,7 @@ TEST(Calibration, BadInputIsRefusedAndNothingIsStored) {
 }
 
 TEST(Calibration, TheFrameCalibrationMeasuresTheLoadFrameAndEveryLaterRunUsesIt) {
-  auto b = start("calibration-frame");
+  auto b = startSimBench("calibration-frame");
   DaemonProcess& d = *b.daemon;
   ASSERT_TRUE(d.running()) << d.stderrText();
   // The simulated bench ships a load frame softer (0.0035 mm/N) than its config says (0.002 mm/N).

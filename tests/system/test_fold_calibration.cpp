@@ -27,28 +27,6 @@ double result(const json& run, const std::string& name, const char* source) {
   return r[name][source].get<double>();
 }
 
-struct Bench {
-  std::filesystem::path dir;
-  std::string db;
-  std::unique_ptr<DaemonProcess> daemon;
-};
-
-// The simulated bench with some [world] values changed: {"key = old", "key = new"} pairs.
-Bench start(const std::string& name, const std::vector<std::pair<std::string, std::string>>& world = {}) {
-  Bench b;
-  b.dir = tempDir(name);
-  b.db = (b.dir / "bench.db").string();
-  std::string config = simConfig("simulated");
-  for (const auto& [from, to] : world) {
-    const auto at = config.find(from);
-    if (at == std::string::npos) throw std::runtime_error("no '" + from + "' in the config");
-    config.replace(at, from.size(), to);
-  }
-  writeFile(b.dir / "bench.toml", config);
-  b.daemon = std::make_unique<DaemonProcess>(b.dir, (b.dir / "bench.toml").string(), b.db);
-  return b;
-}
-
 std::string list(const std::vector<int>& ids, std::size_t from, std::size_t to) {
   std::string out;
   for (std::size_t i = from; i < to; ++i) out += (out.empty() ? "" : ",") + std::to_string(ids[i]);
@@ -80,9 +58,10 @@ ForceErrors foldForceErrors(const json& validation) {
 TEST(FoldCalibration, FourRowsCalibratedPredictTheFoldForcesOfFourOthers) {
   // A batch of its own: TPU printed 25 % stiffer than the datasheet, every hinge 0.03 mm thick, each hinge
   // its own 0.01 mm scatter.
-  auto b = start("fold-calibration", {{"fold_modulus_factor = 1.08", "fold_modulus_factor = 1.25"},
-                                      {"fold_hinge_offset_mm = 0.0", "fold_hinge_offset_mm = 0.03"},
-                                      {"fold_hinge_scatter_mm = 0.03", "fold_hinge_scatter_mm = 0.01"}});
+  auto b =
+      startSimBench("fold-calibration", {{"fold_modulus_factor = 1.08", "fold_modulus_factor = 1.25"},
+                                         {"fold_hinge_offset_mm = 0.0", "fold_hinge_offset_mm = 0.03"},
+                                         {"fold_hinge_scatter_mm = 0.03", "fold_hinge_scatter_mm = 0.01"}});
   DaemonProcess& d = *b.daemon;
   ASSERT_TRUE(d.running()) << d.stderrText();
   const std::vector<std::string> rows = {"0.6,0.8,0.4,1.0", "0.4,0.6",     "0.5,0.7,0.9", "1.0,0.8,0.6",
@@ -180,7 +159,7 @@ TEST(FoldCalibration, FourRowsCalibratedPredictTheFoldForcesOfFourOthers) {
 }
 
 TEST(FoldCalibration, TheThesisRowIsImportedFromItsDatasetAndCalibratesNinjaflex) {
-  auto b = start("fold-calibration-thesis");
+  auto b = startSimBench("fold-calibration-thesis");
   DaemonProcess& d = *b.daemon;
   ASSERT_TRUE(d.running()) << d.stderrText();
   auto imp = d.cli("import --dataset " + kDataset + " --json");
@@ -260,7 +239,7 @@ TEST(FoldCalibration, TheThesisRowIsImportedFromItsDatasetAndCalibratesNinjaflex
 }
 
 TEST(FoldCalibration, BadInputIsRefusedAndNothingIsStored) {
-  auto b = start("fold-calibration-bad");
+  auto b = startSimBench("fold-calibration-bad");
   DaemonProcess& d = *b.daemon;
   ASSERT_TRUE(d.running()) << d.stderrText();
   auto expect_refused = [&](const std::string& args, const std::string& says) {
