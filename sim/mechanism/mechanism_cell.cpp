@@ -130,7 +130,49 @@ CellSpec MechanismType::resolve(CellSpec given) const {
   return given;
 }
 
+std::vector<ParamSpec> MechanismType::calibrationParams(const std::string& model) const {
+  if (!model.empty() && model != "slot-drive")
+    throw ParamError("unknown mechanism model '" + model + "' (known: slot-drive)");
+  return mechanism::slotCalibrationParams();
+}
+
+mechanism::SlotPrediction calibrationTableOf(const CellSpec& spec, double stroke_mm) {
+  const mechanism::MechanismSpec m = mechanismOf(spec);
+  const mechanism::SlotOptions o = slotOptionsOf(spec);
+  try {
+    return mechanism::predictSlotCached(
+        m, mechanism::calibrationTableOptions(o, mechanism::slotAxis(m, o), stroke_mm));
+  } catch (const mechanism::MechanismError& e) {
+    throw ParamError(e.what());
+  }
+}
+
+mechanism::CalibratedSlot calibratedSlotOf(const CellSpec& spec, double stroke_mm) {
+  const mechanism::SlotCalibration c = mechanism::slotCalibrationOf(spec.calibration);
+  try {
+    return mechanism::CalibratedSlot(calibrationTableOf(spec, stroke_mm), c);
+  } catch (const mechanism::MechanismError& e) {
+    throw ParamError(e.what());
+  }
+}
+
 CellPrediction MechanismType::predict(const CellSpec& spec, double travel_mm) const {
+  if (!spec.calibration.empty()) {
+    const double stroke = travel_mm > 0 ? travel_mm : strokeMm(spec);
+    const mechanism::CalibratedSlot drive = calibratedSlotOf(spec, stroke);
+    CellPrediction out;
+    out.travel_mm = stroke;
+    const int n = mechanism::SlotOptions{}.samples;
+    for (int k = 0; k < n; ++k) {
+      const double d = stroke * k / (n - 1);
+      out.push.push_back({d, drive.gaugeForce(d, +1)});
+    }
+    for (int k = n - 1; k >= 0; --k) {
+      const double d = stroke * k / (n - 1);
+      out.back.push_back({d, drive.gaugeForce(d, -1)});
+    }
+    return out;
+  }
   const mechanism::MechanismSpec m = mechanismOf(spec);
   mechanism::SlotOptions o = slotOptionsOf(spec);
   if (travel_mm > 0) o.stroke_cells = travel_mm / o.cell_size_mm;
@@ -163,6 +205,8 @@ std::vector<ParamSpec> MechanismType::worldParams() const {
   return {
       {"mech_hinge_scatter_pct", d.hinge_scatter_pct, 0, 100,
        "standard deviation of ln(printed / nominal hinge stiffness) per cell, in percent"},
+      {"mech_hinge_stiffness_factor", d.hinge_stiffness_factor, 0.1, 10,
+       "printed / nominal hinge stiffness of the batch, every cell (the scatter is around it)"},
       {"mech_scale_factor", d.scale_factor, 0.5, 2, "printed cell size / nominal"},
       {"mech_hinge_compliance_mm_per_n", d.hinge_compliance_mm_per_n, 0, 1,
        "series compliance between the slot pin and the handle (the handle lags the stage by F c)"},
@@ -186,6 +230,7 @@ std::shared_ptr<SpecimenModel> MechanismType::virtualSpecimen(const CellSpec& sp
   auto value = [&](const char* key) { return worldValue(specs, world, key); };
   mechanism::MechanismDeviation batch;
   batch.hinge_scatter_pct = value("mech_hinge_scatter_pct");
+  batch.hinge_stiffness_factor = value("mech_hinge_stiffness_factor");
   batch.scale_factor = value("mech_scale_factor");
   batch.hinge_compliance_mm_per_n = value("mech_hinge_compliance_mm_per_n");
   batch.friction_n = value("mech_friction_n");

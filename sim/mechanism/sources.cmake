@@ -12,6 +12,7 @@ target_sources(metabench_sim PRIVATE
   mechanism/size_bound.cpp
   mechanism/align.cpp
   mechanism/slot.cpp
+  mechanism/slot_calibration.cpp
   mechanism/virtual_mechanism.cpp
   mechanism/mechanism_wear.cpp
   mechanism/mechanism_cell.cpp

@@ -53,8 +53,11 @@ MechanismDeviation scatterMechanismDeviation(const MechanismDeviation& batch, co
   require(std::isfinite(batch.hinge_scatter_pct) && batch.hinge_scatter_pct >= 0 &&
               batch.hinge_scatter_pct <= 100,
           "hinge_scatter_pct must be in [0, 100], got " + std::to_string(batch.hinge_scatter_pct));
+  require(std::isfinite(batch.hinge_stiffness_factor) && batch.hinge_stiffness_factor >= 0.1 &&
+              batch.hinge_stiffness_factor <= 10,
+          "hinge_stiffness_factor must be in [0.1, 10], got " + std::to_string(batch.hinge_stiffness_factor));
   MechanismDeviation d = batch;
-  d.hinge_factor.assign(spec.cells.size(), 1.0);
+  d.hinge_factor.assign(spec.cells.size(), batch.hinge_stiffness_factor);
   if (batch.hinge_scatter_pct == 0) return d;
   // A stream of its own (the seed mixed with a fixed tag), apart from the other virtual prints' draws of the
   // same specimen; then one state per cell from its index, so a cell's draw does not depend on the others.
@@ -67,7 +70,7 @@ MechanismDeviation scatterMechanismDeviation(const MechanismDeviation& batch, co
     splitMix64(cell_state);
     const double r = std::sqrt(-2.0 * std::log(unitOpen(cell_state)));
     const double z = std::clamp(r * std::cos(2.0 * M_PI * unitOpen(cell_state)), -3.0, 3.0);
-    d.hinge_factor[c] = std::exp(batch.hinge_scatter_pct / 100.0 * z);
+    d.hinge_factor[c] = batch.hinge_stiffness_factor * std::exp(batch.hinge_scatter_pct / 100.0 * z);
   }
   return d;
 }
@@ -210,6 +213,7 @@ std::map<std::string, double> VirtualMechanism::truth() const {
   std::map<std::string, double> t;
   t["path_scale"] = deviation_.scale_factor;
   t["hinge_scatter_pct"] = deviation_.hinge_scatter_pct;
+  t["hinge_stiffness_factor"] = deviation_.hinge_stiffness_factor;
   t["hinge_compliance_mm_per_n"] = deviation_.hinge_compliance_mm_per_n;
   t["friction_n"] = deviation_.friction_n;
   t["stroke_mm"] = printed_.stroke_mm;

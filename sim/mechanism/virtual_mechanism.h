@@ -20,6 +20,8 @@ struct MechanismDeviation {
   // Standard deviation of ln(printed / nominal hinge stiffness) per cell, in percent (0..100): each cell's
   // factor is exp(pct/100 · z), z a standard normal truncated to ±3.
   double hinge_scatter_pct = 10;
+  // Printed / nominal hinge stiffness of the whole batch (0.1..10), every cell; the scatter is around it.
+  double hinge_stiffness_factor = 1;
   double scale_factor = 1.01;  // printed cell size / nominal (0.5..2)
   // Series compliance between the slot pin and the handle (mm/N, >= 0): the handle lags the stage by F · c.
   double hinge_compliance_mm_per_n = 0.02;
@@ -29,8 +31,9 @@ struct MechanismDeviation {
 };
 
 // One print: `batch` with hinge_factor drawn per cell from (seed, specimen_id, cell index) alone (the same
-// print always gets the same hinges, on every platform). hinge_scatter_pct 0 gives factors of exactly 1.
-// Throws MechanismError for a scatter outside 0..100 or not finite.
+// print always gets the same hinges, on every platform): hinge_stiffness_factor times the cell's scatter.
+// hinge_scatter_pct 0 gives every cell exactly hinge_stiffness_factor. Throws MechanismError for a scatter
+// outside 0..100 or a stiffness factor outside 0.1..10 (or either not finite).
 MechanismDeviation scatterMechanismDeviation(const MechanismDeviation& batch, const MechanismSpec& spec,
                                              std::uint64_t seed, std::int64_t specimen_id);
 
