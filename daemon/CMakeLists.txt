@@ -12,6 +12,7 @@ add_library(metabench_daemon
   run_state.cpp
   calibration.cpp
   calibration_fold.cpp
+  calibration_mechanism.cpp
   calibration_spring.cpp
   calibration_frame.cpp
   run_tracks.cpp

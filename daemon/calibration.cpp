@@ -88,11 +88,13 @@ double percentError(double predicted, double measured) {
 const CalibrationKind* springCalibrationKind();
 const CalibrationKind* foldCalibrationKind();
 const CalibrationKind* frameCalibrationKind();
+const CalibrationKind* mechanismCalibrationKind();
 
 const CalibrationKind* calibrationKind(const std::string& cell_type) {
   if (cell_type == "bistable_spring") return springCalibrationKind();
   if (cell_type == "fold_row") return foldCalibrationKind();
   if (cell_type == "rigid_stop") return frameCalibrationKind();
+  if (cell_type == "mechanism") return mechanismCalibrationKind();
   return nullptr;
 }
 
@@ -370,10 +372,17 @@ nlohmann::json Service::calibrate(const nlohmann::json& body) {
 
   // Per-quantity errors of predictions on runs: before (what was applied to the run's specimen without this
   // calibration: the active one of its scope, or the nominal model) and after (with this one).
-  auto quantityErrors = [&](const std::vector<CalibrationRun>& on, const sim::ParamValues& after_params) {
+  // `on_data`: what load() read of each of them, for a kind with data errors (else empty).
+  auto quantityErrors = [&](const std::vector<CalibrationRun>& on, const sim::ParamValues& after_params,
+                            const std::vector<std::any>& on_data) {
     nlohmann::json per_run = nlohmann::json::array();
     std::map<std::string, std::vector<double>> before_abs, after_abs;
-    for (const auto& r : on) {
+    // Data errors, in their units: name -> (unit, before values, after values).
+    std::vector<std::string> data_names;
+    std::map<std::string, std::string> data_units;
+    std::map<std::string, std::vector<double>> data_before, data_after;
+    for (std::size_t i = 0; i < on.size(); ++i) {
+      const auto& r = on[i];
       SpecimenInfo before = r.specimen, after = r.specimen;
       applyCalibration(before, 0, false);
       after.calibration = after_params;
@@ -406,6 +415,22 @@ nlohmann::json Service::calibrate(const nlohmann::json& body) {
       } catch (const MethodError& e) {
         q["error"] = e.what();
       }
+      if (i < on_data.size()) {
+        try {
+          const auto eb = kind->dataErrors(on_data[i], before.calibration);
+          const auto ea = kind->dataErrors(on_data[i], after_params);
+          for (std::size_t k = 0; k < eb.size() && k < ea.size(); ++k) {
+            const std::string& name = eb[k].name;
+            if (!data_units.count(name)) data_names.push_back(name);
+            data_units[name] = eb[k].unit;
+            data_before[name].push_back(eb[k].value);
+            data_after[name].push_back(ea[k].value);
+            q[name] = {{"before", eb[k].value}, {"after", ea[k].value}, {"unit", eb[k].unit}};
+          }
+        } catch (const std::invalid_argument& e) {  // sim::ParamError included
+          q["error"] = e.what();
+        }
+      }
       per_run.push_back({{"run", r.id},
                          {"specimen", r.specimen.label},
                          {"before_calibration", before.calibration_id},
@@ -425,11 +450,25 @@ nlohmann::json Service::calibrate(const nlohmann::json& body) {
       if (!before_abs.count(name) && !after_abs.count(name)) continue;
       summary[name] = {{"before", stats(before_abs[name])}, {"after", stats(after_abs[name])}};
     }
+    for (const auto& name : data_names) {
+      auto stats = [&](const std::vector<double>& v) -> nlohmann::json {
+        double sum = 0, mx = 0;
+        for (double x : v) {
+          sum += x;
+          mx = std::max(mx, x);
+        }
+        return {{"mean", sum / v.size()}, {"max", mx}, {"runs", v.size()}, {"unit", data_units[name]}};
+      };
+      summary[name] = {{"before", stats(data_before[name])}, {"after", stats(data_after[name])}};
+    }
     return nlohmann::json{{"summary", summary}, {"runs", per_run}};
   };
 
   nlohmann::json validation_json;
-  if (!validation.empty()) validation_json["held_out"] = quantityErrors(validation, fitted);
+  std::vector<std::any> validation_data;
+  if (kind->hasDataErrors())
+    for (const auto& r : validation) validation_data.push_back(kind->load(*storage_, r));
+  if (!validation.empty()) validation_json["held_out"] = quantityErrors(validation, fitted, validation_data);
   if (kfold > 0) {
     if (kfold > static_cast<int>(runs.size()))
       throw ApiError(422, "bad-runs",
@@ -440,11 +479,12 @@ nlohmann::json Service::calibrate(const nlohmann::json& body) {
     std::map<std::string, std::vector<double>> dummy;
     nlohmann::json folds = nlohmann::json::array();
     for (int k = 0; k < kfold; ++k) {
-      std::vector<std::any> train;
+      std::vector<std::any> train, held_data;
       std::vector<CalibrationRun> held;
       for (std::size_t i = 0; i < runs.size(); ++i) {
         if (static_cast<int>(i % kfold) == k) {
           held.push_back(runs[i]);
+          if (kind->hasDataErrors()) held_data.push_back(data[i]);
         } else {
           train.push_back(data[i]);
         }
@@ -452,11 +492,12 @@ nlohmann::json Service::calibrate(const nlohmann::json& body) {
       const auto f = fitOn(train);
       sim::ParamValues p = sim::resolveCalibration(type, model, {});
       for (std::size_t j = 0; j < f.names.size(); ++j) p[f.names[j]] = f.value[j];
-      folds.push_back({{"fold", k}, {"params", p}, {"errors", quantityErrors(held, p)}});
+      folds.push_back({{"fold", k}, {"params", p}, {"errors", quantityErrors(held, p, held_data)}});
     }
     validation_json["kfold"] = {{"k", kfold}, {"folds", folds}};
   }
-  const nlohmann::json in_sample = quantityErrors(runs, fitted);
+  const nlohmann::json in_sample =
+      quantityErrors(runs, fitted, kind->hasDataErrors() ? data : std::vector<std::any>{});
 
   // The record.
   nlohmann::json params = nlohmann::json::object();

@@ -27,6 +27,14 @@ struct CalibrationRun {
   std::map<std::string, double> measured;  // results, source measured
 };
 
+// A comparison of a calibration's prediction with one run's own recorded data, in the measured unit (a
+// mechanism's tracked paths: their RMS distance from the predicted ones, in mm).
+struct DataError {
+  std::string name;
+  std::string unit;
+  double value = 0;
+};
+
 class CalibrationKind {
  public:
   virtual ~CalibrationKind() = default;
@@ -47,6 +55,13 @@ class CalibrationKind {
   // True leaves it to problem() (FitProblem::blocks_are_clusters: a fold row's folds are the observations
   // when there are too few rows to be clusters).
   virtual bool runsArePrints() const { return true; }
+  // Whether dataErrors() gives anything (the validation then loads its runs too).
+  virtual bool hasDataErrors() const { return false; }
+  // The errors of the prediction under `calibration` (values of the model's calibration parameters; missing:
+  // the identity) on `data` (what load() read of one run), beside the results quantities() compares.
+  virtual std::vector<DataError> dataErrors(const std::any& data, const sim::ParamValues& calibration) const {
+    return {};
+  }
   // The residuals over `data` (in run order, one block per run) for fitting `names`.
   virtual analysis::FitProblem problem(const std::vector<std::any>& data,
                                        const std::vector<std::string>& names) const = 0;

@@ -2,5 +2,6 @@
 target_sources(metabench_analysis PRIVATE
   calibration/fit.cpp
   calibration/fold_fit.cpp
+  calibration/mechanism_fit.cpp
   calibration/spring_fit.cpp
 )

@@ -92,8 +92,17 @@ void printErrorTable(const nlohmann::json& errors, const std::string& title) {
             << std::setw(13) << "after max"
             << "\n";
   for (const auto& [name, s] : errors["summary"].items()) {
+    // A result's error in % of the measured value; a data error (a mechanism's path RMS) in its unit.
     auto cell = [&](const char* when, const char* what) {
-      return s[when].is_object() ? pct(s[when][what]) : std::string("-");
+      if (!s[when].is_object()) return std::string("-");
+      if (s[when].contains("unit")) {
+        const auto& v = s[when][std::string(what).rfind("mean", 0) == 0 ? "mean" : "max"];
+        if (!v.is_number()) return std::string("-");
+        std::ostringstream out;
+        out << std::setprecision(3) << v.get<double>() << " " << s[when]["unit"].get<std::string>();
+        return out.str();
+      }
+      return pct(s[when][what]);
     };
     std::cout << "  " << std::left << std::setw(20) << name << std::right << std::setw(14)
               << cell("before", "mean_abs_pct") << std::setw(13) << cell("before", "max_abs_pct")

@@ -1,14 +1,19 @@
-// `metabench sim mechanism FILE` (motion along the handle path) and `metabench sim mechanisms` (counts).
+// `metabench sim mechanism FILE` (motion along the handle path, or with --calibration the slot drive of the
+// bench) and `metabench sim mechanisms` (counts).
 #include <cstdio>
+#include <fstream>
 #include <iostream>
 #include <memory>
+#include <sstream>
 
 #include <nlohmann/json.hpp>
 
+#include "daemon/cli/client.h"
 #include "daemon/cli/commands.h"
 #include "sim/mechanism/constraint_graph.h"
 #include "sim/mechanism/enumeration.h"
 #include "sim/mechanism/mechanism.h"
+#include "sim/mechanism/mechanism_cell.h"
 #include "sim/mechanism/motion.h"
 #include "sim/mechanism/size_bound.h"
 
@@ -104,6 +109,119 @@ void runMechanism(const std::string& file, bool direct, int max_iterations, Cont
   }
 }
 
+// The slot drive of the bench (the motion method's prediction) with a stored calibration, or the nominal one
+// ("none"): the handle force over the stage deflection each way and the tracked vertices.
+void runSlotDrive(const std::string& file, const std::vector<std::string>& sets, const std::string& which,
+                  int points, Context& ctx) {
+  const char* who = "metabench sim mechanism";
+  sim::CellSpec given{"mechanism", "slot-drive", "", {}, {}, "", {}};
+  {
+    std::ifstream in(file, std::ios::binary);
+    if (!in) {
+      std::cerr << who << ": cannot read " << file << "\n";
+      ctx.exit_code = 2;
+      return;
+    }
+    std::ostringstream text;
+    text << in.rdbuf();
+    given.design = text.str();
+  }
+  std::int64_t calibration_id = 0;
+  if (which != "none") {
+    std::size_t used = 0;
+    long long id = 0;
+    try {
+      id = std::stoll(which, &used);
+    } catch (const std::exception&) {
+      used = 0;
+    }
+    if (used != which.size() || id <= 0) {
+      std::cerr << who << ": --calibration expects a calibration id or 'none', got '" << which << "'\n";
+      ctx.exit_code = 2;
+      return;
+    }
+    nlohmann::json c;
+    try {
+      c = Client(ctx).get("/calibrations/" + std::to_string(id));
+    } catch (const CliError& e) {
+      std::cerr << who << ": " << e.what() << "\n";
+      ctx.exit_code = e.exitCode();
+      return;
+    }
+    if (c.value("model", "") != "slot-drive") {
+      std::cerr << who << ": calibration " << id << " is of the " << c.value("model", "?")
+                << " model, not slot-drive (the mechanism's)\n";
+      ctx.exit_code = 2;
+      return;
+    }
+    for (const auto& [name, v] : c["params"].items())
+      if (v.is_object() && v["value"].is_number()) given.calibration[name] = v["value"].get<double>();
+    calibration_id = id;
+  }
+  const sim::MechanismType type;
+  sim::CellSpec spec;
+  double stroke = 0;
+  std::vector<std::string> keys;
+  std::vector<double> d, s, push, back;
+  std::vector<std::vector<Eigen::Vector2d>> tracked;
+  try {
+    for (const auto& a : sets) {
+      auto [k, v] = sim::parseAssignment(a);
+      given.params[k] = v;
+    }
+    const sim::ParamValues calibration = given.calibration;
+    given.calibration.clear();
+    spec = type.resolve(given);
+    spec.calibration = sim::resolveCalibration(type, "slot-drive", calibration);
+    stroke = type.strokeMm(spec);
+    const auto drive = sim::calibratedSlotOf(spec, stroke);
+    for (const auto& v : sim::mechanismOf(spec).track) keys.push_back(mech::vertexKey(v));
+    for (int k = 0; k < points; ++k) {
+      const double at = stroke * k / (points - 1);
+      d.push_back(at);
+      s.push_back(drive.handleAt(at));
+      push.push_back(drive.gaugeForce(at, +1));
+      back.push_back(drive.gaugeForce(at, -1));
+      tracked.push_back(drive.trackedAt(at));
+    }
+  } catch (const std::invalid_argument& e) {  // sim::ParamError and MechanismError
+    std::cerr << who << ": " << e.what() << "\n";
+    ctx.exit_code = 2;
+    return;
+  }
+  if (ctx.json) {
+    nlohmann::ordered_json out;
+    out["model"] = "slot-drive";
+    out["calibration_id"] = calibration_id > 0 ? nlohmann::ordered_json(calibration_id) : nullptr;
+    out["calibration"] = spec.calibration;
+    out["stroke_mm"] = stroke;
+    out["samples"] = nlohmann::ordered_json::array();
+    for (std::size_t k = 0; k < d.size(); ++k) {
+      nlohmann::ordered_json verts = nlohmann::ordered_json::object();
+      for (std::size_t m = 0; m < keys.size(); ++m) verts[keys[m]] = vec(tracked[k][m]);
+      out["samples"].push_back({{"d_mm", d[k]},
+                                {"handle_mm", s[k]},
+                                {"push_force_n", push[k]},
+                                {"return_force_n", back[k]},
+                                {"vertices", verts}});
+    }
+    std::cout << out.dump() << "\n";
+    return;
+  }
+  std::printf("%s: slot drive over a %.4g mm stroke, predicted with %s\n", file.c_str(), stroke,
+              calibration_id > 0 ? ("calibration " + std::to_string(calibration_id)).c_str()
+                                 : "the nominal model (no calibration)");
+  for (const auto& [k, v] : spec.calibration) std::printf("  %-24s %10.5g\n", k.c_str(), v);
+  std::printf("%9s  %9s  %10s  %10s", "d_mm", "handle_mm", "push_n", "return_n");
+  for (const auto& k : keys) std::printf("  %19s", ("vertex " + k).c_str());
+  std::printf("\n");
+  for (std::size_t k = 0; k < d.size(); ++k) {
+    std::printf("%9.4f  %9.4f  %10.5f  %10.5f", d[k], s[k], push[k], back[k]);
+    for (const auto& p : tracked[k]) std::printf("  (%8.3f,%8.3f)", p.x(), p.y());
+    std::printf("\n");
+  }
+}
+
 void runCount(int cols, int rows, const std::string& method, Context& ctx) {
   mech::MechanismCount count;
   try {
@@ -154,8 +272,30 @@ void registerSimMechanismCommands(CLI::App& sim, Context& ctx) {
   one->add_flag("--direct", *direct, "use the direct full-vertex formulation (reference; slower)");
   one->add_option("--max-iterations", *max_iterations, "Ipopt iteration limit per solve")
       ->check(CLI::Range(1, 100000));
+  auto calibration = std::make_shared<std::string>();
+  auto sets = std::make_shared<std::vector<std::string>>();
+  auto points = std::make_shared<int>(21);
+  one->add_option(
+      "--calibration", *calibration,
+      "the bench's slot drive instead (the motion method's prediction: handle force each way and "
+      "the tracked vertices over the stage deflection) with this stored calibration (read from the "
+      "daemon), or 'none' for the nominal model");
+  one->add_option("--set", *sets,
+                  "with --calibration: a mechanism specimen parameter key=value (cell_size_mm, "
+                  "hinge_stiffness_nmm, stroke_mm, direction_deg; repeatable)");
+  one->add_option("--points", *points, "with --calibration: samples over the stroke")
+      ->check(CLI::Range(2, 100000));
   one->add_flag("--json", ctx.json, "machine-readable JSON on stdout");
-  one->callback([file, direct, max_iterations, &ctx] { runMechanism(*file, *direct, *max_iterations, ctx); });
+  one->callback([file, direct, max_iterations, calibration, sets, points, &ctx] {
+    if (!calibration->empty()) {
+      runSlotDrive(*file, *sets, *calibration, *points, ctx);
+    } else if (!sets->empty()) {
+      std::cerr << "metabench sim mechanism: --set applies to the slot drive: give --calibration ID|none\n";
+      ctx.exit_code = 2;
+    } else {
+      runMechanism(*file, *direct, *max_iterations, ctx);
+    }
+  });
 
   auto* many =
       sim.add_subcommand("mechanisms", "count the distinct mechanisms on a cols x rows grid, by DoF");

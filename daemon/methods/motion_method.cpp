@@ -5,6 +5,7 @@
 #include <cmath>
 #include <limits>
 #include <map>
+#include <optional>
 #include <sstream>
 
 #include "daemon/format.h"
@@ -13,6 +14,7 @@
 #include "sim/mechanism/align.h"
 #include "sim/mechanism/mechanism_cell.h"
 #include "sim/mechanism/slot.h"
+#include "sim/mechanism/slot_calibration.h"
 
 namespace metabench::daemon {
 
@@ -248,6 +250,88 @@ Prepared MotionMethod::prepare(const SpecimenInfo& specimen, const sim::ParamVal
   return out;
 }
 
+MechanismStrokePrediction predictMechanismStroke(const SpecimenInfo& specimen, double stroke_mm) {
+  MechanismStrokePrediction out;
+  const sim::CellSpec cell = specimen.cell();
+  sim::mechanism::SlotOptions slot;
+  std::optional<sim::mechanism::CalibratedSlot> calibrated;
+  try {
+    out.mechanism = sim::mechanismOf(cell);
+    slot = sim::slotOptionsOf(cell);
+    if (stroke_mm > 0) slot.stroke_cells = stroke_mm / slot.cell_size_mm;
+    out.slot = sim::mechanism::predictSlotCached(out.mechanism, slot);
+    out.marker_ids = sim::markerIdsOf(cell, out.mechanism);
+    if (!cell.calibration.empty()) calibrated = sim::calibratedSlotOf(cell, out.slot.stroke_mm);
+  } catch (const sim::ParamError& e) {
+    throw MethodError(std::string("specimen: ") + e.what());
+  } catch (const sim::mechanism::MechanismError& e) {
+    throw MethodError(std::string("specimen: ") + e.what());
+  }
+  if (out.slot.solver_failures > 0) {
+    throw MethodError("the simulator did not converge on " + std::to_string(out.slot.solver_failures) +
+                      " samples of the stroke; check the mechanism file and stroke_mm");
+  }
+  const auto& prediction = out.slot;
+  // The curves and paths over the stage deflection d at the nominal drive's samples: nominal, the handle at
+  // d (its paths compare with themselves exactly); calibrated, the CalibratedSlot's (the handle lagging,
+  // friction against each direction).
+  nlohmann::json paths = nlohmann::json::object(), push = nlohmann::json::array(),
+                 back = nlohmann::json::array();
+  std::vector<std::vector<Eigen::Vector2d>> at(prediction.forward.size());
+  double peak = 0, k_max = 0, last_d = 0, last_f = 0;
+  for (std::size_t i = 0; i < prediction.forward.size(); ++i) {
+    const double d = prediction.forward[i].s_mm;
+    const double f = calibrated ? calibrated->gaugeForce(d, +1) : prediction.forward[i].force_n;
+    at[i] = calibrated ? calibrated->trackedAt(d) : prediction.forward[i].tracked_mm;
+    push.push_back({d, f});
+    peak = std::max(peak, std::abs(f));
+    if (i > 0 && d - last_d > 1e-9) k_max = std::max(k_max, std::abs(f - last_f) / (d - last_d));
+    last_d = d;
+    last_f = f;
+  }
+  if (calibrated) {
+    for (std::size_t i = prediction.forward.size(); i-- > 0;) {
+      const double d = prediction.forward[i].s_mm, f = calibrated->gaugeForce(d, -1);
+      back.push_back({d, f});
+      peak = std::max(peak, std::abs(f));
+    }
+  }
+  for (std::size_t k = 0; k < prediction.track.size(); ++k) {
+    nlohmann::json path = nlohmann::json::array();
+    for (std::size_t i = 0; i < prediction.forward.size(); ++i)
+      path.push_back({prediction.forward[i].s_mm, at[i][k].x(), at[i][k].y()});
+    paths[vertexName(prediction.track[k])] = {{"marker_id", out.marker_ids[k]}, {"path", path}};
+  }
+  nlohmann::json outline = nlohmann::json::array();
+  for (const auto& c : prediction.outlines) {
+    nlohmann::json corners = nlohmann::json::array();
+    for (const auto& q : c.corners_mm) corners.push_back({q.x(), q.y()});
+    outline.push_back({{"cell", std::to_string(c.i) + "_" + std::to_string(c.j)},
+                       {"type", std::string(1, static_cast<char>(c.type))},
+                       {"corners", corners}});
+  }
+  // The file's cover plates at rest (type "C"), drawn over the cells by the report.
+  const auto& mech = out.mechanism;
+  for (std::size_t k = 0; k < mech.covers.size(); ++k) {
+    nlohmann::json corners = nlohmann::json::array();
+    for (const auto& q : mech.covers[k].polygon) {
+      const Eigen::Vector2d b = prediction.axis.toBench(q, prediction.cell_size_mm);
+      corners.push_back({b.x(), b.y()});
+    }
+    outline.push_back(
+        {{"cell", std::to_string(mech.covers[k].cell.i) + "_" + std::to_string(mech.covers[k].cell.j)},
+         {"type", "C"},
+         {"corners", corners}});
+  }
+  out.curve = {{"push", push}, {"return", back}, {"paths", paths}, {"outline", outline}};
+  // Predicted: the handle force, and the scale of a print as drawn (the path errors are measured against the
+  // prediction, so it has none of its own).
+  out.rows = {{"path_scale", "predicted", 1.0, ""}, {"handle_force_max_n", "predicted", peak, "N"}};
+  out.peak_force_n = peak;
+  out.max_stiffness_n_per_mm = k_max;
+  return out;
+}
+
 MechanismStroke planMechanismStroke(const SpecimenInfo& specimen, sim::ParamValues p, Bench& bench,
                                     const std::string& method) {
   const sim::MechanismType type;
@@ -267,36 +351,11 @@ MechanismStroke planMechanismStroke(const SpecimenInfo& specimen, sim::ParamValu
     p["rest_mm"] = bench.worldSettings().contact_mm;
   }
   if (p["sample_rate_hz"] == 0) p["sample_rate_hz"] = cfg.sample_rate_hz;
-  sim::mechanism::MechanismSpec mech;
-  sim::mechanism::SlotOptions slot;
-  sim::mechanism::SlotPrediction prediction;
-  sim::CellSpec cell = specimen.cell();
-  try {
-    mech = sim::mechanismOf(cell);
-    slot = sim::slotOptionsOf(cell);
-    if (p["stroke_mm"] > 0) slot.stroke_cells = p["stroke_mm"] / slot.cell_size_mm;
-    prediction = sim::mechanism::predictSlotCached(mech, slot);
-  } catch (const sim::ParamError& e) {
-    throw MethodError(std::string("specimen: ") + e.what());
-  } catch (const sim::mechanism::MechanismError& e) {
-    throw MethodError(std::string("specimen: ") + e.what());
-  }
-  if (prediction.solver_failures > 0) {
-    throw MethodError("the simulator did not converge on " + std::to_string(prediction.solver_failures) +
-                      " samples of the stroke; check the mechanism file and stroke_mm");
-  }
+  MechanismStrokePrediction predicted = predictMechanismStroke(specimen, p["stroke_mm"]);
+  const sim::mechanism::SlotPrediction& prediction = predicted.slot;
   const double stroke = prediction.stroke_mm;
   p["stroke_mm"] = stroke;
-  double peak = 0, k_max = 0;
-  for (std::size_t i = 0; i < prediction.forward.size(); ++i) {
-    peak = std::max(peak, std::abs(prediction.forward[i].force_n));
-    if (i > 0) {
-      const double ds = prediction.forward[i].s_mm - prediction.forward[i - 1].s_mm;
-      if (ds > 1e-9)
-        k_max =
-            std::max(k_max, std::abs(prediction.forward[i].force_n - prediction.forward[i - 1].force_n) / ds);
-    }
-  }
+  const double peak = predicted.peak_force_n, k_max = predicted.max_stiffness_n_per_mm;
   if (p["max_force_n"] == 0)
     p["max_force_n"] = std::min(std::max(2.0 * peak, 1.0), bench.safety().machineMaxForceN());
   if (peak > p["max_force_n"]) {
@@ -312,7 +371,7 @@ MechanismStroke planMechanismStroke(const SpecimenInfo& specimen, sim::ParamValu
   }
   // Markers in the view (the simulated bench knows its camera's projection; a real camera's view is the
   // technician's to check).
-  const std::vector<int> ids = sim::markerIdsOf(cell, mech);
+  const std::vector<int>& ids = predicted.marker_ids;
   // The tracker must report them, and nothing else on the bench may carry the same id.
   const auto& only = bench.tracking().ids;
   for (std::size_t k = 0; k < ids.size(); ++k) {
@@ -359,40 +418,8 @@ MechanismStroke planMechanismStroke(const SpecimenInfo& specimen, sim::ParamValu
   plan.limits.max_speed_mm_s = std::max(p["speed_mm_s"], p["approach_speed_mm_s"]);
   plan.max_stiffness_n_per_mm = k_series;
   out.params = p;
-  // Predicted: the nominal mechanism along the slot (its paths compare with themselves exactly).
-  nlohmann::json paths = nlohmann::json::object(), curve = nlohmann::json::array();
-  for (const auto& sample : prediction.forward) curve.push_back({sample.s_mm, sample.force_n});
-  for (std::size_t k = 0; k < prediction.track.size(); ++k) {
-    nlohmann::json path = nlohmann::json::array();
-    for (const auto& sample : prediction.forward)
-      path.push_back({sample.s_mm, sample.tracked_mm[k].x(), sample.tracked_mm[k].y()});
-    paths[vertexName(prediction.track[k])] = {{"marker_id", ids[k]}, {"path", path}};
-  }
-  nlohmann::json outline = nlohmann::json::array();
-  for (const auto& c : prediction.outlines) {
-    nlohmann::json corners = nlohmann::json::array();
-    for (const auto& q : c.corners_mm) corners.push_back({q.x(), q.y()});
-    outline.push_back({{"cell", std::to_string(c.i) + "_" + std::to_string(c.j)},
-                       {"type", std::string(1, static_cast<char>(c.type))},
-                       {"corners", corners}});
-  }
-  // The file's cover plates at rest (type "C"), drawn over the cells by the report.
-  for (std::size_t k = 0; k < mech.covers.size(); ++k) {
-    nlohmann::json corners = nlohmann::json::array();
-    for (const auto& q : mech.covers[k].polygon) {
-      const Eigen::Vector2d b = prediction.axis.toBench(q, prediction.cell_size_mm);
-      corners.push_back({b.x(), b.y()});
-    }
-    outline.push_back(
-        {{"cell", std::to_string(mech.covers[k].cell.i) + "_" + std::to_string(mech.covers[k].cell.j)},
-         {"type", "C"},
-         {"corners", corners}});
-  }
-  out.predicted_curve = {
-      {"push", curve}, {"return", nlohmann::json::array()}, {"paths", paths}, {"outline", outline}};
-  // Predicted: the handle force, and the scale of a print as drawn (the path errors are measured against the
-  // prediction, so it has none of its own).
-  out.predicted = {{"path_scale", "predicted", 1.0, ""}, {"handle_force_max_n", "predicted", peak, "N"}};
+  out.predicted_curve = std::move(predicted.curve);
+  out.predicted = std::move(predicted.rows);
   out.dry_run = {{"predicted_peak_force_n", peak},
                  {"max_force_n", p["max_force_n"]},
                  {"stroke_mm", stroke},
@@ -428,6 +455,16 @@ void MotionMethod::mount(const SpecimenInfo& specimen, const Prepared& prepared,
 
 std::vector<ResultRow> MotionMethod::analyse(const SpecimenInfo&, const Prepared&, const RunSamples&) const {
   return {};  // the observer's results replace this
+}
+
+Repredicted MotionMethod::repredict(const SpecimenInfo& specimen, const nlohmann::json& params,
+                                    bool imported) const {
+  if (imported) throw MethodError("the motion method has no imported runs to predict again");
+  double stroke = 0;
+  if (params.is_object() && params.contains("stroke_mm") && params["stroke_mm"].is_number())
+    stroke = params["stroke_mm"].get<double>();
+  MechanismStrokePrediction p = predictMechanismStroke(specimen, stroke);
+  return {std::move(p.rows), std::move(p.curve)};
 }
 
 std::unique_ptr<RunObserver> MotionMethod::observer(const SpecimenInfo&, const Prepared& prepared) const {

@@ -11,6 +11,7 @@
 #include <Eigen/Core>
 
 #include "daemon/methods/method.h"
+#include "sim/mechanism/slot.h"
 
 namespace metabench::daemon {
 
@@ -29,6 +30,9 @@ class MotionMethod final : public Method {
                                  const RunSamples& samples) const override;
   std::unique_ptr<RunObserver> observer(const SpecimenInfo& specimen,
                                         const Prepared& prepared) const override;
+  // The run's prediction along its frozen stroke_mm with the specimen's calibration (no bench needed).
+  Repredicted repredict(const SpecimenInfo& specimen, const nlohmann::json& params,
+                        bool imported) const override;
 };
 
 // What driving a mechanism's handle through its stroke needs, shared by the motion and the durability method:
@@ -42,6 +46,24 @@ struct MechanismStroke {
   double start_mm = 0;   // behind it by clearance_mm: tare without load
   double stroke_mm = 0;  // handle travel from rest
 };
+// What the simulator predicts for a mechanism specimen over a stroke, with its calibration
+// (SpecimenInfo::calibration; empty: the nominal drive).
+struct MechanismStrokePrediction {
+  sim::mechanism::MechanismSpec mechanism;
+  sim::mechanism::SlotPrediction slot;  // the nominal drive over the stroke (its samples: the curve's d)
+  std::vector<int> marker_ids;          // per tracked vertex
+  // {"push": [[d, f], ...], "return": [...] (calibrated only: friction against the return), "paths": per
+  // vertex key {"marker_id", "path": [[d, x, y], ...]}, "outline"}; d is the stage deflection from the
+  // handle's rest.
+  nlohmann::json curve;
+  std::vector<ResultRow> rows;  // predicted path_scale (1) and handle_force_max_n
+  double peak_force_n = 0;      // largest |force| of the curves
+  double max_stiffness_n_per_mm = 0;
+};
+// `stroke_mm` <= 0: the specimen's stroke. Throws MethodError for a specimen the simulator refuses or that
+// does not converge over the stroke.
+MechanismStrokePrediction predictMechanismStroke(const SpecimenInfo& specimen, double stroke_mm);
+
 // The parameters of driving a mechanism (the motion method's): speed_mm_s, approach_speed_mm_s, rest_mm,
 // clearance_mm, stroke_mm, max_force_n, sample_rate_hz.
 const std::vector<sim::ParamSpec>& mechanismStrokeParams();

@@ -177,13 +177,15 @@ struct SimBench {
   std::unique_ptr<DaemonProcess> daemon;
 };
 
-// The simulated bench with some [world] values changed: {"key = old", "key = new"} pairs.
+// The simulated bench with some [world] values changed: {"key = old", "key = new"} pairs; `extra` appended
+// to the config (more tables: a camera, [tracking]).
 inline SimBench startSimBench(const std::string& name,
-                              const std::vector<std::pair<std::string, std::string>>& world = {}) {
+                              const std::vector<std::pair<std::string, std::string>>& world = {},
+                              const std::string& extra = "") {
   SimBench b;
   b.dir = tempDir(name);
   b.db = (b.dir / "bench.db").string();
-  std::string config = simConfig("simulated");
+  std::string config = simConfig("simulated", extra);
   for (const auto& [from, to] : world) {
     const auto at = config.find(from);
     if (at == std::string::npos) throw std::runtime_error("no '" + from + "' in the config");
