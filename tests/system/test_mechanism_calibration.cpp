@@ -115,8 +115,8 @@ TEST(MechanismCalibration, FivePrintsCalibratedPredictTheOtherTwosPathsAndForce)
               << (c["params"][name]["sigma"].is_number() ? c["params"][name]["sigma"].get<double>() : NAN)
               << "\n";
   }
-  std::cout << "residual RMS " << c["residual"]["before"].get<double>() << " % -> "
-            << c["residual"]["after"].get<double>() << " %\n";
+  std::cout << "residual RMS " << c["residual"]["before"].get<double>() << " -> "
+            << c["residual"]["after"].get<double>() << " (units of each quantity's scatter)\n";
   // What it recovered, in effect: the batch's deviations. The fitted compliance also holds the load frame's
   // own (the virtual frame is 0.0015 mm/N softer than the bench subtracts), and the scale the tracker's.
   EXPECT_NEAR(c["params"]["hinge_stiffness_factor"]["value"].get<double>(), 1.3, 0.05);
@@ -125,14 +125,15 @@ TEST(MechanismCalibration, FivePrintsCalibratedPredictTheOtherTwosPathsAndForce)
   EXPECT_NEAR(c["params"]["friction_n"]["value"].get<double>(), 0.06, 0.015);
   EXPECT_LT(c["residual"]["after"].get<double>(), 0.3 * c["residual"]["before"].get<double>());
 
-  // The table: per quantity, before (nominal) and after, on the three prints not fitted.
+  // The table: per quantity, before (nominal) and after, on the two prints not fitted.
   const json& summary = c["validation"]["held_out"]["summary"];
   std::cout << "quantity              before mean / max        after mean / max   (2 runs not fitted)\n";
   auto cell = [](const json& s, const char* when, const char* what) {
     std::ostringstream out;
     const json& v = s[when];
     if (v.contains("unit")) {
-      out << std::fixed << std::setprecision(3) << v[what[0] == 'm' && what[1] == 'e' ? "mean" : "max"] << " "
+      out << std::fixed << std::setprecision(3)
+          << v[what[0] == 'm' && what[1] == 'e' ? "mean" : "max"].get<double>() << " "
           << v["unit"].get<std::string>();
     } else {
       out << std::fixed << std::setprecision(2) << v[what].get<double>() << " %";
@@ -150,8 +151,10 @@ TEST(MechanismCalibration, FivePrintsCalibratedPredictTheOtherTwosPathsAndForce)
               << cell(s, "after", pct ? "max_abs_pct" : "max") << "\n";
     EXPECT_EQ(s["after"]["runs"], 2) << q;
   }
-  // The nominal drive is 10-15 % off on the peak force and by the scale on the paths; calibrated, the force
-  // follows within the pin's friction scatter and the paths within the tracker's noise and the hinge scatter.
+  // The nominal drive is 10-15 % off on the peak force and by the scale on the paths. Calibrated, the force
+  // follows within the prints' own hinge scatter; the paths only down to the simulated bench's timing fault
+  // (README "Calibration", "Mechanisms": from about a daemon's fourth motion run on, the sim camera's markers
+  // are tens of ms off the recorded stage position, some tenths of a mm at 10 mm/s), hence the loose bounds.
   const json& force_max = summary["handle_force_max_n"];
   EXPECT_GT(force_max["before"]["mean_abs_pct"].get<double>(), 8.0);
   EXPECT_LT(force_max["after"]["mean_abs_pct"].get<double>(), 3.0);
