@@ -97,6 +97,10 @@ int main(int argc, char** argv) {
     return app.exit(e) == 0 ? 0 : 2;  // bad arguments are bad input, exit code 2
   }
   spdlog::set_level(spdlog::level::from_str(log_level));
+  // A file-size limit (ulimit -f, systemd LimitFSIZE) reached by the database would otherwise kill the
+  // daemon with SIGXFSZ, losing every sample not yet committed; ignored, the write fails with EFBIG and
+  // storage treats it as any failing disk (retries, faults, stops the run, writes everything when it can).
+  std::signal(SIGXFSZ, SIG_IGN);
 
   using namespace metabench;
   std::unique_ptr<daemon::Service> service;

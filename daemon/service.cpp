@@ -458,6 +458,8 @@ nlohmann::json Service::status() {
                     {"failed_commits", st.failed_commits}};
   std::lock_guard lock(mutex_);
   out["active_run"] = active_run_ ? nlohmann::json(active_run_) : nlohmann::json();
+  // Set when the active run has ended (a fault) and its end is not stored yet: storage is catching up.
+  out["active_run_error"] = active_run_error_.empty() ? nlohmann::json() : nlohmann::json(active_run_error_);
   out["queued"] = queue_.size();
   return out;
 }
@@ -778,6 +780,7 @@ void Service::workerLoop() {
     {
       std::lock_guard lock(mutex_);
       active_run_ = 0;
+      active_run_error_.clear();
     }
     run_finished_.notify_all();
   }
@@ -820,6 +823,17 @@ void Service::execute(Job& job) {
   ExecutionResult result = executor_.execute(job.run_id, job.prepared.plan, abort_active_, observer.get(),
                                              job.resume ? &*job.resume : nullptr);
   dev.unlock();
+  if (result.outcome != Outcome::kCompleted) {
+    // The run is over and the bench is free; until its end is stored (after every sample before it, which
+    // waits while storage is faulted), status and the live view say how it ended.
+    std::lock_guard lock(mutex_);
+    active_run_error_ = result.error;
+  }
+  // A resumable run stopped by a fault of a device or of storage is interrupted: `resume` continues it.
+  const bool interrupt = result.outcome != Outcome::kCompleted && job.method && job.method->resumable() &&
+                         (result.storage_fault || result.device_fault);
+  const char* ended = interrupt ? "interrupted" : result.outcome == Outcome::kAborted ? "aborted" : "failed";
+  if (result.outcome != Outcome::kCompleted && storage_->faulted()) live_.endRun(ended);
   // While storage is faulted this waits until it works again: the run's rows are kept, not dropped.
   storage_->flush();
   std::int64_t id = job.run_id;
@@ -845,14 +859,12 @@ void Service::execute(Job& job) {
         .get();
   }
   if (result.outcome != Outcome::kCompleted) {
-    // A resumable run stopped by a fault of a device or of storage is interrupted: `resume` continues it.
-    bool interrupt = job.method && job.method->resumable() && (result.storage_fault || result.device_fault);
     if (result.last_cycle >= 0 || (job.method && job.method->resumable())) {
       bus_.publish(EventRecord{
           id, 0, "stop",
           stop_reason + " after cycle " + std::to_string(result.last_cycle) + ": " + result.error});
     }
-    live_.endRun(interrupt ? "interrupted" : result.outcome == Outcome::kAborted ? "aborted" : "failed");
+    live_.endRun(ended);
     transition(id,
                interrupt                             ? RunEvent::kInterrupt
                : result.outcome == Outcome::kAborted ? RunEvent::kAbort

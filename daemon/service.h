@@ -228,6 +228,8 @@ class Service {
   std::condition_variable run_finished_;
   std::deque<Job> queue_;
   std::int64_t active_run_ = 0;
+  // Why the active run ended, while its end waits for storage to record it (empty otherwise).
+  std::string active_run_error_;
   std::atomic<bool> abort_active_{false};
   std::atomic<bool> abort_motion_{false};
   bool stopping_ = false;

@@ -2,7 +2,7 @@
 find_package(GTest REQUIRED)
 include(GoogleTest)
 
-# metabench_test(NAME LABEL <unit|driver|conformance|system> SOURCES ... [LIBS ...])
+# metabench_test(NAME LABEL <unit|driver|conformance|system|faults> SOURCES ... [LIBS ...])
 function(metabench_test name)
   cmake_parse_arguments(T "" "LABEL" "SOURCES;LIBS" ${ARGN})
   add_executable(${name} ${T_SOURCES})
@@ -11,7 +11,7 @@ function(metabench_test name)
   # System tests start daemons whose samplers run in real time, guarded by a 250 ms watchdog: they run alone,
   # so that the other tests of a parallel ctest cannot starve a 2-core machine's sampler past it.
   set(serial "")
-  if(T_LABEL STREQUAL "system")
+  if(T_LABEL STREQUAL "system" OR T_LABEL STREQUAL "faults")
     set(serial RUN_SERIAL TRUE)
   endif()
   # Every test case ends within 300 s or fails (a hang must not stall the suite).

@@ -100,8 +100,9 @@ inline CommandResult runCommand(const std::string& command) {
 
 class DaemonProcess {
  public:
+  // `env`: NAME=VALUE entries added to the daemon's environment.
   DaemonProcess(const std::filesystem::path& dir, const std::string& config_path, const std::string& db_path,
-                std::vector<std::string> extra = {})
+                std::vector<std::string> extra = {}, std::vector<std::string> env = {})
       : out_(dir / "daemon.out"), err_(dir / "daemon.err") {
     std::vector<std::string> args = {METABENCHD_PATH, "--config",    config_path, "--db",
                                      db_path,         "--log-level", "warn"};
@@ -115,6 +116,7 @@ class DaemonProcess {
     if (pid_ == 0) {
       std::freopen(out_.c_str(), "w", stdout);
       std::freopen(err_.c_str(), "w", stderr);
+      for (auto& e : env) ::putenv(e.data());
       std::vector<char*> argv;
       for (auto& a : args) argv.push_back(a.data());
       argv.push_back(nullptr);
@@ -143,6 +145,7 @@ class DaemonProcess {
   ~DaemonProcess() { stop(SIGTERM); }
 
   bool running() const { return pid_ > 0; }
+  pid_t pid() const { return pid_; }
   int exitCode() const { return exit_code_; }
   std::string stderrText() const { return readFile(err_); }
   const std::string& url() const { return url_; }

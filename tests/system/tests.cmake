@@ -30,3 +30,13 @@ metabench_test(test_system_fold_calibration LABEL system SOURCES system/test_fol
 target_compile_definitions(test_system_fold_calibration PRIVATE METABENCHD_PATH="$<TARGET_FILE:metabenchd>"
   METABENCH_CLI_PATH="$<TARGET_FILE:metabench>" METABENCH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(test_system_fold_calibration metabenchd metabench)
+# Faults survived (tests/system/README.md): each fault injected into a daemon mid-run, on the simulated bench
+# and on emulated serial devices. The shim is preloaded into the daemon for write errors and wall-clock steps.
+add_library(metabench_fault_shim MODULE system/fault_shim.cpp)
+target_link_libraries(metabench_fault_shim PRIVATE ${CMAKE_DL_LIBS})
+metabench_test(test_faults LABEL faults SOURCES system/test_faults.cpp
+  LIBS metabench_driver_emulators SQLite::SQLite3 nlohmann_json::nlohmann_json PkgConfig::HTTPLIB Threads::Threads)
+target_compile_definitions(test_faults PRIVATE METABENCHD_PATH="$<TARGET_FILE:metabenchd>"
+  METABENCH_CLI_PATH="$<TARGET_FILE:metabench>" METABENCH_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+  METABENCH_FAULT_SHIM="$<TARGET_FILE:metabench_fault_shim>")
+add_dependencies(test_faults metabenchd metabench metabench_fault_shim)
