@@ -29,7 +29,9 @@ constexpr std::size_t kMaxConnections = 512;
 
 void sendJson(httplib::Response& res, const nlohmann::json& body, int status = 200) {
   res.status = status;
-  res.set_content(body.dump(), "application/json");
+  // Text that is not UTF-8 (bytes a device or an imported file slipped into a message) is replaced, not
+  // allowed to make every answer that contains it an exception.
+  res.set_content(body.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace), "application/json");
 }
 
 void sendError(httplib::Response& res, int status, const std::string& code, const std::string& message) {

@@ -115,6 +115,11 @@ void Capture::stop() noexcept {
   if (thread_.joinable()) thread_.join();
 }
 
+std::string Capture::lostReason() const {
+  std::lock_guard lock(lost_mutex_);
+  return lost_reason_;
+}
+
 void Capture::grabOne() {
   Impl& c = *impl_;
   double now = c.bench.clock().now_s();
@@ -125,6 +130,12 @@ void Capture::grabOne() {
     if (++c.failures >= kMaxFailures) {
       c.dead = true;
       c.event("camera", "tracking stopped after " + std::to_string(kMaxFailures) + " failed grabs in a row");
+      {
+        std::lock_guard lock(lost_mutex_);
+        lost_reason_ =
+            std::to_string(kMaxFailures) + " failed grabs in a row, the last " + grabbed.error().describe();
+      }
+      lost_ = true;
     }
     return;
   }

@@ -10,6 +10,7 @@
 
 #include <atomic>
 #include <memory>
+#include <mutex>
 #include <string>
 #include <thread>
 
@@ -36,6 +37,9 @@ class Capture {
   void setActive(bool active) { active_ = active; }
   std::int64_t frames() const { return frames_.load() - first_frame_; }
   std::int64_t observations() const { return observations_.load(); }
+  // Whether capture has stopped because the camera failed 10 grabs in a row, and why. Any thread.
+  bool lost() const { return lost_.load(); }
+  std::string lostReason() const;
 
  private:
   struct Impl;
@@ -46,6 +50,9 @@ class Capture {
   std::int64_t first_frame_ = 0;
   std::atomic<std::int64_t> frames_{0};
   std::atomic<std::int64_t> observations_{0};
+  std::atomic<bool> lost_{false};
+  mutable std::mutex lost_mutex_;
+  std::string lost_reason_;  // under lost_mutex_
   std::thread thread_;
 };
 

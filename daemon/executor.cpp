@@ -154,6 +154,10 @@ struct Executor::Loop {
                   trip->kind + ": " + trip->detail);
     }
     if (capture && bench.simulatedTime()) capture->pump();
+    if (capture && plan.track.required && capture->lost()) {
+      result.device_fault = true;
+      return fail(Outcome::kFailed, "camera '" + bench.camera()->name() + "' lost: " + capture->lostReason());
+    }
     if (status.alarm) {
       bench.safety().deviceFault("stage alarm: " + status.alarm_text);
       result.device_fault = true;

@@ -86,6 +86,9 @@ struct TrackPolicy {
   std::int32_t every =
       0;  // which cycles: 0 logarithmic as RawPolicy (0-10, 20, 30 .. 100, 200 ..), N every Nth
   double frame_rate_hz = 0;  // grabs per second during a tracked cycle; 0 = the [tracking] (camera) rate
+  // The run measures with the camera (a motion run's paths): losing it ends the run. Otherwise camera
+  // errors are events and the run goes on untracked.
+  bool required = false;
   // Whether the camera grabs in `cycle` (-1: outside the cycles).
   bool tracks(std::int32_t cycle) const;
 };

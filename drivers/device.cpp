@@ -53,6 +53,23 @@ void Device::close() noexcept {
   state_ = DeviceState::kClosed;
 }
 
+std::string DeviceError::describe() const {
+  static const char* hex = "0123456789abcdef";
+  std::string out = std::string(errcName(code)) + ": ";
+  out.reserve(out.size() + detail.size());
+  for (char ch : detail) {
+    const auto b = static_cast<unsigned char>(ch);
+    if (b >= 0x20 && b < 0x7f) {
+      out += ch;
+    } else {
+      out += "\\x";
+      out += hex[b >> 4];
+      out += hex[b & 0xf];
+    }
+  }
+  return out;
+}
+
 void Device::markFaulted(const DeviceError& error) noexcept {
   {
     std::lock_guard lock(error_mutex_);

@@ -22,7 +22,9 @@ const char* errcName(Errc code);
 struct DeviceError {
   Errc code;
   std::string detail;
-  std::string describe() const { return std::string(errcName(code)) + ": " + detail; }
+  // "code: detail" as printable ASCII: bytes a driver quotes from its device (noise, a garbled reply) are
+  // escaped as \xNN, so that the message is text wherever it goes (JSON, the database, the log).
+  std::string describe() const;
 };
 
 struct Unit {};

@@ -353,6 +353,7 @@ MechanismStroke planMechanismStroke(const SpecimenInfo& specimen, sim::ParamValu
   Plan& plan = out.plan;
   plan.sample_rate_hz = p["sample_rate_hz"];
   plan.frame_compliance_mm_per_n = bench.frameComplianceMmPerN();
+  plan.track.required = true;  // the paths are the measurement
   plan.limits.max_force_n = p["max_force_n"];
   plan.limits.min_position_mm = bench.stage().travel().min_mm;
   plan.limits.max_position_mm = rest + stroke + 0.5;

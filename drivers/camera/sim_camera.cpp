@@ -59,6 +59,9 @@ Result<Frame> SimCamera::grab() {
   const double t = clock.now_s();
   next_t_s_ = std::max(next_t_s_ + 1.0 / config_.fps, t);
   const long long index = index_++;
+  if (config_.fail_after_frames > 0 && index >= config_.fail_after_frames)
+    return DeviceError{Errc::kIo, "camera disconnected (injected after " +
+                                      std::to_string(config_.fail_after_frames) + " frames)"};
   if (config_.drop_probability > 0) {
     drop_state_ ^= drop_state_ << 13, drop_state_ ^= drop_state_ >> 7, drop_state_ ^= drop_state_ << 17;
     if (static_cast<double>(drop_state_ % 1000000) / 1e6 < config_.drop_probability)
@@ -173,6 +176,7 @@ std::unique_ptr<Device> createSimCamera(const std::string& role, config::Section
   c.render.gain_y = options.number("illumination_gradient_y", 0, -1, 1);
   c.render.seed = static_cast<std::uint64_t>(options.integer("seed", 1, 0, 1ll << 62));
   c.drop_probability = options.number("drop_probability", 0, 0, 1);
+  c.fail_after_frames = options.integer("fail_after_frames", 0, 0, INT64_MAX);
   c.specimen_y_mm = options.number("specimen_y_mm", c.specimen_y_mm, -1e4, 1e4);
   c.specimen_marker_size_mm = options.number("specimen_marker_size_mm", c.specimen_marker_size_mm, 0.5, 500);
   try {

@@ -43,6 +43,8 @@ struct SimCameraConfig {
   double view_x_mm = 0, view_y_mm = 0;
   sim::RenderOptions render;    // blur, noise, background, illumination, seed
   double drop_probability = 0;  // fault injection: a grab fails with kTimeout this often
+  // Fault injection: from this frame on every grab fails with kIo, as an unplugged camera's (0: never).
+  long long fail_after_frames = 0;
   // Where the specimen lies across the stage axis: its markers' y in its own frame plus this. The default
   // keeps a fold row's markers clear of carried markers at y = 0 (marker_y_mm's default).
   double specimen_y_mm = 20;

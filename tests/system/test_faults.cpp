@@ -322,3 +322,177 @@ TEST(Faults, WallClockJumpsMidRun) {
       << "sample times go backwards";
   EXPECT_EQ(text(b.db, "PRAGMA integrity_check"), "ok");
 }
+
+// ---- the camera -----------------------------------------------------------------------------------------
+
+// The camera goes away three seconds into a motion run, whose paths are its measurement (the sim camera fails
+// every grab from its 90th frame on, as an unplugged one does): after 10 failed grabs the run ends, with the
+// camera named, instead of running its stroke untracked.
+TEST(Faults, CameraLostMidMotionRun) {
+  auto dir = tempDir("faults-camera");
+  const std::string db = (dir / "bench.db").string();
+  writeFile(
+      dir / "bench.toml",
+      simConfig("real",
+                "[devices.camera]\ndriver = \"sim-camera\"\nfps = 30\nmarker_size_mm = 6\nnoise_sigma = 2\n"
+                "tilt_deg = 0\nspecimen_y_mm = 0\nview_x_mm = 45\nview_y_mm = 30\nfail_after_frames = 90\n"
+                "[tracking]\ndictionary = \"4x4_50\"\nmarker_size_mm = 6\n"));
+  DaemonProcess d(dir, (dir / "bench.toml").string(), db);
+  ASSERT_TRUE(d.running()) << d.stderrText();
+  Api api(d, db);
+  auto add =
+      d.cli("specimen add --type mechanism --label FB-1 --mechanism " + std::string(METABENCH_SOURCE_DIR) +
+            "/config/mechanisms/four_bar.json --set cell_size_mm=20 --set markers=21,7,33,24 --json");
+  ASSERT_EQ(add.exit_code, 0) << add.out;
+  auto [code, queued] =
+      api.post("/runs", json{{"method", "motion"}, {"specimen", json::parse(add.out)["id"]}});
+  ASSERT_EQ(code, 201) << queued.dump();
+  const std::int64_t id = queued["id"];
+  const auto acknowledged = api.waitSamples(id, 100);
+  auto run = api.waitEnded(id);
+  expectStageStopped([&] { return livePosition(api); });
+  expectSurvived(api, db, run, {"failed"}, "camera 'camera' lost", acknowledged);
+  EXPECT_NE(run["error"].get<std::string>().find("disconnected"), std::string::npos) << run.dump(1);
+  const std::string rid = std::to_string(id);
+  EXPECT_GE(scalar(db, "SELECT count(*) FROM events WHERE kind='camera' AND run_id=" + rid), 10);
+  EXPECT_GT(scalar(db, "SELECT count(DISTINCT frame) FROM tracks WHERE run_id=" + rid), 0)
+      << "the frames before the loss are stored";
+}
+
+// ---- serial devices -------------------------------------------------------------------------------------
+#if defined(METABENCH_WITH_SERIAL)
+
+namespace {
+
+// A bench of emulated serial devices on pseudo-terminals, driven by the daemon's real drivers in real time:
+// a Mark-10 gauge and a Zaber or GRBL stage. The emulators share a spring: the force follows the stage,
+// 2 N/mm beyond 2 mm; the stage starts at 1.5 mm.
+struct EmulatedBench {
+  std::filesystem::path dir;
+  std::string db;
+  Mark10Emulator gauge{metabench::drivers::mark10::Unit::kN};
+  std::unique_ptr<ZaberEmulator> zaber;
+  std::unique_ptr<GrblEmulator> grbl;
+  std::unique_ptr<DaemonProcess> daemon;
+  static constexpr double kMmPerStep = 0.001;
+
+  EmulatedBench(const std::string& name, bool with_grbl) {
+    dir = tempDir(name);
+    db = (dir / "bench.db").string();
+    std::string stage;
+    if (with_grbl) {
+      grbl = std::make_unique<GrblEmulator>(50, false);
+      grbl->setPositionMm(1.5);
+      stage = "driver = \"grbl\"\nport = \"" + grbl->path() +
+              "\"\nmax_mm = 50\nmax_speed_mm_s = 20\nhoming_required = false\ntimeout_ms = 500\n";
+    } else {
+      zaber = std::make_unique<ZaberEmulator>(1, 50000);
+      zaber->setHomed(true);
+      zaber->setPositionSteps(1500);
+      stage = "driver = \"zaber\"\nport = \"" + zaber->path() +
+              "\"\nmm_per_step = 0.001\nmax_mm = 50\nmax_speed_mm_s = 20\ntimeout_ms = 500\n";
+    }
+    gauge.setForce([this](double) { return 2.0 * std::max(0.0, position() - 2.0); });
+    // Each sampler tick is two pty round trips through three processes on a shared machine: the watchdog
+    // and the driver timeouts leave room for scheduling delays, so that the injected fault, not a late
+    // reply, ends the run.
+    writeFile(
+        dir / "bench.toml",
+        "[bench]\nname = \"emulated bench\"\ntime = \"real\"\nsample_rate_hz = 100\n"
+        "frame_compliance_mm_per_n = 0\n"
+        "[safety]\nwatchdog_ms = 1000\nmax_force_n = 45\ncontact_force_n = 0.05\ntravel_margin_mm = 0.5\n"
+        "[devices.gauge]\ndriver = \"mark10\"\nport = \"" +
+            gauge.path() + "\"\ncapacity_n = 50\nunit = \"N\"\nmax_rate_hz = 200\n[devices.stage]\n" + stage);
+    daemon = std::make_unique<DaemonProcess>(dir, (dir / "bench.toml").string(), db);
+  }
+  ~EmulatedBench() { daemon.reset(); }  // the daemon goes before its devices
+
+  // The emulated stage's true position.
+  double position() { return zaber ? zaber->positionSteps() * kMmPerStep : grbl->positionMm(); }
+};
+
+// A spring run on the emulated bench, to a few samples past contact; returns {run id, samples stored}.
+std::pair<std::int64_t, std::int64_t> startAndWait(EmulatedBench& b, Api& api) {
+  auto id = api.startSpring({{"approach_speed_mm_s", 0.5}, {"speed_mm_s", 0.5}, {"start_mm", 1.6}});
+  return {id, id > 0 ? api.waitSamples(id, 60) : 0};
+}
+
+}  // namespace
+
+// The gauge's USB cable is pulled mid-run: its pseudo-terminal hangs up.
+TEST(Faults, GaugeUnpluggedMidRun) {
+  EmulatedBench b("faults-unplug", false);
+  ASSERT_TRUE(b.daemon->running()) << b.daemon->stderrText();
+  Api api(*b.daemon, b.db);
+  auto [id, acknowledged] = startAndWait(b, api);
+  ASSERT_EQ(api.run(id)["state"], "running") << api.run(id).dump(1);
+  b.gauge.disconnect();
+  auto run = api.waitEnded(id);
+  expectStageStopped([&] { return b.position(); });
+  EXPECT_FALSE(b.zaber->busy());
+  expectSurvived(api, b.db, run, {"failed"}, "gauge 'gauge'", acknowledged);
+  auto status = api.get("/status").second;
+  bool shown = false;
+  for (const auto& d : status["devices"]) shown = shown || (d["role"] == "gauge" && d["fault"] != "");
+  EXPECT_TRUE(shown) << "status shows the gauge's fault: " << status.dump(1);
+}
+
+// The gauge answers with noise instead of readings, or not at all.
+struct SerialGarbage {
+  const char* name;
+  std::function<void(ReplyFaults&)> inject;
+};
+
+class GaugeGarbage : public ::testing::TestWithParam<SerialGarbage> {};
+
+TEST_P(GaugeGarbage, MidRun) {
+  EmulatedBench b(std::string("faults-") + GetParam().name, false);
+  ASSERT_TRUE(b.daemon->running()) << b.daemon->stderrText();
+  Api api(*b.daemon, b.db);
+  auto [id, acknowledged] = startAndWait(b, api);
+  ASSERT_EQ(api.run(id)["state"], "running") << api.run(id).dump(1);
+  GetParam().inject(b.gauge.faults());
+  auto run = api.waitEnded(id);
+  expectStageStopped([&] { return b.position(); });
+  EXPECT_FALSE(b.zaber->busy());
+  expectSurvived(api, b.db, run, {"failed"}, "gauge 'gauge'", acknowledged);
+  // The noise quoted in the error is escaped: the run and the list of runs still read as JSON.
+  for (unsigned char c : run["error"].get<std::string>()) EXPECT_TRUE(c >= 0x20 && c < 0x7f) << run.dump();
+  EXPECT_EQ(api.get("/runs").first, 200);
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    Faults, GaugeGarbage,
+    ::testing::Values(SerialGarbage{"garbage", [](ReplyFaults& f) { f.garbage_only = true; }},
+                      SerialGarbage{"timeout", [](ReplyFaults& f) { f.no_reply = true; }}),
+    [](const auto& info) { return std::string(info.param.name); });
+
+// The stage controller raises an alarm mid-run (GRBL ALARM:1, a hard limit).
+TEST(Faults, StageAlarmMidRun) {
+  EmulatedBench b("faults-alarm", true);
+  ASSERT_TRUE(b.daemon->running()) << b.daemon->stderrText();
+  Api api(*b.daemon, b.db);
+  auto [id, acknowledged] = startAndWait(b, api);
+  ASSERT_EQ(api.run(id)["state"], "running") << api.run(id).dump(1);
+  b.grbl->alarmAt(b.position() + 0.3);
+  auto run = api.waitEnded(id);
+  expectStageStopped([&] { return b.position(); });
+  expectSurvived(api, b.db, run, {"failed"}, "stage 'stage'", acknowledged);
+  EXPECT_NE(run["error"].get<std::string>().find("ALARM"), std::string::npos) << run.dump(1);
+}
+
+// The stage stalls mid-run (Zaber FS: the motor lost steps against a jam).
+TEST(Faults, StageStallMidRun) {
+  EmulatedBench b("faults-stall", false);
+  ASSERT_TRUE(b.daemon->running()) << b.daemon->stderrText();
+  Api api(*b.daemon, b.db);
+  auto [id, acknowledged] = startAndWait(b, api);
+  ASSERT_EQ(api.run(id)["state"], "running") << api.run(id).dump(1);
+  b.zaber->stallAt(b.zaber->positionSteps() + 300);
+  auto run = api.waitEnded(id);
+  expectStageStopped([&] { return b.position(); });
+  EXPECT_FALSE(b.zaber->busy());
+  expectSurvived(api, b.db, run, {"failed"}, "stage", acknowledged);
+}
+
+#endif  // METABENCH_WITH_SERIAL
