@@ -23,6 +23,42 @@ std::pair<std::string, int> parseListen(const std::string& text) {
   return {host, std::stoi(port)};
 }
 
+void checkLabUrl(const std::string& url) {
+  std::string rest;
+  for (const std::string scheme : {"postgresql://", "postgres://"})
+    if (url.rfind(scheme, 0) == 0) rest = url.substr(scheme.size());
+  if (rest.empty())
+    throw std::invalid_argument("expected a URL postgresql://USER@HOST:PORT/DATABASE, got '" + url + "'");
+  const auto end = rest.find_first_of("/?");
+  const std::string authority = rest.substr(0, end);
+  const auto at = authority.rfind('@');
+  if (at != std::string::npos && authority.substr(0, at).find(':') != std::string::npos)
+    throw std::invalid_argument(
+        "the lab URL holds a password; put it in ~/.pgpass, PGPASSFILE or [lab] password_file instead");
+  const auto query = rest.find('?');
+  if (query != std::string::npos) {
+    const std::string q = "&" + rest.substr(query + 1);
+    if (q.find("&password=") != std::string::npos)
+      throw std::invalid_argument(
+          "the lab URL holds a password; put it in ~/.pgpass, PGPASSFILE or [lab] password_file instead");
+  }
+  if (end == std::string::npos || rest[end] != '/' || end + 1 >= rest.size() || rest[end + 1] == '?')
+    throw std::invalid_argument("the lab URL names no database (postgresql://USER@HOST:PORT/DATABASE): '" +
+                                url + "'");
+}
+
+void checkBenchId(const std::string& id) {
+  if (id.empty() || id.size() > 63)
+    throw std::invalid_argument("a bench id has 1 to 63 characters, got " + std::to_string(id.size()));
+  for (char c : id) {
+    if (!((c >= 'a' && c <= 'z') || (c >= '0' && c <= '9') || c == '-' || c == '_' || c == '.'))
+      throw std::invalid_argument("a bench id may hold only a-z, 0-9, '.', '_' and '-'; '" + id + "' has '" +
+                                  std::string(1, c) + "'");
+  }
+  if (id[0] == '-' || id[0] == '.' || id[0] == '_')
+    throw std::invalid_argument("a bench id starts with a letter or digit, got '" + id + "'");
+}
+
 BenchConfig parseBenchConfig(const std::shared_ptr<Section>& root) {
   BenchConfig cfg;
   cfg.file = root->file();
@@ -35,6 +71,14 @@ BenchConfig parseBenchConfig(const std::shared_ptr<Section>& root) {
     cfg.frame_compliance_mm_per_n =
         bench->number("frame_compliance_mm_per_n", cfg.frame_compliance_mm_per_n, 0, 10);
     cfg.resume_interrupted = bench->boolean("resume_interrupted", cfg.resume_interrupted);
+    if (bench->has("id")) {
+      cfg.id = bench->string("id", "");
+      try {
+        checkBenchId(cfg.id);
+      } catch (const std::invalid_argument& e) {
+        throw bench->error("id", e.what());
+      }
+    }
   }
   if (auto safety = root->section("safety")) {
     cfg.safety.watchdog_ms = safety->number("watchdog_ms", cfg.safety.watchdog_ms, 1, 60000);
@@ -58,6 +102,23 @@ BenchConfig parseBenchConfig(const std::shared_ptr<Section>& root) {
       throw api->error("listen", e.what());
     }
     cfg.api.token_file = api->string("token_file", cfg.api.token_file);
+  }
+  if (auto lab = root->section("lab")) {
+    LabConfig l;
+    l.url = lab->requireString("url");
+    try {
+      checkLabUrl(l.url);
+    } catch (const std::invalid_argument& e) {
+      throw lab->error("url", e.what());
+    }
+    l.password_file = lab->string("password_file", "");
+    l.samples = lab->choice("samples", "summary", {"summary", "all"}) == "all" ? LabConfig::Samples::kAll
+                                                                               : LabConfig::Samples::kSummary;
+    l.push_interval_s = lab->number("push_interval_s", l.push_interval_s, 0.01, 3600);
+    l.connect_timeout_s = lab->number("connect_timeout_s", l.connect_timeout_s, 1, 600);
+    if (cfg.id.empty())
+      throw lab->error("url", "[lab] needs [bench] id, the bench's name in the lab (e.g. id = \"bench-a\")");
+    cfg.lab = std::move(l);
   }
   auto devices = root->requireSection("devices");
   for (const auto& role : devices->keys()) {

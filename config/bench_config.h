@@ -3,6 +3,7 @@
 
 #include <map>
 #include <memory>
+#include <optional>
 #include <string>
 
 #include "config/section.h"
@@ -42,6 +43,22 @@ struct ApiConfig {
   std::string token_file;  // default: <db>.token beside the database
 };
 
+// [lab]: replication to the lab's PostgreSQL database (README "Many benches"). The password is never in
+// the config: libpq finds it in PGPASSFILE / ~/.pgpass, or in `password_file` (a pgpass-format file).
+struct LabConfig {
+  std::string url;            // postgresql://USER@HOST:PORT/DB (no password)
+  std::string password_file;  // optional; handed to libpq as its passfile
+  enum class Samples { kSummary, kAll } samples = Samples::kSummary;  // raw samples replicated or not
+  double push_interval_s = 1.0;    // how often the replicator looks for new rows
+  double connect_timeout_s = 5.0;  // libpq connect_timeout
+};
+
+// Checks a lab URL: a postgresql:// or postgres:// URL without a password in it. Throws
+// std::invalid_argument saying what is wrong.
+void checkLabUrl(const std::string& url);
+// A bench id: 1..63 characters of [a-z0-9._-], starting with a letter or digit. Throws std::invalid_argument.
+void checkBenchId(const std::string& id);
+
 // Splits "HOST:PORT" ("[::1]:PORT" for IPv6; port 0..65535, 0 = any free port). Throws
 // std::invalid_argument with a message that says what is wrong.
 std::pair<std::string, int> parseListen(const std::string& text);
@@ -49,6 +66,7 @@ std::pair<std::string, int> parseListen(const std::string& text);
 struct BenchConfig {
   std::string file;
   std::string name = "bench";
+  std::string id;  // [bench] id: unique in the lab; required with [lab]
   TimeBase time = TimeBase::kReal;
   double sample_rate_hz = 1000;          // gauge/stage sampling during runs
   double frame_compliance_mm_per_n = 0;  // load-frame compliance, subtracted from stage position
@@ -56,6 +74,7 @@ struct BenchConfig {
   bool resume_interrupted = false;
   SafetyConfig safety;
   ApiConfig api;
+  std::optional<LabConfig> lab;               // absent: no replication
   std::map<std::string, DeviceSpec> devices;  // by role
   std::shared_ptr<Section> world;             // [world]: the simulated lab (sim drivers only); may be null
   std::shared_ptr<Section> root;              // kept for finish() once the drivers have read their options

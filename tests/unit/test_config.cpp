@@ -87,3 +87,68 @@ TEST(BenchConfig, UnknownDeviceTableNeedsDriver) {
 TEST(BenchConfig, MissingFileIsAnError) {
   EXPECT_THROW(metabench::config::loadBenchConfig("/nonexistent/bench.toml"), ConfigError);
 }
+
+namespace {
+
+// The message parseBenchConfig gives for `text` (with a minimal [devices] table), "" when it is accepted.
+std::string labError(const std::string& text) {
+  try {
+    auto root = Section::parse(text + "\n[devices.gauge]\ndriver = \"sim-gauge\"\n", "bench.toml");
+    metabench::config::parseBenchConfig(root);
+  } catch (const ConfigError& e) {
+    return e.what();
+  }
+  return "";
+}
+
+}  // namespace
+
+TEST(LabConfig, AbsentMeansNoReplication) {
+  auto root = Section::parse("[devices.gauge]\ndriver = \"sim-gauge\"\n", "bench.toml");
+  auto cfg = metabench::config::parseBenchConfig(root);
+  EXPECT_FALSE(cfg.lab.has_value());
+  EXPECT_EQ(cfg.id, "");
+}
+
+TEST(LabConfig, ReadsUrlPolicyAndBenchId) {
+  auto root = Section::parse(
+      "[bench]\nid = \"bench-a\"\n[lab]\nurl = \"postgresql://metabench@lab-server:5432/lab\"\n"
+      "password_file = \"/etc/metabench/lab.pgpass\"\nsamples = \"all\"\n[devices.gauge]\n"
+      "driver = \"sim-gauge\"\n",
+      "bench.toml");
+  auto cfg = metabench::config::parseBenchConfig(root);
+  ASSERT_TRUE(cfg.lab.has_value());
+  EXPECT_EQ(cfg.id, "bench-a");
+  EXPECT_EQ(cfg.lab->url, "postgresql://metabench@lab-server:5432/lab");
+  EXPECT_EQ(cfg.lab->password_file, "/etc/metabench/lab.pgpass");
+  EXPECT_EQ(cfg.lab->samples, metabench::config::LabConfig::Samples::kAll);
+}
+
+struct LabBadCase {
+  const char* text;
+  const char* expected;  // substring of the message
+};
+
+class LabConfigErrors : public ::testing::TestWithParam<LabBadCase> {};
+
+TEST_P(LabConfigErrors, SayWhatIsWrong) {
+  std::string message = labError(GetParam().text);
+  EXPECT_NE(message.find(GetParam().expected), std::string::npos) << message;
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    All, LabConfigErrors,
+    ::testing::Values(
+        LabBadCase{"[lab]\nurl = \"postgresql://u@h/lab\"\n", "[lab] needs [bench] id"},
+        LabBadCase{"[bench]\nid = \"a\"\n[lab]\nurl = \"postgresql://u:secret@h/lab\"\n",
+                   "key 'lab.url': the lab URL holds a password"},
+        LabBadCase{"[bench]\nid = \"a\"\n[lab]\nurl = \"postgresql://u@h/lab?password=x\"\n",
+                   "the lab URL holds a password"},
+        LabBadCase{"[bench]\nid = \"a\"\n[lab]\nurl = \"mysql://u@h/lab\"\n", "expected a URL postgresql://"},
+        LabBadCase{"[bench]\nid = \"a\"\n[lab]\nurl = \"postgresql://u@h:5432\"\n", "names no database"},
+        LabBadCase{"[bench]\nid = \"a\"\n[lab]\n", "key 'lab.url'"},
+        LabBadCase{"[bench]\nid = \"a\"\n[lab]\nurl = \"postgresql://u@h/lab\"\nsamples = \"some\"\n",
+                   "'some' is not one of: summary, all"},
+        LabBadCase{"[bench]\nid = \"Bench A\"\n", "key 'bench.id': a bench id may hold only"},
+        LabBadCase{"[bench]\nid = \"\"\n", "a bench id has 1 to 63 characters"},
+        LabBadCase{"[bench]\nid = \"-a\"\n", "starts with a letter or digit"}));
