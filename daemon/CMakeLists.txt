@@ -20,6 +20,9 @@ add_library(metabench_daemon
   sim_plane.cpp
   specimen_import.cpp
   storage.cpp
+  lab/pg.cpp
+  lab/lab_schema.cpp
+  lab/replicator.cpp
   methods/durability_method.cpp
   methods/fold_method.cpp
   methods/frame_method.cpp
@@ -31,7 +34,7 @@ add_library(metabench_daemon
 )
 target_include_directories(metabench_daemon PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(metabench_daemon PUBLIC metabench_drivers metabench_analysis metabench_sim metabench_config
-  SQLite::SQLite3 nlohmann_json::nlohmann_json spdlog::spdlog Threads::Threads)
+  SQLite::SQLite3 nlohmann_json::nlohmann_json spdlog::spdlog Threads::Threads PkgConfig::LIBPQ)
 
 # The HTTP layer: its own library so that httplib.h never meets Eigen in one translation unit.
 add_library(metabench_api api.cpp)
@@ -51,6 +54,7 @@ add_executable(metabench
   cli/cmd_motion.cpp
   cli/cmd_import.cpp
   cli/cmd_calibrate.cpp
+  cli/cmd_lab.cpp
 )
 target_link_libraries(metabench PRIVATE metabench_daemon CLI11::CLI11 PkgConfig::HTTPLIB)
 

@@ -313,6 +313,13 @@ struct ApiServer::Impl {
     post("/api/v1/runs", [this](const httplib::Request& req, httplib::Response& res) {
       sendJson(res, service.submitRun(parseBody(req, {"method", "specimen", "params", "calibration"})), 201);
     });
+    // Lab replication (README "Many benches").
+    get("/api/v1/lab/status",
+        [this](const httplib::Request&, httplib::Response& res) { sendJson(res, service.labStatus()); });
+    post("/api/v1/lab/push", [this](const httplib::Request& req, httplib::Response& res) {
+      auto body = req.body.empty() ? nlohmann::json::object() : parseBody(req, {"timeout_s"});
+      sendJson(res, service.labPush(body.value("timeout_s", 30.0)));
+    });
     // Calibrations (README "Calibration"): fit, list, show, activate, retire; stored runs predicted again.
     post("/api/v1/calibrations", [this](const httplib::Request& req, httplib::Response& res) {
       sendJson(res,

@@ -207,12 +207,69 @@ CREATE TABLE IF NOT EXISTS repredictions (
 );
 )SQL";
 
+// Lab replication (daemon/lab/replicator.h; README "Many benches"). Kept self-contained so that it can take
+// any version number: a change log of the rows the lab database mirrors. Triggers record each insert and
+// update of a replicated table while meta 'lab_replication' is 'on' (the daemon turns it on when [lab] is
+// configured, backfilling every existing row, and off when it is not); the replicator pushes the log in
+// order and prunes what the lab database has confirmed. Raw samples are not logged: they are append-only and
+// replicated by (run, seq).
+inline constexpr const char* kMigrationLabReplication = R"SQL(
+CREATE TABLE IF NOT EXISTS lab_changes (
+  id    INTEGER PRIMARY KEY AUTOINCREMENT,  -- the order rows are pushed in
+  tbl   TEXT NOT NULL,                      -- specimens, runs, results, events, cycles, calibrations
+  key1  INTEGER NOT NULL,                   -- the row's id; results and cycles: its run_id
+  key2  INTEGER,                            -- cycles: cycle
+  key3  TEXT,                               -- results: name
+  key4  TEXT,                               -- results: source
+  at    REAL NOT NULL DEFAULT (julianday('now'))  -- when the change was made (for the lag in seconds)
+);
+CREATE TRIGGER IF NOT EXISTS lab_specimens_insert AFTER INSERT ON specimens
+  WHEN (SELECT value FROM meta WHERE key = 'lab_replication') = 'on'
+  BEGIN INSERT INTO lab_changes(tbl, key1) VALUES('specimens', NEW.id); END;
+CREATE TRIGGER IF NOT EXISTS lab_specimens_update AFTER UPDATE ON specimens
+  WHEN (SELECT value FROM meta WHERE key = 'lab_replication') = 'on'
+  BEGIN INSERT INTO lab_changes(tbl, key1) VALUES('specimens', NEW.id); END;
+CREATE TRIGGER IF NOT EXISTS lab_runs_insert AFTER INSERT ON runs
+  WHEN (SELECT value FROM meta WHERE key = 'lab_replication') = 'on'
+  BEGIN INSERT INTO lab_changes(tbl, key1) VALUES('runs', NEW.id); END;
+CREATE TRIGGER IF NOT EXISTS lab_runs_update AFTER UPDATE ON runs
+  WHEN (SELECT value FROM meta WHERE key = 'lab_replication') = 'on'
+  BEGIN INSERT INTO lab_changes(tbl, key1) VALUES('runs', NEW.id); END;
+CREATE TRIGGER IF NOT EXISTS lab_calibrations_insert AFTER INSERT ON calibrations
+  WHEN (SELECT value FROM meta WHERE key = 'lab_replication') = 'on'
+  BEGIN INSERT INTO lab_changes(tbl, key1) VALUES('calibrations', NEW.id); END;
+CREATE TRIGGER IF NOT EXISTS lab_calibrations_update AFTER UPDATE ON calibrations
+  WHEN (SELECT value FROM meta WHERE key = 'lab_replication') = 'on'
+  BEGIN INSERT INTO lab_changes(tbl, key1) VALUES('calibrations', NEW.id); END;
+CREATE TRIGGER IF NOT EXISTS lab_results_insert AFTER INSERT ON results
+  WHEN (SELECT value FROM meta WHERE key = 'lab_replication') = 'on'
+  BEGIN INSERT INTO lab_changes(tbl, key1, key3, key4) VALUES('results', NEW.run_id, NEW.name, NEW.source); END;
+CREATE TRIGGER IF NOT EXISTS lab_results_update AFTER UPDATE ON results
+  WHEN (SELECT value FROM meta WHERE key = 'lab_replication') = 'on'
+  BEGIN INSERT INTO lab_changes(tbl, key1, key3, key4) VALUES('results', NEW.run_id, NEW.name, NEW.source); END;
+CREATE TRIGGER IF NOT EXISTS lab_events_insert AFTER INSERT ON events
+  WHEN (SELECT value FROM meta WHERE key = 'lab_replication') = 'on'
+  BEGIN INSERT INTO lab_changes(tbl, key1) VALUES('events', NEW.id); END;
+CREATE TRIGGER IF NOT EXISTS lab_cycles_insert AFTER INSERT ON cycles
+  WHEN (SELECT value FROM meta WHERE key = 'lab_replication') = 'on'
+  BEGIN INSERT INTO lab_changes(tbl, key1, key2) VALUES('cycles', NEW.run_id, NEW.cycle); END;
+CREATE TRIGGER IF NOT EXISTS lab_cycles_update AFTER UPDATE ON cycles
+  WHEN (SELECT value FROM meta WHERE key = 'lab_replication') = 'on'
+  BEGIN INSERT INTO lab_changes(tbl, key1, key2) VALUES('cycles', NEW.run_id, NEW.cycle); END;
+)SQL";
+
 struct Migration {
   int to_version;
   const char* sql;
 };
 // Applied in order to a database whose schema_version is below `to_version`.
-inline constexpr Migration kMigrations[] = {{2, kMigrationV2}, {3, kMigrationV3}, {4, kMigrationV4},
-                                            {5, kMigrationV5}, {6, kMigrationV6}, {7, kMigrationV7}};
+inline constexpr Migration kMigrations[] = {{2, kMigrationV2},
+                                            {3, kMigrationV3},
+                                            {4, kMigrationV4},
+                                            {5, kMigrationV5},
+                                            {6, kMigrationV6},
+                                            {7, kMigrationV7},
+                                            // lab replication: its own entry, renumbered as versions land
+                                            {8, kMigrationLabReplication}};
 
 }  // namespace metabench::daemon

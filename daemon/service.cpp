@@ -156,6 +156,16 @@ Service::Service(std::unique_ptr<Bench> bench, std::unique_ptr<Storage> storage)
   for (auto id : storage_->recoveredRuns()) spdlog::warn("storage: run {} was interrupted by a restart", id);
   loadFrameCalibration();
   requeueStoredRuns();
+  if (const auto& lab = bench_->config().lab) {
+    replicator_ = std::make_unique<lab::Replicator>(
+        lab::ReplicatorOptions{*lab, bench_->config().id, bench_->config().name}, *storage_);
+  } else {
+    try {
+      lab::Replicator::disableChangeLog(*storage_);
+    } catch (const StorageError& e) {
+      spdlog::warn("lab: the change log stays as it is for now: {}", e.what());
+    }
+  }
   worker_ = std::thread([this] { workerLoop(); });
   monitor_ = std::thread([this] { monitorLoop(); });
 }
@@ -171,7 +181,23 @@ Service::~Service() {
   stop_monitor_ = true;
   if (worker_.joinable()) worker_.join();
   if (monitor_.joinable()) monitor_.join();
+  replicator_.reset();
   if (!storage_->flush(10.0)) spdlog::error("storage: stopping with unwritten data: {}", storage_->fault());
+}
+
+nlohmann::json Service::labStatus() {
+  if (!replicator_) return {{"configured", false}};
+  return replicator_->status();
+}
+
+nlohmann::json Service::labPush(double timeout_s) {
+  if (!replicator_) throw ApiError(409, "no-lab", "this bench has no [lab] in its config: nothing to push");
+  if (!(timeout_s > 0 && timeout_s <= 3600))
+    throw ApiError(422, "bad-timeout", "timeout_s must be in (0, 3600]");
+  const bool caught_up = replicator_->pushNow(timeout_s);
+  auto s = replicator_->status();
+  s["caught_up"] = caught_up;
+  return s;
 }
 
 Service::Job Service::planStoredRun(std::int64_t id) {

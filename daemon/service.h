@@ -22,6 +22,7 @@
 #include "daemon/bench.h"
 #include "daemon/dataset_import.h"
 #include "daemon/executor.h"
+#include "daemon/lab/replicator.h"
 #include "daemon/methods/method.h"
 #include "daemon/record_bus.h"
 #include "daemon/request_body.h"
@@ -146,6 +147,11 @@ class Service {
   // {"run", "calibration"}. ApiError as for runs and calibrations; 409 when the run does not complete.
   nlohmann::json calibrateFrame(const nlohmann::json& body);
 
+  // Lab replication (README "Many benches"): the replicator's status ({"configured": false} without [lab]),
+  // and a push now that waits up to timeout_s for the lab database to hold everything.
+  nlohmann::json labStatus();
+  nlohmann::json labPush(double timeout_s);
+
   nlohmann::json estop(const std::string& reason);
   nlohmann::json resetEstop();
 
@@ -239,6 +245,7 @@ class Service {
   std::atomic<bool> stop_monitor_{false};
   std::thread worker_;
   std::thread monitor_;
+  std::unique_ptr<lab::Replicator> replicator_;  // with [lab] only
 };
 
 }  // namespace metabench::daemon

@@ -87,7 +87,10 @@ TEST(Storage, MigratesAVersion1DatabaseKeepingItsRuns) {
   }
   {
     Storage s(path);
-    EXPECT_EQ(scalar(s, "SELECT CAST(value AS INTEGER) FROM meta WHERE key='schema_version'"), 7);
+    EXPECT_EQ(scalar(s, "SELECT CAST(value AS INTEGER) FROM meta WHERE key='schema_version'"),
+              kSchemaVersion);
+    // Lab replication: the change log, empty while replication is off.
+    EXPECT_EQ(scalar(s, "SELECT count(*) FROM lab_changes"), 0);
     // Version 7: calibrations with model, scope, state and fit; repredictions beside the run's own.
     EXPECT_EQ(scalar(s,
                      "SELECT count(*) FROM pragma_table_info('calibrations') WHERE name IN ('model', "
