@@ -123,31 +123,42 @@ PgResult PgConnection::query(const std::string& sql, const std::vector<PgParam>&
 }
 
 std::int64_t PgConnection::copyIn(const std::string& copy_sql, const std::string& rows) {
+  beginCopy(copy_sql);
+  putCopy(rows.data(), rows.size());
+  return endCopy();
+}
+
+void PgConnection::beginCopy(const std::string& copy_sql) {
   pg_result* r = PQexec(c_, copy_sql.c_str());
   if (PQresultStatus(r) != PGRES_COPY_IN) fail("lab database: " + copy_sql, r);
   PQclear(r);
+}
+
+void PgConnection::putCopy(const char* data, std::size_t size) {
   // Handed over in pieces so that libpq's buffer stays small.
   constexpr std::size_t kPiece = 1 << 20;
-  for (std::size_t at = 0; at < rows.size(); at += kPiece) {
-    const std::size_t n = std::min(kPiece, rows.size() - at);
-    if (PQputCopyData(c_, rows.data() + at, static_cast<int>(n)) != 1) fail("lab database: COPY data");
+  for (std::size_t at = 0; at < size; at += kPiece) {
+    const std::size_t n = std::min(kPiece, size - at);
+    if (PQputCopyData(c_, data + at, static_cast<int>(n)) != 1) fail("lab database: COPY data");
   }
+}
+
+std::int64_t PgConnection::endCopy() {
   if (PQputCopyEnd(c_, nullptr) != 1) fail("lab database: COPY end");
   std::int64_t loaded = 0;
-  bool failed = false;
-  pg_result* last = nullptr;
+  pg_result* failed = nullptr;
+  pg_result* r;
   while ((r = PQgetResult(c_)) != nullptr) {
     if (PQresultStatus(r) != PGRES_COMMAND_OK) {
-      if (last) PQclear(last);
-      last = r;
-      failed = true;
+      if (failed) PQclear(failed);
+      failed = r;
       continue;
     }
     const char* n = PQcmdTuples(r);
     loaded += n && *n ? std::strtoll(n, nullptr, 10) : 0;
     PQclear(r);
   }
-  if (failed) fail("lab database: COPY", last);
+  if (failed) fail("lab database: COPY", failed);
   return loaded;
 }
 

@@ -79,6 +79,12 @@ class PgConnection {
   // COPY table(columns) FROM STDIN in text format: `rows` is the data already escaped (copyEscape),
   // tab-separated, newline-terminated. Returns the rows loaded.
   std::int64_t copyIn(const std::string& copy_sql, const std::string& rows);
+  // The same in a stream, so that the server parses one piece while the next is built: beginCopy, then
+  // putCopy as often as needed (whole rows or not), then endCopy, which returns the rows loaded. A failure
+  // anywhere throws; the COPY is then void, and so is the transaction it is in.
+  void beginCopy(const std::string& copy_sql);
+  void putCopy(const char* data, std::size_t size);
+  std::int64_t endCopy();
 
  private:
   [[noreturn]] void fail(const std::string& what, pg_result* r = nullptr);

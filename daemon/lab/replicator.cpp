@@ -5,8 +5,10 @@
 
 #include <chrono>
 #include <cstdio>
+#include <cstring>
 #include <random>
 #include <sstream>
+#include <type_traits>
 
 #include <spdlog/spdlog.h>
 
@@ -225,6 +227,26 @@ INSERT INTO lab_changes(tbl, key1, key2) SELECT 'cycles', run_id, cycle FROM cyc
 INSERT OR REPLACE INTO meta(key, value) VALUES('lab_replication', 'on');
 )SQL";
 
+constexpr std::size_t kCopyBufferBytes = 256 * 1024;
+
+// COPY's binary format (PostgreSQL documentation, "COPY", "Binary Format"): a signature, then per row a
+// field count and per field a length and the value in network byte order, then a trailer of -1.
+constexpr char kCopyHeader[] = "PGCOPY\n\377\r\n\0";
+
+template <class T>
+void putInt(std::string& out, T value) {
+  using U = std::make_unsigned_t<T>;
+  const U u = static_cast<U>(value);
+  for (int shift = 8 * (static_cast<int>(sizeof(T)) - 1); shift >= 0; shift -= 8)
+    out += static_cast<char>((u >> shift) & 0xff);
+}
+
+void putDouble(std::string& out, double value) {
+  std::uint64_t bits;
+  std::memcpy(&bits, &value, sizeof bits);
+  putInt<std::uint64_t>(out, bits);
+}
+
 bool finalState(const std::string& state) {
   return state == "completed" || state == "aborted" || state == "failed";
 }
@@ -433,26 +455,54 @@ std::size_t Replicator::pushSamples() {
   for (const auto& [run, state] : runs) {
     const auto found = sample_cursors_.find(run);
     const std::int64_t after = found == sample_cursors_.end() ? -1 : found->second;
-    std::string data;
+    // Rows are encoded into a small buffer that goes to the server whenever it fills, inside the
+    // transaction that then moves the run's cursor: the server parses while the next rows are read.
     std::int64_t last = after, rows = 0;
+    std::unique_ptr<PgTransaction> tx;
+    std::string data;
+    data.reserve(kCopyBufferBytes + 256);
     {
       LocalQuery q(
           local_,
           "SELECT seq, t_s, position_mm, force_n, deflection_mm, cycle, phase, discarded FROM samples "
           "WHERE run_id=? AND seq>? ORDER BY seq LIMIT ?");
       q.bind(1, run).bind(2, after).bind(3, static_cast<std::int64_t>(options_.batch_samples));
-      const std::string prefix = copyEscape(options_.bench_id) + "\t" + std::to_string(run) + "\t";
-      data.reserve(options_.batch_samples * 96);
-      char buf[192];
+      // Binary COPY: numbers go as their bytes, which the server stores without parsing text.
+      std::string prefix;
+      putInt<std::int16_t>(prefix, 10);  // fields per row
+      putInt<std::int32_t>(prefix, static_cast<std::int32_t>(options_.bench_id.size()));
+      prefix += options_.bench_id;
+      putInt<std::int32_t>(prefix, 8);
+      putInt<std::int64_t>(prefix, run);
       while (q.step()) {
+        if (!tx) {
+          tx = std::make_unique<PgTransaction>(*pg_);
+          pg_->beginCopy(
+              "COPY samples (bench, run_local_id, seq, t_s, position_mm, force_n, deflection_mm, cycle, "
+              "phase, discarded) FROM STDIN (FORMAT binary)");
+          data.append(kCopyHeader, sizeof kCopyHeader - 1);
+          putInt<std::int32_t>(data, 0);  // flags
+          putInt<std::int32_t>(data, 0);  // header extension length
+        }
         last = q.integer(0);
-        const int n = std::snprintf(buf, sizeof buf, "%lld\t%.17g\t%.17g\t%.17g\t%.17g\t%lld\t%lld\t%s\n",
-                                    static_cast<long long>(last), q.real(1), q.real(2), q.real(3), q.real(4),
-                                    static_cast<long long>(q.integer(5)),
-                                    static_cast<long long>(q.integer(6)), q.integer(7) ? "t" : "f");
         data += prefix;
-        data.append(buf, static_cast<std::size_t>(n));
+        putInt<std::int32_t>(data, 8);
+        putInt<std::int64_t>(data, last);
+        for (int col = 1; col <= 4; ++col) {
+          putInt<std::int32_t>(data, 8);
+          putDouble(data, q.real(col));
+        }
+        putInt<std::int32_t>(data, 4);
+        putInt<std::int32_t>(data, static_cast<std::int32_t>(q.integer(5)));
+        putInt<std::int32_t>(data, 2);
+        putInt<std::int16_t>(data, static_cast<std::int16_t>(q.integer(6)));
+        putInt<std::int32_t>(data, 1);
+        data += q.integer(7) ? '\1' : '\0';
         ++rows;
+        if (data.size() >= kCopyBufferBytes) {
+          pg_->putCopy(data.data(), data.size());
+          data.clear();
+        }
       }
     }
     if (rows == 0) {
@@ -460,16 +510,14 @@ std::size_t Replicator::pushSamples() {
       if (finalState(state)) samples_done_.insert(run);
       continue;
     }
-    PgTransaction tx(*pg_);
-    pg_->copyIn(
-        "COPY samples (bench, run_local_id, seq, t_s, position_mm, force_n, deflection_mm, cycle, phase, "
-        "discarded) FROM STDIN",
-        data);
+    putInt<std::int16_t>(data, -1);  // the binary format's trailer
+    pg_->putCopy(data.data(), data.size());
+    pg_->endCopy();
     pg_->query(
         "INSERT INTO sample_cursors(bench, run_local_id, last_seq) VALUES($1, $2, $3) "
         "ON CONFLICT (bench, run_local_id) DO UPDATE SET last_seq = excluded.last_seq, updated_at = now()",
         {options_.bench_id, std::to_string(run), std::to_string(last)});
-    tx.commit();
+    tx->commit();
     sample_cursors_[run] = last;
     total += static_cast<std::size_t>(rows);
     std::lock_guard lock(mutex_);
@@ -575,14 +623,14 @@ void Replicator::loop() {
       pause_s = 0;
     } catch (const std::exception& e) {
       ok = false;
-      const bool lost = !pg_ || !pg_->ok();
-      if (lost) pg_.reset();
+      // A fresh connection for the next attempt: one that failed mid-COPY is in no state to go on.
+      pg_.reset();
       pause_s = pause_s == 0 ? 0.25 : std::min(5.0, pause_s * 2);
       spdlog::warn("lab: push failed (retrying in {:.2f} s): {}", pause_s, e.what());
       std::lock_guard lock(mutex_);
       status_["last_error"] = e.what();
       status_["last_error_at"] = nowIso();
-      status_["connected"] = pg_ != nullptr;
+      status_["connected"] = false;
       last_pass_clean_ = false;
     }
     try {
