@@ -8,6 +8,7 @@
 #include <nlohmann/json.hpp>
 
 #include "analysis/spring/spring_features.h"
+#include "daemon/storage.h"
 #include "tests/system/daemon_process.h"
 
 using metabench::testing::DaemonProcess;
@@ -136,7 +137,8 @@ TEST(System, ReportDrawsThePredictionStoredWithTheRun) {
   const json shown = json::parse(show.out)["results"];
 
   // The curve was stored once, at submission, in the predictions table (schema version 2 on).
-  EXPECT_EQ(text(db, "SELECT value FROM meta WHERE key='schema_version'"), "7");
+  EXPECT_EQ(text(db, "SELECT value FROM meta WHERE key='schema_version'"),
+            std::to_string(metabench::daemon::kSchemaVersion));
   EXPECT_EQ(scalar(db, "SELECT count(*) FROM predictions WHERE run_id=" + id), 1);
   auto [status, data] = api.get("/runs/" + id + "/report-data");
   ASSERT_EQ(status, 200);
