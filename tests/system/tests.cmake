@@ -44,3 +44,7 @@ target_compile_definitions(test_faults PRIVATE METABENCHD_PATH="$<TARGET_FILE:me
   METABENCH_CLI_PATH="$<TARGET_FILE:metabench>" METABENCH_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
   METABENCH_FAULT_SHIM="$<TARGET_FILE:metabench_fault_shim>")
 add_dependencies(test_faults metabenchd metabench metabench_fault_shim)
+metabench_test(test_system_lab LABEL system SOURCES system/test_lab.cpp LIBS metabench_daemon SQLite::SQLite3 nlohmann_json::nlohmann_json Threads::Threads)
+target_compile_definitions(test_system_lab PRIVATE METABENCHD_PATH="$<TARGET_FILE:metabenchd>"
+  METABENCH_CLI_PATH="$<TARGET_FILE:metabench>" METABENCH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+add_dependencies(test_system_lab metabenchd metabench)
