@@ -227,6 +227,39 @@ double drawLegendColumn(draw::Canvas& c, double x, double y, const std::vector<L
   return y;
 }
 
+double drawTable(draw::Canvas& c, double x, double y, const std::vector<TableColumn>& columns,
+                 const std::vector<std::vector<TableCell>>& rows, double row_h, const Style& s) {
+  const draw::Color head{233, 236, 239}, shade{246, 248, 250};
+  double width = 0;
+  for (const auto& col : columns) width += col.width;
+  // The x where a cell's text is anchored in column `i`.
+  auto at = [&](std::size_t i) {
+    double left = x;
+    for (std::size_t j = 0; j < i; ++j) left += columns[j].width;
+    const auto& col = columns[i];
+    return col.anchor == Anchor::kStart ? left + 8
+           : col.anchor == Anchor::kEnd ? left + col.width - 8
+                                        : left + col.width / 2;
+  };
+  const double baseline = row_h / 2 + 0.35 * s.tick_size;
+  c.rect(x, y, width, row_h, &head, nullptr);
+  for (std::size_t i = 0; i < columns.size(); ++i)
+    c.text(at(i), y + baseline, columns[i].header, s.tick_size, s.ink, columns[i].anchor, true);
+  double row_y = y + row_h;
+  for (std::size_t r = 0; r < rows.size(); ++r) {
+    if (r % 2 == 1) c.rect(x, row_y, width, row_h, &shade, nullptr);
+    for (std::size_t i = 0; i < columns.size() && i < rows[r].size(); ++i) {
+      const TableCell& cell = rows[r][i];
+      c.text(at(i), row_y + baseline, cell.text, s.tick_size, cell.color.value_or(s.ink), columns[i].anchor,
+             cell.bold);
+    }
+    row_y += row_h;
+  }
+  const Stroke border{s.frame, 1};
+  c.rect(x, y, width, row_y - y, nullptr, &border);
+  return row_y;
+}
+
 bool Box::overlaps(const Box& o, double pad) const {
   return x0 < o.x1 + pad && o.x0 < x1 + pad && y0 < o.y1 + pad && o.y0 < y1 + pad;
 }

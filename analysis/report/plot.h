@@ -89,6 +89,23 @@ void drawMarker(draw::Canvas& c, double x, double y, const draw::Color& color);
 // line under it), or hollow (a ring on white) for a point that should read as secondary beside a filled one.
 void drawDot(draw::Canvas& c, double x, double y, const draw::Color& color, bool filled, double r = 4.5);
 
+// A table column: its header, its width in px and how its cells align (numbers: kEnd).
+struct TableColumn {
+  std::string header;
+  double width;
+  draw::Anchor anchor = draw::Anchor::kStart;
+};
+// One cell: its text, drawn in the style's ink unless `color` is given.
+struct TableCell {
+  std::string text;
+  std::optional<draw::Color> color = std::nullopt;
+  bool bold = false;
+};
+// A table with its top left corner at (x, y): a shaded header row, the rows (every second one shaded; a row
+// shorter than the columns leaves the rest empty), a frame around it. Returns the y of its bottom edge.
+double drawTable(draw::Canvas& c, double x, double y, const std::vector<TableColumn>& columns,
+                 const std::vector<std::vector<TableCell>>& rows, double row_h = 22, const Style& s = {});
+
 // A rectangle in logical pixels (x0 < x1, y0 < y1; y down).
 struct Box {
   double x0, y0, x1, y1;

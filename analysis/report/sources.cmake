@@ -1,5 +1,6 @@
 # Plots and reports (SVG, PNG): force-displacement, parameter-grid, durability, fold-row and mechanism-motion pictures.
 target_sources(metabench_analysis PRIVATE
+  report/calibration_report.cpp
   report/canvas.cpp
   report/plot.cpp
   report/durability_report.cpp
