@@ -14,6 +14,7 @@ add_library(metabench_daemon
   calibration_fold.cpp
   calibration_spring.cpp
   calibration_frame.cpp
+  calibration_report.cpp
   run_tracks.cpp
   safety.cpp
   service.cpp

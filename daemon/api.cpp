@@ -329,6 +329,10 @@ struct ApiServer::Impl {
     get(R"(/api/v1/calibrations/([^/]+))", [this](const httplib::Request& req, httplib::Response& res) {
       sendJson(res, service.getCalibration(pathId(req)));
     });
+    get(R"(/api/v1/calibrations/([^/]+)/report-data)",
+        [this](const httplib::Request& req, httplib::Response& res) {
+          sendJson(res, service.calibrationReportData(pathId(req)));
+        });
     post(R"(/api/v1/calibrations/([^/]+)/activate)",
          [this](const httplib::Request& req, httplib::Response& res) {
            emptyBody(req);

@@ -176,6 +176,40 @@ struct RunCheck {
 
 }  // namespace
 
+CalibrationRun Service::storedCalibrationRun(std::int64_t id, std::string& state) {
+  struct Row {
+    bool found = false;
+    std::int64_t specimen = 0;
+    std::string method, state, source, params;
+    std::map<std::string, double> measured;
+  };
+  Row row = storage_->read([id](sqlite3* db) {
+    Row r;
+    Statement q(db, "SELECT specimen_id, method, state, source, method_params FROM runs WHERE id=?");
+    q.bind(1, id);
+    if (!q.step()) return r;
+    r = {true, q.integer(0), q.text(1), q.text(2), q.text(3), q.text(4), {}};
+    Statement m(db, "SELECT name, value FROM results WHERE run_id=? AND source='measured'");
+    m.bind(1, id);
+    while (m.step())
+      if (!m.isNull(1)) r.measured[m.text(0)] = m.real(1);
+    return r;
+  });
+  if (!row.found) throw ApiError(422, "bad-runs", "no run " + std::to_string(id));
+  CalibrationRun run;
+  run.id = id;
+  run.specimen = loadSpecimen(row.specimen);
+  run.method_name = row.method;
+  run.method = findMethod(row.method);
+  run.params = nlohmann::json::parse(row.params, nullptr, false);
+  run.imported = row.source == "imported";
+  run.measured = row.measured;
+  run.specimen.calibration.clear();
+  run.specimen.calibration_id = 0;
+  state = row.state;
+  return run;
+}
+
 nlohmann::json Service::calibrate(const nlohmann::json& body) {
   if (!body.is_object()) throw ApiError(400, "bad-request", "expected a JSON object");
   for (const auto& [k, v] : body.items()) {
@@ -229,53 +263,23 @@ nlohmann::json Service::calibrate(const nlohmann::json& body) {
   // The runs: checked one by one; those that did not complete are excluded with a note.
   nlohmann::json excluded = nlohmann::json::array();
   auto load = [&](std::int64_t id) -> std::optional<CalibrationRun> {
-    struct Row {
-      bool found = false;
-      std::int64_t specimen = 0;
-      std::string method, state, source, params;
-      std::map<std::string, double> measured;
-      std::map<std::string, std::string> units;
-    };
-    Row row = storage_->read([id](sqlite3* db) {
-      Row r;
-      Statement q(db, "SELECT specimen_id, method, state, source, method_params FROM runs WHERE id=?");
-      q.bind(1, id);
-      if (!q.step()) return r;
-      r = {true, q.integer(0), q.text(1), q.text(2), q.text(3), q.text(4), {}, {}};
-      Statement m(db, "SELECT name, value, unit FROM results WHERE run_id=? AND source='measured'");
-      m.bind(1, id);
-      while (m.step()) {
-        if (!m.isNull(1)) r.measured[m.text(0)] = m.real(1);
-        r.units[m.text(0)] = m.text(2);
-      }
-      return r;
-    });
-    if (!row.found) throw ApiError(422, "bad-runs", "no run " + std::to_string(id));
-    CalibrationRun run;
-    run.id = id;
-    run.specimen = loadSpecimen(row.specimen);
+    std::string state;
+    CalibrationRun run = storedCalibrationRun(id, state);
     if (run.specimen.cell_type != type.name() || run.specimen.model != model)
       throw ApiError(422, "bad-runs",
                      "run " + std::to_string(id) + " is of specimen " + run.specimen.label + ", a " +
                          run.specimen.cell_type + " predicted by " + run.specimen.model + ", not by " +
                          model);
-    run.method_name = row.method;
-    run.method = findMethod(row.method);
     const auto fitted_methods = kind->methods();
     if (!run.method ||
-        std::find(fitted_methods.begin(), fitted_methods.end(), row.method) == fitted_methods.end())
+        std::find(fitted_methods.begin(), fitted_methods.end(), run.method_name) == fitted_methods.end())
       throw ApiError(422, "bad-runs",
-                     "run " + std::to_string(id) + " is a " + row.method + " run; a " + model +
+                     "run " + std::to_string(id) + " is a " + run.method_name + " run; a " + model +
                          " calibration is fitted from " + fitted_methods[0] + " runs (" + kind->fits() + ")");
-    if (row.state != "completed") {
-      excluded.push_back({{"run", id}, {"why", "it is " + row.state + ", not completed"}});
+    if (state != "completed") {
+      excluded.push_back({{"run", id}, {"why", "it is " + state + ", not completed"}});
       return std::nullopt;
     }
-    run.params = nlohmann::json::parse(row.params, nullptr, false);
-    run.imported = row.source == "imported";
-    run.measured = row.measured;
-    run.specimen.calibration.clear();
-    run.specimen.calibration_id = 0;
     return run;
   };
   std::vector<CalibrationRun> runs, validation;

@@ -73,6 +73,33 @@ class FoldCalibration final : public CalibrationKind {
     for (const auto& d : data) runs.push_back(std::any_cast<const analysis::FoldRunData&>(d));
     return analysis::foldFitProblem(runs, names, {});
   }
+
+  nlohmann::json reportRun(Storage&, const CalibrationRun& r, const SpecimenInfo& calibrated) const override {
+    // The measured folds (from the stored results, as load() reads them) and the predicted folds of each
+    // cell.
+    nlohmann::json folds = nlohmann::json::array();
+    auto get = [&](const std::string& name) -> nlohmann::json {
+      auto it = r.measured.find(name);
+      return it == r.measured.end() || !std::isfinite(it->second) ? nlohmann::json()
+                                                                  : nlohmann::json(it->second);
+    };
+    const nlohmann::json count = get("fold_count");
+    for (int k = 1; count.is_number() && k <= count.get<int>(); ++k) {
+      const std::string key = "fold_" + std::to_string(k) + "_";
+      folds.push_back({{"fold", k},
+                       {"cell", get(key + "cell")},
+                       {"force_n", get(key + "force_n")},
+                       {"position_mm", get(key + "position_mm")}});
+    }
+    auto events = [](const nlohmann::json& curve) {
+      return curve.is_object() && curve.contains("events") ? curve["events"] : nlohmann::json::array();
+    };
+    return {{"measured", {{"folds", folds}}},
+            {"nominal",
+             {{"events", events(r.method->repredict(r.specimen, r.params, r.imported).predicted_curve)}}},
+            {"calibrated",
+             {{"events", events(r.method->repredict(calibrated, r.params, r.imported).predicted_curve)}}}};
+  }
 };
 
 }  // namespace

@@ -50,7 +50,19 @@ class CalibrationKind {
   // The residuals over `data` (in run order, one block per run) for fitting `names`.
   virtual analysis::FitProblem problem(const std::vector<std::any>& data,
                                        const std::vector<std::string>& names) const = 0;
+  // What the calibration report draws of one of its runs (Service::calibrationReportData): the measurement
+  // and the predictions before (`run.specimen`, without calibration) and after (`calibrated`, with this
+  // calibration), as JSON. Null (the default): this kind has no report picture. Throws MethodError when the
+  // run cannot be predicted again.
+  virtual nlohmann::json reportRun(Storage& storage, const CalibrationRun& run,
+                                   const SpecimenInfo& calibrated) const {
+    return nullptr;
+  }
 };
+
+// At most `max_points` points of `points` ([[x, y], ...]) spread evenly over it, the last one kept: for
+// report data.
+nlohmann::json thinPoints(const nlohmann::json& points, std::size_t max_points);
 
 // nullptr for a cell type that cannot be calibrated (yet).
 const CalibrationKind* calibrationKind(const std::string& cell_type);

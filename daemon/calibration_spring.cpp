@@ -51,6 +51,35 @@ class SpringCalibration final : public CalibrationKind {
     for (const auto& d : data) runs.push_back(std::any_cast<const analysis::SpringRunData&>(d));
     return analysis::springFitProblem(runs, names, {});
   }
+
+  nlohmann::json reportRun(Storage& storage, const CalibrationRun& r,
+                           const SpecimenInfo& calibrated) const override {
+    // The measured strokes, as the fit reads them, and the predictions along the run's own stroke.
+    nlohmann::json push = nlohmann::json::array(), back = nlohmann::json::array();
+    storage.read([&](sqlite3* db) {
+      Statement q(db,
+                  "SELECT deflection_mm, force_n, phase FROM samples WHERE run_id=? AND discarded=0 AND "
+                  "phase IN (2, 3) ORDER BY seq");
+      q.bind(1, r.id);
+      while (q.step()) (q.integer(2) == 2 ? push : back).push_back({q.real(0), q.real(1)});
+      return 0;
+    });
+    auto curves = [](const nlohmann::json& curve) {
+      auto part = [&](const char* key) {
+        return curve.is_object() && curve.contains(key) ? thinPoints(curve[key], kReportPoints)
+                                                        : nlohmann::json::array();
+      };
+      return nlohmann::json{{"push", part("push")}, {"return", part("return")}};
+    };
+    return {{"measured",
+             {{"push", thinPoints(push, kReportPoints)}, {"return", thinPoints(back, kReportPoints)}}},
+            {"nominal", curves(r.method->repredict(r.specimen, r.params, r.imported).predicted_curve)},
+            {"calibrated", curves(r.method->repredict(calibrated, r.params, r.imported).predicted_curve)}};
+  }
+
+ private:
+  // Points per stroke in the report data: more than a panel's width in pixels.
+  static constexpr std::size_t kReportPoints = 600;
 };
 
 }  // namespace

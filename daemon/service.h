@@ -69,6 +69,8 @@ void checkMethodApplies(const std::string& method_name, const SpecimenInfo& spec
 // (compression measured from the sample before it), push to the deepest point, return after it.
 RunSamples recordingSamples(const analysis::Recording& recording);
 
+struct CalibrationRun;  // daemon/calibration_kinds.h
+
 class Service {
  public:
   Service(std::unique_ptr<Bench> bench, const std::string& db_path, StorageOptions storage_options = {});
@@ -139,6 +141,12 @@ class Service {
   // {"runs": [ids], "calibration": id | "none"}: the predicted results of stored runs under that calibration,
   // stored in `repredictions` beside the runs' own; measurements untouched. Returns them per run.
   nlohmann::json repredict(const nlohmann::json& body);
+  // What `metabench report --calibration ID` draws (daemon/calibration_report.cpp): {"kind": spring | fold
+  // | frame, "calibration" (as getCalibration), "runs": [per run: "run", "specimen", "role" (fitted or
+  // validation), the measurement and the predictions before (the nominal model) and after (this
+  // calibration)], "runs_total"}. ApiError 404 for an unknown calibration, 422 (bad-input) for one without
+  // runs or of a kind that has no picture.
+  nlohmann::json calibrationReportData(std::int64_t id);
   // `metabench calibrate-frame`: {"params": {frame method parameters}, "stiffness_n_per_mm"?, "note"?}.
   // Registers the rigid stop (specimen `load-frame-stop`, a rigid_stop) if there is none, runs the `frame`
   // method on it through the usual queue and supervisor, waits for it, fits the load frame's compliance and
@@ -183,6 +191,9 @@ class Service {
     double downtime_s = 0;
   };
   SpecimenInfo loadSpecimen(std::int64_t id);
+  // A stored run as a calibration reads it (daemon/calibration_kinds.h), its specimen without calibration,
+  // and its state; ApiError 422 for an unknown run.
+  CalibrationRun storedCalibrationRun(std::int64_t id, std::string& state);
   // Sets the specimen's calibration: `pinned` (> 0) if given, none if `nominal`, else the active calibration
   // of its most specific matching scope (batch, then printer and material, then material, then any).
   // ApiError 422 for a pinned calibration of another model or a retired one, 404 for an unknown one.

@@ -823,20 +823,53 @@ void registerDaemonCommands(CLI::App& app, Context& ctx) {
 }
 
 {
-  auto* report =
-      app.add_subcommand("report", "picture of a run: force over displacement, measured over predicted");
+  auto* report = app.add_subcommand("report",
+                                    "picture of a run (force over displacement, measured over predicted) or "
+                                    "of a calibration (--calibration)");
   auto id = std::make_shared<std::int64_t>(0);
+  auto calibration = std::make_shared<std::int64_t>(0);
   auto out = std::make_shared<std::string>();
-  report->add_option("RUN", *id, "run id")->required()->check(CLI::PositiveNumber);
+  report->add_option("RUN", *id, "run id")->check(CLI::PositiveNumber);
+  report
+      ->add_option("--calibration", *calibration,
+                   "calibration id: its runs measured over the prediction before and after it, its "
+                   "parameters and errors")
+      ->check(CLI::PositiveNumber);
   report->add_option("-o,--output", *out, "FILE.svg or FILE.png")->required();
   json_flag(report);
-  report->callback([&ctx, id, out] {
+  report->callback([&ctx, id, calibration, out] {
     guarded(ctx, [&] {
+      if ((*id > 0) == (*calibration > 0))
+        throw CliError("report: give a RUN or --calibration ID (one of them)", 2);
+      std::string lower = *out;
+      for (char& ch : lower) ch = static_cast<char>(std::tolower(static_cast<unsigned char>(ch)));
+      auto ends = [&](const std::string& ext) {
+        return lower.size() >= ext.size() && lower.compare(lower.size() - ext.size(), ext.size(), ext) == 0;
+      };
+      if (!ends(".svg") && !ends(".png"))
+        throw CliError("report file '" + *out + "' must end in .svg or .png", 2);
       Client client(ctx);
-      auto data = client.get("/runs/" + std::to_string(*id) + "/report-data", 120);
-      writeRunReport(data, *out);
+      if (*calibration > 0) {
+        nlohmann::json data;
+        try {
+          data = client.get("/calibrations/" + std::to_string(*calibration) + "/report-data", 300);
+        } catch (const CliError& e) {
+          if (e.exitCode() == 1) throw CliError(e.what(), 2);  // unknown, or nothing to draw: bad input
+          throw;
+        }
+        writeCalibrationReportFile(data, *out);
+      } else {
+        auto data = client.get("/runs/" + std::to_string(*id) + "/report-data", 120);
+        writeRunReport(data, *out);
+      }
       if (ctx.json) {
-        std::cout << nlohmann::json{{"run", *id}, {"report", *out}}.dump() << std::endl;
+        nlohmann::json done{{"report", *out}};
+        if (*calibration > 0) {
+          done["calibration"] = *calibration;
+        } else {
+          done["run"] = *id;
+        }
+        std::cout << done.dump() << std::endl;
       } else {
         std::cout << "wrote " << *out << "\n";
       }

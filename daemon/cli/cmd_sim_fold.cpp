@@ -12,7 +12,9 @@
 #include <nlohmann/json.hpp>
 
 #include "analysis/report/fold_report.h"
+#include "daemon/cli/client.h"
 #include "daemon/cli/commands.h"
+#include "daemon/cli/output.h"
 #include "sim/fold/fold_cell.h"
 #include "sim/fold/fold_model.h"
 
@@ -27,7 +29,49 @@ struct FoldOptions {
   double step_mm = 0.05;
   bool json = false;
   bool list_params = false;
+  // A stored fold-row calibration to predict with (read from the daemon); "" or "none": the nominal model.
+  std::string calibration;
 };
+
+// The values of stored calibration `text` (an id, or "none" for none) for a fold row, read from the daemon;
+// sets `id`. Throws CliError: exit 2 for a bad id, a calibration of another model, a retired one or one
+// fitted for another version of the model; the daemon's exit code when it cannot be read.
+sim::ParamValues storedFoldCalibration(const std::string& text, const Context& ctx, std::int64_t& id) {
+  id = 0;
+  if (text.empty()) return {};
+  const nlohmann::json which = calibrationArgument(text);
+  if (which == "none") return {};
+  id = which.get<std::int64_t>();
+  nlohmann::json c;
+  try {
+    c = Client(ctx).get("/calibrations/" + std::to_string(id));
+  } catch (const CliError& e) {
+    if (e.exitCode() == 1) throw CliError(e.what(), 2);  // no such calibration: bad input
+    throw;
+  }
+  const sim::CellType& type = sim::cellType("fold_row");
+  const std::string model = c.value("model", "");
+  if (c.value("cell_type", "") != type.name() || model != "fold-row")
+    throw CliError("calibration " + std::to_string(id) + " is of the " + model + " model (" +
+                       c.value("cell_type", "?") + "), not of the fold-row model",
+                   2);
+  if (c.value("state", "") == "retired")
+    throw CliError("calibration " + std::to_string(id) + " is retired; `metabench calibration activate " +
+                       std::to_string(id) + "` first if it should be used",
+                   2);
+  if (c.value("model_version", 0) != type.modelVersion(model))
+    throw CliError("calibration " + std::to_string(id) + " was fitted for version " +
+                       std::to_string(c.value("model_version", 0)) +
+                       " of the fold-row model; this metabench has version " +
+                       std::to_string(type.modelVersion(model)),
+                   2);
+  sim::ParamValues values;
+  if (c.contains("params") && c["params"].is_object())
+    for (const auto& [name, v] : c["params"].items())
+      if (v.is_object() && v.contains("value") && v["value"].is_number())
+        values[name] = v["value"].get<double>();
+  return values;
+}
 
 // `--set` values: a list parameter takes comma-separated numbers, every other key one number.
 void parseSets(const std::vector<std::string>& sets, sim::ParamValues& scalars, sim::ParamLists& lists) {
@@ -72,18 +116,27 @@ void printHuman(const sim::FoldRowModel& m, const sim::FoldRowPrediction& p) {
 
 int runFold(const FoldOptions& o, const Context& ctx) {
   std::optional<sim::FoldRowModel> model;
+  std::int64_t calibration_id = 0;
   try {
     sim::ParamValues scalars;
     sim::ParamLists lists;
     parseSets(o.sets, scalars, lists);
-    // Checked as a fold_row specimen is (the cell-type registry), then the row model of that spec.
-    const sim::CellSpec spec =
-        sim::cellType("fold_row").resolve({"fold_row", "", o.material, scalars, lists, ""});
+    // Checked as a fold_row specimen is (the cell-type registry), then the row model of that spec with the
+    // calibration, as a run of such a specimen pinned to it predicts.
+    sim::CellSpec spec = sim::cellType("fold_row").resolve({"fold_row", "", o.material, scalars, lists, ""});
+    const sim::ParamValues calibration = storedFoldCalibration(o.calibration, ctx, calibration_id);
+    if (calibration_id > 0)
+      spec.calibration = sim::resolveCalibration(sim::cellType("fold_row"), spec.model, calibration);
     model.emplace(sim::foldRowModelOf(spec));
   } catch (const sim::ParamError& e) {
     std::cerr << "metabench sim fold: " << e.what() << "\n";
     return 2;
+  } catch (const CliError& e) {
+    std::cerr << "metabench sim fold: " << e.what() << "\n";
+    return e.exitCode();
   }
+  const std::string predicted_with = calibration_id > 0 ? "calibration " + std::to_string(calibration_id)
+                                                        : std::string("the nominal model (no calibration)");
   const auto p = model->predict(o.step_mm);
   if (!o.output.empty()) {
     analysis::FoldReportData report;
@@ -95,7 +148,8 @@ int runFold(const FoldOptions& o, const Context& ctx) {
     report.hinge_thickness_mm = model->hingeThicknessMm();
     report.note =
         "metabench sim fold: cells in series under displacement control; fold force F0 + beta t^3 "
-        "fitted to the thesis row (seed 6.4.3)";
+        "fitted to the thesis row (seed 6.4.3); predicted with " +
+        predicted_with;
     try {
       analysis::writeFoldReport(report, o.output);
     } catch (const std::invalid_argument& e) {
@@ -118,16 +172,19 @@ int runFold(const FoldOptions& o, const Context& ctx) {
     for (const auto& pt : p.curve) curve.push_back({pt.position_mm, pt.force_n});
     nlohmann::json params = model->params();
     params[sim::kHingeThicknessKey] = model->hingeThicknessMm();
-    const nlohmann::json out = {{"material", o.material},
-                                {"parameters", params},
-                                {"events", events},
-                                {"amplitude_max_mm", model->amplitudeMaxMm()},
-                                {"compression_ratio", model->compressionRatio()},
-                                {"max_compression_mm", p.max_compression_mm},
-                                {"curve", curve}};
+    const nlohmann::json out = {
+        {"material", o.material},
+        {"parameters", params},
+        {"events", events},
+        {"amplitude_max_mm", model->amplitudeMaxMm()},
+        {"compression_ratio", model->compressionRatio()},
+        {"max_compression_mm", p.max_compression_mm},
+        {"calibration_id", calibration_id > 0 ? nlohmann::json(calibration_id) : nlohmann::json()},
+        {"curve", curve}};
     std::cout << out.dump() << "\n";
   } else {
     printHuman(*model, p);
+    std::cout << "\npredicted with " << predicted_with << "\n";
     if (!o.output.empty()) std::cout << "\npicture written to " << o.output << "\n";
   }
   return 0;
@@ -146,6 +203,9 @@ void registerSimFoldCommands(CLI::App& sim, Context& ctx) {
   fold->add_option("-o,--output", opts->output, "write a picture (.svg or .png)");
   fold->add_option("--step-mm", opts->step_mm, "curve point spacing in mm (default 0.05)")
       ->check(CLI::Range(1e-4, 10.0));
+  fold->add_option("--calibration", opts->calibration,
+                   "predict with this stored fold-row calibration (its parameters read from the daemon), or "
+                   "none (the default: the nominal model)");
   fold->add_flag("--json", opts->json, "machine-readable JSON on stdout");
   fold->add_flag("--list-params", opts->list_params, "print the parameters and materials");
   fold->callback([opts, &ctx]() {

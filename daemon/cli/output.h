@@ -14,6 +14,9 @@ void printDevices(const nlohmann::json& devices);
 std::vector<nlohmann::json> thesisSweepSpecimens(const std::string& batch);
 // Renders a run's report (SVG or PNG by extension) from /runs/{id}/report-data. Throws CliError.
 void writeRunReport(const nlohmann::json& report_data, const std::string& path);
+// Renders a calibration's report (SVG or PNG by extension) from /calibrations/{id}/report-data. Throws
+// CliError (exit 2 for a file that cannot be written).
+void writeCalibrationReportFile(const nlohmann::json& report_data, const std::string& path);
 // Writes the batch table (Markdown, CSV) and its picture (springs: the parameter grid; fold rows: fold forces
 // measured over predicted); returns the file names.
 nlohmann::json writeBatchReport(const std::string& method, const nlohmann::json& entries,

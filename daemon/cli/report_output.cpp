@@ -6,7 +6,9 @@
 #include <limits>
 #include <map>
 #include <sstream>
+#include <tuple>
 
+#include "analysis/report/calibration_report.h"
 #include "analysis/report/durability_report.h"
 #include "analysis/report/fold_batch.h"
 #include "analysis/report/fold_report.h"
@@ -488,6 +490,284 @@ void writeRunReport(const nlohmann::json& data, const std::string& path) {
   auto report = durabilityReportFrom(data);
   try {
     analysis::writeDurabilityReport(report, path);
+  } catch (const std::exception& e) {
+    throw CliError(e.what(), 2);
+  }
+}
+
+namespace {
+
+// "charge_force_n" -> "charge force [N]", "fold_2_position_mm" -> "fold 2 position [mm]".
+std::string quantityName(const std::string& name) {
+  static const std::vector<std::pair<std::string, std::string>> kUnits = {
+      {"_n_per_mm", "N/mm"}, {"_mm_per_n", "mm/N"}, {"_mj", "mJ"}, {"_mm", "mm"}, {"_n", "N"}, {"_pct", "%"}};
+  std::string base = name, unit;
+  for (const auto& [suffix, u] : kUnits) {
+    if (base.size() > suffix.size() &&
+        base.compare(base.size() - suffix.size(), suffix.size(), suffix) == 0) {
+      base = base.substr(0, base.size() - suffix.size());
+      unit = u;
+      break;
+    }
+  }
+  std::replace(base.begin(), base.end(), '_', ' ');
+  return unit.empty() ? base : base + " [" + unit + "]";
+}
+
+// The order quantities are listed in: a spring's as `calibration show` explains them, a fold row's by fold
+// (force before compression), the rest after them by name.
+std::tuple<int, int, std::string> quantityOrder(const std::string& name) {
+  static const std::vector<std::string> kSpring = {"charge_force_n",    "trigger_force_n",
+                                                   "stroke_mm",         "charge_energy_mj",
+                                                   "trigger_energy_mj", "output_energy_mj"};
+  auto it = std::find(kSpring.begin(), kSpring.end(), name);
+  if (it != kSpring.end()) return {0, static_cast<int>(it - kSpring.begin()), name};
+  if (name.rfind("fold_", 0) == 0) return {1, std::atoi(name.c_str() + 5), name};
+  return {2, 0, name};
+}
+
+// Run ids as people write them: [3, 5, 6, 7] -> "3, 5-7".
+std::string runRanges(std::vector<std::int64_t> ids) {
+  std::sort(ids.begin(), ids.end());
+  std::string out;
+  for (std::size_t i = 0; i < ids.size();) {
+    std::size_t j = i;
+    while (j + 1 < ids.size() && ids[j + 1] == ids[j] + 1) ++j;
+    out += (out.empty() ? "" : ", ") + std::to_string(ids[i]) + (j > i ? "-" + std::to_string(ids[j]) : "");
+    i = j + 1;
+  }
+  return out;
+}
+
+std::vector<std::int64_t> idsOf(const nlohmann::json& list, const char* key = nullptr) {
+  std::vector<std::int64_t> out;
+  if (!list.is_array()) return out;
+  for (const auto& e : list) {
+    const nlohmann::json& v = key ? (e.is_object() && e.contains(key) ? e[key] : nlohmann::json()) : e;
+    if (v.is_number_integer()) out.push_back(v.get<std::int64_t>());
+  }
+  return out;
+}
+
+// The error table of one set of runs (the `summary` of a calibration's errors), by quantity.
+analysis::CalibrationErrorTable errorTable(const nlohmann::json& errors, const std::string& title) {
+  analysis::CalibrationErrorTable t;
+  if (!errors.is_object() || !errors.contains("summary") || !errors["summary"].is_object()) return t;
+  std::vector<std::string> names;
+  for (const auto& [name, s] : errors["summary"].items()) names.push_back(name);
+  std::sort(names.begin(), names.end(),
+            [](const std::string& a, const std::string& b) { return quantityOrder(a) < quantityOrder(b); });
+  int runs = 0;
+  for (const auto& name : names) {
+    const auto& s = errors["summary"][name];
+    const nlohmann::json none = nlohmann::json::object();
+    const auto& before = s.contains("before") && s["before"].is_object() ? s["before"] : none;
+    const auto& after = s.contains("after") && s["after"].is_object() ? s["after"] : none;
+    const double n = std::max(numberOr(before, "runs"), numberOr(after, "runs"));
+    runs = std::max(runs, std::isfinite(n) ? static_cast<int>(n) : 0);
+    t.rows.push_back({quantityName(name), numberOr(before, "mean_abs_pct"), numberOr(before, "max_abs_pct"),
+                      numberOr(after, "mean_abs_pct"), numberOr(after, "max_abs_pct"),
+                      std::isfinite(n) ? static_cast<int>(n) : 0});
+  }
+  t.title = title + " (" + std::to_string(runs) + " run" + (runs == 1 ? "" : "s") + ")";
+  return t;
+}
+
+// What "before" means in the error tables: the prediction each run had without this calibration when it was
+// fitted (the active calibration of its scope then, or the nominal model).
+std::string beforeMeaning(const nlohmann::json& cal) {
+  std::vector<std::int64_t> others;
+  for (const nlohmann::json* errors :
+       {cal.contains("fit") && cal["fit"].is_object() && cal["fit"].contains("quantities")
+            ? &cal["fit"]["quantities"]
+            : nullptr,
+        cal.contains("validation") && cal["validation"].is_object() && cal["validation"].contains("held_out")
+            ? &cal["validation"]["held_out"]
+            : nullptr}) {
+    if (!errors || !errors->contains("runs")) continue;
+    for (auto id : idsOf((*errors)["runs"], "before_calibration"))
+      if (id > 0 && std::find(others.begin(), others.end(), id) == others.end()) others.push_back(id);
+  }
+  if (others.empty()) return "before: the nominal model";
+  return "before (tables): calibration " + runRanges(others) +
+         ", active for these runs when this one was fitted; before (plots): the nominal model";
+}
+
+analysis::CalibrationReportData calibrationReportFrom(const nlohmann::json& data) {
+  const auto& cal = data.at("calibration");
+  const std::string kind = textOr(data, "kind");
+  const std::int64_t id = cal.at("id").get<std::int64_t>();
+  analysis::CalibrationReportData r;
+  r.kind = kind == "fold"    ? analysis::CalibrationReportKind::kFold
+           : kind == "frame" ? analysis::CalibrationReportKind::kFrame
+                             : analysis::CalibrationReportKind::kSpring;
+  if (kind != "spring" && kind != "fold" && kind != "frame")
+    throw CliError("no report picture for '" + kind +
+                   "' calibrations (this metabench draws spring, fold and frame calibrations)");
+  r.calibrated_label = "calibration " + std::to_string(id);
+  r.title = "calibration " + std::to_string(id) + "   " + textOr(cal, "model") + " (" +
+            textOr(cal, "cell_type") + ")   " + textOr(cal, "state");
+  std::string scope;
+  if (cal.contains("scope") && cal["scope"].is_object())
+    for (const char* k : {"material", "printer", "batch"})
+      if (!textOr(cal["scope"], k).empty())
+        scope += (scope.empty() ? "" : ",") + std::string(k) + "=" + textOr(cal["scope"], k);
+  const auto fitted = idsOf(cal.contains("runs") ? cal["runs"] : nlohmann::json());
+  const nlohmann::json validation =
+      cal.contains("validation") && cal["validation"].is_object() && cal["validation"].contains("held_out")
+          ? cal["validation"]["held_out"]
+          : nlohmann::json();
+  const auto validated = idsOf(
+      validation.is_object() && validation.contains("runs") ? validation["runs"] : nlohmann::json(), "run");
+  r.subtitle = "scope " + (scope.empty() ? std::string("any") : scope) + "   fitted on run" +
+               (fitted.size() == 1 ? " " : "s ") + runRanges(fitted) +
+               (validated.empty() ? std::string()
+                                  : "   validated on run" + std::string(validated.size() == 1 ? " " : "s ") +
+                                        runRanges(validated)) +
+               "   created " + textOr(cal, "created_at");
+
+  if (cal.contains("params") && cal["params"].is_object()) {
+    for (const auto& [name, p] : cal["params"].items())
+      r.params.push_back(
+          {name, numberOr(p, "value"), numberOr(p, "sigma"), textOr(p, "unit"), textOr(p, "status")});
+  }
+  const nlohmann::json fit =
+      cal.contains("fit") && cal["fit"].is_object() ? cal["fit"] : nlohmann::json::object();
+  if (fit.contains("quantities")) {
+    auto t = errorTable(fit["quantities"], "fitted runs");
+    if (!t.rows.empty()) r.errors.push_back(t);
+  }
+  if (validation.is_object()) {
+    auto t = errorTable(validation, "validation on runs not fitted");
+    if (!t.rows.empty()) r.errors.push_back(t);
+  }
+
+  // The notes: what before and after mean, the residuals, what was left out.
+  if (r.kind != analysis::CalibrationReportKind::kFrame)
+    r.notes.push_back(beforeMeaning(cal) + "; after: " + r.calibrated_label + ".");
+  if (cal.contains("residual") && cal["residual"].is_object()) {
+    const auto& res = cal["residual"];
+    r.notes.push_back(
+        "residual RMS of the fit " + shortNumber(numberOr(res, "before"), 3) + " -> " +
+        shortNumber(numberOr(res, "after"), 3) + " " + textOr(res, "unit") +
+        (fit.contains("clusters") && fit["clusters"].is_object() && !textOr(fit["clusters"], "are").empty()
+             ? "; clusters of the standard errors: " + textOr(fit["clusters"], "are")
+             : std::string()));
+  }
+  if (fit.contains("excluded") && fit["excluded"].is_array())
+    for (const auto& e : fit["excluded"])
+      r.notes.push_back("excluded from the fit: run " +
+                        (e.contains("run") ? e["run"].dump() : std::string("?")) + " (" + textOr(e, "why") +
+                        ")");
+  if (!textOr(cal, "note").empty()) r.notes.push_back("note: " + textOr(cal, "note"));
+
+  const auto& runs = data.at("runs");
+  const double total = numberOr(data, "runs_total");
+  if (std::isfinite(total) && static_cast<std::size_t>(total) > runs.size())
+    r.notes.push_back("drawn: " + std::to_string(runs.size()) + " of its " + shortNumber(total) +
+                      " runs (the first fitted and the first validation runs)");
+  bool previous_known = false;
+  for (const auto& run : runs) {
+    const std::string label = "run " + run.at("run").dump();
+    if (run.contains("error")) {
+      r.notes.push_back(label + " not drawn: " + textOr(run, "error"));
+      continue;
+    }
+    const bool not_fitted = textOr(run, "role") == "validation";
+    const nlohmann::json none = nlohmann::json::object();
+    const auto& measured = run.contains("measured") ? run["measured"] : none;
+    const auto& nominal = run.contains("nominal") ? run["nominal"] : none;
+    const auto& calibrated = run.contains("calibrated") ? run["calibrated"] : none;
+    auto part = [](const nlohmann::json& o, const char* key) {
+      return o.is_object() && o.contains(key) && o[key].is_array() ? curveFrom(o[key])
+                                                                   : std::vector<analysis::CurvePoint>{};
+    };
+    if (r.kind == analysis::CalibrationReportKind::kSpring) {
+      analysis::CalibrationCurvePanel p;
+      p.title = label + "  " + textOr(run, "specimen");
+      p.validation = not_fitted;
+      p.measured_push = part(measured, "push");
+      p.measured_return = part(measured, "return");
+      p.nominal_push = part(nominal, "push");
+      p.nominal_return = part(nominal, "return");
+      p.calibrated_push = part(calibrated, "push");
+      p.calibrated_return = part(calibrated, "return");
+      r.panels.push_back(std::move(p));
+    } else if (r.kind == analysis::CalibrationReportKind::kFold) {
+      // Each measured fold beside the predicted fold of its cell (of its rank where it has no cell).
+      auto byCell = [](const nlohmann::json& o) {
+        std::vector<nlohmann::json> events;
+        if (o.is_object() && o.contains("events") && o["events"].is_array())
+          for (const auto& e : o["events"]) events.push_back(e);
+        return events;
+      };
+      const auto nominal_events = byCell(nominal), calibrated_events = byCell(calibrated);
+      auto find = [](const std::vector<nlohmann::json>& events, double cell,
+                     std::size_t rank) -> nlohmann::json {
+        for (const auto& e : events)
+          if (std::isfinite(cell) && numberOr(e, "cell") == cell) return e;
+        return !std::isfinite(cell) && rank < events.size() ? events[rank] : nlohmann::json::object();
+      };
+      const auto& folds =
+          measured.is_object() && measured.contains("folds") ? measured["folds"] : nlohmann::json::array();
+      for (std::size_t k = 0; k < folds.size(); ++k) {
+        const auto& f = folds[k];
+        const double cell = numberOr(f, "cell");
+        const auto n = find(nominal_events, cell, k), c = find(calibrated_events, cell, k);
+        analysis::CalibrationFold fold;
+        fold.run = label;
+        fold.validation = not_fitted;
+        const double number = numberOr(f, "fold");
+        fold.fold = std::isfinite(number) ? static_cast<int>(number) : static_cast<int>(k + 1);
+        fold.cell = std::isfinite(cell) ? static_cast<int>(cell) : -1;
+        fold.measured_force_n = numberOr(f, "force_n");
+        fold.nominal_force_n = numberOr(n, "force_n");
+        fold.calibrated_force_n = numberOr(c, "force_n");
+        fold.measured_position_mm = numberOr(f, "position_mm");
+        fold.nominal_position_mm = numberOr(n, "position_mm");
+        fold.calibrated_position_mm = numberOr(c, "position_mm");
+        r.folds.push_back(fold);
+      }
+    } else {
+      analysis::CalibrationFrameRun f;
+      f.label = label;
+      f.points = part(run, "points");
+      f.fit_from_n = numberOr(run, "fit_from_n");
+      f.fit_to_n = numberOr(run, "fit_to_n");
+      const double previous = numberOr(run, "previous_mm_per_n");
+      if (!previous_known && std::isfinite(previous)) {
+        r.previous_compliance_mm_per_n = previous;
+        previous_known = true;
+      }
+      r.frame_runs.push_back(std::move(f));
+    }
+  }
+  if (r.kind == analysis::CalibrationReportKind::kFrame) {
+    if (!previous_known) r.previous_compliance_mm_per_n = NAN;
+    const nlohmann::json p = cal.contains("params") && cal["params"].is_object() &&
+                                     cal["params"].contains("frame_compliance_mm_per_n")
+                                 ? cal["params"]["frame_compliance_mm_per_n"]
+                                 : nlohmann::json::object();
+    r.compliance_mm_per_n = numberOr(p, "value");
+    r.compliance_sigma_mm_per_n = numberOr(p, "sigma");
+    r.notes.insert(r.notes.begin(), "before: the compliance each run subtracted when it was measured (" +
+                                        shortNumber(r.previous_compliance_mm_per_n) +
+                                        " mm/N); after: " + r.calibrated_label + ".");
+  }
+  return r;
+}
+
+}  // namespace
+
+void writeCalibrationReportFile(const nlohmann::json& data, const std::string& path) {
+  analysis::CalibrationReportData report;
+  try {
+    report = calibrationReportFrom(data);
+  } catch (const nlohmann::json::exception& e) {
+    throw CliError(std::string("the daemon's calibration report data: ") + e.what());
+  }
+  try {
+    analysis::writeCalibrationReport(report, path);
   } catch (const std::exception& e) {
     throw CliError(e.what(), 2);
   }
