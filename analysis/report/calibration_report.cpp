@@ -136,7 +136,7 @@ double drawSpringPanels(Canvas& c, const CalibrationReportData& r, double top) {
     plot::drawBrokenLine(c, pixels(p.measured_return, ax, ay), {kMeasuredReturn, 3.2});
     plot::drawBrokenLine(c, pixels(p.measured_push, ax, ay), {kMeasured, 3.2});
     for (const auto* curve : {&p.nominal_push, &p.nominal_return})
-      plot::drawBrokenLine(c, pixels(*curve, ax, ay), {kNominal, 1.6, true});
+      plot::drawBrokenLine(c, pixels(*curve, ax, ay), {kNominal, 2, true});
     for (const auto* curve : {&p.calibrated_push, &p.calibrated_return})
       plot::drawBrokenLine(c, pixels(*curve, ax, ay), {kCalibrated, 1.3});
     c.clearClip();

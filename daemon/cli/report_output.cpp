@@ -627,9 +627,14 @@ analysis::CalibrationReportData calibrationReportFrom(const nlohmann::json& data
                "   created " + textOr(cal, "created_at");
 
   if (cal.contains("params") && cal["params"].is_object()) {
-    for (const auto& [name, p] : cal["params"].items())
-      r.params.push_back(
-          {name, numberOr(p, "value"), numberOr(p, "sigma"), textOr(p, "unit"), textOr(p, "status")});
+    for (const auto& [name, p] : cal["params"].items()) {
+      // A unit the record leaves empty is read from the name's suffix (frame_compliance_mm_per_n: mm/N).
+      std::string unit = textOr(p, "unit");
+      const std::string named = quantityName(name);
+      const auto open = named.rfind(" [");
+      if (unit.empty() && open != std::string::npos) unit = named.substr(open + 2, named.size() - open - 3);
+      r.params.push_back({name, numberOr(p, "value"), numberOr(p, "sigma"), unit, textOr(p, "status")});
+    }
   }
   const nlohmann::json fit =
       cal.contains("fit") && cal["fit"].is_object() ? cal["fit"] : nlohmann::json::object();

@@ -5,8 +5,10 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdio>
 #include <iomanip>
 #include <iostream>
+#include <thread>
 
 #include <nlohmann/json.hpp>
 
@@ -253,6 +255,127 @@ TEST(Calibration, BadInputIsRefusedAndNothingIsStored) {
   EXPECT_NE(human.out.find("NOT IDENTIFIED"), std::string::npos) << human.out;
 }
 
+TEST(Calibration, RunsThatDidNotCompleteAreExcludedWithANoteAndTheReportDrawsTheOthers) {
+  auto b = startSimBench("calibration-excluded");
+  ASSERT_TRUE(b.daemon->running()) << b.daemon->stderrText();
+  const auto runs = [&] {
+    std::vector<int> ids;
+    for (int i : {0, 2, 4}) {
+      auto add = b.daemon->cli("specimen add --type bistable_spring --label EX-" + std::to_string(i) +
+                               " --material PLA --batch B2 --set " + geometries()[i] + " --json");
+      const int specimen = json::parse(add.out)["id"];
+      auto run = b.daemon->cli("run spring --specimen " + std::to_string(specimen) + " --wait --json");
+      EXPECT_EQ(run.exit_code, 0) << run.out;
+      ids.push_back(json::parse(run.out)["id"]);
+    }
+    return ids;
+  }();
+  ASSERT_EQ(runs.size(), 3u);
+  const std::string specimen =
+      json::parse(b.daemon->cli("show " + std::to_string(runs[0]) + " --json").out)["specimen"].dump();
+  // A slow run (tens of seconds of wall time even in simulated time), the daemon killed under it: at the
+  // next start it is interrupted.
+  const std::string slow =
+      "run spring --specimen " + specimen + " --set speed_mm_s=0.001 --set sample_rate_hz=5000 --json";
+  auto queued = b.daemon->cli(slow);
+  ASSERT_EQ(queued.exit_code, 0) << queued.out;
+  const int interrupted = json::parse(queued.out)["id"];
+  for (int i = 0; i < 400; ++i) {
+    if (json::parse(b.daemon->cli("status --json").out)["active_run"] == interrupted) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  b.daemon->stop(SIGKILL);
+  b.daemon = std::make_unique<DaemonProcess>(b.dir, (b.dir / "bench.toml").string(), b.db);
+  DaemonProcess& d = *b.daemon;
+  ASSERT_TRUE(d.running()) << d.stderrText();
+  ASSERT_EQ(json::parse(d.cli("show " + std::to_string(interrupted) + " --json").out)["state"],
+            "interrupted");
+  // Another one aborted.
+  const int aborted = json::parse(d.cli(slow).out)["id"];
+  ASSERT_EQ(d.cli("abort " + std::to_string(aborted)).exit_code, 0);
+  json state;
+  for (int i = 0; i < 400; ++i) {
+    state = json::parse(d.cli("show " + std::to_string(aborted) + " --json").out)["state"];
+    if (state != "queued" && state != "running") break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  ASSERT_EQ(state, "aborted");
+
+  // Given to the fit, both are left out with a note stored with the calibration; the others are fitted.
+  const std::string bad = std::to_string(interrupted) + "," + std::to_string(aborted);
+  auto cal = d.cli("calibrate --model bit-cell --runs " + list(runs, 0, 2) + "," + bad + " --validate-runs " +
+                   std::to_string(runs[2]) + " --json");
+  ASSERT_EQ(cal.exit_code, 0) << cal.out;
+  const json c = json::parse(cal.out);
+  EXPECT_EQ(c["runs"], json::array({runs[0], runs[1]}));
+  const json stored = json::parse(text(b.db, "SELECT fit FROM calibrations WHERE id=" + c["id"].dump()));
+  ASSERT_EQ(stored["excluded"].size(), 2u) << stored["excluded"].dump();
+  EXPECT_EQ(stored["excluded"][0]["run"], interrupted);
+  EXPECT_EQ(stored["excluded"][0]["why"], "it is interrupted, not completed");
+  EXPECT_EQ(stored["excluded"][1]["run"], aborted);
+  EXPECT_EQ(stored["excluded"][1]["why"], "it is aborted, not completed");
+  for (const auto& r : stored["per_run"]) {
+    EXPECT_NE(r["run"], interrupted);
+    EXPECT_NE(r["run"], aborted);
+  }
+  auto human = d.cli("calibration show " + c["id"].dump());
+  EXPECT_NE(
+      human.out.find("excluded run " + std::to_string(interrupted) + ": it is interrupted, not completed"),
+      std::string::npos)
+      << human.out;
+  // Only runs that did not complete: nothing to fit, nothing stored.
+  auto none = d.cli("calibrate --model bit-cell --runs " + bad + " 2>&1");
+  EXPECT_EQ(none.exit_code, 2) << none.out;
+  EXPECT_NE(none.out.find("no usable run left"), std::string::npos) << none.out;
+  EXPECT_EQ(scalar(b.db, "SELECT count(*) FROM calibrations"), 1);
+
+  // The report: each run measured over the nominal and the calibrated prediction, the run not fitted
+  // marked, the parameters with their status, the error tables and the note of the runs left out.
+  const std::string id = c["id"].dump();
+  const auto svg = b.dir / "calibration.svg", png = b.dir / "calibration.png";
+  for (const auto& file : {svg, png}) {
+    auto report = d.cli("report --calibration " + id + " -o " + file.string() + " --json");
+    ASSERT_EQ(report.exit_code, 0) << report.out;
+    EXPECT_EQ(json::parse(report.out)["calibration"], c["id"]);
+  }
+  const std::string picture = readFile(svg);
+  for (const std::string& want :
+       {std::string("measured push"), std::string("measured return"), std::string("before: nominal model"),
+        "after: calibration " + id, "run " + std::to_string(runs[0]) + "  EX-0",
+        "run " + std::to_string(runs[2]) + "  EX-4", std::string("[v] not fitted"),
+        std::string("deflection d [mm]"), std::string("force F [N]"), std::string("modulus_factor"),
+        std::string("held (not identified)"), std::string("+/- sigma"), std::string("fitted runs (2 runs)"),
+        std::string("validation on runs not fitted (1 run)"), std::string("charge force [N]"),
+        std::string("before: mean"), std::string("after: mean"),
+        "excluded from the fit: run " + std::to_string(interrupted) + " (it is interrupted, not completed)"})
+    EXPECT_NE(picture.find(want), std::string::npos) << want;
+  EXPECT_EQ(picture.find("run " + std::to_string(interrupted) + "  "), std::string::npos);  // not drawn
+  EXPECT_EQ(readFile(png).substr(0, 4), "\x89PNG");
+
+  // Bad input: exit 2, nothing written.
+  auto refused = [&](const std::string& args, const std::filesystem::path& file, const std::string& says) {
+    auto out = d.cli("report " + args + " -o " + file.string() + " 2>&1");
+    EXPECT_EQ(out.exit_code, 2) << args << "\n" << out.out;
+    EXPECT_NE(out.out.find(says), std::string::npos) << args << "\n" << out.out;
+    EXPECT_FALSE(std::filesystem::exists(file)) << file;
+  };
+  refused("--calibration 999", b.dir / "unknown.svg", "no calibration 999");
+  refused("--calibration " + id, b.dir / "no-such-folder" / "report.svg", "cannot write report file");
+  refused("--calibration " + id, b.dir / "report.txt", "must end in .svg or .png");
+  refused("--calibration " + id + " " + std::to_string(runs[0]), b.dir / "both.svg", "one of them");
+  // A calibration that names no runs (as one stored before schema version 7 may).
+  sqlite3* db = nullptr;
+  ASSERT_EQ(sqlite3_open(b.db.c_str(), &db), SQLITE_OK);
+  ASSERT_EQ(sqlite3_exec(db,
+                         "INSERT INTO calibrations(cell_type, model, params, runs, created_at, state) VALUES("
+                         "'bistable_spring', 'bit-cell', '{}', '[]', '2026-01-01T00:00:00Z', 'retired')",
+                         nullptr, nullptr, nullptr),
+            SQLITE_OK);
+  const std::string empty = std::to_string(sqlite3_last_insert_rowid(db));
+  sqlite3_close(db);
+  refused("--calibration " + empty, b.dir / "empty.svg", "names no runs");
+}
+
 TEST(Calibration, TheFrameCalibrationMeasuresTheLoadFrameAndEveryLaterRunUsesIt) {
   auto b = startSimBench("calibration-frame");
   DaemonProcess& d = *b.daemon;
@@ -273,6 +396,20 @@ TEST(Calibration, TheFrameCalibrationMeasuresTheLoadFrameAndEveryLaterRunUsesIt)
   const double fitted = c["params"]["frame_compliance_mm_per_n"]["value"];
   EXPECT_NEAR(fitted, 0.0035, 0.0035 * 0.02);
   EXPECT_TRUE(c["params"]["frame_compliance_mm_per_n"]["sigma"].is_number());
+
+  // Its report: the run's frame deflection over force, the fitted line with its value ± sigma.
+  const auto svg = b.dir / "frame.svg";
+  auto report = d.cli("report --calibration " + c["id"].dump() + " -o " + svg.string());
+  ASSERT_EQ(report.exit_code, 0) << report.out;
+  const std::string picture = readFile(svg);
+  char fitted_text[32];
+  std::snprintf(fitted_text, sizeof fitted_text, "%.5g", fitted);
+  for (const std::string& want :
+       {"run " + r["run"]["id"].dump(), "after: calibration " + c["id"].dump(),
+        std::string("before: in use when measured"), std::string("frame deflection [mm]"),
+        std::string("force F [N]"), std::string("frame_compliance_mm_per_n"), std::string("mm/N"),
+        "fitted " + std::string(fitted_text) + " +/- "})
+    EXPECT_NE(picture.find(want), std::string::npos) << want;
 
   // A second push with the calibration in use: the compliance subtracted now matches the frame's.
   auto again = json::parse(d.cli("calibrate-frame --json").out);

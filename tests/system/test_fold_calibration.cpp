@@ -139,6 +139,47 @@ TEST(FoldCalibration, FourRowsCalibratedPredictTheFoldForcesOfFourOthers) {
     EXPECT_LT(std::abs(pr - m) / m, 0.05) << q << ": predicted " << pr << ", measured " << m;
   }
 
+  // The offline predictor with the same calibration gives the run's predicted folds; with none, the nominal
+  // ones the first rows were predicted with.
+  auto offline = d.cli("sim fold --material ninjaflex --set hinge_thickness_mm=" + rows[5] +
+                       " --calibration " + std::to_string(cal_id) + " --json");
+  ASSERT_EQ(offline.exit_code, 0) << offline.out;
+  const json sim = json::parse(offline.out);
+  EXPECT_EQ(sim["calibration_id"], cal_id);
+  ASSERT_EQ(sim["events"].size(), 3u);
+  for (int k = 1; k <= 3; ++k) {
+    const double predicted = result(again, "fold_" + std::to_string(k) + "_force_n", "predicted");
+    EXPECT_NEAR(sim["events"][k - 1]["force_n"].get<double>(), predicted, 0.005 * predicted) << "fold " << k;
+  }
+  auto plain = json::parse(d.cli("sim fold --material ninjaflex --set hinge_thickness_mm=" + rows[0] +
+                                 " --calibration none --json")
+                               .out);
+  EXPECT_TRUE(plain["calibration_id"].is_null());
+  const json first = json::parse(d.cli("show " + std::to_string(runs[0]) + " --json").out);
+  for (int k = 1; k <= 4; ++k) {
+    const double predicted = result(first, "fold_" + std::to_string(k) + "_force_n", "predicted");
+    EXPECT_NEAR(plain["events"][k - 1]["force_n"].get<double>(), predicted, 0.005 * predicted)
+        << "fold " << k;
+  }
+  auto spring_cal = d.cli("sim fold --set hinge_thickness_mm=0.6,0.8 --calibration 999 2>&1");
+  EXPECT_EQ(spring_cal.exit_code, 2) << spring_cal.out;
+
+  // The report: every drawn row's folds beside both predictions, the tables.
+  const auto svg = b.dir / "fold-calibration.svg", png = b.dir / "fold-calibration.png";
+  for (const auto& file : {svg, png}) {
+    auto report = d.cli("report --calibration " + std::to_string(cal_id) + " -o " + file.string());
+    ASSERT_EQ(report.exit_code, 0) << report.out;
+  }
+  const std::string picture = readFile(svg);
+  for (const std::string& want :
+       {std::string("fold force [N]"), std::string("compression [mm]"), "run " + std::to_string(runs[0]),
+        "run " + std::to_string(runs[7]), std::string("before: nominal model"),
+        "after: calibration " + std::to_string(cal_id), std::string("validation on runs not fitted (4 runs)"),
+        std::string("fitted runs (4 runs)"), std::string("fold 1 force [N]"), std::string("hinge_offset_mm"),
+        std::string("modulus_factor")})
+    EXPECT_NE(picture.find(want), std::string::npos) << want;
+  EXPECT_EQ(readFile(png).substr(0, 4), "\x89PNG");
+
   // Repredict: the first run under the calibration, beside its own nominal prediction; the nominal model
   // again gives the stored prediction exactly.
   auto rep =
