@@ -91,7 +91,7 @@ int runSpring(const SpringOptions& o, const Context& ctx) {
   // A stored calibration, from the daemon: its model must be this one.
   sim::ParamValues calibration;
   std::int64_t calibration_id = 0;
-  if (!o.calibration.empty()) {
+  if (!o.calibration.empty() && o.calibration != "none") {
     std::size_t used = 0;
     long long id = 0;
     try {
@@ -100,8 +100,8 @@ int runSpring(const SpringOptions& o, const Context& ctx) {
       used = 0;
     }
     if (used != o.calibration.size() || id <= 0) {
-      std::cerr << "metabench sim spring: --calibration expects a calibration id, got '" << o.calibration
-                << "'\n";
+      std::cerr << "metabench sim spring: --calibration expects a calibration id or none, got '"
+                << o.calibration << "'\n";
       return 2;
     }
     nlohmann::json c;
@@ -258,8 +258,10 @@ void registerSimSpringCommands(CLI::App& sim, Context& ctx) {
   spring
       ->add_option("--noise-n", opts->noise_n, "gauge noise of the virtual measurement in N (default 0.003)")
       ->check(CLI::NonNegativeNumber);
-  spring->add_option("--calibration", opts->calibration,
-                     "predict with this stored calibration (its parameters read from the daemon)");
+  spring->add_option(
+      "--calibration", opts->calibration,
+      "predict with this stored calibration (its parameters read from the daemon), or none (the "
+      "default: the nominal model)");
   auto list = std::make_shared<bool>(false);
   spring->add_flag("--list-params", *list, "print the model's parameters with defaults and ranges");
   spring->callback([opts, &ctx, list]() {
