@@ -33,15 +33,33 @@ target_include_directories(metabench_daemon PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(metabench_daemon PUBLIC metabench_drivers metabench_analysis metabench_sim metabench_config
   SQLite::SQLite3 nlohmann_json::nlohmann_json spdlog::spdlog Threads::Threads)
 
+# Report pictures from /runs/{id}/report-data: drawn by `metabench report` and on the dashboard's run pages.
+add_library(metabench_run_report cli/report_output.cpp)
+target_include_directories(metabench_run_report PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(metabench_run_report PUBLIC metabench_analysis metabench_sim nlohmann_json::nlohmann_json
+  CLI11::CLI11)
+
+# The dashboard (daemon/web, README "Dashboard"): access rules, routes, and its pages embedded in the binary.
+set(web_assets ${CMAKE_CURRENT_SOURCE_DIR}/web/index.html ${CMAKE_CURRENT_SOURCE_DIR}/web/dashboard.js
+  ${CMAKE_CURRENT_SOURCE_DIR}/web/dashboard.css)
+string(REPLACE ";" "|" web_asset_list "${web_assets}")
+add_custom_command(OUTPUT ${CMAKE_CURRENT_BINARY_DIR}/web_assets.cpp
+  COMMAND ${CMAKE_COMMAND} -DOUT=${CMAKE_CURRENT_BINARY_DIR}/web_assets.cpp "-DFILES=${web_asset_list}"
+    -P ${CMAKE_CURRENT_SOURCE_DIR}/web/embed.cmake
+  DEPENDS ${web_assets} ${CMAKE_CURRENT_SOURCE_DIR}/web/embed.cmake
+  COMMENT "Embedding the dashboard's pages" VERBATIM)
+add_library(metabench_web web/access.cpp web/dashboard.cpp ${CMAKE_CURRENT_BINARY_DIR}/web_assets.cpp)
+target_link_libraries(metabench_web PUBLIC metabench_daemon nlohmann_json::nlohmann_json
+  PRIVATE metabench_run_report PkgConfig::HTTPLIB)
+
 # The HTTP layer: its own library so that httplib.h never meets Eigen in one translation unit.
 add_library(metabench_api api.cpp)
-target_link_libraries(metabench_api PUBLIC metabench_daemon PRIVATE PkgConfig::HTTPLIB)
+target_link_libraries(metabench_api PUBLIC metabench_daemon metabench_web PRIVATE PkgConfig::HTTPLIB)
 
 add_executable(metabench
   cli/main.cpp
   cli/client.cpp
   cli/output.cpp
-  cli/report_output.cpp
   cli/cmd_daemon.cpp
   cli/cmd_sim_spring.cpp
   cli/cmd_sim_fold.cpp
@@ -51,8 +69,9 @@ add_executable(metabench
   cli/cmd_motion.cpp
   cli/cmd_import.cpp
   cli/cmd_calibrate.cpp
+  cli/cmd_dashboard.cpp
 )
-target_link_libraries(metabench PRIVATE metabench_daemon CLI11::CLI11 PkgConfig::HTTPLIB)
+target_link_libraries(metabench PRIVATE metabench_daemon metabench_run_report CLI11::CLI11 PkgConfig::HTTPLIB)
 
 add_executable(metabenchd metabenchd.cpp)
 target_compile_definitions(metabenchd PRIVATE METABENCH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

@@ -18,6 +18,9 @@
 #include <random>
 #include <thread>
 
+#include "daemon/web/access.h"
+#include "daemon/web/dashboard.h"
+
 #include <httplib.h>
 #include <spdlog/spdlog.h>
 
@@ -210,32 +213,17 @@ struct ApiServer::Impl {
   std::string token;
   std::string token_file;
   httplib::Server server;
-  int listen_fd = -1;            // the listening socket, seen in the socket-options hook
-  bool token_for_reads = false;  // set for a non-loopback listen address
-
-  bool authorised(const httplib::Request& req) const {
-    auto it = req.headers.find("Authorization");
-    if (it == req.headers.end()) return false;
-    const std::string& v = it->second;
-    const std::string prefix = "Bearer ";
-    if (v.size() != prefix.size() + token.size() || v.compare(0, prefix.size(), prefix) != 0) return false;
-    // Constant-time compare.
-    unsigned diff = 0;
-    for (std::size_t i = 0; i < token.size(); ++i)
-      diff |= static_cast<unsigned>(v[prefix.size() + i] ^ token[i]);
-    return diff == 0;
-  }
+  int listen_fd = -1;  // the listening socket, seen in the socket-options hook
+  // Every request: the Host, then the bearer token or a dashboard session (and its CSRF token on a POST).
+  web::Access access{token, token_file};
 
   using Handler = std::function<void(const httplib::Request&, httplib::Response&)>;
 
   // Wraps a handler: JSON errors for ApiError and anything unexpected; the daemon is unaffected.
   Handler wrap(Handler h, bool mutating, std::size_t max_body = kMaxBodyBytes) {
     return [this, h, mutating, max_body](const httplib::Request& req, httplib::Response& res) {
-      if ((mutating || token_for_reads) && !authorised(req)) {
-        sendError(res, 401, "unauthorised",
-                  std::string("missing or wrong bearer token") +
-                      (mutating ? "" : " (this daemon listens beyond loopback: every request needs it)") +
-                      " (see " + token_file + ")");
+      if (auto refused = access.check(web::viewOf(req), mutating)) {
+        sendJson(res, refused->body(), refused->status);
         return;
       }
       if (req.body.size() > max_body) {
@@ -455,6 +443,7 @@ struct ApiServer::Impl {
       emptyBody(req);
       sendJson(res, service.home());
     });
+    web::addDashboardRoutes(server, service, access);
     server.set_error_handler([](const httplib::Request& req, httplib::Response& res) {
       if (!res.body.empty()) return;
       switch (res.status) {
@@ -510,11 +499,12 @@ int ApiServer::bind(const std::string& host, int port) {
   // httplib listens with a backlog of 5: a burst of connections would have its SYNs dropped and retried a
   // second later, e-stop included. A second listen() on the same socket raises the backlog.
   if (impl_->listen_fd >= 0) ::listen(impl_->listen_fd, static_cast<int>(kMaxConnections));
+  impl_->access.setListen(host, bound);
   return bound;
 }
 
 void ApiServer::requireTokenForReads(bool required) {
-  impl_->token_for_reads = required;
+  impl_->access.setWide(required);
 }
 
 bool isLoopbackHost(const std::string& host) {

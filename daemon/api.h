@@ -1,7 +1,8 @@
 // The local HTTP/JSON API of metabenchd (documented in README.md "API").
 //
-// Reads are open to local clients; every mutating request (POST) needs "Authorization: Bearer <token>",
-// with the token the daemon writes at start to a file only its user can read. Errors are JSON
+// Every request needs "Authorization: Bearer <token>", with the token the daemon writes at start to a file
+// only its user can read, or the session cookie of the dashboard (daemon/web, README "Dashboard"), whose
+// POSTs also carry its CSRF token; a Host header that does not name the daemon is refused. Errors are JSON
 // {"error": {"code": "...", "message": "..."}} with a 4xx status (5xx only for internal faults).
 #pragma once
 
@@ -18,8 +19,8 @@ class ApiServer {
   ~ApiServer();
   // Binds host:port; throws std::runtime_error when the address cannot be bound. Port 0 picks a free port.
   int bind(const std::string& host, int port);
-  // Every request, GETs included, needs the token (for a listen address beyond loopback). Call before
-  // serve().
+  // A listen address beyond loopback: token requests may name any Host, and a 401 does not say where the
+  // token file is. Call before serve().
   void requireTokenForReads(bool required);
   // Serves until stop(); blocks.
   void serve();

@@ -102,12 +102,24 @@ Client::Client(const Context& ctx)
 }
 
 std::string Client::readAuthorization() {
-  // A daemon listening beyond loopback wants the token on reads too: send it when the user named the file.
-  return token_given_ ? "Bearer " + token() : std::string();
+  // Every request needs the token: send it once it is known. Before that, a loopback daemon's 401 says where
+  // its token file is (learnTokenFile); a daemon listening beyond loopback does not.
+  return token_given_ || !token_.empty() ? "Bearer " + token() : std::string();
+}
+
+bool Client::learnTokenFile(int status, const std::string& body) {
+  if (status != 401 || token_given_ || !token_.empty()) return false;
+  auto reply = nlohmann::json::parse(body, nullptr, false);
+  if (!reply.is_object() || !reply.contains("error") || !reply["error"].is_object()) return false;
+  const auto& error = reply["error"];
+  if (!error.contains("token_file") || !error["token_file"].is_string()) return false;
+  token_file_ = error["token_file"].get<std::string>();
+  token();  // reads it, or says why it cannot (exit 4)
+  return true;
 }
 
 void Client::explainUnauthorisedRead(int status) {
-  if (status == 401 && !token_given_) {
+  if (status == 401 && !token_given_ && token_.empty()) {
     throw CliError(
         "metabenchd at " + base_ +
             " requires the API token for every request (it listens beyond loopback); give --token-file or "
@@ -119,7 +131,8 @@ void Client::explainUnauthorisedRead(int status) {
 std::string Client::token() {
   if (!token_.empty()) return token_;
   if (token_file_.empty()) {
-    auto status = get("/status", 10);
+    auto status = get("/status", 10);  // a daemon that answers it without the token names its file here
+    if (!token_.empty()) return token_;
     token_file_ = status.value("token_file", "");
   }
   std::ifstream in(token_file_);
@@ -137,6 +150,8 @@ nlohmann::json Client::get(const std::string& path, double timeout_s) {
   http.set_connection_timeout(5, 0);
   http.set_read_timeout(static_cast<time_t>(timeout_s), 0);
   auto res = http.Get(("/api/v1" + path).c_str(), readHeaders(readAuthorization()));
+  if (res && learnTokenFile(res->status, res->body))
+    res = http.Get(("/api/v1" + path).c_str(), readHeaders(readAuthorization()));
   if (res) explainUnauthorisedRead(res->status);
   return decode(res, "GET " + path, base_);
 }
@@ -168,6 +183,8 @@ std::string Client::getText(const std::string& path, double timeout_s) {
   http.set_connection_timeout(5, 0);
   http.set_read_timeout(static_cast<time_t>(timeout_s), 0);
   auto res = http.Get(("/api/v1" + path).c_str(), readHeaders(readAuthorization()));
+  if (res && learnTokenFile(res->status, res->body))
+    res = http.Get(("/api/v1" + path).c_str(), readHeaders(readAuthorization()));
   if (res) explainUnauthorisedRead(res->status);
   if (!res)
     throw CliError("cannot reach metabenchd at " + base_ + " (" + httplib::to_string(res.error()) + ")", 3);

@@ -52,8 +52,11 @@ class Client {
 
  private:
   std::string token();
-  // "Bearer TOKEN" for reads when the user named the token file, else "".
+  // "Bearer TOKEN" for reads once the token is known (the user named its file, or a daemon did), else "".
   std::string readAuthorization();
+  // After a read without the token answered 401: takes the token file a loopback daemon names in its reply.
+  // True when the read is worth repeating with the token.
+  bool learnTokenFile(int status, const std::string& body);
   // Throws CliError (exit 4) for a 401 on a read without a token file.
   void explainUnauthorisedRead(int status);
   std::string host_;

@@ -25,5 +25,6 @@ void registerDeviceCommands(CLI::App& app, Context& ctx);        // devices, dev
 void registerMotionCommands(CLI::App& app, Context& ctx);        // jog, retract, home (through the daemon)
 void registerImportCommands(CLI::App& app, Context& ctx);        // import (recordings made elsewhere)
 void registerCalibrationCommands(CLI::App& app, Context& ctx);   // calibrate, calibration, repredict
+void registerDashboardCommands(CLI::App& app, Context& ctx);     // dashboard (a login link)
 
 }  // namespace metabench::cli

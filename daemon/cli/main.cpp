@@ -39,6 +39,7 @@ int main(int argc, char** argv) {
   metabench::cli::registerTrackCommands(app, ctx);
   metabench::cli::registerDeviceCommands(app, ctx);
   metabench::cli::registerMotionCommands(app, ctx);
+  metabench::cli::registerDashboardCommands(app, ctx);
 
   try {
     app.parse(argc, argv);

@@ -14,6 +14,8 @@ void printDevices(const nlohmann::json& devices);
 std::vector<nlohmann::json> thesisSweepSpecimens(const std::string& batch);
 // Renders a run's report (SVG or PNG by extension) from /runs/{id}/report-data. Throws CliError.
 void writeRunReport(const nlohmann::json& report_data, const std::string& path);
+// The same picture as an SVG document (the dashboard's run page shows it). Throws CliError.
+std::string runReportSvg(const nlohmann::json& report_data);
 // Writes the batch table (Markdown, CSV) and its picture (springs: the parameter grid; fold rows: fold forces
 // measured over predicted); returns the file names.
 nlohmann::json writeBatchReport(const std::string& method, const nlohmann::json& entries,

@@ -171,7 +171,8 @@ analysis::DurabilityReportData durabilityReportFrom(const nlohmann::json& data) 
   return r;
 }
 
-void writeSpringReport(const nlohmann::json& data, const std::string& path) {
+// The picture of a run, as an SVG document when `path` is empty (returned), else written to `path`.
+std::string writeSpringReport(const nlohmann::json& data, const std::string& path) {
   const auto& run = data["run"];
   const auto& specimen = data["specimen"];
   if (run["method"] != "spring")
@@ -217,16 +218,18 @@ void writeSpringReport(const nlohmann::json& data, const std::string& path) {
                 "compliance x force";
   if (!stored_curve)
     report.note += "; no predicted curve stored with this run (recorded before schema version 2)";
+  if (path.empty()) return analysis::forceDisplacementSvg(report);
   try {
     analysis::writeForceDisplacementReport(report, path);
   } catch (const std::exception& e) {
     throw CliError(e.what(), 2);
   }
+  return "";
 }
 
 // A fold run's picture: the measured curve (push and release) over the prediction stored with the run, the
 // folds from the stored results (measured and predicted, the same numbers as `metabench show`).
-void writeFoldRunReport(const nlohmann::json& data, const std::string& path) {
+std::string writeFoldRunReport(const nlohmann::json& data, const std::string& path) {
   const auto& run = data["run"];
   const auto& specimen = data["specimen"];
   const auto& results = run["results"];
@@ -284,11 +287,13 @@ void writeFoldRunReport(const nlohmann::json& data, const std::string& path) {
                                   : " (stage position - contact - frame compliance x force)");
   }
   if (!stored_curve) r.note += "; no predicted curve stored with this run";
+  if (path.empty()) return analysis::foldReportSvg(r);
   try {
     analysis::writeFoldReport(r, path);
   } catch (const std::exception& e) {
     throw CliError(e.what(), 2);
   }
+  return "";
 }
 
 // A number with up to `digits` significant figures, for titles and notes.
@@ -464,9 +469,8 @@ void writeText(const std::filesystem::path& path, const std::string& text) {
   if (!out) throw CliError("cannot write '" + path.string() + "'");
 }
 
-}  // namespace
-
-void writeRunReport(const nlohmann::json& data, const std::string& path) {
+// writeRunReport, or with an empty `path` runReportSvg.
+std::string renderRunReport(const nlohmann::json& data, const std::string& path) {
   // The daemon says which picture the data is for; data without "kind" is a spring run's.
   const std::string kind = data.contains("kind") && data["kind"].is_string() ? data["kind"].get<std::string>()
                                                                              : std::string("spring");
@@ -474,23 +478,38 @@ void writeRunReport(const nlohmann::json& data, const std::string& path) {
   if (kind == "fold") return writeFoldRunReport(data, path);
   if (kind == "motion") {
     try {
-      analysis::writeMotionReport(motionReportFrom(data), path);
+      auto report = motionReportFrom(data);
+      if (path.empty()) return analysis::motionReportSvg(report);
+      analysis::writeMotionReport(report, path);
     } catch (const nlohmann::json::exception& e) {
       throw CliError(std::string("the daemon's motion report data: ") + e.what());
     } catch (const std::exception& e) {
       throw CliError(e.what(), 2);
     }
-    return;
+    return "";
   }
   if (kind != "durability")
     throw CliError("no report picture for '" + kind +
                    "' runs (this metabench draws spring, fold, durability and motion runs)");
   auto report = durabilityReportFrom(data);
+  if (path.empty()) return analysis::durabilityReportSvg(report);
   try {
     analysis::writeDurabilityReport(report, path);
   } catch (const std::exception& e) {
     throw CliError(e.what(), 2);
   }
+  return "";
+}
+
+}  // namespace
+
+void writeRunReport(const nlohmann::json& data, const std::string& path) {
+  if (path.empty()) throw CliError("no file name for the report", 2);
+  renderRunReport(data, path);
+}
+
+std::string runReportSvg(const nlohmann::json& data) {
+  return renderRunReport(data, "");
 }
 
 std::vector<nlohmann::json> thesisSweepSpecimens(const std::string& batch) {

@@ -98,7 +98,7 @@ int main(int argc, char** argv) {
     }
     httplib::Client http("127.0.0.1", port);  // a fresh connection each time, as the CLI makes
     auto t0 = std::chrono::steady_clock::now();
-    auto s = http.Get("/api/v1/status");
+    auto s = http.Get("/api/v1/status", auth);
     auto t1 = std::chrono::steady_clock::now();
     auto e = http.Post("/api/v1/estop", auth, "{}", "application/json");
     auto t2 = std::chrono::steady_clock::now();

@@ -95,7 +95,7 @@ int main(int argc, char** argv) {
   std::size_t listed = 0;
   int pages = 0;
   for (std::int64_t offset = 0;; ++pages) {
-    auto page = http.Get(("/api/v1/specimens?limit=1000&offset=" + std::to_string(offset)).c_str());
+    auto page = http.Get(("/api/v1/specimens?limit=1000&offset=" + std::to_string(offset)).c_str(), auth);
     if (!page || page->status != 200) break;
     auto list = nlohmann::json::parse(page->body);
     listed += list.size();

@@ -30,7 +30,7 @@ struct Api {
     token.erase(token.find_last_not_of("\n") + 1);
   }
   std::pair<int, json> get(const std::string& path) {
-    auto r = http.Get(("/api/v1" + path).c_str());
+    auto r = http.Get(("/api/v1" + path).c_str(), {{"Authorization", "Bearer " + token}});
     if (!r) return {0, json()};
     return {r->status, json::parse(r->body, nullptr, false)};
   }

@@ -144,7 +144,7 @@ TEST(Hardening, EstopAndStatusAnswerDespiteIdleAndHalfSentConnections) {
   http.set_connection_timeout(5, 0);
   http.set_read_timeout(5, 0);
   auto t0 = std::chrono::steady_clock::now();
-  auto status = http.Get("/api/v1/status");
+  auto status = http.Get("/api/v1/status", {{"Authorization", "Bearer " + token}});
   double status_s = seconds(t0);
   ASSERT_TRUE(status);
   EXPECT_EQ(status->status, 200);

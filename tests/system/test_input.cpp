@@ -60,7 +60,7 @@ struct Api {
     out.body = json::parse(r->body, nullptr, false);
     return out;
   }
-  Reply get(const std::string& path, bool auth = false) {
+  Reply get(const std::string& path, bool auth = true) {
     httplib::Headers h;
     if (auth) h.emplace("Authorization", bearer);
     return reply(http.Get(("/api/v1" + path).c_str(), h));
@@ -519,8 +519,8 @@ TEST(Input, ListenBeyondLoopbackWarnsAndNeedsTheTokenForReads) {
   ASSERT_EQ(s->code, -1) << s->err;
   EXPECT_NE(s->err.find("warning: the API listens on 0.0.0.0"), std::string::npos) << s->err;
   Api api(s->port, dir / "bench.db.token");
-  EXPECT_EQ(api.get("/status").status, 401);
-  EXPECT_EQ(api.get("/specimens").status, 401);
+  EXPECT_EQ(api.get("/status", false).status, 401);
+  EXPECT_EQ(api.get("/specimens", false).status, 401);
   EXPECT_EQ(api.get("/status", true).status, 200);
   std::string server = "METABENCH_SERVER=http://127.0.0.1:" + std::to_string(s->port) + " ";
   auto without =

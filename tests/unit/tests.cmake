@@ -42,3 +42,4 @@ metabench_test(test_virtual_fold_row LABEL unit SOURCES unit/test_virtual_fold_r
 target_compile_definitions(test_virtual_fold_row PRIVATE METABENCH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 metabench_test(test_calibration_fit LABEL unit SOURCES unit/test_calibration_fit.cpp LIBS metabench_analysis)
 metabench_test(test_fold_calibration LABEL unit SOURCES unit/test_fold_calibration.cpp LIBS metabench_analysis)
+metabench_test(test_web_access LABEL unit SOURCES unit/test_web_access.cpp LIBS metabench_web)
