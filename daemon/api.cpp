@@ -444,8 +444,13 @@ struct ApiServer::Impl {
       sendJson(res, service.home());
     });
     web::addDashboardRoutes(server, service, access);
-    server.set_error_handler([](const httplib::Request& req, httplib::Response& res) {
+    server.set_error_handler([this](const httplib::Request& req, httplib::Response& res) {
       if (!res.body.empty()) return;
+      // An unknown path or method is no answer for a foreign Host either.
+      if (res.status == 404 || res.status == 405) {
+        if (auto refused = access.checkHost(web::viewOf(req)))
+          return sendJson(res, refused->body(), refused->status);
+      }
       switch (res.status) {
         case 404: sendError(res, 404, "not-found", "no such endpoint: " + req.method + " " + req.path); break;
         case 405:

@@ -130,6 +130,7 @@ TEST(Dashboard, AForgedHostIsRefusedEvenWithTheToken) {
     EXPECT_EQ(r.body["error"]["code"], "forbidden-host") << host;
     EXPECT_EQ(http.get("/api/v1/status", h).status, 403) << host;
     EXPECT_EQ(http.get("/", h).status, 403) << host;
+    EXPECT_EQ(http.get("/api/v1/no/such/path", h).status, 403) << host;
     EXPECT_EQ(http.get("/login?code=x", {{"Host", host}}).status, 403) << host;
   }
   EXPECT_FALSE(b.latched());
