@@ -40,6 +40,7 @@ int main(int argc, char** argv) {
   metabench::cli::registerDeviceCommands(app, ctx);
   metabench::cli::registerMotionCommands(app, ctx);
   metabench::cli::registerLabCommands(app, ctx);
+  metabench::cli::registerDashboardCommands(app, ctx);
 
   try {
     app.parse(argc, argv);

@@ -17,6 +17,8 @@ void writeRunReport(const nlohmann::json& report_data, const std::string& path);
 // Renders a calibration's report (SVG or PNG by extension) from /calibrations/{id}/report-data. Throws
 // CliError (exit 2 for a file that cannot be written).
 void writeCalibrationReportFile(const nlohmann::json& report_data, const std::string& path);
+// The same picture as an SVG document (the dashboard's run page shows it). Throws CliError.
+std::string runReportSvg(const nlohmann::json& report_data);
 // Writes the batch table (Markdown, CSV) and its picture (springs: the parameter grid; fold rows: fold forces
 // measured over predicted); returns the file names.
 nlohmann::json writeBatchReport(const std::string& method, const nlohmann::json& entries,

@@ -45,3 +45,4 @@ metabench_test(test_calibration_fit LABEL unit SOURCES unit/test_calibration_fit
 metabench_test(test_fold_calibration LABEL unit SOURCES unit/test_fold_calibration.cpp LIBS metabench_analysis)
 metabench_test(test_calibration_report LABEL unit SOURCES unit/test_calibration_report.cpp
   LIBS metabench_analysis opencv_core opencv_imgcodecs)
+metabench_test(test_web_access LABEL unit SOURCES unit/test_web_access.cpp LIBS metabench_web)
