@@ -45,6 +45,7 @@ add_subdirectory(sim)
 add_subdirectory(analysis)
 add_subdirectory(drivers)
 add_subdirectory(daemon)
+include(config/install.cmake)
 
 if(METABENCH_BUILD_TESTS)
   enable_testing()

@@ -55,5 +55,8 @@ add_executable(metabench
 target_link_libraries(metabench PRIVATE metabench_daemon CLI11::CLI11 PkgConfig::HTTPLIB)
 
 add_executable(metabenchd metabenchd.cpp)
-target_compile_definitions(metabenchd PRIVATE METABENCH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+include(GNUInstallDirs)
+# The simulated bench is found in the source tree, or where `cmake --install` put it.
+target_compile_definitions(metabenchd PRIVATE METABENCH_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+  METABENCH_DATA_DIR="${CMAKE_INSTALL_FULL_DATADIR}/metabench")
 target_link_libraries(metabenchd PRIVATE metabench_api CLI11::CLI11)

@@ -540,13 +540,14 @@ std::string newToken() {
   return token;
 }
 
-void writeTokenFile(const std::string& path, const std::string& token) {
+void writeTokenFile(const std::string& path, const std::string& token, bool group_readable) {
   // Written beside, then renamed over: a reader never sees a half-written token.
   std::string tmp = path + ".new";
   ::unlink(tmp.c_str());
+  const mode_t mode = group_readable ? 0640 : 0600;
   int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_TRUNC | O_CLOEXEC, 0600);
   if (fd < 0) throw std::runtime_error("cannot write token file '" + path + "'");
-  ::fchmod(fd, 0600);
+  ::fchmod(fd, mode);
   std::string line = token + "\n";
   bool ok = ::write(fd, line.data(), line.size()) == static_cast<ssize_t>(line.size());
   ::close(fd);

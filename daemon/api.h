@@ -35,8 +35,8 @@ bool isLoopbackHost(const std::string& host);
 
 // A fresh random token (128 bits, hex).
 std::string newToken();
-// Writes `token` to `path` with mode 0600 (atomically: a new file renamed over the old). Throws
-// std::runtime_error.
-void writeTokenFile(const std::string& path, const std::string& token);
+// Writes `token` to `path` with mode 0600, or 0640 with `group_readable` (the service's token, read by the
+// members of its group), atomically: a new file renamed over the old. Throws std::runtime_error.
+void writeTokenFile(const std::string& path, const std::string& token, bool group_readable = false);
 
 }  // namespace metabench::daemon

@@ -31,11 +31,11 @@ void onSignal(int) {
 }
 
 std::string defaultConfig(const char* argv0) {
-  // Installed next to the source tree's config/: look beside the binary's project, then the working
-  // directory.
+  // The working directory's config/, then the source tree's, then where `cmake --install` put it.
   namespace fs = std::filesystem;
   for (fs::path p :
-       {fs::path("config/bench.sim.toml"), fs::path(METABENCH_SOURCE_DIR) / "config/bench.sim.toml"}) {
+       {fs::path("config/bench.sim.toml"), fs::path(METABENCH_SOURCE_DIR) / "config/bench.sim.toml",
+        fs::path(METABENCH_DATA_DIR) / "bench.sim.toml"}) {
     if (fs::exists(p)) return p.string();
   }
   (void)argv0;
@@ -83,12 +83,15 @@ int main(int argc, char** argv) {
   std::string time;
   std::string token_file;
   std::string log_level = "info";
+  bool token_group_readable = false;
   app.add_option("--config", config_path,
                  "bench config (TOML); default config/bench.sim.toml, the simulated bench");
   app.add_option("--db", db_path, "SQLite database file (created if missing)");
   app.add_option("--listen", listen, "HOST:PORT of the API (default from [api] listen, 127.0.0.1:18080)");
   app.add_option("--time", time, "override [bench] time")->check(CLI::IsMember({"real", "simulated"}));
   app.add_option("--token-file", token_file, "where to write the API token (default DB.token)");
+  app.add_flag("--token-group-readable", token_group_readable,
+               "write the token file with mode 0640 (readable by the daemon's group; the service does)");
   app.add_option("--log-level", log_level, "trace, debug, info, warn, error")
       ->check(CLI::IsMember({"trace", "debug", "info", "warn", "error"}));
   try {
@@ -155,7 +158,7 @@ int main(int argc, char** argv) {
                 << "\n";
     }
     int bound = server.bind(host, port);
-    daemon::writeTokenFile(token_file, token);
+    daemon::writeTokenFile(token_file, token, token_group_readable);
     g_server = &server;
     std::signal(SIGINT, onSignal);
     std::signal(SIGTERM, onSignal);

@@ -44,6 +44,7 @@ include(drivers/tests.cmake)
 include(fuzz/tests.cmake)
 include(system/tests.cmake)
 include(layering/tests.cmake)
+include(install/tests.cmake)
 
 if(METABENCH_BUILD_BENCH)
   add_subdirectory(bench)

@@ -116,19 +116,39 @@ void Client::explainUnauthorisedRead(int status) {
   }
 }
 
+std::pair<std::string, std::string> readFirstToken(const std::vector<std::string>& candidates) {
+  for (const auto& path : candidates) {
+    if (path.empty()) continue;
+    std::ifstream in(path);
+    std::string token;
+    if (in && (in >> token)) return {token, path};
+  }
+  return {"", ""};
+}
+
 std::string Client::token() {
   if (!token_.empty()) return token_;
-  if (token_file_.empty()) {
-    auto status = get("/status", 10);
-    token_file_ = status.value("token_file", "");
+  // The order of README "Command line": the file named (--token-file, METABENCH_TOKEN_FILE) and nothing
+  // else; otherwise the file the daemon names in GET /status, then the system service's.
+  std::vector<std::string> candidates;
+  if (token_given_) {
+    candidates = {token_file_};
+  } else {
+    if (token_file_.empty()) token_file_ = get("/status", 10).value("token_file", "");
+    candidates = {token_file_, kServiceTokenFile};
   }
-  std::ifstream in(token_file_);
-  if (!in || !(in >> token_)) {
+  auto [token, path] = readFirstToken(candidates);
+  if (token.empty()) {
+    std::string tried;
+    for (const auto& c : candidates)
+      if (!c.empty()) tried += (tried.empty() ? "'" : ", '") + c + "'";
     throw CliError(
-        "cannot read the API token from '" + token_file_ +
-            "' (it is readable only by the daemon's user; set --token-file or METABENCH_TOKEN_FILE)",
+        "cannot read the API token from " + tried +
+            " (it is readable only by the daemon's user, or the metabench group for the service; set "
+            "--token-file or METABENCH_TOKEN_FILE)",
         4);
   }
+  token_ = token;
   return token_;
 }
 

@@ -4,6 +4,8 @@
 #include <iostream>
 #include <stdexcept>
 #include <string>
+#include <utility>
+#include <vector>
 
 #include <nlohmann/json.hpp>
 
@@ -22,6 +24,14 @@ class CliError : public std::runtime_error {
  private:
   int exit_code_;
 };
+
+// The token file of metabenchd run as the system service (config/systemd/metabenchd.service: StateDirectory
+// metabench, mode 0640 for the metabench group).
+inline constexpr const char* kServiceTokenFile = "/var/lib/metabench/token";
+
+// The token of the first readable file of `candidates` (empty entries skipped), and that file; ("", "")
+// when none can be read. README "Command line" gives the order the client tries.
+std::pair<std::string, std::string> readFirstToken(const std::vector<std::string>& candidates);
 
 // Percent-encodes `text` for a URL path or query (letters, digits, -_.~/ stay).
 std::string urlEncode(const std::string& text);

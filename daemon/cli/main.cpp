@@ -25,7 +25,8 @@ int main(int argc, char** argv) {
                       // F`
   app.set_help_all_flag("--help-all", "Show help for every command");
   app.add_option("--server", ctx.server, "daemon URL (default $METABENCH_SERVER or http://127.0.0.1:18080)");
-  app.add_option("--token-file", ctx.token_file, "bearer token file (default: ask the daemon where it is)");
+  app.add_option("--token-file", ctx.token_file,
+                 "bearer token file (default: the file the daemon names, then /var/lib/metabench/token)");
   app.add_flag("--json", ctx.json, "machine-readable JSON on stdout");
 
   auto* sim = app.add_subcommand("sim", "predictions without hardware");

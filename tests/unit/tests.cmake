@@ -42,3 +42,5 @@ metabench_test(test_virtual_fold_row LABEL unit SOURCES unit/test_virtual_fold_r
 target_compile_definitions(test_virtual_fold_row PRIVATE METABENCH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 metabench_test(test_calibration_fit LABEL unit SOURCES unit/test_calibration_fit.cpp LIBS metabench_analysis)
 metabench_test(test_fold_calibration LABEL unit SOURCES unit/test_fold_calibration.cpp LIBS metabench_analysis)
+metabench_test(test_cli_token LABEL unit SOURCES unit/test_cli_token.cpp ${PROJECT_SOURCE_DIR}/daemon/cli/client.cpp
+  LIBS nlohmann_json::nlohmann_json PkgConfig::HTTPLIB Threads::Threads)
