@@ -31,6 +31,21 @@ std::string Device::lastError() const {
   return last_error_;
 }
 
+std::string Device::serialNumber() const {
+  std::lock_guard lock(error_mutex_);
+  return reported_serial_.empty() ? configured_serial_ : reported_serial_;
+}
+
+void Device::setConfiguredSerial(std::string serial) {
+  std::lock_guard lock(error_mutex_);
+  configured_serial_ = std::move(serial);
+}
+
+void Device::setReportedSerial(std::string serial) {
+  std::lock_guard lock(error_mutex_);
+  reported_serial_ = std::move(serial);
+}
+
 void Device::open() {
   DeviceState s = state_.load();
   if (s == DeviceState::kReady) return;
@@ -43,6 +58,17 @@ void Device::open() {
     throw;
   } catch (const std::exception& e) {
     throw DeviceSetupError(name_ + " (" + driver_ + "): " + e.what());
+  }
+  std::string configured, reported;
+  {
+    std::lock_guard lock(error_mutex_);
+    configured = configured_serial_;
+    reported = reported_serial_;
+  }
+  if (!configured.empty() && !reported.empty() && configured != reported) {
+    doClose();
+    throw DeviceSetupError(name_ + " (" + driver_ + "): the instrument reports serial number '" + reported +
+                           "', the config names '" + configured + "' (another instrument on this port?)");
   }
   state_ = DeviceState::kReady;
 }

@@ -44,6 +44,11 @@ class Device {
   const std::string& driver() const { return driver_; }  // the registry name, e.g. "sim-gauge"
   DeviceState state() const { return state_.load(); }
   std::string lastError() const;
+  // The instrument's serial number: the one the device reported when it was opened (an identification
+  // command of its protocol), else the `serial` of its config section, else "". Any thread.
+  std::string serialNumber() const;
+  // The `serial = "..."` of the config section; set by the registry before open().
+  void setConfiguredSerial(std::string serial);
 
   // Connects and configures the device. Throws DeviceSetupError with context. Any thread, not concurrently.
   void open();
@@ -57,6 +62,9 @@ class Device {
   virtual void doClose() noexcept = 0;
   // For runtime methods: kNotReady unless Ready.
   Status requireReady() const;
+  // From doOpen(), when the protocol reports the serial number. open() refuses a device whose reported
+  // serial differs from the configured one (another instrument than the config names).
+  void setReportedSerial(std::string serial);
 
  private:
   std::string name_;
@@ -64,6 +72,8 @@ class Device {
   std::atomic<DeviceState> state_{DeviceState::kClosed};
   mutable std::mutex error_mutex_;
   std::string last_error_;
+  std::string configured_serial_;  // under error_mutex_
+  std::string reported_serial_;    // under error_mutex_
 };
 
 }  // namespace metabench::drivers

@@ -73,7 +73,11 @@ std::unique_ptr<Device> createDevice(const config::DeviceSpec& spec, const Drive
     for (const auto& e : driverTable()) names += (names.empty() ? "" : ", ") + std::string(e.name);
     throw spec.options->error("driver", "unknown driver '" + spec.driver + "' (known: " + names + ")");
   }
-  return entry->create(spec.role, *spec.options, ctx);
+  // `serial` is every device's: the instrument's serial number where its protocol does not report one.
+  std::string serial = spec.options->string("serial", "");
+  auto device = entry->create(spec.role, *spec.options, ctx);
+  device->setConfiguredSerial(std::move(serial));
+  return device;
 }
 
 }  // namespace metabench::drivers

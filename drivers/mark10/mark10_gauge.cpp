@@ -44,6 +44,14 @@ void Mark10Gauge::doOpen() {
                            r.error().describe() +
                            "); check port, baud rate and that the gauge is a Mark-10 Series 4/5/7");
   }
+  // Its serial number, for the calibration certificates: a gauge that does not know RS answers *10, or
+  // nothing within the timeout; then the config's `serial` stands.
+  if (send(mark10::kSerialNumber)) {
+    auto line = lines_->readLine(config_.timeout_ms);
+    if (line) {
+      if (auto serial = mark10::parseSerialNumber(line.value())) setReportedSerial(*serial);
+    }
+  }
   if (config_.stream_per_s > 0) {
     auto s = startStreaming(config_.stream_per_s);
     check(s, "cannot start streaming");

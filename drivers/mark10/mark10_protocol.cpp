@@ -79,16 +79,11 @@ std::string autoOutputCommand(int per_s) {
 
 std::string describeError(int code) {
   switch (code) {
-    case 10:
-      return "*10 illegal command";
-    case 11:
-      return "*11 command not applicable";
-    case 12:
-      return "*12 invalid specifier";
-    case 22:
-      return "*22 value too large";
-    default:
-      return "*" + std::to_string(code) + " gauge error";
+    case 10: return "*10 illegal command";
+    case 11: return "*11 command not applicable";
+    case 12: return "*12 invalid specifier";
+    case 22: return "*22 value too large";
+    default: return "*" + std::to_string(code) + " gauge error";
   }
 }
 
@@ -131,6 +126,18 @@ Reply parseReply(std::string_view raw) {
   if (!unit) return invalid("unknown unit '" + std::string(rest) + "'");
   r.unit = unit;
   return r;
+}
+
+std::optional<std::string> parseSerialNumber(std::string_view line) {
+  while (!line.empty() && (line.front() == ' ' || line.front() == '\t')) line.remove_prefix(1);
+  while (!line.empty() && (line.back() == ' ' || line.back() == '\t')) line.remove_suffix(1);
+  if (line.empty() || line.size() > 40 || line.front() == '*') return std::nullopt;
+  for (char c : line)
+    if (static_cast<unsigned char>(c) < 0x20 || static_cast<unsigned char>(c) > 0x7e) return std::nullopt;
+  // A bare number may well be a serial number; a reading carries its unit (the driver has sent FULL).
+  const Reply reply = parseReply(line);
+  if (reply.kind == Reply::Kind::kReading && reply.unit) return std::nullopt;
+  return std::string(line);
 }
 
 }  // namespace metabench::drivers::mark10

@@ -21,6 +21,9 @@ inline constexpr std::string_view kCurrentReading = "?C\r";
 inline constexpr std::string_view kDisplayedReading = "?\r";
 inline constexpr std::string_view kZero = "Z\r";          // tare (zero display, clear peaks)
 inline constexpr std::string_view kWithUnits = "FULL\r";  // readings carry their unit
+// The serial number (the command table's `RS`, with `RN` name, `RM` model, `RV` firmware: Series 5 / DFG55 /
+// 7i manuals). A gauge without it answers *10.
+inline constexpr std::string_view kSerialNumber = "RS\r";
 // Auto-transmit `per_s` readings per second; 0 stops it. The 7i lists 1,2,5,10,25,50,125,250.
 std::string autoOutputCommand(int per_s);
 
@@ -39,6 +42,10 @@ struct Reply {
 };
 
 Reply parseReply(std::string_view line);
+// The serial number in a reply to RS: the line without surrounding blanks; nullopt for an error (*10 ...), a
+// reading with its unit (a late or streamed one, in FULL format), an empty line, or one with control
+// characters or over 40 characters. A bare number is a serial number.
+std::optional<std::string> parseSerialNumber(std::string_view line);
 std::string describeError(int code);
 
 }  // namespace metabench::drivers::mark10

@@ -49,6 +49,41 @@ TEST(Mark10, SwitchesAnyStartUnitToNewtonsAndReadsPolarity) {
   EXPECT_GT(r.value().t.mono_s, 0);
 }
 
+TEST(Mark10, ReportsItsSerialNumberWhenItKnowsRs) {
+  sim::RealClock clock;
+  Mark10Emulator emu(Unit::kN);
+  emu.setSerialNumber("5123456");
+  auto g = mark10On(emu.path(), clock);
+  g->setConfiguredSerial("FROM-CONFIG");
+  EXPECT_EQ(g->serialNumber(), "FROM-CONFIG");  // until the gauge says otherwise
+  g->setConfiguredSerial("");
+  g->open();
+  EXPECT_EQ(g->serialNumber(), "5123456");
+  EXPECT_TRUE(g->read());  // the reply to RS is not taken for a reading, nor left behind
+
+  Mark10Emulator old(Unit::kN);  // answers *10: the config's serial stands
+  auto h = mark10On(old.path(), clock);
+  h->setConfiguredSerial("M5-CONFIGURED");
+  h->open();
+  EXPECT_EQ(h->serialNumber(), "M5-CONFIGURED");
+}
+
+TEST(Mark10, AnotherInstrumentThanTheConfigNamesIsASetupError) {
+  sim::RealClock clock;
+  Mark10Emulator emu(Unit::kN);
+  emu.setSerialNumber("5123456");
+  auto g = mark10On(emu.path(), clock);
+  g->setConfiguredSerial("5000001");
+  try {
+    g->open();
+    FAIL() << "opened a gauge whose serial is not the configured one";
+  } catch (const drivers::DeviceSetupError& e) {
+    EXPECT_NE(std::string(e.what()).find("5123456"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("5000001"), std::string::npos) << e.what();
+  }
+  EXPECT_EQ(g->state(), drivers::DeviceState::kClosed);
+}
+
 TEST(Mark10, ConvertsWhenTheGaugeIgnoresTheUnitCommand) {
   sim::RealClock clock;
   for (Unit u : {Unit::kLbf, Unit::kKgf, Unit::kOzf, Unit::kGf, Unit::kMn, Unit::kKn}) {

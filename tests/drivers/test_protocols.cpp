@@ -74,6 +74,20 @@ TEST(Mark10, CommandsAreCrTerminated) {
   EXPECT_EQ(mark10::autoOutputCommand(0), "AOUT0\r");
   EXPECT_EQ(mark10::kCurrentReading, "?C\r");
   EXPECT_EQ(mark10::describeError(10), "*10 illegal command");
+  EXPECT_EQ(mark10::kSerialNumber, "RS\r");
+}
+
+TEST(Mark10, SerialNumberReplies) {
+  EXPECT_EQ(mark10::parseSerialNumber("5123456"), "5123456");
+  EXPECT_EQ(mark10::parseSerialNumber("  M5-200-0042 "), "M5-200-0042");
+  EXPECT_FALSE(mark10::parseSerialNumber("*10"));      // a gauge without RS
+  EXPECT_FALSE(mark10::parseSerialNumber("4.285 N"));  // a reading, not a serial
+  EXPECT_FALSE(mark10::parseSerialNumber("-18.78 lbF"));
+  EXPECT_FALSE(mark10::parseSerialNumber(""));
+  EXPECT_FALSE(
+      mark10::parseSerialNumber("12\x01"
+                                "34"));
+  EXPECT_FALSE(mark10::parseSerialNumber(std::string(41, '7')));
 }
 
 // ---- Imada ----

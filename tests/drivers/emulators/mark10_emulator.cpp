@@ -47,6 +47,10 @@ void Mark10Emulator::streamSequence(double lines_per_s) {
   sequence_start_s_ = elapsed();
   streamed_ = 0;
 }
+void Mark10Emulator::setSerialNumber(const std::string& serial) {
+  std::lock_guard lock(state_mutex_);
+  serial_ = serial;
+}
 int Mark10Emulator::aoutRate() {
   std::lock_guard lock(state_mutex_);
   return aout_;
@@ -77,6 +81,10 @@ void Mark10Emulator::onLine(const std::string& raw) {
   }
   if (line == "Z") {
     tare_n_ = force_(elapsed());
+    return;
+  }
+  if (line == "RS") {
+    reply(serial_.empty() ? std::string("*10\r\n") : serial_ + "\r\n");
     return;
   }
   if (line == "FULL") {

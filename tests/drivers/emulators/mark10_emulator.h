@@ -29,6 +29,8 @@ class Mark10Emulator final : public PtyEmulator {
   void streamSequence(double lines_per_s);
   long streamedLines() const { return streamed_; }
   int aoutRate();
+  // The reply to RS; empty (the default) answers *10, as a gauge without the command would.
+  void setSerialNumber(const std::string& serial);
   double tareN();
 
  private:
@@ -42,6 +44,7 @@ class Mark10Emulator final : public PtyEmulator {
   bool ignore_units_ = false;
   bool full_ = true;
   std::string unit_text_;
+  std::string serial_;
   double tare_n_ = 0;
   int aout_ = 0;
   double next_stream_s_ = 0;
