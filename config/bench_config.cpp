@@ -49,6 +49,7 @@ BenchConfig parseBenchConfig(const std::shared_ptr<Section>& root) {
         safety->number("max_reading_age_ms", cfg.safety.max_reading_age_ms, 1, 60000);
     cfg.safety.jog_speed_mm_s = safety->number("jog_speed_mm_s", cfg.safety.jog_speed_mm_s, 1e-3, 1000);
     cfg.safety.jog_force_n = safety->number("jog_force_n", cfg.safety.jog_force_n, 1e-6, 1e6);
+    cfg.safety.require_certificate = safety->boolean("require_certificate", cfg.safety.require_certificate);
   }
   if (auto api = root->section("api")) {
     cfg.api.listen = api->string("listen", cfg.api.listen);

@@ -33,6 +33,8 @@ struct SafetyConfig {
   double max_reading_age_ms = 100;  // a reading older than this when checked trips (stale data)
   double jog_speed_mm_s = 1;        // fastest jog / retract / home approach
   double jog_force_n = 2;           // a jog towards the specimen stops at this |force|
+  // A run on a gauge without a calibration certificate is refused (an expired one always is).
+  bool require_certificate = false;
 };
 
 struct ApiConfig {

@@ -14,6 +14,7 @@ add_library(metabench_daemon
   calibration_fold.cpp
   calibration_spring.cpp
   calibration_frame.cpp
+  certificates.cpp
   run_tracks.cpp
   safety.cpp
   service.cpp
@@ -51,6 +52,7 @@ add_executable(metabench
   cli/cmd_motion.cpp
   cli/cmd_import.cpp
   cli/cmd_calibrate.cpp
+  cli/cmd_instrument.cpp
 )
 target_link_libraries(metabench PRIVATE metabench_daemon CLI11::CLI11 PkgConfig::HTTPLIB)
 

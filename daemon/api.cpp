@@ -311,7 +311,20 @@ struct ApiServer::Impl {
       sendJson(res, list);
     });
     post("/api/v1/runs", [this](const httplib::Request& req, httplib::Response& res) {
-      sendJson(res, service.submitRun(parseBody(req, {"method", "specimen", "params", "calibration"})), 201);
+      sendJson(
+          res,
+          service.submitRun(parseBody(req, {"method", "specimen", "params", "calibration", "override_cert"})),
+          201);
+    });
+    // Instrument certificates (README "Instrument certificates").
+    post("/api/v1/instrument-certificates", [this](const httplib::Request& req, httplib::Response& res) {
+      sendJson(res,
+               service.addCertificate(
+                   parseBody(req, {"device", "id", "issued", "due", "standard", "class", "range_n", "lab"})),
+               201);
+    });
+    get("/api/v1/instrument-certificates", [this](const httplib::Request&, httplib::Response& res) {
+      sendJson(res, service.listCertificates());
     });
     // Calibrations (README "Calibration"): fit, list, show, activate, retire; stored runs predicted again.
     post("/api/v1/calibrations", [this](const httplib::Request& req, httplib::Response& res) {

@@ -61,6 +61,12 @@ RunRequest parseRunRequest(const nlohmann::json& body) {
       throw ApiError(400, "bad-request", "'calibration' must be a calibration id or \"none\"");
     }
   }
+  if (body.contains("override_cert")) {
+    const auto& o = body["override_cert"];
+    if (!o.is_string() || o.get<std::string>().find_first_not_of(" \t") == std::string::npos)
+      throw ApiError(422, "bad-input", "override_cert: the reason for running without a valid certificate");
+    r.override_cert = o.get<std::string>();
+  }
   return r;
 }
 

@@ -43,6 +43,8 @@ struct RunRequest {
   // calibration of the specimen's most specific scope.
   std::optional<std::int64_t> calibration;
   bool nominal = false;
+  // "override_cert": why the run may go ahead without a valid instrument certificate; empty: it may not.
+  std::string override_cert;
 };
 // Throws ApiError 400.
 RunRequest parseRunRequest(const nlohmann::json& body);

@@ -207,12 +207,37 @@ CREATE TABLE IF NOT EXISTS repredictions (
 );
 )SQL";
 
+// Version 8: calibration certificates of the instruments, keyed to the instrument's serial number (so that a
+// certificate follows its gauge from bench to bench), and on each run the certificates it was run under and
+// the reason given for running without a valid one.
+inline constexpr const char* kMigrationV8 = R"SQL(
+CREATE TABLE IF NOT EXISTS instrument_certificates (
+  id           INTEGER PRIMARY KEY,
+  serial       TEXT NOT NULL,               -- the instrument's serial number (reported, or from its config)
+  certificate  TEXT NOT NULL,               -- the certificate's number, as the lab wrote it
+  device       TEXT NOT NULL,               -- the role it had on the bench when the certificate was added
+  driver       TEXT NOT NULL,
+  issued       TEXT NOT NULL,               -- YYYY-MM-DD
+  due          TEXT NOT NULL,               -- YYYY-MM-DD: valid through this day
+  standard     TEXT NOT NULL,               -- iso7500-1, iso376
+  class        TEXT NOT NULL,               -- the standard's class, e.g. 1, 0.5, 00
+  range_min_n  REAL NOT NULL,               -- the force range the certificate covers
+  range_max_n  REAL NOT NULL,
+  lab          TEXT NOT NULL DEFAULT '',
+  created_at   TEXT NOT NULL,
+  UNIQUE (serial, certificate)
+);
+ALTER TABLE runs ADD COLUMN certificates TEXT;   -- JSON: [{device, serial, certificate, due, ...}] at submission
+ALTER TABLE runs ADD COLUMN cert_override TEXT;  -- why the run went ahead without a valid certificate; NULL: it had one
+)SQL";
+
 struct Migration {
   int to_version;
   const char* sql;
 };
 // Applied in order to a database whose schema_version is below `to_version`.
 inline constexpr Migration kMigrations[] = {{2, kMigrationV2}, {3, kMigrationV3}, {4, kMigrationV4},
-                                            {5, kMigrationV5}, {6, kMigrationV6}, {7, kMigrationV7}};
+                                            {5, kMigrationV5}, {6, kMigrationV6}, {7, kMigrationV7},
+                                            {8, kMigrationV8}};
 
 }  // namespace metabench::daemon

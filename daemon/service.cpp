@@ -677,6 +677,16 @@ nlohmann::json Service::submitRun(const nlohmann::json& body) {
   if (std::string why = notReadyReason(prepared.plan.limits.max_force_n, false); !why.empty()) {
     throw ApiError(409, "not-ready", why);
   }
+  // The gauge's calibration certificate (README "Instrument certificates"): refused here, before anything
+  // moves, unless the request gives a reason to run without a valid one.
+  nlohmann::json certs = checkCertificates(prepared.plan.limits.max_force_n, req.override_cert);
+  std::string override_reason = certs["refusal"].get<std::string>().empty() ? "" : req.override_cert;
+  std::vector<std::pair<std::string, std::string>> cert_events;
+  if (!override_reason.empty())
+    cert_events.emplace_back("certificate-override",
+                             certs["refusal"].get<std::string>() + "; overridden: " + override_reason);
+  for (const auto& w : certs["warnings"]) cert_events.emplace_back("certificate-range", w.get<std::string>());
+  nlohmann::json cert_list = certs["certificates"];
   nlohmann::json params = prepared.params;
   nlohmann::json plan = prepared.plan.toJson();
   plan["dry_run"] = prepared.dry_run;
@@ -700,6 +710,18 @@ nlohmann::json Service::submitRun(const nlohmann::json& body) {
         }
         ins.step();
         std::int64_t id = sqlite3_last_insert_rowid(db);
+        Statement cert(db, "UPDATE runs SET certificates=?, cert_override=? WHERE id=?");
+        cert.bind(1, cert_list.dump());
+        if (override_reason.empty()) {
+          cert.bindNull(2);
+        } else {
+          cert.bind(2, override_reason);
+        }
+        cert.bind(3, id).step();
+        for (const auto& [kind, detail] : cert_events) {
+          Statement ev(db, "INSERT INTO events(run_id, t_s, kind, detail) VALUES(?, 0, ?, ?)");
+          ev.bind(1, id).bind(2, kind).bind(3, detail).step();
+        }
         insertResults(db, id, rows);
         if (!curve.is_null()) {
           Statement pred(db, "INSERT INTO predictions(run_id, curve) VALUES(?,?)");
@@ -901,7 +923,8 @@ nlohmann::json Service::runRecord(std::int64_t id) {
     Statement q(
         db,
         "SELECT id, specimen_id, method, method_params, state, error, created_at, started_at, ended_at, "
-        "sample_count, plan, stop_reason, source, source_file, calibration_id FROM runs WHERE id=?");
+        "sample_count, plan, stop_reason, source, source_file, calibration_id, certificates, cert_override "
+        "FROM runs WHERE id=?");
     q.bind(1, id);
     if (!q.step()) return nlohmann::json();
     nlohmann::json run{{"id", q.integer(0)},
@@ -919,6 +942,10 @@ nlohmann::json Service::runRecord(std::int64_t id) {
                        // The calibration its predictions were made with (null: the nominal model).
                        {"calibration_id", q.isNull(14) ? nlohmann::json() : nlohmann::json(q.integer(14))}};
     if (!q.isNull(13)) run["source_file"] = nlohmann::json::parse(q.text(13), nullptr, false);
+    // The instrument certificates the run was submitted under, and the reason given to run without one.
+    run["certificates"] =
+        q.isNull(15) ? nlohmann::json::array() : nlohmann::json::parse(q.text(15), nullptr, false);
+    run["cert_override"] = q.isNull(16) ? nlohmann::json() : nlohmann::json(q.text(16));
     // A cycling run: its progress, and whether it can be resumed.
     nlohmann::json plan = nlohmann::json::parse(q.text(10), nullptr, false);
     if (plan.is_object() && plan.contains("steps") && plan["steps"].is_array()) {

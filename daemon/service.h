@@ -146,6 +146,16 @@ class Service {
   // {"run", "calibration"}. ApiError as for runs and calibrations; 409 when the run does not complete.
   nlohmann::json calibrateFrame(const nlohmann::json& body);
 
+  // Instrument certificates (daemon/certificates.h, README "Instrument certificates"). add: the body of
+  // parseCertificateBody, stored under the serial number of the named device (ApiError 422 bad-input when the
+  // device is unknown or has no serial, 409 when that certificate of that serial is stored already).
+  nlohmann::json addCertificate(const nlohmann::json& body);
+  nlohmann::json listCertificates();
+  // The rule for a run with force limit `max_force_n` on the bench's gauge: ApiError 422 (code certificate)
+  // when it is refused and `override_reason` is empty. Returns {"certificates": [...], "refusal",
+  // "warnings"}.
+  nlohmann::json checkCertificates(double max_force_n, const std::string& override_reason);
+
   nlohmann::json estop(const std::string& reason);
   nlohmann::json resetEstop();
 

@@ -95,6 +95,7 @@ void printRun(const nlohmann::json& run) {
             << run["sample_count"] << "\n";
   if (!run["error"].get<std::string>().empty())
     std::cout << "  error: " << run["error"].get<std::string>() << "\n";
+  if (std::string certs = certificateText(run, "\n  "); !certs.empty()) std::cout << "  " << certs << "\n";
   if (run.contains("calibration_id"))
     std::cout << "  predicted with "
               << (run["calibration_id"].is_number() ? "calibration " + run["calibration_id"].dump()
@@ -711,19 +712,25 @@ void registerDaemonCommands(CLI::App& app, Context& ctx) {
   auto sets = std::make_shared<std::vector<std::string>>();
   auto wait = std::make_shared<bool>(false);
   auto calibration = std::make_shared<std::string>();
+  auto override_cert = std::make_shared<std::string>();
   run->add_option("METHOD", *method, "test method (see `metabench methods`)")->required();
   run->add_option("--specimen", *specimen_id, "specimen id")->required()->check(CLI::PositiveNumber);
   run->add_option("--set", *sets, "method parameter key=value");
   run->add_option("--calibration", *calibration,
                   "predict with this calibration id, or `none` for the nominal model (default: the active "
                   "calibration of the specimen's most specific scope)");
+  auto* override_option = run->add_option(
+      "--override-cert", *override_cert,
+      "run although the gauge's calibration certificate has expired or is missing; the reason is "
+      "stored with the run");
   run->add_flag("--wait", *wait, "wait for the run to end, with a progress bar");
   json_flag(run);
-  run->callback([&ctx, method, specimen_id, sets, wait, calibration] {
+  run->callback([&ctx, method, specimen_id, sets, wait, calibration, override_cert, override_option] {
     guarded(ctx, [&] {
       Client client(ctx);
       nlohmann::json body{{"method", *method}, {"specimen", *specimen_id}, {"params", assignments(*sets)}};
       if (!calibration->empty()) body["calibration"] = calibrationArgument(*calibration);
+      if (override_option->count() > 0) body["override_cert"] = *override_cert;
       auto r = client.post("/runs", body);
       std::int64_t id = r["id"];
       if (*wait) {

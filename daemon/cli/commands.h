@@ -25,5 +25,6 @@ void registerDeviceCommands(CLI::App& app, Context& ctx);        // devices, dev
 void registerMotionCommands(CLI::App& app, Context& ctx);        // jog, retract, home (through the daemon)
 void registerImportCommands(CLI::App& app, Context& ctx);        // import (recordings made elsewhere)
 void registerCalibrationCommands(CLI::App& app, Context& ctx);   // calibrate, calibration, repredict
+void registerInstrumentCommands(CLI::App& app, Context& ctx);    // instrument cert add|list
 
 }  // namespace metabench::cli

@@ -36,6 +36,7 @@ int main(int argc, char** argv) {
   metabench::cli::registerSimFoldCommands(*sim, ctx);
   metabench::cli::registerImportCommands(app, ctx);
   metabench::cli::registerCalibrationCommands(app, ctx);
+  metabench::cli::registerInstrumentCommands(app, ctx);
   metabench::cli::registerSimMechanismCommands(*sim, ctx);
   metabench::cli::registerTrackCommands(app, ctx);
   metabench::cli::registerDeviceCommands(app, ctx);

@@ -21,6 +21,12 @@ nlohmann::json writeBatchReport(const std::string& method, const nlohmann::json&
 
 // "3,5-9" -> [3, 5, 6, 7, 8, 9]; throws CliError (exit 2) naming the bad part.
 std::vector<std::int64_t> parseRunList(const std::string& text, const std::string& option);
+// What `show` and the report footers say about a run's instrument certificates: "certificate CAL-1 (gauge,
+// serial S, iso7500-1 class 1, due 2027-01-31)" for each, "no instrument certificate (gauge, serial S)" for
+// a device without one, then "certificate override: REASON" when one was given. "" for a run stored before
+// certificates were recorded.
+std::string certificateText(const nlohmann::json& run, const std::string& separator = "; ");
+
 // "--calibration 4" -> 4, "none" -> "none"; throws CliError (exit 2).
 nlohmann::json calibrationArgument(const std::string& text);
 

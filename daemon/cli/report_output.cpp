@@ -168,6 +168,8 @@ analysis::DurabilityReportData durabilityReportFrom(const nlohmann::json& data) 
   if (!textOr(run, "started_at").empty()) r.subtitle += ", started " + textOr(run, "started_at");
   if (!textOr(run, "ended_at").empty()) r.subtitle += ", ended " + textOr(run, "ended_at");
   if (!textOr(run, "error").empty()) r.note = "error: " + textOr(run, "error");
+  if (std::string certs = certificateText(run); !certs.empty())
+    r.note += (r.note.empty() ? "" : "; ") + certs;
   return r;
 }
 
@@ -217,6 +219,8 @@ void writeSpringReport(const nlohmann::json& data, const std::string& path) {
                 "compliance x force";
   if (!stored_curve)
     report.note += "; no predicted curve stored with this run (recorded before schema version 2)";
+  // First, so that the footer's two-line wrap never cuts the certificate off.
+  if (std::string certs = certificateText(run); !certs.empty()) report.note = certs + "; " + report.note;
   try {
     analysis::writeForceDisplacementReport(report, path);
   } catch (const std::exception& e) {
@@ -284,6 +288,7 @@ void writeFoldRunReport(const nlohmann::json& data, const std::string& path) {
                                   : " (stage position - contact - frame compliance x force)");
   }
   if (!stored_curve) r.note += "; no predicted curve stored with this run";
+  if (std::string certs = certificateText(run); !certs.empty()) r.note += "; " + certs;
   try {
     analysis::writeFoldReport(r, path);
   } catch (const std::exception& e) {
@@ -455,6 +460,7 @@ analysis::MotionReportData motionReportFrom(const nlohmann::json& data) {
            "pushes back";
   if (!textOr(run, "error").empty()) r.note = "error: " + textOr(run, "error") + "; " + r.note;
   if (!prediction.is_object()) r.note += "; no prediction stored with this run";
+  if (std::string certs = certificateText(run); !certs.empty()) r.note += "; " + certs;
   return r;
 }
 

@@ -1,4 +1,5 @@
-// The example hardware bench configs in tests/hil/ parse and build through the registry (not opened).
+// The example hardware bench configs (tests/hil/, config/bench.example.toml) parse and build through the
+// registry (not opened).
 #include <gtest/gtest.h>
 
 #include <filesystem>
@@ -10,13 +11,19 @@
 namespace metabench::testing {
 namespace {
 
+std::vector<std::filesystem::path> realBenchExamples() {
+  std::vector<std::filesystem::path> out = {"config/bench.example.toml"};
+  for (const auto& entry : std::filesystem::directory_iterator("tests/hil"))
+    if (entry.path().extension() == ".toml") out.push_back(entry.path());
+  return out;
+}
+
 TEST(HardwareConfigs, ExamplesBuildEveryDevice) {
   int files = 0;
-  for (const auto& entry : std::filesystem::directory_iterator("tests/hil")) {
-    if (entry.path().extension() != ".toml") continue;
+  for (const auto& path : realBenchExamples()) {
     ++files;
-    SCOPED_TRACE(entry.path().string());
-    auto bench = config::loadBenchConfig(entry.path().string());
+    SCOPED_TRACE(path.string());
+    auto bench = config::loadBenchConfig(path.string());
     sim::RealClock clock;
     for (const auto& [role, spec] : bench.devices) {
       if (!drivers::findDriver(spec.driver)) {  // a backend left out of this build
@@ -30,7 +37,24 @@ TEST(HardwareConfigs, ExamplesBuildEveryDevice) {
     }
     EXPECT_NO_THROW(bench.root->finish()) << "every option is known to its driver";
   }
-  EXPECT_GE(files, 4);
+  EXPECT_GE(files, 5);
+}
+
+TEST(HardwareConfigs, RealBenchesRequireACertificateTheSimulatedOneDoesNot) {
+  for (const auto& path : realBenchExamples()) {
+    SCOPED_TRACE(path.string());
+    EXPECT_TRUE(config::loadBenchConfig(path.string()).safety.require_certificate);
+  }
+  EXPECT_FALSE(config::loadBenchConfig("config/bench.sim.toml").safety.require_certificate);
+}
+
+TEST(HardwareConfigs, ConfiguredSerialNumberIsTheDevicesUntilItReportsOne) {
+  auto bench = config::loadBenchConfig("config/bench.example.toml");
+  sim::RealClock clock;
+  auto stage = drivers::createDevice(bench.devices.at("stage"), {clock, nullptr});
+  EXPECT_EQ(stage->serialNumber(), "LSM025A-E03-12345");
+  auto gauge = drivers::createDevice(bench.devices.at("gauge"), {clock, nullptr});
+  EXPECT_EQ(gauge->serialNumber(), "");  // the Mark-10 reports its own when it is opened
 }
 
 TEST(HardwareConfigs, MisspeltOptionIsAnErrorNamingIt) {

@@ -30,3 +30,7 @@ metabench_test(test_system_fold_calibration LABEL system SOURCES system/test_fol
 target_compile_definitions(test_system_fold_calibration PRIVATE METABENCHD_PATH="$<TARGET_FILE:metabenchd>"
   METABENCH_CLI_PATH="$<TARGET_FILE:metabench>" METABENCH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(test_system_fold_calibration metabenchd metabench)
+metabench_test(test_system_certificates LABEL system SOURCES system/test_certificates.cpp LIBS SQLite::SQLite3 nlohmann_json::nlohmann_json PkgConfig::HTTPLIB Threads::Threads)
+target_compile_definitions(test_system_certificates PRIVATE METABENCHD_PATH="$<TARGET_FILE:metabenchd>"
+  METABENCH_CLI_PATH="$<TARGET_FILE:metabench>" METABENCH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+add_dependencies(test_system_certificates metabenchd metabench)

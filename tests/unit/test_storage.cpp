@@ -60,7 +60,7 @@ TEST(Storage, CreatesVersionedSchemaInWalMode) {
   });
   EXPECT_EQ(mode, "wal");
   for (const char* table : {"specimens", "runs", "samples", "events", "results", "predictions", "tracks",
-                            "cycles", "calibrations"}) {
+                            "cycles", "calibrations", "instrument_certificates"}) {
     std::string sql = std::string("SELECT count(*) FROM sqlite_master WHERE name='") + table + "'";
     EXPECT_EQ(scalar(s, sql.c_str()), 1) << table;
   }
@@ -87,7 +87,13 @@ TEST(Storage, MigratesAVersion1DatabaseKeepingItsRuns) {
   }
   {
     Storage s(path);
-    EXPECT_EQ(scalar(s, "SELECT CAST(value AS INTEGER) FROM meta WHERE key='schema_version'"), 7);
+    EXPECT_EQ(scalar(s, "SELECT CAST(value AS INTEGER) FROM meta WHERE key='schema_version'"), 8);
+    // Version 8: instrument certificates; each run's certificates and override.
+    EXPECT_EQ(scalar(s, "SELECT count(*) FROM sqlite_master WHERE name='instrument_certificates'"), 1);
+    EXPECT_EQ(scalar(s,
+                     "SELECT count(*) FROM pragma_table_info('runs') WHERE name IN ('certificates', "
+                     "'cert_override')"),
+              2);
     // Version 7: calibrations with model, scope, state and fit; repredictions beside the run's own.
     EXPECT_EQ(scalar(s,
                      "SELECT count(*) FROM pragma_table_info('calibrations') WHERE name IN ('model', "
@@ -169,6 +175,50 @@ TEST(Storage, MigratesVersion5CyclesKeepingEveryRow) {
              "SELECT count(*) FROM cycles WHERE run_id=8 AND snapped IS NULL AND charge_force_n IS NULL "
              "AND path_rms_mm=0.05 AND path_max_mm=0.12 AND handle_force_max_n=1.1 AND markers_tracked=4"),
       1);
+}
+
+TEST(Storage, MigratesVersion7AddingCertificatesAndKeepingRuns) {
+  auto path = tempDb("v7.db");
+  {
+    // A version-7 database with a finished run and a calibration.
+    sqlite3* db = nullptr;
+    ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
+    exec(db, kSchemaV1);
+    for (const auto& m : kMigrations) {
+      if (m.to_version <= 7) exec(db, m.sql);
+    }
+    exec(db, "INSERT INTO meta(key, value) VALUES('schema_version', '7')");
+    exec(db,
+         "INSERT INTO specimens(id, label, cell_type, model, params, created_at) VALUES(1, 'S-1', "
+         "'bistable_spring', 'bit-cell', '{}', 'now')");
+    exec(db,
+         "INSERT INTO runs(specimen_id, method, method_params, bench_config, plan, state, created_at) "
+         "VALUES(1, 'spring', '{}', '', '{}', 'completed', 'now')");
+    sqlite3_close(db);
+  }
+  Storage s(path);
+  EXPECT_EQ(scalar(s, "SELECT CAST(value AS INTEGER) FROM meta WHERE key='schema_version'"), 8);
+  EXPECT_EQ(scalar(s, "SELECT count(*) FROM runs WHERE state='completed'"), 1);
+  // Runs from before have no certificates recorded and no override.
+  EXPECT_EQ(scalar(s, "SELECT count(*) FROM runs WHERE certificates IS NULL AND cert_override IS NULL"), 1);
+  s.execute([](sqlite3* db) {
+     exec(db,
+          "INSERT INTO instrument_certificates(serial, certificate, device, driver, issued, due, standard, "
+          "class, range_min_n, range_max_n, lab, created_at) VALUES('SN-1', 'C-1', 'gauge', 'mark10', "
+          "'2026-01-01', '2027-01-01', 'iso7500-1', '1', 0.5, 50, '', 'now')");
+     return nlohmann::json();
+   }).get();
+  // One certificate number per instrument.
+  EXPECT_THROW(s.execute([](sqlite3* db) {
+                  exec(
+                      db,
+                      "INSERT INTO instrument_certificates(serial, certificate, device, driver, issued, due, "
+                      "standard, class, range_min_n, range_max_n, lab, created_at) VALUES('SN-1', 'C-1', "
+                      "'gauge', 'mark10', '2026-01-01', '2027-01-01', 'iso7500-1', '1', 0.5, 50, '', 'now')");
+                  return nlohmann::json();
+                }).get(),
+               StorageError);
+  EXPECT_EQ(scalar(s, "SELECT count(*) FROM instrument_certificates WHERE serial='SN-1'"), 1);
 }
 
 TEST(Storage, SamplesAreBatchedAndAllArrive) {

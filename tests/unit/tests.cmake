@@ -44,3 +44,4 @@ metabench_test(test_calibration_fit LABEL unit SOURCES unit/test_calibration_fit
 metabench_test(test_fold_calibration LABEL unit SOURCES unit/test_fold_calibration.cpp LIBS metabench_analysis)
 metabench_test(test_cli_token LABEL unit SOURCES unit/test_cli_token.cpp ${PROJECT_SOURCE_DIR}/daemon/cli/client.cpp
   LIBS nlohmann_json::nlohmann_json PkgConfig::HTTPLIB Threads::Threads)
+metabench_test(test_certificates LABEL unit SOURCES unit/test_certificates.cpp LIBS metabench_daemon)
