@@ -136,7 +136,7 @@ TEST(System, ReportDrawsThePredictionStoredWithTheRun) {
   const json shown = json::parse(show.out)["results"];
 
   // The curve was stored once, at submission, in the predictions table (schema version 2 on).
-  EXPECT_EQ(text(db, "SELECT value FROM meta WHERE key='schema_version'"), "7");
+  EXPECT_EQ(text(db, "SELECT value FROM meta WHERE key='schema_version'"), "8");
   EXPECT_EQ(scalar(db, "SELECT count(*) FROM predictions WHERE run_id=" + id), 1);
   auto [status, data] = api.get("/runs/" + id + "/report-data");
   ASSERT_EQ(status, 200);
