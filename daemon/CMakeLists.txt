@@ -16,6 +16,7 @@ add_library(metabench_daemon
   calibration_spring.cpp
   calibration_frame.cpp
   calibration_report.cpp
+  certificates.cpp
   run_tracks.cpp
   safety.cpp
   service.cpp
@@ -76,9 +77,13 @@ add_executable(metabench
   cli/cmd_calibrate.cpp
   cli/cmd_lab.cpp
   cli/cmd_dashboard.cpp
+  cli/cmd_instrument.cpp
 )
 target_link_libraries(metabench PRIVATE metabench_daemon metabench_run_report CLI11::CLI11 PkgConfig::HTTPLIB)
 
 add_executable(metabenchd metabenchd.cpp)
-target_compile_definitions(metabenchd PRIVATE METABENCH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+include(GNUInstallDirs)
+# The simulated bench is found in the source tree, or where `cmake --install` put it.
+target_compile_definitions(metabenchd PRIVATE METABENCH_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+  METABENCH_DATA_DIR="${CMAKE_INSTALL_FULL_DATADIR}/metabench")
 target_link_libraries(metabenchd PRIVATE metabench_api CLI11::CLI11)

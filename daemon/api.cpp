@@ -301,7 +301,20 @@ struct ApiServer::Impl {
       sendJson(res, list);
     });
     post("/api/v1/runs", [this](const httplib::Request& req, httplib::Response& res) {
-      sendJson(res, service.submitRun(parseBody(req, {"method", "specimen", "params", "calibration"})), 201);
+      sendJson(
+          res,
+          service.submitRun(parseBody(req, {"method", "specimen", "params", "calibration", "override_cert"})),
+          201);
+    });
+    // Instrument certificates (README "Instrument certificates").
+    post("/api/v1/instrument-certificates", [this](const httplib::Request& req, httplib::Response& res) {
+      sendJson(res,
+               service.addCertificate(
+                   parseBody(req, {"device", "id", "issued", "due", "standard", "class", "range_n", "lab"})),
+               201);
+    });
+    get("/api/v1/instrument-certificates", [this](const httplib::Request&, httplib::Response& res) {
+      sendJson(res, service.listCertificates());
     });
     // Lab replication (README "Many benches").
     get("/api/v1/lab/status",
@@ -548,13 +561,14 @@ std::string newToken() {
   return token;
 }
 
-void writeTokenFile(const std::string& path, const std::string& token) {
+void writeTokenFile(const std::string& path, const std::string& token, bool group_readable) {
   // Written beside, then renamed over: a reader never sees a half-written token.
   std::string tmp = path + ".new";
   ::unlink(tmp.c_str());
+  const mode_t mode = group_readable ? 0640 : 0600;
   int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_TRUNC | O_CLOEXEC, 0600);
   if (fd < 0) throw std::runtime_error("cannot write token file '" + path + "'");
-  ::fchmod(fd, 0600);
+  ::fchmod(fd, mode);
   std::string line = token + "\n";
   bool ok = ::write(fd, line.data(), line.size()) == static_cast<ssize_t>(line.size());
   ::close(fd);

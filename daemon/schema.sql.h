@@ -207,6 +207,30 @@ CREATE TABLE IF NOT EXISTS repredictions (
 );
 )SQL";
 
+// Version 8: calibration certificates of the instruments, keyed to the instrument's serial number (so that a
+// certificate follows its gauge from bench to bench), and on each run the certificates it was run under and
+// the reason given for running without a valid one.
+inline constexpr const char* kMigrationV8 = R"SQL(
+CREATE TABLE IF NOT EXISTS instrument_certificates (
+  id           INTEGER PRIMARY KEY,
+  serial       TEXT NOT NULL,               -- the instrument's serial number (reported, or from its config)
+  certificate  TEXT NOT NULL,               -- the certificate's number, as the lab wrote it
+  device       TEXT NOT NULL,               -- the role it had on the bench when the certificate was added
+  driver       TEXT NOT NULL,
+  issued       TEXT NOT NULL,               -- YYYY-MM-DD
+  due          TEXT NOT NULL,               -- YYYY-MM-DD: valid through this day
+  standard     TEXT NOT NULL,               -- iso7500-1, iso376
+  class        TEXT NOT NULL,               -- the standard's class, e.g. 1, 0.5, 00
+  range_min_n  REAL NOT NULL,               -- the force range the certificate covers
+  range_max_n  REAL NOT NULL,
+  lab          TEXT NOT NULL DEFAULT '',
+  created_at   TEXT NOT NULL,
+  UNIQUE (serial, certificate)
+);
+ALTER TABLE runs ADD COLUMN certificates TEXT;   -- JSON: [{device, serial, certificate, due, ...}] at submission
+ALTER TABLE runs ADD COLUMN cert_override TEXT;  -- why the run went ahead without a valid certificate; NULL: it had one
+)SQL";
+
 // Lab replication (daemon/lab/replicator.h; README "Many benches"). Kept self-contained so that it can take
 // any version number: a change log of the rows the lab database mirrors. Triggers record each insert and
 // update of a replicated table while meta 'lab_replication' is 'on' (the daemon turns it on when [lab] is
@@ -269,7 +293,7 @@ inline constexpr Migration kMigrations[] = {{2, kMigrationV2},
                                             {5, kMigrationV5},
                                             {6, kMigrationV6},
                                             {7, kMigrationV7},
-                                            // lab replication: its own entry, renumbered as versions land
-                                            {8, kMigrationLabReplication}};
+                                            {8, kMigrationV8},
+                                            {9, kMigrationLabReplication}};
 
 }  // namespace metabench::daemon

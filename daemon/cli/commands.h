@@ -27,5 +27,6 @@ void registerImportCommands(CLI::App& app, Context& ctx);        // import (reco
 void registerCalibrationCommands(CLI::App& app, Context& ctx);   // calibrate, calibration, repredict
 void registerLabCommands(CLI::App& app, Context& ctx);           // lab init|migrate|runs|status|push
 void registerDashboardCommands(CLI::App& app, Context& ctx);     // dashboard (a login link)
+void registerInstrumentCommands(CLI::App& app, Context& ctx);    // instrument cert add|list
 
 }  // namespace metabench::cli

@@ -46,3 +46,6 @@ metabench_test(test_fold_calibration LABEL unit SOURCES unit/test_fold_calibrati
 metabench_test(test_calibration_report LABEL unit SOURCES unit/test_calibration_report.cpp
   LIBS metabench_analysis opencv_core opencv_imgcodecs)
 metabench_test(test_web_access LABEL unit SOURCES unit/test_web_access.cpp LIBS metabench_web)
+metabench_test(test_cli_token LABEL unit SOURCES unit/test_cli_token.cpp ${PROJECT_SOURCE_DIR}/daemon/cli/client.cpp
+  LIBS nlohmann_json::nlohmann_json PkgConfig::HTTPLIB Threads::Threads)
+metabench_test(test_certificates LABEL unit SOURCES unit/test_certificates.cpp LIBS metabench_daemon)
