@@ -222,12 +222,9 @@ std::string writeSpringReport(const nlohmann::json& data, const std::string& pat
                 "compliance x force";
   if (!stored_curve)
     report.note += "; no predicted curve stored with this run (recorded before schema version 2)";
-<<<<<<< HEAD
-  if (path.empty()) return analysis::forceDisplacementSvg(report);
-=======
   // First, so that the footer's two-line wrap never cuts the certificate off.
   if (std::string certs = certificateText(run); !certs.empty()) report.note = certs + "; " + report.note;
->>>>>>> service-certs
+  if (path.empty()) return analysis::forceDisplacementSvg(report);
   try {
     analysis::writeForceDisplacementReport(report, path);
   } catch (const std::exception& e) {
@@ -296,11 +293,8 @@ std::string writeFoldRunReport(const nlohmann::json& data, const std::string& pa
                                   : " (stage position - contact - frame compliance x force)");
   }
   if (!stored_curve) r.note += "; no predicted curve stored with this run";
-<<<<<<< HEAD
-  if (path.empty()) return analysis::foldReportSvg(r);
-=======
   if (std::string certs = certificateText(run); !certs.empty()) r.note += "; " + certs;
->>>>>>> service-certs
+  if (path.empty()) return analysis::foldReportSvg(r);
   try {
     analysis::writeFoldReport(r, path);
   } catch (const std::exception& e) {
