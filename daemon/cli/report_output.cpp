@@ -21,6 +21,30 @@
 
 namespace metabench::cli {
 
+// Here rather than in output.cpp: the run reports name the certificates too, and they are built into the
+// dashboard as well as the CLI.
+std::string certificateText(const nlohmann::json& run, const std::string& separator) {
+  std::string out;
+  auto add = [&](const std::string& part) { out += (out.empty() ? "" : separator) + part; };
+  if (run.contains("certificates") && run["certificates"].is_array()) {
+    for (const auto& c : run["certificates"]) {
+      const std::string device = c.value("device", std::string("?"));
+      const std::string serial = c.value("serial", std::string());
+      const std::string who = device + (serial.empty() ? ", no serial number" : ", serial " + serial);
+      if (!c.contains("id")) {
+        add("no instrument certificate (" + who + ")");
+        continue;
+      }
+      add("certificate " + c.value("id", std::string()) + " (" + who + ", " +
+          c.value("standard", std::string()) + " class " + c.value("class", std::string()) + ", due " +
+          c.value("due", std::string()) + (c.value("expired", false) ? ", expired" : "") + ")");
+    }
+  }
+  if (run.contains("cert_override") && run["cert_override"].is_string())
+    add("certificate override: " + run["cert_override"].get<std::string>());
+  return out;
+}
+
 namespace {
 
 constexpr int kPhasePush = 2;
