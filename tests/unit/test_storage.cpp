@@ -200,7 +200,7 @@ TEST(Storage, MigratesVersion7AddingCertificatesAndKeepingRuns) {
     sqlite3_close(db);
   }
   Storage s(path);
-  EXPECT_EQ(scalar(s, "SELECT CAST(value AS INTEGER) FROM meta WHERE key='schema_version'"), 8);
+  EXPECT_EQ(scalar(s, "SELECT CAST(value AS INTEGER) FROM meta WHERE key='schema_version'"), kSchemaVersion);
   EXPECT_EQ(scalar(s, "SELECT count(*) FROM runs WHERE state='completed'"), 1);
   // Runs from before have no certificates recorded and no override.
   EXPECT_EQ(scalar(s, "SELECT count(*) FROM runs WHERE certificates IS NULL AND cert_override IS NULL"), 1);
