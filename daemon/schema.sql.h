@@ -287,13 +287,8 @@ struct Migration {
   const char* sql;
 };
 // Applied in order to a database whose schema_version is below `to_version`.
-inline constexpr Migration kMigrations[] = {{2, kMigrationV2},
-                                            {3, kMigrationV3},
-                                            {4, kMigrationV4},
-                                            {5, kMigrationV5},
-                                            {6, kMigrationV6},
-                                            {7, kMigrationV7},
-                                            {8, kMigrationV8},
-                                            {9, kMigrationLabReplication}};
+inline constexpr Migration kMigrations[] = {
+    {2, kMigrationV2}, {3, kMigrationV3}, {4, kMigrationV4}, {5, kMigrationV5},
+    {6, kMigrationV6}, {7, kMigrationV7}, {8, kMigrationV8}, {9, kMigrationLabReplication}};
 
 }  // namespace metabench::daemon
