@@ -57,8 +57,13 @@ std::int64_t PgResult::affected() const {
 
 PgConnection::PgConnection(const PgConnectOptions& options) {
   const std::string timeout = std::to_string(static_cast<int>(options.connect_timeout_s + 0.5));
-  std::vector<const char*> keys = {"dbname", "connect_timeout", "application_name"};
-  std::vector<const char*> values = {options.url.c_str(), timeout.c_str(), "metabench"};
+  // Over TCP a lab server that vanishes (a cut cable, a half-open connection) is noticed by the kernel: idle
+  // probes after 10 s, and unacknowledged data given up after 30 s, so that no call waits on it for ever.
+  std::vector<const char*> keys = {"dbname",           "connect_timeout", "application_name",
+                                   "keepalives",       "keepalives_idle", "keepalives_interval",
+                                   "keepalives_count", "tcp_user_timeout"};
+  std::vector<const char*> values = {
+      options.url.c_str(), timeout.c_str(), "metabench", "1", "10", "5", "3", "30000"};
   if (!options.password_file.empty()) {
     keys.push_back("passfile");
     values.push_back(options.password_file.c_str());
