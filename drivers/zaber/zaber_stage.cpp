@@ -34,10 +34,10 @@ DeviceError ZaberStage::rejection(const std::string& command, const zaber::Messa
                     (m.warning != "--" ? " (" + zaber::describeFlag(m.warning) + ")" : "")};
 }
 
-Result<zaber::Message> ZaberStage::transact(const std::string& command) {
+Result<zaber::Message> ZaberStage::transact(const std::string& command, int axis) {
+  if (axis < 0) axis = config_.axis;
   int id = next_id_.fetch_add(1) % 100;
-  if (auto s = writeLine(zaber::encodeCommand(config_.device, config_.axis, id, command, config_.checksum));
-      !s) {
+  if (auto s = writeLine(zaber::encodeCommand(config_.device, axis, id, command, config_.checksum)); !s) {
     return s.error();
   }
   // I/O deadlines are wall time (steady clock), whatever clock timestamps the readings.
@@ -74,7 +74,7 @@ Result<zaber::Message> ZaberStage::transact(const std::string& command) {
     }
     const zaber::Message& m = *parsed.message;
     if (m.type != '@') continue;  // info and alerts
-    if (m.device != config_.device || (m.axis != config_.axis && m.axis != 0) || m.id != id) {
+    if (m.device != config_.device || (m.axis != axis && m.axis != 0) || m.id != id) {
       foreign = "'" + line.value() + "'";
       continue;  // a stale reply (e.g. to stop()) or another device on the chain
     }
@@ -95,6 +95,13 @@ void ZaberStage::doOpen() {
     throw DeviceSetupError("zaber device " + std::to_string(config_.device) + " axis " +
                            std::to_string(config_.axis) + ": no valid reply to 'get pos' (" + why +
                            "); check port, 115200 baud, address");
+  }
+  // Its serial number, for the calibration certificates: the device-scope setting system.serial (axis 0).
+  // Firmware that does not know it rejects the command; then the config's `serial` stands.
+  if (auto serial = transact("get system.serial", 0); serial) {
+    const std::string& digits = serial.value().data;
+    bool number = !digits.empty() && digits.find_first_not_of("0123456789") == std::string::npos;
+    if (number && digits != "0") setReportedSerial(digits);
   }
 }
 

@@ -49,7 +49,8 @@ class ZaberStage final : public LinearStage {
   void doClose() noexcept override;
 
  private:
-  Result<zaber::Message> transact(const std::string& command);
+  // One command and its reply, to this axis, or with `axis` = 0 to the whole device (device settings).
+  Result<zaber::Message> transact(const std::string& command, int axis = -1);
   Status writeLine(const std::string& line);
   DeviceError rejection(const std::string& command, const zaber::Message& m) const;
 

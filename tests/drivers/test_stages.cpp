@@ -69,6 +69,30 @@ TEST(Zaber, RefusesToMoveBeforeHoming) {
   EXPECT_FALSE(anyContains(emu.received(), "move"));
 }
 
+TEST(Zaber, ReportsItsSerialNumberFromTheDeviceSetting) {
+  sim::RealClock clock;
+  ZaberEmulator emu(1, 25000);
+  emu.setSerialNumber("41532");
+  auto s = zaberOn(emu, clock);
+  s->setConfiguredSerial("");
+  s->open();
+  EXPECT_EQ(s->serialNumber(), "41532");
+  EXPECT_TRUE(anyContains(emu.received(), "/1 0 "));  // asked of the device (axis 0), not of the axis
+  ASSERT_TRUE(s->status());                           // the reply is not left behind for the next command
+
+  ZaberEmulator old(1, 25000);  // rejects the command: the config's serial stands
+  auto o = zaberOn(old, clock);
+  o->setConfiguredSerial("Z-CONFIGURED");
+  o->open();
+  EXPECT_EQ(o->serialNumber(), "Z-CONFIGURED");
+
+  ZaberEmulator other(1, 25000);  // another stage than the config names
+  other.setSerialNumber("41532");
+  auto w = zaberOn(other, clock);
+  w->setConfiguredSerial("50001");
+  EXPECT_THROW(w->open(), drivers::DeviceSetupError);
+}
+
 TEST(Zaber, HomesThenMovesAndVerifiesArrival) {
   sim::RealClock clock;
   ZaberEmulator emu(1, 25000);

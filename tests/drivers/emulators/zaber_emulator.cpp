@@ -44,6 +44,10 @@ void ZaberEmulator::answerAsDevice(int device) {
   std::lock_guard lock(state_mutex_);
   answer_as_ = device;
 }
+void ZaberEmulator::setSerialNumber(const std::string& serial) {
+  std::lock_guard lock(state_mutex_);
+  serial_ = serial;
+}
 double ZaberEmulator::positionSteps() {
   std::lock_guard lock(state_mutex_);
   return pos_;
@@ -125,6 +129,11 @@ void ZaberEmulator::onLine(const std::string& raw) {
   std::snprintf(pos, sizeof pos, "%.0f", std::round(pos_));
   if (cmd.empty()) return send(axis, id, true, "0");
   if (cmd == "get pos") return send(axis, id, true, pos);
+  if (cmd == "get system.serial") {
+    if (serial_.empty()) return send(axis, id, false, "BADCOMMAND");
+    if (axis != 0) return send(axis, id, false, "DEVICEONLY");  // a device setting, not an axis one
+    return send(axis, id, true, serial_);
+  }
   if (cmd == "home") {
     flags_.erase("FS");
     homing_ = true;

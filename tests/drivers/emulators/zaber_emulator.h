@@ -25,6 +25,8 @@ class ZaberEmulator final : public PtyEmulator {
   bool busy();
   std::set<std::string> flags();
   void setPositionSteps(double steps);
+  // The device setting system.serial; empty (the default) rejects the command, as older firmware does.
+  void setSerialNumber(const std::string& serial);
 
  private:
   void onLine(const std::string& line) override;
@@ -44,6 +46,7 @@ class ZaberEmulator final : public PtyEmulator {
   bool moving_ = false;
   bool homing_ = false;
   std::set<std::string> flags_{"WR"};
+  std::string serial_;
   std::optional<double> stall_at_;
   std::chrono::steady_clock::time_point last_tick_;
 };
