@@ -428,8 +428,17 @@ struct ApiServer::Impl {
       sendJson(res, service.abortRun(pathId(req)));
     });
     post(R"(/api/v1/runs/([^/]+)/resume)", [this](const httplib::Request& req, httplib::Response& res) {
-      emptyBody(req);
-      sendJson(res, service.resumeRun(pathId(req)));
+      auto body = parseBody(req, {"override_cert"});
+      if (!body.is_object()) throw ApiError(400, "bad-request", "the body must be an object (or empty)");
+      std::string override_cert;
+      if (body.contains("override_cert")) {
+        const auto& o = body["override_cert"];
+        if (!o.is_string() || o.get<std::string>().find_first_not_of(" \t") == std::string::npos)
+          throw ApiError(422, "bad-input",
+                         "override_cert: the reason for running without a valid certificate");
+        override_cert = o.get<std::string>();
+      }
+      sendJson(res, service.resumeRun(pathId(req), override_cert));
     });
     get(R"(/api/v1/runs/([^/]+)/cycles)", [this](const httplib::Request& req, httplib::Response& res) {
       sendJson(res, service.runCycles(pathId(req), queryInt(req, "after", -1, -1, INT64_MAX),

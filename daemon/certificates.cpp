@@ -247,4 +247,12 @@ nlohmann::json Service::checkCertificates(double max_force_n, const std::string&
   return out;
 }
 
+std::string Service::storedCertOverride(std::int64_t id) {
+  return storage_->read([id](sqlite3* db) {
+    Statement q(db, "SELECT cert_override FROM runs WHERE id=?");
+    q.bind(1, id);
+    return q.step() && !q.isNull(0) ? q.text(0) : std::string();
+  });
+}
+
 }  // namespace metabench::daemon

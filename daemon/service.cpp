@@ -865,6 +865,23 @@ void Service::execute(Job& job) {
     transition(job.run_id, RunEvent::kFail, "refused: " + why);
     return;
   }
+  // The certificate again, now that it starts: a run may wait in the queue past its gauge's due date (behind
+  // a durability run of several days), or be queued again after a restart. The reason given at submission,
+  // if any, still holds.
+  try {
+    checkCertificates(job.prepared.plan.limits.max_force_n, storedCertOverride(job.run_id));
+  } catch (const ApiError& e) {
+    std::string why = std::string(e.what()) + " (checked again when the run started)";
+    const std::string queued = "; nothing was queued";
+    if (auto at = why.find(queued); at != std::string::npos)
+      why.replace(at, queued.size(), "; nothing moved");
+    bus_.publish(EventRecord{job.run_id, 0, "refused", why});
+    live_.endRun("failed");
+    // A resumable run keeps what it did: interrupted, it can be resumed with a reason.
+    transition(job.run_id, job.method && job.method->resumable() ? RunEvent::kInterrupt : RunEvent::kFail,
+               "refused: " + why);
+    return;
+  }
   std::unique_ptr<RunObserver> observer =
       job.method ? job.method->observer(job.specimen, job.prepared) : nullptr;
   if (observer && job.resume && !job.observer_state.is_null()) observer->restore(job.observer_state);
@@ -1100,7 +1117,7 @@ nlohmann::json Service::abortRun(std::int64_t id) {
   return getRun(id);
 }
 
-nlohmann::json Service::resumeRun(std::int64_t id) {
+nlohmann::json Service::resumeRun(std::int64_t id, const std::string& override_cert) {
   auto run = getRun(id);  // 404 if absent
   const Method* method = findMethod(run["method"].get<std::string>());
   std::string state = run["state"];
@@ -1130,6 +1147,26 @@ nlohmann::json Service::resumeRun(std::int64_t id) {
   }
   if (std::string why = notReadyReason(job.prepared.plan.limits.max_force_n, false); !why.empty()) {
     throw ApiError(409, "not-ready", why);
+  }
+  // The certificate as at submission; a durability run may outlive its gauge's due date. A reason given
+  // now is stored with the run, like one given at submission.
+  const std::string stored_override = storedCertOverride(id);
+  nlohmann::json certs = checkCertificates(job.prepared.plan.limits.max_force_n,
+                                           override_cert.empty() ? stored_override : override_cert);
+  std::string reason = certs["refusal"].get<std::string>().empty() ? "" : override_cert;
+  if (!reason.empty()) {
+    std::string refusal = certs["refusal"];
+    request([=](sqlite3* db) {
+      Statement up(db, "UPDATE runs SET cert_override=? WHERE id=?");
+      up.bind(1, reason).bind(2, id).step();
+      Statement ev(db,
+                   "INSERT INTO events(run_id, t_s, kind, detail) VALUES(?, ?, 'certificate-override', ?)");
+      ev.bind(1, id)
+          .bind(2, progress.point.t_offset_s)
+          .bind(3, refusal + "; overridden at resume: " + reason);
+      ev.step();
+      return nlohmann::json();
+    });
   }
   queueResume(std::move(job), progress, "resumed by request");
   return getRun(id);

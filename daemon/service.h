@@ -101,8 +101,9 @@ class Service {
   nlohmann::json abortRun(std::int64_t id);
   // Continues an interrupted run of a resumable method (durability): planned and checked again, then queued;
   // it re-approaches, re-tares and goes on at the cycle after its last completed one. ApiError 409
-  // (not-resumable, estop, not-ready) when it cannot.
-  nlohmann::json resumeRun(std::int64_t id);
+  // (not-resumable, estop, not-ready) when it cannot, and 422 certificate when the gauge's certificate no
+  // longer allows it and neither the run nor `override_cert` gives a reason to go on without one.
+  nlohmann::json resumeRun(std::int64_t id, const std::string& override_cert = "");
   // A run's tracked markers: {"run", "columns": [frame, t_s, marker_id, vertex, x_mm, y_mm, source], "rows"}
   // (source measured, and sim_truth for the true centres on the simulated bench), and the same as CSV.
   nlohmann::json runTracks(std::int64_t id);
@@ -168,6 +169,8 @@ class Service {
   // when it is refused and `override_reason` is empty. Returns {"certificates": [...], "refusal",
   // "warnings"}.
   nlohmann::json checkCertificates(double max_force_n, const std::string& override_reason);
+  // The reason stored with run `id` for running without a valid certificate, "" when it had one.
+  std::string storedCertOverride(std::int64_t id);
 
   nlohmann::json estop(const std::string& reason);
   nlohmann::json resetEstop();

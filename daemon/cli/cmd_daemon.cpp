@@ -909,12 +909,19 @@ void registerDaemonCommands(CLI::App& app, Context& ctx) {
   auto wait = std::make_shared<bool>(false);
   resume->add_option("RUN", *id, "run id")->required()->check(CLI::PositiveNumber);
   resume->add_flag("--wait", *wait, "wait for the run to end, with its progress line");
+  auto override_cert = std::make_shared<std::string>();
+  auto* override_option = resume->add_option(
+      "--override-cert", *override_cert,
+      "resume although the gauge's calibration certificate has expired or is missing since the run was "
+      "submitted; the reason is stored with the run");
   json_flag(resume);
-  resume->callback([&ctx, id, wait] {
+  resume->callback([&ctx, id, wait, override_cert, override_option] {
     guarded(ctx, [&] {
       Client client(ctx);
       // Refused (409 not-resumable, with the daemon's reason) or unknown (404): exit 1 with the message.
-      auto r = client.post("/runs/" + std::to_string(*id) + "/resume", nlohmann::json::object());
+      nlohmann::json body = nlohmann::json::object();
+      if (override_option->count() > 0) body["override_cert"] = *override_cert;
+      auto r = client.post("/runs/" + std::to_string(*id) + "/resume", body);
       if (!ctx.json) {
         std::cout << "run " << *id << " " << r["state"].get<std::string>() << " to resume";
         if (r.contains("cycles") && r["cycles"].is_object())

@@ -11,6 +11,7 @@
 
 #include <cerrno>
 #include <cmath>
+#include <ctime>
 #include <functional>
 
 #include "tests/drivers/emulators/grbl_emulator.h"
@@ -134,20 +135,24 @@ struct ShimmedBench {
   std::filesystem::path control;
   std::unique_ptr<DaemonProcess> daemon;
 
-  explicit ShimmedBench(const std::string& name, bool shim = true) {
+  explicit ShimmedBench(const std::string& name, bool shim = true,
+                        const std::string& config = simConfig("real")) {
     dir = tempDir(name);
     db = (dir / "data" / "bench.db").string();
     std::filesystem::create_directories(dir / "data");
     control = dir / "shim.control";
-    writeFile(dir / "bench.toml", simConfig("real"));
-    std::vector<std::string> env;
+    writeFile(dir / "bench.toml", config);
     if (shim) {
       env = {std::string("LD_PRELOAD=") + METABENCH_FAULT_SHIM, "METABENCH_SHIM_CONTROL=" + control.string(),
              "METABENCH_SHIM_PATHS=" + (dir / "data").string() + "/"};
     }
+    start();
+  }
+  void start() {
     daemon = std::make_unique<DaemonProcess>(dir, (dir / "bench.toml").string(), db,
                                              std::vector<std::string>{}, env);
   }
+  std::vector<std::string> env;
   ~ShimmedBench() {
     // Writes work again before the daemon is stopped: it stores what it holds, then exits.
     std::filesystem::remove(control);
@@ -320,6 +325,87 @@ TEST(Faults, WallClockJumpsMidRun) {
                        rid + ") WHERE d <= 0"),
             0)
       << "sample times go backwards";
+  EXPECT_EQ(text(b.db, "PRAGMA integrity_check"), "ok");
+}
+
+// ---- the calibration certificate ----------------------------------------------------------------------
+
+// The gauge's certificate is due today. A durability run and a spring run behind it are queued while it is
+// valid; then the daemon is killed and comes back two days later (the wall clock, through the shim). The
+// queued spring run is checked again when it starts and refused before anything moves; the interrupted
+// durability run cannot be resumed without a reason, and with one it goes on, the reason stored.
+TEST(Faults, CertificateExpiresWhileRunsWait) {
+  std::string config = simConfig("simulated");
+  auto replace = [&](const std::string& from, const std::string& to) {
+    auto at = config.find(from);
+    ASSERT_NE(at, std::string::npos) << from;
+    config.replace(at, from.size(), to);
+  };
+  replace("driver = \"sim-gauge\"\n", "driver = \"sim-gauge\"\nserial = \"SIM-G-7\"\n");
+  replace("[safety]\n", "[safety]\nrequire_certificate = true\n");
+  ShimmedBench b("faults-cert", true, config);
+  ASSERT_TRUE(b.daemon->running()) << b.daemon->stderrText();
+  char today[16];
+  std::time_t now = std::time(nullptr);
+  std::tm tm{};
+  gmtime_r(&now, &tm);
+  std::strftime(today, sizeof today, "%Y-%m-%d", &tm);
+  auto cert =
+      b.daemon->cli(std::string("instrument cert add --device gauge --id CAL-T --issued 2026-01-01 --due ") +
+                    today + " --standard iso7500-1 --class 1 --range-n 0.5:50");
+  ASSERT_EQ(cert.exit_code, 0) << cert.out;
+  std::int64_t durability = 0, spring = 0;
+  {
+    Api api(*b.daemon, b.db);
+    auto [s, specimen] = api.post("/specimens", json{{"type", "bistable_spring"}});
+    ASSERT_EQ(s, 201) << specimen.dump();
+    auto [s1, d] = api.post(
+        "/runs",
+        json{{"method", "durability"}, {"specimen", specimen["id"]}, {"params", {{"cycles", 1000000}}}});
+    ASSERT_EQ(s1, 201) << d.dump();
+    durability = d["id"];
+    auto [s2, r] = api.post("/runs", json{{"method", "spring"}, {"specimen", specimen["id"]}});
+    ASSERT_EQ(s2, 201) << r.dump();
+    spring = r["id"];
+    for (int i = 0; i < 400 && scalar(b.db, "SELECT count(*) FROM cycles WHERE run_id=" + d["id"].dump()) < 3;
+         ++i)
+      std::this_thread::sleep_for(std::chrono::milliseconds(25));
+  }
+  b.daemon->stop(SIGKILL);
+  b.set("wall_offset_s 172800");
+  b.start();
+  ASSERT_TRUE(b.daemon->running()) << b.daemon->stderrText();
+  Api api(*b.daemon, b.db);
+  const std::string sid = std::to_string(spring);
+  auto refused = api.waitEnded(spring);
+  EXPECT_EQ(refused["state"], "failed") << refused.dump(1);
+  const std::string error = refused["error"];
+  EXPECT_NE(error.find("CAL-T"), std::string::npos) << error;
+  EXPECT_NE(error.find("checked again when the run started"), std::string::npos) << error;
+  EXPECT_NE(error.find("nothing moved"), std::string::npos) << error;
+  EXPECT_EQ(scalar(b.db, "SELECT count(*) FROM samples WHERE run_id=" + sid), 0) << "the refused run moved";
+  EXPECT_EQ(scalar(b.db, "SELECT count(*) FROM events WHERE kind='refused' AND run_id=" + sid), 1);
+
+  const std::string did = std::to_string(durability);
+  EXPECT_EQ(api.run(durability)["state"], "interrupted");
+  auto [c1, no] = api.post("/runs/" + did + "/resume", json::object());
+  EXPECT_EQ(c1, 422) << no.dump();
+  EXPECT_EQ(no["error"].value("code", ""), "certificate") << no.dump();
+  EXPECT_NE(no.dump().find("CAL-T"), std::string::npos) << no.dump();
+  EXPECT_EQ(api.run(durability)["state"], "interrupted") << "a refused resume changes nothing";
+  auto [c2, bad] = api.post("/runs/" + did + "/resume", json{{"override_cert", "  "}});
+  EXPECT_EQ(c2, 422) << bad.dump();
+  auto resume = b.daemon->cli("resume " + did + " --override-cert \"recalibration booked\"");
+  EXPECT_EQ(resume.exit_code, 0) << resume.out;
+  for (int i = 0; i < 200 && api.run(durability)["state"] == "queued"; ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(25));
+  EXPECT_EQ(api.run(durability)["state"], "running");
+  EXPECT_EQ(text(b.db, "SELECT cert_override FROM runs WHERE id=" + did), "recalibration booked");
+  EXPECT_EQ(scalar(b.db, "SELECT count(*) FROM events WHERE kind='certificate-override' AND run_id=" + did),
+            1);
+  auto [c3, aborted] = api.post("/runs/" + did + "/abort", json::object());
+  EXPECT_EQ(c3, 200) << aborted.dump();
+  EXPECT_EQ(api.waitEnded(durability)["state"], "aborted");
   EXPECT_EQ(text(b.db, "PRAGMA integrity_check"), "ok");
 }
 
