@@ -34,6 +34,10 @@ std::string nowIso() {
 
 namespace {
 
+// How long a stopping daemon waits for a failing disk to work again before it stops without writing the rest
+// (systemd's stop timeout is 90 s).
+constexpr std::chrono::duration<double> kShutdownGrace{10.0};
+
 const char* kSpecimenColumns =
     "id, label, cell_type, model, params, material, printer, batch, notes, created_at, design";
 
@@ -166,7 +170,10 @@ Service::Service(std::unique_ptr<Bench> bench, std::unique_ptr<Storage> storage)
       spdlog::warn("lab: the change log stays as it is for now: {}", e.what());
     }
   }
-  worker_ = std::thread([this] { workerLoop(); });
+  worker_ = std::thread([this] {
+    workerLoop();
+    worker_exited_ = true;
+  });
   monitor_ = std::thread([this] { monitorLoop(); });
 }
 
@@ -179,10 +186,27 @@ Service::~Service() {
   queue_changed_.notify_all();
   abort_motion_ = true;
   stop_monitor_ = true;
+  // The worker may be waiting for its run's end to be stored, which waits while storage is faulted: for
+  // ever if the disk stays broken. It gets kShutdownGrace for the disk to come back, then storage gives up.
+  bool abandoned = false;
+  const auto since = std::chrono::steady_clock::now();
+  while (worker_.joinable() && !worker_exited_ && !abandoned) {
+    if (storage_->faulted() && std::chrono::steady_clock::now() - since > kShutdownGrace) {
+      spdlog::error("storage: still failing after {} s of shutdown ({}); stopping without writing the rest",
+                    std::chrono::duration_cast<std::chrono::seconds>(kShutdownGrace).count(),
+                    storage_->fault());
+      abandoned = storage_->abandonIfFaulted();
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
   if (worker_.joinable()) worker_.join();
   if (monitor_.joinable()) monitor_.join();
   replicator_.reset();
-  if (!storage_->flush(10.0)) spdlog::error("storage: stopping with unwritten data: {}", storage_->fault());
+  if (abandoned) return;
+  if (!storage_->flush(kShutdownGrace.count())) {
+    spdlog::error("storage: stopping with unwritten data: {}", storage_->fault());
+    storage_->abandonIfFaulted();
+  }
 }
 
 nlohmann::json Service::labStatus() {

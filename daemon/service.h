@@ -269,6 +269,7 @@ class Service {
   std::map<std::string, std::string> monitor_errors_;  // by role, under monitor_mutex_
   std::atomic<bool> stop_monitor_{false};
   std::thread worker_;
+  std::atomic<bool> worker_exited_{false};
   std::thread monitor_;
   std::unique_ptr<lab::Replicator> replicator_;  // with [lab] only
 };

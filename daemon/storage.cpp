@@ -346,6 +346,16 @@ bool Storage::flush(double timeout_s) {
                            [&] { return committed_seq_ >= target; });
 }
 
+bool Storage::abandonIfFaulted() {
+  {
+    std::lock_guard lock(mutex_);
+    if (!faulted_) return false;
+    stopping_ = true;
+  }
+  wake_.notify_all();
+  return true;
+}
+
 StorageStats Storage::stats() const {
   std::lock_guard lock(mutex_);
   StorageStats s = stats_;

@@ -125,6 +125,11 @@ class Storage {
   void flush();
   // As flush(), giving up after timeout_s; false when something is still unwritten.
   bool flush(double timeout_s);
+  // For a daemon that must stop while commits still fail: the writer stops retrying, logs what stays
+  // unwritten and fails every waiting job (and every later one) with StorageError, so that nothing waits on
+  // the disk for ever. Does nothing (false) unless storage is faulted. What was committed stays; a run
+  // whose end was not written is recovered as interrupted at the next start.
+  bool abandonIfFaulted();
   StorageStats stats() const;
   // True while commits fail persistently; what failed. Cheap: the sampler checks it on every tick.
   bool faulted() const { return faulted_.load(std::memory_order_relaxed); }

@@ -148,6 +148,7 @@ class DaemonProcess {
   pid_t pid() const { return pid_; }
   int exitCode() const { return exit_code_; }
   std::string stderrText() const { return readFile(err_); }
+  std::string stdoutText() const { return readFile(out_); }  // the log goes there
   const std::string& url() const { return url_; }
   int port() const { return port_; }
 
@@ -158,6 +159,25 @@ class DaemonProcess {
     int status;
     ::waitpid(pid_, &status, 0);
     pid_ = -1;
+  }
+
+  // Sends `sig` and reaps the process if it exits within `timeout_s` (true, exit code in exitCode()); else
+  // kills it with SIGKILL and returns false.
+  bool stopWithin(int sig, double timeout_s) {
+    if (pid_ <= 0) return true;
+    ::kill(pid_, sig);
+    auto deadline = std::chrono::steady_clock::now() + std::chrono::duration<double>(timeout_s);
+    int status = 0;
+    while (std::chrono::steady_clock::now() < deadline) {
+      if (::waitpid(pid_, &status, WNOHANG) == pid_) {
+        exit_code_ = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+        pid_ = -1;
+        return true;
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    stop(SIGKILL);
+    return false;
   }
 
   // Runs the CLI against this daemon.

@@ -221,6 +221,40 @@ TEST(Faults, StorageWriteFailureMidRun) {
   EXPECT_EQ(run["stop_reason"], "storage");
 }
 
+// The disk fails and stays failed, and the daemon is told to stop (an operator, systemd): it does not wait
+// for the disk for ever. It stops within its grace period, saying what it could not write; what was committed
+// before the fault is intact, and the next start recovers the run as interrupted.
+TEST(Faults, StoppingWhileTheDiskStaysFailed) {
+  ShimmedBench b("faults-eio-stop");
+  ASSERT_TRUE(b.daemon->running()) << b.daemon->stderrText();
+  std::int64_t id = 0, acknowledged = 0;
+  {
+    Api api(*b.daemon, b.db);
+    id = api.startSpring({{"speed_mm_s", 0.5}});
+    acknowledged = api.waitSamples(id, 500);
+    b.set("write_errno " + std::to_string(EIO));
+    waitEndedOnStorageFault(api);
+  }
+  const auto t0 = Clock::now();
+  ASSERT_TRUE(b.daemon->stopWithin(SIGTERM, 30)) << "SIGTERM did not stop a daemon whose disk fails";
+  EXPECT_LT(since(t0), 25.0);
+  EXPECT_EQ(b.daemon->exitCode(), 0);
+  const std::string log = b.daemon->stdoutText();
+  EXPECT_NE(log.find("stopping without writing the rest"), std::string::npos) << log;
+  EXPECT_NE(log.find("unwritten"), std::string::npos) << "what is lost is said: " << log;
+  b.set("write_errno 0");
+  b.start();
+  ASSERT_TRUE(b.daemon->running()) << b.daemon->stderrText();
+  Api api(*b.daemon, b.db);
+  auto run = api.run(id);
+  EXPECT_EQ(run["state"], "interrupted") << run.dump(1);
+  const std::string rid = std::to_string(id);
+  const std::int64_t stored = scalar(b.db, "SELECT count(*) FROM samples WHERE run_id=" + rid);
+  EXPECT_GE(stored, acknowledged) << "samples committed before the fault were lost";
+  EXPECT_EQ(scalar(b.db, "SELECT coalesce(max(seq) + 1, 0) FROM samples WHERE run_id=" + rid), stored);
+  EXPECT_EQ(text(b.db, "PRAGMA integrity_check"), "ok");
+}
+
 // The disk is full: ENOSPC on every write to the database files. SQLite reports SQLITE_FULL; the daemon
 // ends the run as for any storage fault and writes everything once there is space again.
 TEST(Faults, FullDiskMidRun) {
