@@ -139,6 +139,12 @@ double Bench::frameComplianceMmPerN() const {
   return frame_calibration_id_ > 0 ? frame_compliance_mm_per_n_ : config_.frame_compliance_mm_per_n;
 }
 
+double Bench::seriesStiffnessNPerMm(double k_specimen_n_per_mm) const {
+  const double compliance = frameComplianceMmPerN();
+  if (!(compliance > 0) || !(k_specimen_n_per_mm > 0)) return k_specimen_n_per_mm;
+  return 1.0 / (1.0 / k_specimen_n_per_mm + compliance);
+}
+
 std::int64_t Bench::frameCalibrationId() const {
   std::lock_guard lock(frame_mutex_);
   return frame_calibration_id_;

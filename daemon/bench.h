@@ -77,6 +77,9 @@ class Bench {
   // The load-frame compliance every run subtracts: the active frame calibration's (`metabench
   // calibrate-frame`), else the config's frame_compliance_mm_per_n. Thread-safe.
   double frameComplianceMmPerN() const;
+  // A specimen of stiffness `k_specimen_n_per_mm` in series with that frame: what the stage pushes against,
+  // for the overshoot rule. The specimen's own where either is not positive.
+  double seriesStiffnessNPerMm(double k_specimen_n_per_mm) const;
   // The frame calibration in use (0: the config's value).
   std::int64_t frameCalibrationId() const;
   // Sets it (id 0 and any value: back to the config's).

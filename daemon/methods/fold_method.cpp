@@ -137,6 +137,23 @@ Forecast forecast(const sim::CellPrediction& nominal, sim::ParamValues& p) {
   return f;
 }
 
+// Refuses a specimen of another cell type.
+void requireFoldRow(const SpecimenInfo& specimen) {
+  if (specimen.cell_type != sim::FoldRowType().name()) {
+    throw MethodError("the fold method needs a fold_row specimen; " + specimen.label + " is a " +
+                      specimen.cell_type);
+  }
+}
+
+// The forecast of the specimen's nominal model with `p`; bad specimen parameters are a MethodError.
+Forecast nominalForecast(const SpecimenInfo& specimen, sim::ParamValues& p) {
+  try {
+    return forecast(sim::FoldRowType().predict(specimen.cell(), 0), p);
+  } catch (const sim::ParamError& e) {
+    throw MethodError(std::string("specimen parameters: ") + e.what());
+  }
+}
+
 }  // namespace
 
 const std::vector<sim::ParamSpec>& FoldMethod::params() const {
@@ -256,16 +273,12 @@ std::vector<ResultRow> FoldObserver::results() const {
 
 Prepared FoldMethod::prepare(const SpecimenInfo& specimen, const sim::ParamValues& given,
                              Bench& bench) const {
-  const sim::FoldRowType type;
-  if (specimen.cell_type != type.name()) {
-    throw MethodError("the fold method needs a fold_row specimen; " + specimen.label + " is a " +
-                      specimen.cell_type);
-  }
+  requireFoldRow(specimen);
   sim::ParamValues p;
   sim::CellPrediction nominal;
   try {
     p = sim::resolveParams(kFoldParams, given);
-    nominal = type.predict(specimen.cell(), 0);
+    nominal = sim::FoldRowType().predict(specimen.cell(), 0);
   } catch (const sim::ParamError& e) {
     throw MethodError(std::string("specimen parameters: ") + e.what());
   }
@@ -274,7 +287,6 @@ Prepared FoldMethod::prepare(const SpecimenInfo& specimen, const sim::ParamValue
   if (p["start_mm"] == -1e9) p["start_mm"] = travel.min_mm;
   if (p["contact_force_n"] == 0) p["contact_force_n"] = cfg.safety.contact_force_n;
   if (p["sample_rate_hz"] == 0) p["sample_rate_hz"] = cfg.sample_rate_hz;
-  if (p["compression_mm"] == 0) p["compression_mm"] = nominal.travel_mm;
   const Forecast f = forecast(nominal, p);
   const double compression = p["compression_mm"];
   const sim::CellPrediction& along = f.along;
@@ -312,9 +324,7 @@ Prepared FoldMethod::prepare(const SpecimenInfo& specimen, const sim::ParamValue
                       " samples per mm; fold detection needs at least 20 (raise sample_rate_hz or lower "
                       "speed_mm_s)");
   }
-  const double k_series = bench.frameComplianceMmPerN() > 0 && k_specimen > 0
-                              ? 1.0 / (1.0 / k_specimen + bench.frameComplianceMmPerN())
-                              : k_specimen;
+  const double k_series = bench.seriesStiffnessNPerMm(k_specimen);
 
   Prepared out;
   Plan& plan = out.plan;
@@ -375,19 +385,10 @@ std::vector<ResultRow> FoldMethod::analyse(const SpecimenInfo&, const Prepared&,
 
 RecordingAnalysis FoldMethod::analyseRecording(const SpecimenInfo& specimen,
                                                const RunSamples& samples) const {
-  const sim::FoldRowType type;
-  if (specimen.cell_type != type.name()) {
-    throw MethodError("the fold method needs a fold_row specimen; " + specimen.label + " is a " +
-                      specimen.cell_type);
-  }
+  requireFoldRow(specimen);
   RecordingAnalysis out;
   sim::ParamValues p = sim::resolveParams(kFoldParams, {});
-  Forecast f;
-  try {
-    f = forecast(type.predict(specimen.cell(), 0), p);
-  } catch (const sim::ParamError& e) {
-    throw MethodError(std::string("specimen parameters: ") + e.what());
-  }
+  const Forecast f = nominalForecast(specimen, p);
   out.params = {{"min_drop_n", p["min_drop_n"]}, {"stop_force_n", p["stop_force_n"]}};
   out.predicted = f.rows;
   out.predicted_curve = f.curve;
@@ -413,11 +414,7 @@ RecordingAnalysis FoldMethod::analyseRecording(const SpecimenInfo& specimen,
 
 RecordingAnalysis foldResultsAnalysis(const SpecimenInfo& specimen,
                                       const std::vector<AttributedFold>& folds) {
-  const sim::FoldRowType type;
-  if (specimen.cell_type != type.name()) {
-    throw MethodError("the fold method needs a fold_row specimen; " + specimen.label + " is a " +
-                      specimen.cell_type);
-  }
+  requireFoldRow(specimen);
   const std::size_t cells =
       specimen.lists.count(sim::kHingeThicknessKey) ? specimen.lists.at(sim::kHingeThicknessKey).size() : 0;
   for (const auto& f : folds)
@@ -426,12 +423,7 @@ RecordingAnalysis foldResultsAnalysis(const SpecimenInfo& specimen,
                         std::to_string(cells) + " cells");
   RecordingAnalysis out;
   sim::ParamValues p = sim::resolveParams(kFoldParams, {});
-  Forecast f;
-  try {
-    f = forecast(type.predict(specimen.cell(), 0), p);
-  } catch (const sim::ParamError& e) {
-    throw MethodError(std::string("specimen parameters: ") + e.what());
-  }
+  const Forecast f = nominalForecast(specimen, p);
   out.params = {{"min_drop_n", p["min_drop_n"]}, {"stop_force_n", p["stop_force_n"]}};
   out.predicted = f.rows;
   out.predicted_curve = f.curve;
@@ -442,11 +434,7 @@ RecordingAnalysis foldResultsAnalysis(const SpecimenInfo& specimen,
 
 Repredicted FoldMethod::repredict(const SpecimenInfo& specimen, const nlohmann::json& params,
                                   bool imported) const {
-  const sim::FoldRowType type;
-  if (specimen.cell_type != type.name()) {
-    throw MethodError("the fold method needs a fold_row specimen; " + specimen.label + " is a " +
-                      specimen.cell_type);
-  }
+  requireFoldRow(specimen);
   // A live run's path: its frozen compression and stop force. A recording or a dataset was predicted with
   // the defaults (the model's whole compression, half its highest fold force): so again, for this prediction.
   sim::ParamValues p = sim::resolveParams(kFoldParams, {});
@@ -454,12 +442,7 @@ Repredicted FoldMethod::repredict(const SpecimenInfo& specimen, const nlohmann::
     for (const char* key : {"compression_mm", "stop_force_n"})
       if (params.contains(key) && params[key].is_number()) p[key] = params[key].get<double>();
   }
-  Forecast f;
-  try {
-    f = forecast(type.predict(specimen.cell(), 0), p);
-  } catch (const sim::ParamError& e) {
-    throw MethodError(std::string("specimen parameters: ") + e.what());
-  }
+  const Forecast f = nominalForecast(specimen, p);
   Repredicted out;
   out.predicted = f.rows;
   out.predicted_curve = f.curve;

@@ -404,9 +404,7 @@ MechanismStroke planMechanismStroke(const SpecimenInfo& specimen, sim::ParamValu
       }
     }
   }
-  const double k_series = bench.frameComplianceMmPerN() > 0 && k_max > 0
-                              ? 1.0 / (1.0 / k_max + bench.frameComplianceMmPerN())
-                              : k_max;
+  const double k_series = bench.seriesStiffnessNPerMm(k_max);
   MechanismStroke result;
   Prepared& out = result.prepared;
   Plan& plan = out.plan;

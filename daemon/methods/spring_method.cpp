@@ -173,9 +173,7 @@ SpringStroke planSpringStroke(const SpecimenInfo& specimen, sim::ParamValues& p,
   };
   slopes(out.prediction.forward);
   slopes(out.prediction.back);
-  double k_series = bench.frameComplianceMmPerN() > 0 && k_specimen > 0
-                        ? 1.0 / (1.0 / k_specimen + bench.frameComplianceMmPerN())
-                        : k_specimen;
+  double k_series = bench.seriesStiffnessNPerMm(k_specimen);
   // Enough recorded samples for the analysis: at least 100 over the push stroke.
   double stroke_samples = travel_mm / p["speed_mm_s"] * p["sample_rate_hz"];
   if (stroke_samples < 100) {
