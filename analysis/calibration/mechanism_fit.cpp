@@ -131,6 +131,18 @@ MechanismErrors mechanismErrors(const MechanismRunData& run, const sim::ParamVal
   return e;
 }
 
+MechanismComparison mechanismComparison(const MechanismRunData& run, const sim::ParamValues& calibration) {
+  const mech::CalibratedSlot drive = driveOf(run, calibration);
+  const auto predicted = predictedPoints(run, drive);
+  const Rigid t = alignRigid(predicted, measuredPoints(run));
+  MechanismComparison out;
+  out.force_n.reserve(run.forces.size());
+  for (const auto& s : run.forces) out.force_n.push_back(drive.gaugeForce(s.d_mm, s.direction));
+  out.predicted_mm.reserve(predicted.size());
+  for (const auto& p : predicted) out.predicted_mm.push_back(t.rotation * p + t.translation);
+  return out;
+}
+
 namespace {
 
 // The residuals of every run, the path part divided by `path_scale` and the force part by `force_scale`.

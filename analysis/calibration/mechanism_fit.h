@@ -62,6 +62,16 @@ struct MechanismErrors {
 };
 MechanismErrors mechanismErrors(const MechanismRunData& run, const sim::ParamValues& calibration);
 
+// One prepared run beside a calibration's prediction, for the calibration report: the gauge force predicted
+// at each force sample (run.forces' deflection and direction), and per observation the predicted vertex
+// after the rotation and shift that fit all of them to the tracked ones best (the tracker's frame, mm; the
+// alignment of mechanismResiduals and of path_rigid_rms_mm). Throws as mechanismErrors.
+struct MechanismComparison {
+  std::vector<double> force_n;                // per run.forces
+  std::vector<Eigen::Vector2d> predicted_mm;  // per run.observations
+};
+MechanismComparison mechanismComparison(const MechanismRunData& run, const sim::ParamValues& calibration);
+
 // How much each quantity's residuals scatter about the best equally weighted fit (% of the stroke for the
 // paths, % of the peak force for the force; at least 0.001 each): the tracker sees the paths far more
 // precisely than a print's own hinge scatter lets the force follow a batch calibration, so equal weights

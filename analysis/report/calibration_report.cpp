@@ -37,6 +37,11 @@ std::string pct(double v) {
   return std::isfinite(v) ? format("%.2f %%", v) : "-";
 }
 
+// A value in `unit` with three significant figures ("0.540 mm"), "-" for NaN.
+std::string inUnit(double v, const std::string& unit) {
+  return std::isfinite(v) ? plot::sig3(v) + " " + unit : "-";
+}
+
 // A parameter value with enough digits to tell a calibration from the identity (1.0234, 0.00351).
 std::string value5(double v) {
   return std::isfinite(v) ? format("%.5g", v) : "-";
@@ -71,6 +76,7 @@ void drawLegend(Canvas& c, const CalibrationReportData& r, double y) {
   std::vector<plot::LegendEntry> entries;
   switch (r.kind) {
     case CalibrationReportKind::kSpring:
+    case CalibrationReportKind::kMechanism:
       entries = {{"measured push", kMeasured},
                  {"measured return", kMeasuredReturn},
                  {"before: " + r.nominal_label, kNominal, true},
@@ -106,42 +112,119 @@ void drawLegend(Canvas& c, const CalibrationReportData& r, double y) {
   }
 }
 
+// One run's measured push and return (broad, underneath) beside the nominal (dashed) and the calibrated
+// (thin) prediction, in frame `f`, its title above it.
+void drawCurvePanel(Canvas& c, const Frame& f, const CalibrationCurvePanel& p, const std::string& x_title,
+                    const std::string& y_title) {
+  std::vector<double> xs, ys;
+  for (const auto* curve : {&p.measured_push, &p.measured_return, &p.nominal_push, &p.nominal_return,
+                            &p.calibrated_push, &p.calibrated_return}) {
+    for (const auto& q : *curve) {
+      xs.push_back(q.d_mm);
+      ys.push_back(q.f_n);
+    }
+  }
+  const plot::Axis ax = plot::linearAxis(xs, f.x, f.right(), true, 0.02);
+  const plot::Axis ay = plot::linearAxis(ys, f.bottom(), f.y, true, 0.05);
+  plot::drawGrid(c, f, ax, ay, plot::ticks(ax, 5), plot::ticks(ay, 5));
+  plot::drawAxisTitles(c, f, x_title, y_title);
+  c.text(f.x, f.y - 8, p.title, 13, kInk, Anchor::kStart, true);
+  if (p.validation) c.text(f.right(), f.y - 8, "[v] not fitted", 12, kValidation, Anchor::kEnd, true);
+  c.clip(f.x, f.y, f.w, f.h);
+  // The measurement broad underneath, the predictions thin over it: a calibration that fits leaves its
+  // line inside the measured one.
+  plot::drawBrokenLine(c, pixels(p.measured_return, ax, ay), {kMeasuredReturn, 3.2});
+  plot::drawBrokenLine(c, pixels(p.measured_push, ax, ay), {kMeasured, 3.2});
+  for (const auto* curve : {&p.nominal_push, &p.nominal_return})
+    plot::drawBrokenLine(c, pixels(*curve, ax, ay), {kNominal, 2, true});
+  for (const auto* curve : {&p.calibrated_push, &p.calibrated_return})
+    plot::drawBrokenLine(c, pixels(*curve, ax, ay), {kCalibrated, 1.3});
+  c.clearClip();
+  if (p.measured_push.empty()) c.text(f.x + f.w / 2, f.y + f.h / 2, "no samples", 13, kGrey, Anchor::kMiddle);
+}
+
+// The width of one of three panel columns.
+double columnWidth() {
+  return (kWidth - 2 * kMargin) / 3;
+}
+
 // A spring calibration: one panel per run, three across.
 double drawSpringPanels(Canvas& c, const CalibrationReportData& r, double top) {
   const std::size_t n = std::min(r.panels.size(), kMaxCalibrationPanels);
-  const double column = (kWidth - 2 * kMargin) / 3;
+  const double column = columnWidth();
   constexpr double kPanelH = 190, kBlock = 22 + kPanelH + 64;
   for (std::size_t i = 0; i < n; ++i) {
-    const auto& p = r.panels[i];
     const double x0 = kMargin + column * static_cast<double>(i % 3);
     const double y0 = top + kBlock * static_cast<double>(i / 3);
-    const Frame f{x0 + 66, y0 + 22, column - 66 - 18, kPanelH};
-    std::vector<double> xs, ys;
-    for (const auto* curve : {&p.measured_push, &p.measured_return, &p.nominal_push, &p.nominal_return,
-                              &p.calibrated_push, &p.calibrated_return}) {
-      for (const auto& q : *curve) {
-        xs.push_back(q.d_mm);
-        ys.push_back(q.f_n);
-      }
+    drawCurvePanel(c, {x0 + 66, y0 + 22, column - 66 - 18, kPanelH}, r.panels[i], "deflection d [mm]",
+                   "force F [N]");
+  }
+  if (n == 0) {
+    c.text(kMargin, top + 20, "no runs to draw", 13, kGrey, Anchor::kStart);
+    return top + 40;
+  }
+  return top + kBlock * static_cast<double>((n + 2) / 3);
+}
+
+// A mechanism run's rigid path error over stage deflection: per marker, in the order recorded (the push out,
+// the return back), the distance of the aligned nominal (dashed) and calibrated prediction from the tracked
+// position.
+void drawPathErrorPanel(Canvas& c, const Frame& f, const CalibrationMechanismPanel& p) {
+  std::vector<int> markers;
+  for (const auto& q : p.paths)
+    if (std::find(markers.begin(), markers.end(), q.marker) == markers.end()) markers.push_back(q.marker);
+  auto nominalError = [](const CalibrationPathPoint& q) {
+    return std::hypot(q.nominal_x_mm - q.x_mm, q.nominal_y_mm - q.y_mm);
+  };
+  auto calibratedError = [](const CalibrationPathPoint& q) {
+    return std::hypot(q.calibrated_x_mm - q.x_mm, q.calibrated_y_mm - q.y_mm);
+  };
+  std::vector<double> xs, ys;
+  for (const auto& q : p.paths) {
+    xs.push_back(q.d_mm);
+    ys.push_back(nominalError(q));
+    ys.push_back(calibratedError(q));
+  }
+  const plot::Axis ax = plot::linearAxis(xs, f.x, f.right(), true, 0.02);
+  const plot::Axis ay = plot::linearAxis(ys, f.bottom(), f.y, true, 0.05);
+  plot::drawGrid(c, f, ax, ay, plot::ticks(ax, 5), plot::ticks(ay, 4));
+  plot::drawAxisTitles(c, f, "stage deflection d [mm]", "path error [mm]");
+  c.text(f.x, f.y - 8, "rigid path error", 12, kInk, Anchor::kStart, true);
+  if (std::isfinite(p.nominal_path_rigid_rms_mm) || std::isfinite(p.calibrated_path_rigid_rms_mm))
+    c.text(f.right(), f.y - 8,
+           "RMS " + plot::sig3(p.nominal_path_rigid_rms_mm) + " -> " +
+               plot::sig3(p.calibrated_path_rigid_rms_mm) + " mm",
+           11, kGrey, Anchor::kEnd);
+  c.clip(f.x, f.y, f.w, f.h);
+  for (int marker : markers) {
+    std::vector<Point> before, after;
+    for (const auto& q : p.paths) {
+      if (q.marker != marker) continue;
+      before.push_back({ax.map(q.d_mm), ay.map(nominalError(q))});
+      after.push_back({ax.map(q.d_mm), ay.map(calibratedError(q))});
     }
-    const plot::Axis ax = plot::linearAxis(xs, f.x, f.right(), true, 0.02);
-    const plot::Axis ay = plot::linearAxis(ys, f.bottom(), f.y, true, 0.05);
-    plot::drawGrid(c, f, ax, ay, plot::ticks(ax, 5), plot::ticks(ay, 5));
-    plot::drawAxisTitles(c, f, "deflection d [mm]", "force F [N]");
-    c.text(f.x, f.y - 8, p.title, 13, kInk, Anchor::kStart, true);
-    if (p.validation) c.text(f.right(), f.y - 8, "[v] not fitted", 12, kValidation, Anchor::kEnd, true);
-    c.clip(f.x, f.y, f.w, f.h);
-    // The measurement broad underneath, the predictions thin over it: a calibration that fits leaves its
-    // line inside the measured one.
-    plot::drawBrokenLine(c, pixels(p.measured_return, ax, ay), {kMeasuredReturn, 3.2});
-    plot::drawBrokenLine(c, pixels(p.measured_push, ax, ay), {kMeasured, 3.2});
-    for (const auto* curve : {&p.nominal_push, &p.nominal_return})
-      plot::drawBrokenLine(c, pixels(*curve, ax, ay), {kNominal, 2, true});
-    for (const auto* curve : {&p.calibrated_push, &p.calibrated_return})
-      plot::drawBrokenLine(c, pixels(*curve, ax, ay), {kCalibrated, 1.3});
-    c.clearClip();
-    if (p.measured_push.empty())
-      c.text(f.x + f.w / 2, f.y + f.h / 2, "no samples", 13, kGrey, Anchor::kMiddle);
+    plot::drawBrokenLine(c, before, {kNominal, 1.6, true});
+    plot::drawBrokenLine(c, after, {kCalibrated, 1.3});
+  }
+  c.clearClip();
+  if (p.paths.empty())
+    c.text(f.x + f.w / 2, f.y + f.h / 2, "no tracked positions", 13, kGrey, Anchor::kMiddle);
+}
+
+// A mechanism calibration: per run (three across) its handle force over stage deflection, and under it its
+// rigid path error.
+double drawMechanismPanels(Canvas& c, const CalibrationReportData& r, double top) {
+  const std::size_t n = std::min(r.mechanism_runs.size(), kMaxCalibrationPanels);
+  const double column = columnWidth();
+  // The force panel, its tick labels and axis title, the path panel's title, the path panel, its own.
+  constexpr double kForceH = 170, kGap = 80, kPathH = 110, kBlock = 22 + kForceH + kGap + kPathH + 64;
+  for (std::size_t i = 0; i < n; ++i) {
+    const auto& p = r.mechanism_runs[i];
+    const double x0 = kMargin + column * static_cast<double>(i % 3);
+    const double y0 = top + kBlock * static_cast<double>(i / 3);
+    const Frame force{x0 + 66, y0 + 22, column - 66 - 18, kForceH};
+    drawCurvePanel(c, force, p.force, "stage deflection d [mm]", "handle force F [N]");
+    drawPathErrorPanel(c, {force.x, force.bottom() + kGap, force.w, kPathH}, p);
   }
   if (n == 0) {
     c.text(kMargin, top + 20, "no runs to draw", 13, kGrey, Anchor::kStart);
@@ -321,12 +404,14 @@ double drawErrorTables(Canvas& c, const CalibrationReportData& r, double y) {
                                                     {"after: mean", num, Anchor::kEnd},
                                                     {"max", num, Anchor::kEnd}};
     std::vector<std::vector<plot::TableCell>> rows;
-    for (const auto& e : table.rows)
+    for (const auto& e : table.rows) {
+      auto cell = [&](double v) { return e.unit == "%" ? pct(v) : inUnit(v, e.unit); };
       rows.push_back({{e.quantity},
-                      {pct(e.before_mean_pct), kNominal},
-                      {pct(e.before_max_pct), kNominal},
-                      {pct(e.after_mean_pct), kCalibrated, true},
-                      {pct(e.after_max_pct), kCalibrated}});
+                      {cell(e.before_mean), kNominal},
+                      {cell(e.before_max), kNominal},
+                      {cell(e.after_mean), kCalibrated, true},
+                      {cell(e.after_max), kCalibrated}});
+    }
     if (rows.empty()) rows.push_back({{"no quantities compared", kGrey}});
     bottom = std::max(bottom, plot::drawTable(c, x, row_top + 10, columns, rows, 20) + 26);
   }
@@ -342,11 +427,19 @@ double paint(Canvas& c, const CalibrationReportData& r) {
     case CalibrationReportKind::kSpring: y = drawSpringPanels(c, r, y); break;
     case CalibrationReportKind::kFold: y = drawFoldPanels(c, r, y); break;
     case CalibrationReportKind::kFrame: y = drawFramePlot(c, r, y); break;
+    case CalibrationReportKind::kMechanism: y = drawMechanismPanels(c, r, y); break;
   }
   y = drawParamTable(c, r, y + 12) + 34;
   if (!r.errors.empty()) {
-    c.text(kMargin, y, "Errors of the predictions, |predicted - measured| / |measured|", 15, kInk,
-           Anchor::kStart, true);
+    bool in_units = false;
+    for (const auto& t : r.errors)
+      for (const auto& e : t.rows) in_units = in_units || e.unit != "%";
+    c.text(kMargin, y,
+           in_units
+               ? "Errors of the predictions: in %, |predicted - measured| / |measured|; in mm and N, the "
+                 "RMS over each run's own data"
+               : "Errors of the predictions, |predicted - measured| / |measured|",
+           15, kInk, Anchor::kStart, true);
     y = drawErrorTables(c, r, y + 26);
   }
   y += 4;

@@ -614,9 +614,15 @@ analysis::CalibrationErrorTable errorTable(const nlohmann::json& errors, const s
     const auto& after = s.contains("after") && s["after"].is_object() ? s["after"] : none;
     const double n = std::max(numberOr(before, "runs"), numberOr(after, "runs"));
     runs = std::max(runs, std::isfinite(n) ? static_cast<int>(n) : 0);
-    t.rows.push_back({quantityName(name), numberOr(before, "mean_abs_pct"), numberOr(before, "max_abs_pct"),
-                      numberOr(after, "mean_abs_pct"), numberOr(after, "max_abs_pct"),
-                      std::isfinite(n) ? static_cast<int>(n) : 0});
+    // A result's error in % of the measured value; a comparison with the run's own data (a mechanism's
+    // path RMS) in its unit, as `calibration show` prints them.
+    std::string unit = textOr(before, "unit");
+    if (unit.empty()) unit = textOr(after, "unit");
+    const char* mean = unit.empty() ? "mean_abs_pct" : "mean";
+    const char* max = unit.empty() ? "max_abs_pct" : "max";
+    t.rows.push_back({quantityName(name), numberOr(before, mean), numberOr(before, max),
+                      numberOr(after, mean), numberOr(after, max), std::isfinite(n) ? static_cast<int>(n) : 0,
+                      unit.empty() ? "%" : unit});
   }
   t.title = title + " (" + std::to_string(runs) + " run" + (runs == 1 ? "" : "s") + ")";
   return t;
@@ -647,12 +653,13 @@ analysis::CalibrationReportData calibrationReportFrom(const nlohmann::json& data
   const std::string kind = textOr(data, "kind");
   const std::int64_t id = cal.at("id").get<std::int64_t>();
   analysis::CalibrationReportData r;
-  r.kind = kind == "fold"    ? analysis::CalibrationReportKind::kFold
-           : kind == "frame" ? analysis::CalibrationReportKind::kFrame
-                             : analysis::CalibrationReportKind::kSpring;
-  if (kind != "spring" && kind != "fold" && kind != "frame")
+  r.kind = kind == "fold"     ? analysis::CalibrationReportKind::kFold
+           : kind == "frame"  ? analysis::CalibrationReportKind::kFrame
+           : kind == "motion" ? analysis::CalibrationReportKind::kMechanism
+                              : analysis::CalibrationReportKind::kSpring;
+  if (kind != "spring" && kind != "fold" && kind != "frame" && kind != "motion")
     throw CliError("no report picture for '" + kind +
-                   "' calibrations (this metabench draws spring, fold and frame calibrations)");
+                   "' calibrations (this metabench draws spring, fold, frame and mechanism calibrations)");
   r.calibrated_label = "calibration " + std::to_string(id);
   r.title = "calibration " + std::to_string(id) + "   " + textOr(cal, "model") + " (" +
             textOr(cal, "cell_type") + ")   " + textOr(cal, "state");
@@ -736,7 +743,7 @@ analysis::CalibrationReportData calibrationReportFrom(const nlohmann::json& data
       return o.is_object() && o.contains(key) && o[key].is_array() ? curveFrom(o[key])
                                                                    : std::vector<analysis::CurvePoint>{};
     };
-    if (r.kind == analysis::CalibrationReportKind::kSpring) {
+    auto curvePanel = [&] {
       analysis::CalibrationCurvePanel p;
       p.title = label + "  " + textOr(run, "specimen");
       p.validation = not_fitted;
@@ -746,7 +753,40 @@ analysis::CalibrationReportData calibrationReportFrom(const nlohmann::json& data
       p.nominal_return = part(nominal, "return");
       p.calibrated_push = part(calibrated, "push");
       p.calibrated_return = part(calibrated, "return");
-      r.panels.push_back(std::move(p));
+      return p;
+    };
+    if (r.kind == analysis::CalibrationReportKind::kSpring) {
+      r.panels.push_back(curvePanel());
+    } else if (r.kind == analysis::CalibrationReportKind::kMechanism) {
+      analysis::CalibrationMechanismPanel m;
+      m.force = curvePanel();
+      // The tracked positions by column name: [d_mm, marker_id, x_mm, y_mm, nominal_x_mm, ...].
+      const nlohmann::json& paths = run.contains("paths") && run["paths"].is_object() ? run["paths"] : none;
+      std::vector<std::string> columns;
+      if (paths.contains("columns") && paths["columns"].is_array())
+        for (const auto& name : paths["columns"]) columns.push_back(name.get<std::string>());
+      auto column = [&](const char* name) {
+        const auto it = std::find(columns.begin(), columns.end(), name);
+        if (it == columns.end())
+          throw CliError(label + ": its tracked positions have no column '" + std::string(name) + "'");
+        return static_cast<std::size_t>(it - columns.begin());
+      };
+      if (paths.contains("rows") && paths["rows"].is_array()) {
+        const std::size_t d = column("d_mm"), id = column("marker_id"), x = column("x_mm"),
+                          y = column("y_mm"), nx = column("nominal_x_mm"), ny = column("nominal_y_mm"),
+                          cx = column("calibrated_x_mm"), cy = column("calibrated_y_mm");
+        for (const auto& row : paths["rows"])
+          m.paths.push_back({row.at(d).get<double>(), row.at(id).get<int>(), row.at(x).get<double>(),
+                             row.at(y).get<double>(), row.at(nx).get<double>(), row.at(ny).get<double>(),
+                             row.at(cx).get<double>(), row.at(cy).get<double>()});
+      }
+      const nlohmann::json& errors =
+          run.contains("errors") && run["errors"].is_object() ? run["errors"] : none;
+      const nlohmann::json& before = errors.contains("nominal") ? errors["nominal"] : none;
+      const nlohmann::json& after = errors.contains("calibrated") ? errors["calibrated"] : none;
+      m.nominal_path_rigid_rms_mm = numberOr(before, "path_rigid_rms_mm");
+      m.calibrated_path_rigid_rms_mm = numberOr(after, "path_rigid_rms_mm");
+      r.mechanism_runs.push_back(std::move(m));
     } else if (r.kind == analysis::CalibrationReportKind::kFold) {
       // Each measured fold beside the predicted fold of its cell (of its rank where it has no cell).
       auto byCell = [](const nlohmann::json& o) {

@@ -1,5 +1,5 @@
-// Calibration report picture: the spring, fold-row and frame layouts carry their legend, panels and tables;
-// PNG and SVG files; bad paths refused without a file.
+// Calibration report picture: the spring, fold-row, frame and mechanism layouts carry their legend, panels
+// and tables; PNG and SVG files; bad paths refused without a file.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -112,6 +112,63 @@ CalibrationReportData frameData() {
   return r;
 }
 
+// A mechanism's handle force over stage deflection: rising to a peak at 12 mm, k times the nominal; the
+// return `friction` lower.
+std::vector<CurvePoint> handleForce(double k, double friction, bool back) {
+  std::vector<CurvePoint> out;
+  for (int i = 0; i <= 100; ++i) {
+    const double d = 0.2 * (back ? 100 - i : i);
+    out.push_back({d, k * 0.5 * std::sin(d * M_PI / 24) - (back ? friction : 0)});
+  }
+  return out;
+}
+
+CalibrationReportData mechanismData() {
+  CalibrationReportData r;
+  r.kind = CalibrationReportKind::kMechanism;
+  r.title = "calibration 3   slot-drive (mechanism)";
+  r.calibrated_label = "calibration 3";
+  for (int i = 0; i < 4; ++i) {
+    analysis::CalibrationMechanismPanel m;
+    m.force.title = "run " + std::to_string(i + 5) + "  FB-" + std::to_string(i);
+    m.force.validation = i == 3;
+    m.force.measured_push = handleForce(1.3, 0, false);
+    m.force.measured_return = handleForce(1.3, 0.12, true);
+    m.force.nominal_push = handleForce(1.0, 0, false);
+    m.force.nominal_return = handleForce(1.0, 0, true);
+    m.force.calibrated_push = handleForce(1.29, 0, false);
+    m.force.calibrated_return = handleForce(1.29, 0.12, true);
+    // Two markers on arcs; the nominal prediction 4 % too small, the calibrated one within 0.05 mm.
+    for (int marker : {7, 21}) {
+      for (int k = 0; k <= 40; ++k) {
+        const double d = 0.5 * (k <= 20 ? k : 40 - k), a = d / 20, radius = marker == 7 ? 10 : 15;
+        analysis::CalibrationPathPoint q;
+        q.d_mm = d;
+        q.marker = marker;
+        q.x_mm = radius * std::cos(a);
+        q.y_mm = radius * std::sin(a);
+        q.nominal_x_mm = q.x_mm / 1.04;
+        q.nominal_y_mm = q.y_mm / 1.04;
+        q.calibrated_x_mm = q.x_mm + 0.05 * std::sin(k);
+        q.calibrated_y_mm = q.y_mm;
+        m.paths.push_back(q);
+      }
+    }
+    m.nominal_path_rigid_rms_mm = 0.52;
+    m.calibrated_path_rigid_rms_mm = 0.031;
+    r.mechanism_runs.push_back(m);
+  }
+  r.params = {{"hinge_stiffness_factor", 1.2921, 0.005, "", "fitted"},
+              {"scale_factor", 1.0401, 0.0002, "", "fitted"},
+              {"compliance_mm_per_n", 0.26, 0.014, "mm/N", "fitted"},
+              {"friction_n", 0.06, NAN, "N", "held (not identified)"}};
+  r.errors = {{"validation on runs not fitted (1 run)",
+               {{"handle force max [N]", 14.9, 15.2, 0.3, 0.59, 1},
+                {"path rigid rms [mm]", 1.79, 1.8, 0.54, 0.541, 1, "mm"},
+                {"force rms [N]", 0.106, 0.107, 0.0151, 0.0152, 1, "N"}}}};
+  return r;
+}
+
 std::filesystem::path outDir() {
   auto dir = std::filesystem::temp_directory_path() / "metabench-calibration-report";
   std::filesystem::create_directories(dir);
@@ -178,10 +235,32 @@ TEST(CalibrationReport, FrameShowsTheFittedComplianceWithItsSigma) {
     EXPECT_NE(svg.find(s), std::string::npos) << s;
 }
 
+TEST(CalibrationReport, MechanismForceAndPathErrorPerRunAndErrorsInTheirUnits) {
+  const std::string svg = analysis::calibrationReportSvg(mechanismData());
+  for (const char* s :
+       {"measured push", "measured return", "before: nominal model", "after: calibration 3", "run 5  FB-0",
+        "run 8  FB-3", "handle force F [N]", "path error [mm]", "rigid path error",
+        "RMS 0.520 -&gt; 0.0310 mm", "hinge_stiffness_factor", "1.2921", "friction_n *",
+        "handle force max [N]", ">14.90 %<", ">1.79 mm<", ">0.540 mm<", ">0.0151 N<", "in mm and N, the RMS"})
+    EXPECT_NE(svg.find(s), std::string::npos) << s;
+  // Per run a force panel and a path panel, each with its stage deflection axis; the run not fitted marked.
+  EXPECT_EQ(count(svg, "stage deflection d [mm]"), 8);
+  EXPECT_EQ(count(svg, "[v] not fitted"), 1);
+  // The data errors are not written as percentages.
+  EXPECT_EQ(svg.find("1.79 %"), std::string::npos);
+  // The lines: per run the nominal force (push, return) and each marker's nominal path error, dashed.
+  EXPECT_GE(count(svg, "<polyline fill=\"none\" stroke=\"#e65100\""), 4 * (2 + 2));
+  // Without tracked positions the path panel says so.
+  auto untracked = mechanismData();
+  for (auto& m : untracked.mechanism_runs) m.paths.clear();
+  EXPECT_EQ(count(analysis::calibrationReportSvg(untracked), "no tracked positions"), 4);
+}
+
 TEST(CalibrationReport, FilesAreWrittenAndBadPathsRefusedWithoutAFile) {
   const auto dir = outDir();
   for (const auto& [name, data] :
-       {std::pair{"spring", springData()}, std::pair{"fold", foldData()}, std::pair{"frame", frameData()}}) {
+       {std::pair{"spring", springData()}, std::pair{"fold", foldData()}, std::pair{"frame", frameData()},
+        std::pair{"mechanism", mechanismData()}}) {
     const auto png = dir / (std::string(name) + ".png"), svg = dir / (std::string(name) + ".svg");
     std::filesystem::remove(png);
     analysis::writeCalibrationReport(data, png.string());
