@@ -106,6 +106,53 @@ class MechanismCalibration final : public CalibrationKind {
     for (const auto& d : data) runs.push_back(std::any_cast<const analysis::MechanismRunData&>(d));
     return analysis::mechanismFitProblem(runs, names, {}, analysis::mechanismWeights(runs, names, {}));
   }
+
+  nlohmann::json reportRun(Storage& storage, const CalibrationRun& r,
+                           const SpecimenInfo& calibrated) const override {
+    // The run as the fit reads it, beside the nominal drive (no calibration) and this calibration's.
+    const auto d = std::any_cast<analysis::MechanismRunData>(load(storage, r));
+    const analysis::MechanismComparison nominal = analysis::mechanismComparison(d, {});
+    const analysis::MechanismComparison after = analysis::mechanismComparison(d, calibrated.calibration);
+    auto strokes = [&](const std::vector<double>* predicted) {
+      nlohmann::json push = nlohmann::json::array(), back = nlohmann::json::array();
+      for (std::size_t k = 0; k < d.forces.size(); ++k) {
+        const auto& s = d.forces[k];
+        (s.direction > 0 ? push : back).push_back({s.d_mm, predicted ? (*predicted)[k] : s.force_n});
+      }
+      return nlohmann::json{{"push", thinPoints(push, kReportPoints)},
+                            {"return", thinPoints(back, kReportPoints)}};
+    };
+    // One row per tracked position: its stage deflection, marker id, tracked x, y and both predictions.
+    const std::vector<int> ids = sim::markerIdsOf(d.spec, sim::mechanismOf(d.spec));
+    nlohmann::json rows = nlohmann::json::array();
+    for (std::size_t k = 0; k < d.observations.size(); ++k) {
+      const auto& o = d.observations[k];
+      rows.push_back({o.d_mm, ids[static_cast<std::size_t>(o.marker)], o.mm.x(), o.mm.y(),
+                      nominal.predicted_mm[k].x(), nominal.predicted_mm[k].y(), after.predicted_mm[k].x(),
+                      after.predicted_mm[k].y()});
+    }
+    auto errors = [&](const sim::ParamValues& calibration) {
+      const auto e = analysis::mechanismErrors(d, calibration);
+      return nlohmann::json{{"path_rms_mm", e.path_rms_mm},
+                            {"path_rigid_rms_mm", e.path_rigid_rms_mm},
+                            {"force_rms_n", e.force_rms_n}};
+    };
+    return {{"stroke_mm", d.stroke_mm},
+            {"measured", strokes(nullptr)},
+            {"nominal", strokes(&nominal.force_n)},
+            {"calibrated", strokes(&after.force_n)},
+            {"paths",
+             {{"columns",
+               {"d_mm", "marker_id", "x_mm", "y_mm", "nominal_x_mm", "nominal_y_mm", "calibrated_x_mm",
+                "calibrated_y_mm"}},
+              {"rows", thinPoints(rows, kReportPathRows)}}},
+            {"errors", {{"nominal", errors({})}, {"calibrated", errors(calibrated.calibration)}}}};
+  }
+
+ private:
+  // Points per stroke and tracked positions per run in the report data: more than a panel's width in pixels.
+  static constexpr std::size_t kReportPoints = 600;
+  static constexpr std::size_t kReportPathRows = 1500;
 };
 
 }  // namespace

@@ -19,13 +19,13 @@ nlohmann::json thinPoints(const nlohmann::json& points, std::size_t max_points) 
 
 namespace {
 
-// How many runs of each role the picture shows: a spring's panels (3 across, 2 down), a fold row's folds
-// (a few rows of each), a frame's curves.
+// How many runs of each role the picture shows: a spring's or a mechanism's panels (3 across, 2 down), a
+// fold row's folds (a few rows of each), a frame's curves.
 struct Shown {
   std::size_t fitted, validation, total;
 };
 Shown shownRuns(const std::string& picture) {
-  if (picture == "spring") return {3, 3, 6};
+  if (picture == "spring" || picture == "motion") return {3, 3, 6};
   if (picture == "fold") return {6, 6, 12};
   return {4, 0, 4};
 }
@@ -41,7 +41,7 @@ nlohmann::json Service::calibrationReportData(std::int64_t id) {
     throw ApiError(
         422, "bad-input",
         "calibration " + std::to_string(id) + " is of a " + cell_type + ", which has no report picture");
-  const std::string picture = kind->methods().front();  // spring, fold, frame
+  const std::string picture = kind->methods().front();  // spring, fold, frame, motion
 
   // Its runs: the fitted ones, then those it was validated on.
   std::vector<std::int64_t> fitted, validation;

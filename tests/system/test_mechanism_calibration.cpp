@@ -1,12 +1,15 @@
 // The mechanism calibration through the daemon process and the CLI: seven four-bar prints of one batch whose
 // hidden deviations (stiffer hinges, larger cells, a soft pin, more friction) the nominal slot drive does not
 // know, driven by motion runs on the simulated bench; a calibration fitted on five predicts the other two's
-// tracked paths and handle force; later runs predict with it, repredict and `sim mechanism --calibration`
-// use it, and runs of another kind are refused.
+// tracked paths and handle force; its report draws them; later runs predict with it, repredict and
+// `sim mechanism --calibration` use it, and runs of another kind are refused.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
+#include <filesystem>
 #include <iomanip>
 #include <iostream>
 #include <sstream>
@@ -166,9 +169,76 @@ TEST(MechanismCalibration, FivePrintsCalibratedPredictTheOtherTwosPathsAndForce)
   const json& path = summary["path_rms_mm"];
   EXPECT_LT(path["after"]["mean"].get<double>(), path["before"]["mean"].get<double>());
 
+  // The report: per run drawn its handle force over stage deflection and its rigid path error, measured
+  // against the nominal and the calibrated drive, then the parameters and the errors in their own units.
+  const std::int64_t cal_id = c["id"];
+  const std::string id = std::to_string(cal_id);
+  const auto svg = b.dir / "mechanism-calibration.svg", png = b.dir / "mechanism-calibration.png";
+  for (const auto& f : {svg, png}) {
+    auto report = d.cli("report --calibration " + id + " -o " + f.string() + " --json");
+    ASSERT_EQ(report.exit_code, 0) << report.out;
+    EXPECT_EQ(json::parse(report.out)["calibration"], cal_id);
+  }
+  const std::string picture = readFile(svg), image = readFile(png);
+  EXPECT_EQ(image.substr(0, 4), "\x89PNG");
+  EXPECT_GT(image.size(), 100000u);  // six panels of curves and the tables, not an empty frame
+  EXPECT_GT(picture.size(), 100000u);
+  // Drawn: the first four fitted runs and both validation runs; the fifth fitted one is left out.
+  std::vector<std::string> wants = {"measured push",           "measured return",
+                                    "before: nominal model",   "after: calibration " + id,
+                                    "[v] not fitted",          "handle force F [N]",
+                                    "stage deflection d [mm]", "rigid path error",
+                                    "path error [mm]",         "drawn: 6 of its 7 runs",
+                                    "fitted runs (5 runs)",    "validation on runs not fitted (2 runs)",
+                                    "path rigid rms [mm]",     "force rms [N]",
+                                    "handle force max [N]",    "+/- sigma"};
+  for (std::size_t i : {0, 1, 2, 3, 5, 6})
+    wants.push_back("run " + std::to_string(runs[i]) + "  FB-" + std::to_string(i));
+  // The fitted values as the table prints them (5 significant figures).
+  for (const char* name : {"hinge_stiffness_factor", "scale_factor", "compliance_mm_per_n", "friction_n"}) {
+    char value[32];
+    std::snprintf(value, sizeof value, "%.5g", c["params"][name]["value"].get<double>());
+    wants.push_back(name);
+    wants.push_back(std::string(">") + value + "<");
+  }
+  // The validation's path error after calibration in mm (3 significant figures), not in %.
+  {
+    const double v = rigid["after"]["mean"].get<double>();
+    char text[32];
+    std::snprintf(text, sizeof text, v >= 1 ? "%.2f mm" : "%#.3g mm", v);
+    wants.push_back(std::string(">") + text + "<");
+  }
+  for (const auto& want : wants) EXPECT_NE(picture.find(want), std::string::npos) << want;
+  EXPECT_EQ(picture.find("run " + std::to_string(runs[4]) + "  FB-4"), std::string::npos);  // not drawn
+  // The curves: per run drawn the measured strokes, both predictions of them and of each marker's path
+  // error (four markers); the measured ones are real strokes, not a few points.
+  auto lines = [&](const std::string& color, std::size_t min_points) {
+    std::size_t n = 0;
+    const std::string tag = "<polyline fill=\"none\" stroke=\"" + color + "\"";
+    for (auto at = picture.find(tag); at != std::string::npos; at = picture.find(tag, at + 1)) {
+      const auto points = picture.find("points=\"", at), end = picture.find('"', points + 8);
+      if (points == std::string::npos || end == std::string::npos) break;
+      const std::string list = picture.substr(points + 8, end - points - 8);
+      if (static_cast<std::size_t>(std::count(list.begin(), list.end(), ',')) >= min_points) ++n;
+    }
+    return n;
+  };
+  EXPECT_GE(lines("#0d47a1", 50), 6u);      // measured pushes
+  EXPECT_GE(lines("#e65100", 10), 6u * 6);  // nominal: push, return, four path errors
+  EXPECT_GE(lines("#2e7d32", 10), 6u * 6);  // calibrated: the same
+  // Bad input: exit 2, nothing written.
+  auto refused = [&](const std::string& args, const std::filesystem::path& file, const std::string& says) {
+    auto out = d.cli("report " + args + " -o " + file.string() + " 2>&1");
+    EXPECT_EQ(out.exit_code, 2) << args << "\n" << out.out;
+    EXPECT_NE(out.out.find(says), std::string::npos) << args << "\n" << out.out;
+    EXPECT_FALSE(std::filesystem::exists(file)) << file;
+  };
+  refused("--calibration 999", b.dir / "unknown.png", "no calibration 999");
+  refused("--calibration " + id, b.dir / "no-such-folder" / "report.png", "cannot write report file");
+  refused("--calibration " + id, b.dir / "no-such-folder" / "report.svg", "cannot write report file");
+
   // A later run of the batch predicts with it and names it; its measured path error against the calibrated
   // prediction is below the nominal one's of the same print.
-  const std::int64_t cal_id = c["id"];
   const std::string last = std::to_string(runs[6]);
   const int again = runMotion(json::parse(d.cli("show " + last + " --json").out)["specimen"].get<int>());
   const json r2 = json::parse(d.cli("show " + std::to_string(again) + " --json").out);
