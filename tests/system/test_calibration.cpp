@@ -118,13 +118,6 @@ TEST(Calibration, FiveSpringsCalibratedPredictTheOtherFiveWithinTwoPercentOnAver
               << s["after"]["mean_abs_pct"].get<double>() << " %" << std::setw(8)
               << s["after"]["max_abs_pct"].get<double>() << " %\n";
     EXPECT_EQ(s["after"]["runs"], 5) << q;
-    if (std::string(q) == "trigger_force_n") {
-      // Known shortfall: the trigger force stays over-predicted by 1-7 % on every print, fitted or not (the
-      // measured pull valley comes out shallower than the predictor's; README "Calibration"). Asserted: the
-      // calibration takes it from ~27 % to well under a third of that.
-      EXPECT_LT(s["after"]["mean_abs_pct"].get<double>(), 0.25 * s["before"]["mean_abs_pct"].get<double>());
-      continue;
-    }
     // Within 2 % on average over the five prints; a single print's own scatter takes one a little past it.
     EXPECT_LT(s["after"]["mean_abs_pct"].get<double>(), 2.0) << q;
     EXPECT_LT(s["after"]["max_abs_pct"].get<double>(), 3.0) << q;
@@ -145,7 +138,6 @@ TEST(Calibration, FiveSpringsCalibratedPredictTheOtherFiveWithinTwoPercentOnAver
   EXPECT_EQ(again["calibration_id"], cal_id);
   for (const char* q : kQuantities) {
     const double m = value(again, q, "measured"), p = value(again, q, "predicted");
-    if (std::string(q) == "trigger_force_n") continue;  // the shortfall above
     EXPECT_LT(std::abs(p - m) / std::abs(m), 0.03) << q << ": predicted " << p << ", measured " << m;
   }
   EXPECT_EQ(scalar(b.db, "SELECT calibration_id FROM runs WHERE id=" + again["id"].dump()), cal_id);
