@@ -98,12 +98,14 @@ TEST(Calibration, FiveSpringsCalibratedPredictTheOtherFiveWithinTwoPercentOnAver
   EXPECT_EQ(c["state"], "active");
   EXPECT_EQ(c["scope"]["batch"], "B1");  // what the runs share
   EXPECT_EQ(c["scope"]["material"], "PLA");
-  // Stiffness, geometry and loss are identified by five prints; the loss's turn-round width is not (its
-  // standard error across prints is above 5 %): flagged and held at its default, not fitted.
-  for (const char* name : {"modulus_factor", "thickness_factor", "loss_factor"}) {
+  // Stiffness, geometry and loss are identified by five prints, and so is the loss's turn-round width once
+  // each run's contact offset is profiled out (without that it came out at half the virtual batch's 0.05 mm,
+  // and with it the trigger force 4-6 % too deep: the pull valley lies only 0.05-0.12 mm past the turn).
+  for (const char* name : {"modulus_factor", "thickness_factor", "loss_factor", "loss_width_mm"}) {
     EXPECT_EQ(c["params"][name]["status"], "fitted") << name;
     EXPECT_TRUE(c["params"][name]["sigma"].is_number()) << name;
   }
+  EXPECT_NEAR(c["params"]["loss_width_mm"]["value"].get<double>(), 0.05, 0.005);
   EXPECT_LT(c["residual"]["after"].get<double>(), 0.2 * c["residual"]["before"].get<double>());
 
   // The table the issue asks for: per quantity, before and after, on the five runs not fitted.

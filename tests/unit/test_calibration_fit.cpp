@@ -1,5 +1,6 @@
 // The calibration fitter: recovers known parameters, flags what the data cannot identify, refuses bad
-// problems; the spring residuals recover a virtual print's stiffness, geometry and loss.
+// problems; the spring residuals recover a virtual print's stiffness, geometry and loss, also when each run
+// took contact a little late.
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -8,6 +9,7 @@
 
 #include "analysis/calibration/fit.h"
 #include "analysis/calibration/spring_fit.h"
+#include "analysis/spring/spring_features.h"
 #include "sim/spring/spring_cell.h"
 
 namespace metabench::analysis {
@@ -197,6 +199,118 @@ TEST(SpringCalibrationFit, RecoversStiffnessGeometryAndLossOfAPrintedBatch) {
   EXPECT_GT(f.rms_start, 20 * f.rms);
   for (double s : f.sigma) EXPECT_GT(s, 0);
   EXPECT_EQ(f.block_rms.size(), runs.size());
+}
+
+// A print pushed as the spring method pushes it (through the snap until the force is back up to half the
+// charge force, then back to rest) at 1 µm per sample, its deflections recorded from a contact taken
+// `late_mm` after the true one (recorded = true − late_mm), with the gauge's noise and 1 mN resolution.
+SpringRunData lateContactRun(const sim::ParamValues& geometry, const sim::SpringDeviation& deviation,
+                             double late_mm, std::uint32_t seed) {
+  sim::CellSpec spec = sim::BistableSpringType().resolve({"bistable_spring", "", "", geometry, {}, "", {}});
+  sim::VirtualSpring print(spec.model, spec.params, deviation);
+  const double travel_mm = print.trueModel().travelMm();
+  const SpringPrediction full = virtualSpringTruth(print, travel_mm, 4000);
+  double turn_mm = travel_mm;
+  bool armed = false;
+  for (const auto& p : full.forward) {
+    armed = armed || p.f_n < -0.25 * full.quantities.trigger_force_n;
+    if (armed && p.f_n >= 0.5 * full.quantities.charge_force_n) {
+      turn_mm = p.d_mm;
+      break;
+    }
+  }
+  SpringRunData run;
+  run.spec = spec;
+  const int n = static_cast<int>(turn_mm / 0.001);
+  for (int i = 0; i <= n; ++i) run.path_mm.push_back(turn_mm * i / n);
+  for (int i = n - 1; i >= 0; --i) run.path_mm.push_back(turn_mm * i / n);
+  print.quasiStaticForces(run.path_mm, run.force_n);
+  std::mt19937 rng(seed);
+  std::normal_distribution<double> noise(0, 0.003);
+  for (std::size_t i = 0; i < run.path_mm.size(); ++i) {
+    run.path_mm[i] -= late_mm;
+    run.force_n[i] = std::round((run.force_n[i] + noise(rng)) / 0.001) * 0.001;
+  }
+  return run;
+}
+
+sim::SpringDeviation batchDeviation() {
+  sim::SpringDeviation d;
+  d.youngs_factor = 1.22;
+  d.thickness_factor = 1.02;
+  d.hysteresis_eta = 0.14;
+  d.hysteresis_width_mm = 0.05;
+  d.viscous_n_s_per_mm = 0;
+  d.fatigue_life_cycles = 0;
+  return d;
+}
+
+TEST(SpringCalibrationFit, ProfilesTheOffsetOfALateContact) {
+  const sim::SpringDeviation d = batchDeviation();
+  const SpringRunData run = lateContactRun({{"arm_angle_deg", 35}}, d, 0.002, 3);
+  sim::CellSpec spec = run.spec;
+  spec.calibration = {{"modulus_factor", d.youngs_factor},
+                      {"thickness_factor", d.thickness_factor},
+                      {"loss_factor", d.hysteresis_eta},
+                      {"loss_width_mm", d.hysteresis_width_mm}};
+  const auto predictor = sim::springPredictorOf(spec);
+  auto rms = [&](const std::vector<double>& predicted) {
+    double sum = 0;
+    for (std::size_t i = 0; i < predicted.size(); ++i)
+      sum += (predicted[i] - run.force_n[i]) * (predicted[i] - run.force_n[i]);
+    return std::sqrt(sum / static_cast<double>(predicted.size()));
+  };
+  std::vector<double> unshifted, shifted;
+  predictor->quasiStaticForces(run.path_mm, unshifted);
+  EXPECT_GT(rms(unshifted), 0.03);  // ten times the noise: 2 µm on the flanks
+  EXPECT_NEAR(profileContactOffsetMm(*predictor, run, shifted), 0.002, 1e-4);
+  EXPECT_LT(rms(shifted), 0.0045);  // the noise (3 mN and the 1 mN steps)
+  // No offset, none found.
+  const SpringRunData on_time = lateContactRun({{"arm_angle_deg", 35}}, d, 0, 3);
+  EXPECT_NEAR(profileContactOffsetMm(*predictor, on_time, shifted), 0, 1e-4);
+}
+
+TEST(SpringCalibrationFit, LateContactsLeaveTheLossWidthAndTheTriggerForceAlone) {
+  // Five prints of a batch (each with its own 0.25 % modulus and thickness scatter) whose contacts were taken
+  // 1.8-2.2 µm late, as the simulated bench's approach at 2 mm/s and 1 kHz takes them: the loss's turn-round
+  // width is recovered, and with it the pull valley just past the push's turn.
+  const sim::SpringDeviation d = batchDeviation();
+  const std::vector<sim::ParamValues> geometries = {
+      {{"arm_angle_deg", 20}},
+      {{"arm_angle_deg", 20}, {"bridge_thickness_factor", 1.45}, {"bridge_buckle_ratio", 0.24}},
+      {{"arm_angle_deg", 25}},
+      {{"arm_angle_deg", 25}, {"thickness_mm", 0.2}},
+      {{"arm_angle_deg", 30}}};
+  std::vector<SpringRunData> runs;
+  for (std::size_t i = 0; i < geometries.size(); ++i)
+    runs.push_back(lateContactRun(geometries[i],
+                                  sim::scatterSpringDeviation(d, 42, static_cast<std::int64_t>(i) + 1, 0.25),
+                                  0.0018 + 0.0001 * static_cast<double>(i), 11 + i));
+  FitOptions options;
+  options.extra_starts = 2;  // as `metabench calibrate` fits
+  const FitResult f = fitLeastSquares(
+      springFitProblem(runs, {"modulus_factor", "thickness_factor", "loss_factor", "loss_width_mm"}, {}),
+      options);
+  ASSERT_TRUE(f.converged);
+  EXPECT_TRUE(f.unidentified.empty());
+  EXPECT_NEAR(f.value[2], 0.14, 0.002);
+  EXPECT_NEAR(f.value[3], 0.05, 0.003);
+  EXPECT_LT(f.rms, 0.06);  // the prints' own scatter (0.25 % of up to 20 N), not the noise
+  // A print not fitted: the calibrated predictor's trigger force along the same kind of stroke, against the
+  // print's own noise-free one.
+  const sim::ParamValues other{{"arm_angle_deg", 35}};
+  sim::CellSpec spec = sim::BistableSpringType().resolve({"bistable_spring", "", "", other, {}, "", {}});
+  spec.calibration = {{"modulus_factor", f.value[0]},
+                      {"thickness_factor", f.value[1]},
+                      {"loss_factor", f.value[2]},
+                      {"loss_width_mm", f.value[3]}};
+  const SpringRunData truth = lateContactRun(other, d, 0, 1);
+  const double turn_mm = *std::max_element(truth.path_mm.begin(), truth.path_mm.end());
+  const sim::VirtualSpring print(spec.model, spec.params, d);
+  const double measured = virtualSpringTruth(print, turn_mm, 4000).quantities.trigger_force_n;
+  const double predicted =
+      virtualSpringTruth(*sim::springPredictorOf(spec), turn_mm, 4000).quantities.trigger_force_n;
+  EXPECT_NEAR(predicted / measured, 1, 0.01) << "predicted " << predicted << " N, print " << measured << " N";
 }
 
 TEST(SpringCalibrationFit, UnknownParameterIsRefusedByName) {
