@@ -9,46 +9,42 @@
 
 namespace metabench::analysis {
 
-namespace {
-
-// The predicted force along the run's path shifted by offset_mm, written to `out` (`shifted` is scratch).
-void predictAlong(const sim::VirtualSpring& predictor, const std::vector<double>& path_mm, double offset_mm,
-                  std::vector<double>& shifted, std::vector<double>& out) {
-  if (offset_mm == 0) {
-    predictor.quasiStaticForces(path_mm, out);
-    return;
-  }
-  shifted.resize(path_mm.size());
-  for (std::size_t i = 0; i < path_mm.size(); ++i) shifted[i] = path_mm[i] + offset_mm;
-  predictor.quasiStaticForces(shifted, out);
-}
-
-}  // namespace
-
 double profileContactOffsetMm(const sim::VirtualSpring& predictor, const SpringRunData& run,
                               std::vector<double>& predicted) {
-  // One Gauss-Newton step from 0 on the run's own least squares: the slope of the predicted force along
-  // the path (central differences over samples at least kSlopeBaseMm apart, so that the stage's
-  // sub-micrometre jitter and a turn do not divide by nothing) is the derivative of every residual with
-  // respect to the offset; a shift of the whole path leaves the loss model's memory as it was (it follows the
-  // path's own steps), so only the elastic force moves. The step is then evaluated exactly.
+  // One Gauss-Newton step from 0 on the run's own least squares. A shift of the whole path leaves the loss
+  // model's memory as it was (it follows the path's own steps), so only the elastic force moves, with the
+  // slope of the predicted force along the path: central differences over samples at least kSlopeBaseMm
+  // apart; where the path stands still (a turn, a stop) the last slope before it. The shifted force is taken
+  // to first order in the offset (a few µm: exact but at the kinks), which keeps the residuals at one
+  // evaluation of the predictor per run.
   constexpr double kSlopeBaseMm = 1e-4;
   const auto& path = run.path_mm;
   const auto& force = run.force_n;
   predictor.quasiStaticForces(path, predicted);
   const std::size_t n = path.size();
-  double jr = 0, jj = 0;
+  std::vector<double> slope(n, 0);
+  std::vector<bool> valid(n, false);
   for (std::size_t i = 1; i + 1 < n; ++i) {
     const double dd = path[i + 1] - path[i - 1];
     if (std::abs(dd) < kSlopeBaseMm) continue;
-    const double slope = (predicted[i + 1] - predicted[i - 1]) / dd;
-    jr += slope * (predicted[i] - force[i]);
-    jj += slope * slope;
+    slope[i] = (predicted[i + 1] - predicted[i - 1]) / dd;
+    valid[i] = true;
+  }
+  // Fill the gaps: forward with the last valid slope, and the start with the first.
+  std::size_t first = 0;
+  while (first < n && !valid[first]) ++first;
+  if (first == n) return 0;
+  for (std::size_t i = 0; i < first; ++i) slope[i] = slope[first];
+  for (std::size_t i = first + 1; i < n; ++i)
+    if (!valid[i]) slope[i] = slope[i - 1];
+  double jr = 0, jj = 0;
+  for (std::size_t i = 0; i < n; ++i) {
+    jr += slope[i] * (predicted[i] - force[i]);
+    jj += slope[i] * slope[i];
   }
   if (!(jj > 0)) return 0;
   const double offset = std::clamp(-jr / jj, -kMaxContactOffsetMm, kMaxContactOffsetMm);
-  std::vector<double> shifted;
-  predictAlong(predictor, path, offset, shifted, predicted);
+  for (std::size_t i = 0; i < n; ++i) predicted[i] += offset * slope[i];
   return offset;
 }
 

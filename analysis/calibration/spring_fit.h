@@ -31,7 +31,8 @@ inline constexpr double kMaxContactOffsetMm = 0.05;
 // the true contact. On the steep flanks of a bit-cell (100-300 N/mm) that shifts the predicted force by
 // tenths of a newton, enough to pull the loss model's turn-round width to half its value (README.md).
 // Returns the offset o (mm, within ±kMaxContactOffsetMm) that one Gauss-Newton step from 0 gives for
-// minimising Σ (F(path + o) − measured)² with `predictor`, and writes F(path + o) to `predicted`.
+// minimising Σ (F(path + o) − measured)² with `predictor`, and writes F(path + o), to first order in o, to
+// `predicted`.
 double profileContactOffsetMm(const sim::VirtualSpring& predictor, const SpringRunData& run,
                               std::vector<double>& predicted);
 
