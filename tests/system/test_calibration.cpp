@@ -98,12 +98,14 @@ TEST(Calibration, FiveSpringsCalibratedPredictTheOtherFiveWithinTwoPercentOnAver
   EXPECT_EQ(c["state"], "active");
   EXPECT_EQ(c["scope"]["batch"], "B1");  // what the runs share
   EXPECT_EQ(c["scope"]["material"], "PLA");
-  // Stiffness, geometry and loss are identified by five prints; the loss's turn-round width is not (its
-  // standard error across prints is above 5 %): flagged and held at its default, not fitted.
-  for (const char* name : {"modulus_factor", "thickness_factor", "loss_factor"}) {
+  // Stiffness, geometry and loss are identified by five prints, and so is the loss's turn-round width once
+  // each run's contact offset is profiled out (without that it came out at half the virtual batch's 0.05 mm,
+  // and with it the trigger force 4-6 % too deep: the pull valley lies only 0.05-0.12 mm past the turn).
+  for (const char* name : {"modulus_factor", "thickness_factor", "loss_factor", "loss_width_mm"}) {
     EXPECT_EQ(c["params"][name]["status"], "fitted") << name;
     EXPECT_TRUE(c["params"][name]["sigma"].is_number()) << name;
   }
+  EXPECT_NEAR(c["params"]["loss_width_mm"]["value"].get<double>(), 0.05, 0.005);
   EXPECT_LT(c["residual"]["after"].get<double>(), 0.2 * c["residual"]["before"].get<double>());
 
   // The table the issue asks for: per quantity, before and after, on the five runs not fitted.
@@ -118,13 +120,6 @@ TEST(Calibration, FiveSpringsCalibratedPredictTheOtherFiveWithinTwoPercentOnAver
               << s["after"]["mean_abs_pct"].get<double>() << " %" << std::setw(8)
               << s["after"]["max_abs_pct"].get<double>() << " %\n";
     EXPECT_EQ(s["after"]["runs"], 5) << q;
-    if (std::string(q) == "trigger_force_n") {
-      // Known shortfall: the trigger force stays over-predicted by 1-7 % on every print, fitted or not (the
-      // measured pull valley comes out shallower than the predictor's; README "Calibration"). Asserted: the
-      // calibration takes it from ~27 % to well under a third of that.
-      EXPECT_LT(s["after"]["mean_abs_pct"].get<double>(), 0.25 * s["before"]["mean_abs_pct"].get<double>());
-      continue;
-    }
     // Within 2 % on average over the five prints; a single print's own scatter takes one a little past it.
     EXPECT_LT(s["after"]["mean_abs_pct"].get<double>(), 2.0) << q;
     EXPECT_LT(s["after"]["max_abs_pct"].get<double>(), 3.0) << q;
@@ -145,7 +140,6 @@ TEST(Calibration, FiveSpringsCalibratedPredictTheOtherFiveWithinTwoPercentOnAver
   EXPECT_EQ(again["calibration_id"], cal_id);
   for (const char* q : kQuantities) {
     const double m = value(again, q, "measured"), p = value(again, q, "predicted");
-    if (std::string(q) == "trigger_force_n") continue;  // the shortfall above
     EXPECT_LT(std::abs(p - m) / std::abs(m), 0.03) << q << ": predicted " << p << ", measured " << m;
   }
   EXPECT_EQ(scalar(b.db, "SELECT calibration_id FROM runs WHERE id=" + again["id"].dump()), cal_id);
