@@ -2,8 +2,9 @@
 // observation is published on the record bus with the run's clock.
 //
 // Real time: a capture thread grabs, tracks and publishes, so a slow grab or render never delays the
-// sampler's safety checks. Simulated time: the sampler calls pump() on every tick, and a frame is grabbed
-// whenever its time has come (the camera never advances the clock from a second thread). Camera errors are
+// sampler's safety checks. Simulated time: the sampler, the clock's only owner (sim/clock.h), calls pump() on
+// every tick, and a frame is grabbed whenever its time has come: this schedule is the camera's frame rate
+// (a simulated camera exposes its frame when grabbed and never advances the clock itself). Camera errors are
 // events, not run failures: the camera is not part of the safety chain; after 10 consecutive failures capture
 // stops.
 #pragma once

@@ -55,7 +55,10 @@ SimCameraTruth SimCamera::lastTruth() const {
 Result<Frame> SimCamera::grab() {
   if (auto s = requireReady(); !s) return s.error();
   sim::Clock& clock = world_.clock();
-  if (clock.now_s() < next_t_s_) clock.sleepUntil(next_t_s_);
+  // Simulated time belongs to whoever drives the bench (sim/clock.h): the camera never moves it. On a real
+  // clock grab() waits for the next frame time as a camera does; on a simulated one the frame is exposed
+  // now, and the caller paces its grabs (the run's sampler grabs at the capture rate).
+  if (!clock.simulated() && clock.now_s() < next_t_s_) clock.sleepUntil(next_t_s_);
   const double t = clock.now_s();
   next_t_s_ = std::max(next_t_s_ + 1.0 / config_.fps, t);
   const long long index = index_++;

@@ -74,8 +74,10 @@ class SimCamera final : public Camera {
  public:
   SimCamera(std::string role, SimCameraConfig config, sim::World& world);
 
-  // Waits (on the world's clock) for the next frame time, renders the scene at that time. Errors: kNotReady,
-  // kTimeout (injected drop).
+  // Renders the scene as of the world's clock. On a real clock it first waits for the next frame time (one
+  // frame per 1/fps); on a simulated clock it never advances time: the frame is exposed at the present, and
+  // the caller, who owns simulated time, advances the clock between grabs (sim/clock.h). Errors: kNotReady,
+  // kTimeout (injected drop), kIo (injected disconnection).
   Result<Frame> grab() override;
   cv::Size resolution() const override { return {config_.width, config_.height}; }
   double frameRateHz() const override { return config_.fps; }

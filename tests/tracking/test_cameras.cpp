@@ -89,6 +89,7 @@ TEST_P(CameraContract, LifecycleFramesAndTimestamps) {
   cam->open();
   double last_t = -1;
   for (int i = 0; i < 5; ++i) {
+    clock.advance(1.0 / cam->frameRateHz());  // the test owns simulated time: a frame interval per grab
     auto f = cam->grab();
     ASSERT_TRUE(f.ok()) << f.error().describe();
     EXPECT_EQ(f.value().index, i);
@@ -237,6 +238,7 @@ TEST(SimCamera, MarkersOnTheStageAreTrackedInMillimetres) {
     std::map<int, cv::Point2d> mean;
     std::map<int, int> n;
     for (int i = 0; i < frames; ++i) {
+      clock.advance(1.0 / cfg.fps);  // the camera never moves simulated time: the test does, a frame a grab
       auto f = camera.grab();
       EXPECT_TRUE(f.ok());
       auto obs = tracker.process(f.value().image, f.value().index, f.value().t.mono_s);
@@ -509,6 +511,53 @@ TEST(SimCamera, InjectedDropsAreTimeouts) {
   }
   EXPECT_GT(drops, 5);
   EXPECT_LT(drops, 35);
+}
+
+// Simulated time has one owner, the caller (sim/clock.h): grabs never move a simulated clock, however close
+// together, and each frame is exposed at the present, the carried marker where the carriage is then. (Issue
+// 12: the camera's own frame pacing moved the clock under the run's sampler.)
+TEST(SimCamera, NeverAdvancesASimulatedClock) {
+  sim::SimClock clock;
+  sim::World world(clock, {.frame_compliance_mm_per_n = 0, .seed = 3});
+  drivers::SimCameraConfig cfg;
+  cfg.width = 320, cfg.height = 240;
+  cfg.fps = 15;
+  cfg.markers = {{0, -20, 0, true}};
+  drivers::SimCamera cam("cam", cfg, world);
+  clock.advance(2.0);
+  cam.open();
+  world.commandMove(30, 10, 1000, clock.now_s());
+  for (int i = 0; i < 4; ++i) {
+    const double before_s = clock.now_s();
+    auto f = cam.grab();
+    ASSERT_TRUE(f.ok()) << f.error().describe();
+    EXPECT_EQ(clock.now_s(), before_s) << "grab " << i;
+    EXPECT_EQ(f.value().t.mono_s, before_s);
+    EXPECT_EQ(f.value().index, i);
+    const auto truth = cam.lastTruth();
+    EXPECT_EQ(truth.t_s, before_s);
+    ASSERT_EQ(truth.plane_mm.size(), 1u);
+    EXPECT_NEAR(truth.plane_mm[0].x, world.kinematicsAt(before_s).position_mm - 20, 1e-12);
+    clock.advance(i % 2 ? 0.2 : 0.001);  // shorter and longer than the frame interval
+  }
+}
+
+// On a real clock the sim camera is paced like a camera: frame i no earlier than i frame intervals after
+// open.
+TEST(SimCamera, PacesGrabsOnARealClock) {
+  sim::RealClock clock;
+  sim::World world(clock, {});
+  drivers::SimCameraConfig cfg;
+  cfg.width = 160, cfg.height = 120;
+  cfg.fps = 40;
+  drivers::SimCamera cam("cam", cfg, world);
+  const double opened_s = clock.now_s();
+  cam.open();
+  for (int i = 0; i < 4; ++i) {
+    auto f = cam.grab();
+    ASSERT_TRUE(f.ok()) << f.error().describe();
+    EXPECT_GE(f.value().t.mono_s, opened_s + i / cfg.fps) << "grab " << i;
+  }
 }
 
 // A stream source runs the reader thread that keeps only the newest frame: indices increase (gaps are dropped

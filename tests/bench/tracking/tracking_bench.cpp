@@ -272,6 +272,7 @@ void runBenchMm(int steps) {
     std::map<int, cv::Point2d> sum;
     std::map<int, int> n;
     for (int i = 0; i < frames; ++i) {
+      clock.advance(1.0 / cfg.fps);  // the camera never moves simulated time: the benchmark does
       auto f = camera.grab();
       auto obs = tracker.process(f.value().image, f.value().index, f.value().t.mono_s);
       if (i < frames / 2) continue;
