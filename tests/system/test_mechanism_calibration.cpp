@@ -60,26 +60,25 @@ TEST(MechanismCalibration, FivePrintsCalibratedPredictTheOtherTwosPathsAndForce)
   ASSERT_TRUE(d.running()) << d.stderrText();
   const std::string file = std::string(METABENCH_SOURCE_DIR) + "/config/mechanisms/four_bar.json";
 
-  // A motion run of `specimen` at 10 mm/s, 200 samples/s.
-  // On a loaded machine the simulated sampler can fall behind the camera and record only a few samples of a
-  // stroke (seen: 7 on a push instead of 200), and the sim camera then draws the mechanism as of the last of
-  // them; such a run measures the simulator's timing, not the print: the print is run again (up to five
-  // times; the calibration itself refuses runs with fewer than 20 samples on their strokes).
+  // A motion run of `specimen` at 10 mm/s, 200 samples/s: every stroke recorded at that rate (stroke / speed
+  // seconds of samples), however many runs came before it in this daemon.
   auto runMotion = [&](int specimen) {
-    int id = 0;
-    for (int attempt = 0; attempt < 5; ++attempt) {
-      const auto t0 = std::chrono::steady_clock::now();
-      auto run = d.cli("run motion --specimen " + std::to_string(specimen) +
-                       " --set speed_mm_s=10 --set sample_rate_hz=200 --wait --json");
-      EXPECT_EQ(run.exit_code, 0) << run.out;
-      id = json::parse(run.out)["id"];
-      const auto pushed =
-          scalar(b.db, "SELECT count(*) FROM samples WHERE run_id=" + std::to_string(id) + " AND phase=2");
-      std::cout << "run " << id << ": "
-                << std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() << " s, "
-                << pushed << " samples on the push\n";
-      if (pushed >= 100) break;
-    }
+    const auto t0 = std::chrono::steady_clock::now();
+    auto run = d.cli("run motion --specimen " + std::to_string(specimen) +
+                     " --set speed_mm_s=10 --set sample_rate_hz=200 --wait --json");
+    EXPECT_EQ(run.exit_code, 0) << run.out;
+    const int id = json::parse(run.out)["id"];
+    const double stroke_mm =
+        json::parse(d.cli("show " + std::to_string(id) + " --json").out)["params"]["stroke_mm"].get<double>();
+    const auto pushed =
+        scalar(b.db, "SELECT count(*) FROM samples WHERE run_id=" + std::to_string(id) + " AND phase=2");
+    const auto returned =
+        scalar(b.db, "SELECT count(*) FROM samples WHERE run_id=" + std::to_string(id) + " AND phase=3");
+    std::cout << "run " << id << ": "
+              << std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() << " s, "
+              << pushed << " samples on the push, " << returned << " on the return\n";
+    EXPECT_GE(pushed, 0.95 * stroke_mm / 10 * 200) << "run " << id;
+    EXPECT_GE(returned, 0.95 * stroke_mm / 10 * 200) << "run " << id;
     return id;
   };
 
@@ -121,7 +120,7 @@ TEST(MechanismCalibration, FivePrintsCalibratedPredictTheOtherTwosPathsAndForce)
   // own (the virtual frame is 0.0015 mm/N softer than the bench subtracts), and the scale the tracker's.
   EXPECT_NEAR(c["params"]["hinge_stiffness_factor"]["value"].get<double>(), 1.3, 0.05);
   EXPECT_NEAR(c["params"]["scale_factor"]["value"].get<double>(), 1.04, 0.01);
-  EXPECT_NEAR(c["params"]["compliance_mm_per_n"]["value"].get<double>(), 0.3, 0.06);
+  EXPECT_NEAR(c["params"]["compliance_mm_per_n"]["value"].get<double>(), 0.3, 0.03);
   EXPECT_NEAR(c["params"]["friction_n"]["value"].get<double>(), 0.06, 0.015);
   EXPECT_LT(c["residual"]["after"].get<double>(), 0.3 * c["residual"]["before"].get<double>());
 
@@ -152,19 +151,21 @@ TEST(MechanismCalibration, FivePrintsCalibratedPredictTheOtherTwosPathsAndForce)
     EXPECT_EQ(s["after"]["runs"], 2) << q;
   }
   // The nominal drive is 10-15 % off on the peak force and by the scale on the paths. Calibrated, the force
-  // follows within the prints' own hinge scatter; the paths only down to the simulated bench's timing fault
-  // (README "Calibration", "Mechanisms": from about a daemon's fourth motion run on, the sim camera's markers
-  // are tens of ms off the recorded stage position, some tenths of a mm at 10 mm/s), hence the loose bounds.
+  // follows within the prints' own hinge scatter, and the paths, with their size (rigid) or without it, to
+  // the tracker's noise: measured 0.016-0.017 mm on both, 0.005-0.006 N on the force (README "Calibration",
+  // "Mechanisms"); the bounds leave about three times that.
   const json& force_max = summary["handle_force_max_n"];
   EXPECT_GT(force_max["before"]["mean_abs_pct"].get<double>(), 8.0);
   EXPECT_LT(force_max["after"]["mean_abs_pct"].get<double>(), 3.0);
   EXPECT_LT(force_max["after"]["max_abs_pct"].get<double>(), 5.0);
   const json& force = summary["force_rms_n"];
-  EXPECT_LT(force["after"]["max"].get<double>(), 0.25 * force["before"]["mean"].get<double>());
+  EXPECT_LT(force["after"]["max"].get<double>(), 0.15 * force["before"]["mean"].get<double>());
   const json& rigid = summary["path_rigid_rms_mm"];
-  EXPECT_LT(rigid["after"]["max"].get<double>(), 0.5 * rigid["before"]["mean"].get<double>());
+  EXPECT_GT(rigid["before"]["mean"].get<double>(), 1.0);
+  EXPECT_LT(rigid["after"]["max"].get<double>(), 0.05);
   const json& path = summary["path_rms_mm"];
-  EXPECT_LT(path["after"]["mean"].get<double>(), path["before"]["mean"].get<double>());
+  EXPECT_GT(path["before"]["mean"].get<double>(), 0.15);
+  EXPECT_LT(path["after"]["max"].get<double>(), 0.05);
 
   // A later run of the batch predicts with it and names it; its measured path error against the calibrated
   // prediction is below the nominal one's of the same print.
