@@ -57,6 +57,9 @@ void checkBenchId(const std::string& id) {
   }
   if (id[0] == '-' || id[0] == '.' || id[0] == '_')
     throw std::invalid_argument("a bench id starts with a letter or digit, got '" + id + "'");
+  // The lab database's name for specimens registered lab-wide, without a bench.
+  if (id == "lab")
+    throw std::invalid_argument("'lab' is reserved for what is registered lab-wide, not a bench id");
 }
 
 BenchConfig parseBenchConfig(const std::shared_ptr<Section>& root) {

@@ -20,12 +20,14 @@ add_library(metabench_daemon
   run_tracks.cpp
   safety.cpp
   service.cpp
+  lab_service.cpp
   sim_plane.cpp
   specimen_import.cpp
   storage.cpp
   lab/pg.cpp
   lab/lab_schema.cpp
   lab/replicator.cpp
+  lab/lab_share.cpp
   methods/durability_method.cpp
   methods/fold_method.cpp
   methods/frame_method.cpp

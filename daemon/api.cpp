@@ -323,6 +323,22 @@ struct ApiServer::Impl {
       auto body = req.body.empty() ? nlohmann::json::object() : parseBody(req, {"timeout_s"});
       sendJson(res, service.labPush(body.value("timeout_s", 30.0)));
     });
+    // What the lab database shares (README "Many benches"), through a short-lived connection of its own.
+    get("/api/v1/lab/specimens",
+        [this](const httplib::Request&, httplib::Response& res) { sendJson(res, service.labSpecimens()); });
+    get("/api/v1/lab/calibrations", [this](const httplib::Request&, httplib::Response& res) {
+      sendJson(res, service.labCalibrations());
+    });
+    post(R"(/api/v1/lab/calibrations/([^/]+)/activate)",
+         [this](const httplib::Request& req, httplib::Response& res) {
+           emptyBody(req);
+           sendJson(res, service.setLabCalibrationState(pathId(req), "active"));
+         });
+    post(R"(/api/v1/lab/calibrations/([^/]+)/retire)",
+         [this](const httplib::Request& req, httplib::Response& res) {
+           emptyBody(req);
+           sendJson(res, service.setLabCalibrationState(pathId(req), "retired"));
+         });
     // Calibrations (README "Calibration"): fit, list, show, activate, retire; stored runs predicted again.
     post("/api/v1/calibrations", [this](const httplib::Request& req, httplib::Response& res) {
       sendJson(res,

@@ -125,11 +125,15 @@ void Service::applyCalibration(SpecimenInfo& specimen, std::int64_t pinned, bool
         out = {q.integer(0), q.text(1), q.text(2), q.text(3), q.text(5), static_cast<int>(q.integer(4))};
       return out;
     }
+    // At each scope level this bench's own active calibration, then the lab-wide one (README "Many
+    // benches"); a lab-wide calibration retired here is not applied here.
     Statement q(db,
                 "SELECT id, params, cell_type, model, model_version, state FROM calibrations "
-                "WHERE cell_type=? AND model=? AND model_version=? AND state='active' "
+                "WHERE cell_type=? AND model=? AND model_version=? "
+                "AND (state='active' OR (lab_state='active' AND state<>'retired')) "
                 "AND (batch='' OR batch=?) AND (printer='' OR printer=?) AND (material='' OR material=?) "
-                "ORDER BY (batch<>'') DESC, (printer<>'') DESC, (material<>'') DESC, id DESC LIMIT 1");
+                "ORDER BY (batch<>'') DESC, (printer<>'') DESC, (material<>'') DESC, (state='active') DESC, "
+                "id DESC LIMIT 1");
     q.bind(1, specimen.cell_type).bind(2, specimen.model).bind(3, static_cast<std::int64_t>(version));
     q.bind(4, specimen.batch).bind(5, specimen.printer).bind(6, specimen.material);
     if (q.step())
@@ -663,25 +667,34 @@ namespace {
 
 constexpr const char* kCalibrationColumns =
     "id, cell_type, model, model_version, material, printer, batch, state, params, residual_start, residual, "
-    "unit, runs, supersedes, created_at, note, fit, validation";
+    "unit, runs, supersedes, created_at, note, fit, validation, origin_bench, origin_local_id, "
+    "origin_global_id, "
+    "lab_state";
 
 nlohmann::json calibrationRow(Statement& q, bool full) {
   auto parse = [](const std::string& t) { return nlohmann::json::parse(t, nullptr, false); };
-  nlohmann::json out{{"id", q.integer(0)},
-                     {"cell_type", q.text(1)},
-                     {"model", q.text(2)},
-                     {"model_version", q.integer(3)},
-                     {"scope", {{"material", q.text(4)}, {"printer", q.text(5)}, {"batch", q.text(6)}}},
-                     {"state", q.text(7)},
-                     {"params", parse(q.text(8))},
-                     {"residual",
-                      {{"before", q.isNull(9) ? nlohmann::json() : nlohmann::json(q.real(9))},
-                       {"after", q.isNull(10) ? nlohmann::json() : nlohmann::json(q.real(10))},
-                       {"unit", q.text(11)}}},
-                     {"runs", parse(q.text(12))},
-                     {"supersedes", q.isNull(13) ? nlohmann::json() : nlohmann::json(q.integer(13))},
-                     {"created_at", q.text(14)},
-                     {"note", q.text(15)}};
+  nlohmann::json out{
+      {"id", q.integer(0)},
+      {"cell_type", q.text(1)},
+      {"model", q.text(2)},
+      {"model_version", q.integer(3)},
+      {"scope", {{"material", q.text(4)}, {"printer", q.text(5)}, {"batch", q.text(6)}}},
+      {"state", q.text(7)},
+      {"params", parse(q.text(8))},
+      {"residual",
+       {{"before", q.isNull(9) ? nlohmann::json() : nlohmann::json(q.real(9))},
+        {"after", q.isNull(10) ? nlohmann::json() : nlohmann::json(q.real(10))},
+        {"unit", q.text(11)}}},
+      {"runs", parse(q.text(12))},
+      {"supersedes", q.isNull(13) ? nlohmann::json() : nlohmann::json(q.integer(13))},
+      {"created_at", q.text(14)},
+      {"note", q.text(15)},
+      // Pulled from the lab database: the bench it was fitted on and its ids there; null: here.
+      {"origin", q.isNull(18) ? nlohmann::json()
+                              : nlohmann::json{{"bench", q.text(18)},
+                                               {"local_id", q.integer(19)},
+                                               {"global_id", q.integer(20)}}},
+      {"lab_state", q.isNull(21) ? nlohmann::json() : nlohmann::json(q.text(21))}};
   if (full) {
     out["fit"] = parse(q.text(16));
     out["validation"] = q.isNull(17) ? nlohmann::json() : parse(q.text(17));

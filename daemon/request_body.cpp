@@ -33,10 +33,14 @@ RunRequest parseRunRequest(const nlohmann::json& body) {
   if (!body.is_object()) throw ApiError(400, "bad-request", "expected a JSON object");
   RunRequest r;
   r.method = stringField(body, "method", "");
-  if (!body.contains("specimen") || !body["specimen"].is_number_integer()) {
-    throw ApiError(400, "bad-request", "'specimen' must be a specimen id");
+  if (body.contains("specimen") && body["specimen"].is_string() &&
+      !body["specimen"].get<std::string>().empty()) {
+    r.specimen_label = body["specimen"].get<std::string>();
+  } else if (!body.contains("specimen") || !body["specimen"].is_number_integer()) {
+    throw ApiError(400, "bad-request", "'specimen' must be a specimen id or label");
+  } else {
+    r.specimen = body["specimen"].get<std::int64_t>();
   }
-  r.specimen = body["specimen"].get<std::int64_t>();
   if (body.contains("params") && body["params"].is_object()) {
     // Words are passed on to the method; everything else must be a number.
     nlohmann::json numbers = nlohmann::json::object();

@@ -37,6 +37,7 @@ sim::ParamValues numberMap(const nlohmann::json& body, const char* key);
 struct RunRequest {
   std::string method;
   std::int64_t specimen = 0;
+  std::string specimen_label;  // "specimen" given as a label (then `specimen` is 0)
   sim::ParamValues params;
   std::map<std::string, std::string> words;  // parameters given as words (e.g. raw_every: "log")
   // "calibration": a calibration id to predict with, or "none" for the nominal model; absent: the active

@@ -282,13 +282,40 @@ CREATE TRIGGER IF NOT EXISTS lab_cycles_update AFTER UPDATE ON cycles
   BEGIN INSERT INTO lab_changes(tbl, key1, key2) VALUES('cycles', NEW.run_id, NEW.cycle); END;
 )SQL";
 
+// Version 10: what a bench pulls from the lab database (README "Many benches"). Specimens and calibrations
+// registered elsewhere are copied in with their origin (NULL origin_bench: made on this bench) and are never
+// pushed back as this bench's own; a label registered on two benches is recorded in lab_conflicts instead of
+// being pulled, and the label is then refused where a specimen is named by label.
+inline constexpr const char* kMigrationV10 = R"SQL(
+ALTER TABLE specimens ADD COLUMN origin_bench TEXT;        -- the [bench] id it was registered on ('lab': lab-wide); NULL: here
+ALTER TABLE specimens ADD COLUMN origin_local_id INTEGER;  -- its id on that bench
+ALTER TABLE specimens ADD COLUMN global_id INTEGER;        -- its lab-wide id (pulled specimens)
+CREATE UNIQUE INDEX IF NOT EXISTS specimens_by_global_id ON specimens(global_id) WHERE global_id IS NOT NULL;
+ALTER TABLE calibrations ADD COLUMN origin_bench TEXT;     -- the bench it was fitted on; NULL: here
+ALTER TABLE calibrations ADD COLUMN origin_local_id INTEGER;
+ALTER TABLE calibrations ADD COLUMN origin_global_id INTEGER;  -- the lab calibration's global_id
+ALTER TABLE calibrations ADD COLUMN lab_state TEXT;        -- its lab-wide state as last pulled: active, inactive, retired; NULL: never lab-wide
+CREATE UNIQUE INDEX IF NOT EXISTS calibrations_by_origin ON calibrations(origin_bench, origin_local_id)
+  WHERE origin_bench IS NOT NULL;
+CREATE TABLE IF NOT EXISTS lab_conflicts (
+  label            TEXT NOT NULL,
+  specimen_id      INTEGER NOT NULL REFERENCES specimens(id),  -- the specimen this bench has under the label
+  other_bench      TEXT NOT NULL,                              -- the bench that registered the label too
+  other_local_id   INTEGER NOT NULL,
+  other_global_id  INTEGER NOT NULL,
+  detected_at      TEXT NOT NULL,
+  PRIMARY KEY (other_global_id)
+);
+)SQL";
+
 struct Migration {
   int to_version;
   const char* sql;
 };
 // Applied in order to a database whose schema_version is below `to_version`.
 inline constexpr Migration kMigrations[] = {
-    {2, kMigrationV2}, {3, kMigrationV3}, {4, kMigrationV4}, {5, kMigrationV5},
-    {6, kMigrationV6}, {7, kMigrationV7}, {8, kMigrationV8}, {9, kMigrationLabReplication}};
+    {2, kMigrationV2},  {3, kMigrationV3}, {4, kMigrationV4}, {5, kMigrationV5},
+    {6, kMigrationV6},  {7, kMigrationV7}, {8, kMigrationV8}, {9, kMigrationLabReplication},
+    {10, kMigrationV10}};
 
 }  // namespace metabench::daemon

@@ -35,7 +35,8 @@ std::string nowIso() {
 namespace {
 
 const char* kSpecimenColumns =
-    "id, label, cell_type, model, params, material, printer, batch, notes, created_at, design";
+    "id, label, cell_type, model, params, material, printer, batch, notes, created_at, design, origin_bench, "
+    "origin_local_id, global_id";
 
 nlohmann::json specimenRow(Statement& q) {
   return {{"id", q.integer(0)},
@@ -48,7 +49,12 @@ nlohmann::json specimenRow(Statement& q) {
           {"batch", q.text(7)},
           {"notes", q.text(8)},
           {"created_at", q.text(9)},
-          {"design", q.isNull(10) ? nlohmann::json() : nlohmann::json::parse(q.text(10), nullptr, false)}};
+          {"design", q.isNull(10) ? nlohmann::json() : nlohmann::json::parse(q.text(10), nullptr, false)},
+          // Pulled from the lab database (README "Many benches"): where it was registered; null: here.
+          {"origin", q.isNull(11) ? nlohmann::json()
+                                  : nlohmann::json{{"bench", q.text(11)},
+                                                   {"local_id", q.integer(12)},
+                                                   {"global_id", q.integer(13)}}}};
 }
 
 // The columns of a cycles page and of the report data, in this order (new columns go at the end).
@@ -618,10 +624,53 @@ nlohmann::json Service::getSpecimen(std::int64_t id) {
   auto out = storage_->read([id](sqlite3* db) {
     Statement q(db, (std::string("SELECT ") + kSpecimenColumns + " FROM specimens WHERE id=?").c_str());
     q.bind(1, id);
-    return q.step() ? specimenRow(q) : nlohmann::json();
+    if (!q.step()) return nlohmann::json();
+    auto row = specimenRow(q);
+    // Other benches' specimens under the same label, which were therefore not pulled.
+    Statement c(db,
+                "SELECT other_bench, other_local_id, other_global_id, detected_at FROM lab_conflicts WHERE "
+                "specimen_id=? ORDER BY other_global_id");
+    c.bind(1, id);
+    row["conflicts"] = nlohmann::json::array();
+    while (c.step())
+      row["conflicts"].push_back({{"bench", c.text(0)},
+                                  {"local_id", c.integer(1)},
+                                  {"global_id", c.integer(2)},
+                                  {"detected_at", c.text(3)}});
+    return row;
   });
   if (out.is_null()) throw ApiError(404, "not-found", "no specimen " + std::to_string(id));
   return out;
+}
+
+std::int64_t Service::specimenByLabel(const std::string& label) {
+  auto found = storage_->read([&label](sqlite3* db) {
+    Statement q(db, "SELECT id, coalesce(origin_bench, ''), global_id FROM specimens WHERE label=?");
+    q.bind(1, label);
+    if (!q.step()) return nlohmann::json();
+    nlohmann::json out{{"id", q.integer(0)}, {"bench", q.text(1)}, {"conflicts", nlohmann::json::array()}};
+    Statement c(db,
+                "SELECT other_bench, other_local_id, other_global_id FROM lab_conflicts WHERE specimen_id=? "
+                "ORDER BY other_global_id");
+    c.bind(1, q.integer(0));
+    while (c.step())
+      out["conflicts"].push_back("specimen " + std::to_string(c.integer(1)) + " of bench '" + c.text(0) +
+                                 "' (lab id " + std::to_string(c.integer(2)) + ")");
+    return out;
+  });
+  if (found.is_null()) throw ApiError(404, "not-found", "no specimen labelled '" + label + "'");
+  if (!found["conflicts"].empty()) {
+    const std::string bench = found["bench"].get<std::string>();
+    std::string others;
+    for (const auto& o : found["conflicts"]) others += (others.empty() ? "" : ", ") + o.get<std::string>();
+    throw ApiError(409, "ambiguous-label",
+                   "the label '" + label + "' is ambiguous: it is specimen " + found["id"].dump() +
+                       " here (" +
+                       (bench.empty() ? "registered on this bench '" + bench_->config().id + "'"
+                                      : "from bench '" + bench + "'") +
+                       ") and " + others + "; name the specimen by id");
+  }
+  return found["id"].get<std::int64_t>();
 }
 
 SpecimenInfo Service::loadSpecimen(std::int64_t id) {
@@ -667,7 +716,8 @@ nlohmann::json Service::submitRun(const nlohmann::json& body) {
     for (const auto& m : methods()) names += (names.empty() ? "" : ", ") + m->name();
     throw ApiError(422, "unknown-method", "unknown method '" + method_name + "' (known: " + names + ")");
   }
-  SpecimenInfo specimen = loadSpecimen(req.specimen);
+  SpecimenInfo specimen =
+      loadSpecimen(req.specimen_label.empty() ? req.specimen : specimenByLabel(req.specimen_label));
   checkMethodApplies(method_name, specimen);
   applyCalibration(specimen, req.calibration.value_or(0), req.nominal);
   if (bench_->safety().estopped()) {
@@ -980,6 +1030,15 @@ nlohmann::json Service::runRecord(std::int64_t id) {
                        // The calibration its predictions were made with (null: the nominal model).
                        {"calibration_id", q.isNull(14) ? nlohmann::json() : nlohmann::json(q.integer(14))}};
     if (!q.isNull(13)) run["source_file"] = nlohmann::json::parse(q.text(13), nullptr, false);
+    // A calibration pulled from the lab database: the lab calibration it is a copy of.
+    run["calibration_origin"] = nullptr;
+    if (!q.isNull(14)) {
+      Statement o(db, "SELECT origin_bench, origin_local_id, origin_global_id FROM calibrations WHERE id=?");
+      o.bind(1, q.integer(14));
+      if (o.step() && !o.isNull(0))
+        run["calibration_origin"] = {
+            {"bench", o.text(0)}, {"local_id", o.integer(1)}, {"global_id", o.integer(2)}};
+    }
     // The instrument certificates the run was submitted under, and the reason given to run without one.
     run["certificates"] =
         q.isNull(15) ? nlohmann::json::array() : nlohmann::json::parse(q.text(15), nullptr, false);

@@ -159,6 +159,17 @@ class Service {
   // and a push now that waits up to timeout_s for the lab database to hold everything.
   nlohmann::json labStatus();
   nlohmann::json labPush(double timeout_s);
+  // The lab database's lists (daemon/lab/lab_share.h), through a short-lived connection made with this
+  // bench's [lab] settings and connect timeout, on the caller's thread. ApiError 409 "no-lab" without [lab],
+  // 503 "lab-unavailable" when the server cannot be reached or its lab schema is not this metabench's.
+  nlohmann::json labSpecimens();
+  nlohmann::json labCalibrations();
+  // `calibration activate|retire ID --lab`: the lab-wide state ("active", "retired") of calibration `id` (a
+  // copy pulled from the lab: of the calibration it copies). Pushes first, so that the lab database holds
+  // the calibration, and pulls after, so that this bench applies the change at once. ApiError 404 for an
+  // unknown id, 409 without [lab] or when the lab database does not hold it yet, 422 for a load-frame
+  // calibration (it belongs to its bench), 503 as above. Nothing changes locally on an error.
+  nlohmann::json setLabCalibrationState(std::int64_t id, const std::string& state);
   // Instrument certificates (daemon/certificates.h, README "Instrument certificates"). add: the body of
   // parseCertificateBody, stored under the serial number of the named device (ApiError 422 bad-input when the
   // device is unknown or has no serial, 409 when that certificate of that serial is stored already).
@@ -206,6 +217,9 @@ class Service {
     double downtime_s = 0;
   };
   SpecimenInfo loadSpecimen(std::int64_t id);
+  // The id of the specimen with this label; ApiError 404 when there is none, 409 "ambiguous-label" naming
+  // both benches and ids when another bench registered the label too (lab_conflicts).
+  std::int64_t specimenByLabel(const std::string& label);
   // A stored run as a calibration reads it (daemon/calibration_kinds.h), its specimen without calibration,
   // and its state; ApiError 422 for an unknown run.
   CalibrationRun storedCalibrationRun(std::int64_t id, std::string& state);

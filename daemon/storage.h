@@ -45,7 +45,7 @@ class DatabaseInUse : public StorageError {
   using StorageError::StorageError;
 };
 
-inline constexpr int kSchemaVersion = 9;  // 8: instrument certificates; 9: lab replication (schema.sql.h)
+inline constexpr int kSchemaVersion = 10;  // 9: lab replication; 10: pulled from the lab (schema.sql.h)
 
 // A prepared statement with RAII; bind by 1-based index.
 class Statement {

@@ -150,7 +150,12 @@ void printCalibration(const nlohmann::json& c, bool full, Client* client = nullp
   if (c["supersedes"].is_number()) std::cout << "  supersedes " << c["supersedes"];
   std::cout << "\n";
   if (!c.value("note", "").empty()) std::cout << "  note: " << c["note"].get<std::string>() << "\n";
-  if (full && client) printProvenance(c, *client);
+  if (c.value("origin", nlohmann::json()).is_object())
+    std::cout << "  pulled from the lab: calibration " << c["origin"]["local_id"] << " of bench '"
+              << c["origin"]["bench"].get<std::string>() << "' (lab id " << c["origin"]["global_id"] << ")\n";
+  if (c.value("lab_state", nlohmann::json()).is_string())
+    std::cout << "  lab-wide: " << c["lab_state"].get<std::string>() << "\n";
+  if (full && client && !c.value("origin", nlohmann::json()).is_object()) printProvenance(c, *client);
   std::cout << "  " << std::left << std::setw(20) << "parameter" << std::right << std::setw(12) << "value"
             << std::setw(12) << "± sigma"
             << "  " << std::left << std::setw(24) << "status"
@@ -287,9 +292,31 @@ void registerCalibrationCommands(CLI::App& app, Context& ctx) {
     auto* cal = app.add_subcommand("calibration", "stored calibrations: list, show, activate, retire");
     cal->require_subcommand(1);
     auto* list = cal->add_subcommand("list", "every calibration, oldest first");
+    auto list_lab = std::make_shared<bool>(false);
+    list->add_flag("--lab", *list_lab, "every bench's calibrations from the lab database, with their bench");
     list->add_flag("--json", ctx.json, "machine-readable JSON on stdout");
-    list->callback([&ctx] {
+    list->callback([&ctx, list_lab] {
       guarded(ctx, [&] {
+        if (*list_lab) {
+          auto all = Client(ctx).get("/lab/calibrations");
+          if (ctx.json) {
+            std::cout << nlohmann::json{{"calibrations", all}}.dump(2) << std::endl;
+            return;
+          }
+          std::cout << std::left << std::setw(8) << "global" << std::setw(14) << "bench" << std::setw(6)
+                    << "id" << std::setw(13) << "model" << std::setw(34) << "scope" << std::setw(10)
+                    << "state" << std::setw(10) << "lab"
+                    << "created\n";
+          for (const auto& c : all)
+            std::cout << std::left << std::setw(8) << c["global_id"].get<std::int64_t>() << std::setw(14)
+                      << c["bench"].get<std::string>() << std::setw(6) << c["local_id"].get<std::int64_t>()
+                      << std::setw(13) << c["model"].get<std::string>() << std::setw(34)
+                      << scopeText(c["scope"]) << std::setw(10) << c["state"].get<std::string>()
+                      << std::setw(10)
+                      << (c["lab_state"].is_string() ? c["lab_state"].get<std::string>() : "-")
+                      << c["created_at"].get<std::string>() << "\n";
+          return;
+        }
         auto all = Client(ctx).get("/calibrations");
         if (ctx.json) {
           std::cout << nlohmann::json{{"calibrations", all}}.dump(2) << std::endl;
@@ -299,12 +326,19 @@ void registerCalibrationCommands(CLI::App& app, Context& ctx) {
                   << std::setw(10) << "state" << std::setw(14) << "residual" << std::setw(11) << "supersedes"
                   << "created\n";
         for (const auto& c : all) {
+          // A lab-wide state, and where a pulled copy came from, after the creation time.
+          std::string lab;
+          if (c.value("lab_state", nlohmann::json()).is_string())
+            lab += "  lab " + c["lab_state"].get<std::string>();
+          if (c.value("origin", nlohmann::json()).is_object())
+            lab += "  from " + c["origin"]["bench"].get<std::string>() + " #" +
+                   c["origin"]["local_id"].dump() + " (lab " + c["origin"]["global_id"].dump() + ")";
           std::cout << std::left << std::setw(5) << c["id"].get<std::int64_t>() << std::setw(13)
                     << c["model"].get<std::string>() << std::setw(34) << scopeText(c["scope"])
                     << std::setw(10) << c["state"].get<std::string>() << std::setw(14)
                     << (num(c["residual"]["before"], 3) + "->" + num(c["residual"]["after"], 3))
                     << std::setw(11) << (c["supersedes"].is_number() ? c["supersedes"].dump() : "-")
-                    << c["created_at"].get<std::string>() << "\n";
+                    << c["created_at"].get<std::string>() << lab << "\n";
         }
       });
     });
@@ -317,11 +351,35 @@ void registerCalibrationCommands(CLI::App& app, Context& ctx) {
                              : "never apply it again (kept, with its provenance)";
       auto* sub = cal->add_subcommand(what, help);
       auto id = std::make_shared<std::int64_t>(0);
+      auto lab = std::make_shared<bool>(false);
       sub->add_option("ID", *id, "calibration id")->required()->check(CLI::PositiveNumber);
+      if (verb != "show")
+        sub->add_flag("--lab", *lab,
+                      verb == "activate"
+                          ? "lab-wide, in the lab database: every bench applies it (the lab-active "
+                            "one of its model and scope becomes inactive)"
+                          : "lab-wide, in the lab database: no bench applies it through the lab "
+                            "again");
       sub->add_flag("--json", ctx.json, "machine-readable JSON on stdout");
-      sub->callback([&ctx, id, verb] {
+      sub->callback([&ctx, id, verb, lab] {
         guarded(ctx, [&] {
           Client client(ctx);
+          if (*lab) {
+            auto r = client.post("/lab/calibrations/" + std::to_string(*id) + "/" + verb,
+                                 nlohmann::json::object(), 60);
+            if (ctx.json) {
+              std::cout << r.dump(2) << std::endl;
+              return;
+            }
+            std::cout << "calibration " << *id << " (lab id " << r["global_id"] << ") is "
+                      << r["lab_state"].get<std::string>() << " lab-wide";
+            if (r["superseded"].is_number())
+              std::cout << "; lab calibration " << r["superseded"] << " is inactive";
+            std::cout << "\n";
+            if (!r.value("pulled", false))
+              std::cout << "this bench has not pulled the change yet; it applies it at its next pull\n";
+            return;
+          }
           const std::string path = "/calibrations/" + std::to_string(*id);
           auto c =
               verb == "show" ? client.get(path) : client.post(path + "/" + verb, nlohmann::json::object());

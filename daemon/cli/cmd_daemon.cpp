@@ -620,26 +620,52 @@ void registerDaemonCommands(CLI::App& app, Context& ctx) {
     auto* list = specimen->add_subcommand("list", "specimens in id order (all unless --limit)");
     auto list_limit = std::make_shared<std::int64_t>(0);
     auto list_offset = std::make_shared<std::int64_t>(0);
+    auto list_lab = std::make_shared<bool>(false);
     list->add_option("--limit", *list_limit, "at most this many (default: all)")
         ->check(CLI::NonNegativeNumber);
     list->add_option("--offset", *list_offset, "skip this many first")->check(CLI::NonNegativeNumber);
+    list->add_flag("--lab", *list_lab, "every bench's specimens from the lab database, with their bench");
     json_flag(list);
-    list->callback([&ctx, list_limit, list_offset] {
+    list->callback([&ctx, list_limit, list_offset, list_lab] {
       guarded(ctx, [&] {
         Client client(ctx);
+        if (*list_lab) {
+          auto all = client.get("/lab/specimens");
+          if (ctx.json) {
+            std::cout << nlohmann::json{{"specimens", all}}.dump(2) << std::endl;
+            return;
+          }
+          std::cout << std::left << std::setw(8) << "global" << std::setw(14) << "bench" << std::setw(6)
+                    << "id" << std::setw(14) << "label" << std::setw(17) << "type" << std::setw(10)
+                    << "material"
+                    << "batch\n";
+          for (const auto& s : all)
+            std::cout << std::left << std::setw(8) << s["global_id"].get<std::int64_t>() << std::setw(14)
+                      << s["bench"].get<std::string>() << std::setw(6) << s["local_id"].get<std::int64_t>()
+                      << std::setw(14) << s["label"].get<std::string>() << std::setw(17)
+                      << s["type"].get<std::string>() << std::setw(10) << s["material"].get<std::string>()
+                      << s["batch"].get<std::string>() << (s["conflict"].get<bool>() ? "  CONFLICT" : "")
+                      << "\n";
+          return;
+        }
         auto all = getPages(client, "/specimens", *list_limit, *list_offset);
         if (ctx.json) {
           std::cout << nlohmann::json{{"specimens", all}}.dump(2) << std::endl;
           return;
         }
         std::cout << std::left << std::setw(6) << "id" << std::setw(14) << "label" << std::setw(17) << "type"
-                  << std::setw(13) << "model" << std::setw(10) << "material"
-                  << "batch\n";
+                  << std::setw(13) << "model" << std::setw(10) << "material" << std::setw(12) << "batch"
+                  << "origin\n";
         for (const auto& s : all) {
+          const auto& o = s.value("origin", nlohmann::json());
           std::cout << std::left << std::setw(6) << s["id"].get<std::int64_t>() << std::setw(14)
                     << s["label"].get<std::string>() << std::setw(17) << s["type"].get<std::string>()
                     << std::setw(13) << s["model"].get<std::string>() << std::setw(10)
-                    << s["material"].get<std::string>() << s["batch"].get<std::string>() << "\n";
+                    << s["material"].get<std::string>() << std::setw(12) << s["batch"].get<std::string>()
+                    << (o.is_object() ? o["bench"].get<std::string>() + " #" + o["local_id"].dump() +
+                                            " (lab " + o["global_id"].dump() + ")"
+                                      : "-")
+                    << "\n";
         }
       });
     });
@@ -658,6 +684,14 @@ void registerDaemonCommands(CLI::App& app, Context& ctx) {
         }
         std::cout << "specimen " << s["id"] << " " << s["label"].get<std::string>() << "  "
                   << s["type"].get<std::string>() << " / " << s["model"].get<std::string>() << "\n";
+        if (s.value("origin", nlohmann::json()).is_object())
+          std::cout << "  registered on bench '" << s["origin"]["bench"].get<std::string>()
+                    << "' as specimen " << s["origin"]["local_id"] << " (lab id " << s["origin"]["global_id"]
+                    << ")\n";
+        for (const auto& c : s.value("conflicts", nlohmann::json::array()))
+          std::cout << "  CONFLICT: bench '" << c["bench"].get<std::string>()
+                    << "' registered this label too, as "
+                    << "specimen " << c["local_id"] << " (lab id " << c["global_id"] << "); not pulled\n";
         for (const auto& [k, v] : s["params"].items())
           std::cout << "  " << std::left << std::setw(28) << k << v << "\n";
       });
@@ -708,13 +742,13 @@ void registerDaemonCommands(CLI::App& app, Context& ctx) {
 {
   auto* run = app.add_subcommand("run", "queue a test method on a specimen");
   auto method = std::make_shared<std::string>();
-  auto specimen_id = std::make_shared<std::int64_t>(0);
+  auto specimen_id = std::make_shared<std::string>();
   auto sets = std::make_shared<std::vector<std::string>>();
   auto wait = std::make_shared<bool>(false);
   auto calibration = std::make_shared<std::string>();
   auto override_cert = std::make_shared<std::string>();
   run->add_option("METHOD", *method, "test method (see `metabench methods`)")->required();
-  run->add_option("--specimen", *specimen_id, "specimen id")->required()->check(CLI::PositiveNumber);
+  run->add_option("--specimen", *specimen_id, "specimen id or label")->required();
   run->add_option("--set", *sets, "method parameter key=value");
   run->add_option("--calibration", *calibration,
                   "predict with this calibration id, or `none` for the nominal model (default: the active "
@@ -728,7 +762,14 @@ void registerDaemonCommands(CLI::App& app, Context& ctx) {
   run->callback([&ctx, method, specimen_id, sets, wait, calibration, override_cert, override_option] {
     guarded(ctx, [&] {
       Client client(ctx);
-      nlohmann::json body{{"method", *method}, {"specimen", *specimen_id}, {"params", assignments(*sets)}};
+      // A number is an id, anything else a label (which the daemon refuses when it is ambiguous in the lab).
+      nlohmann::json specimen = *specimen_id;
+      if (!specimen_id->empty() && specimen_id->find_first_not_of("0123456789") == std::string::npos) {
+        if (specimen_id->size() > 18 || std::stoll(*specimen_id) <= 0)
+          throw CliError("--specimen: '" + *specimen_id + "' is not a specimen id (1 or more)", 2);
+        specimen = std::stoll(*specimen_id);
+      }
+      nlohmann::json body{{"method", *method}, {"specimen", specimen}, {"params", assignments(*sets)}};
       if (!calibration->empty()) body["calibration"] = calibrationArgument(*calibration);
       if (override_option->count() > 0) body["override_cert"] = *override_cert;
       auto r = client.post("/runs", body);

@@ -1,5 +1,6 @@
-// `metabench lab init|migrate|runs` (straight to the lab database) and `metabench lab status|push` (through
-// the daemon, whose replicator they show and wake): README "Many benches".
+// `metabench lab init|migrate|runs|specimen import` (straight to the lab database) and `metabench lab
+// status|push` (through the daemon, whose replicator they show and wake): README "Many benches".
+#include <fstream>
 #include <iomanip>
 #include <iostream>
 #include <sstream>
@@ -9,7 +10,10 @@
 #include "daemon/cli/client.h"
 #include "daemon/cli/commands.h"
 #include "daemon/lab/lab_schema.h"
+#include "daemon/lab/lab_share.h"
 #include "daemon/lab/pg.h"
+#include "daemon/request_body.h"
+#include "daemon/specimen_import.h"
 
 namespace metabench::cli {
 
@@ -65,6 +69,8 @@ void labGuarded(Context& ctx, F&& body) {
     try {
       body();
     } catch (const daemon::lab::LabSchemaError& e) {
+      throw CliError(e.what(), 1);
+    } catch (const daemon::lab::LabRefused& e) {
       throw CliError(e.what(), 1);
     } catch (const daemon::lab::PgError& e) {
       throw CliError(e.what(), e.connectionLost() ? 3 : 1);
@@ -176,6 +182,45 @@ void registerLabCommands(CLI::App& app, Context& ctx) {
     });
   }
 
+  {
+    auto target = std::make_shared<LabTarget>();
+    auto file = std::make_shared<std::string>();
+    auto* specimen = lab->add_subcommand("specimen", "specimens registered lab-wide, without a bench");
+    specimen->require_subcommand(1);
+    auto* cmd = specimen->add_subcommand(
+        "import",
+        "register specimens lab-wide from a CSV file (as `specimen import`); every bench pulls them");
+    cmd->add_option("FILE", *file, "CSV with a header: label,type,model,material,printer,batch,<param>...")
+        ->required();
+    addTarget(cmd, *target);
+    cmd->add_flag("--json", ctx.json, "machine-readable JSON on stdout");
+    cmd->callback([&ctx, target, file] {
+      labGuarded(ctx, [&] {
+        std::ifstream in(*file, std::ios::binary);
+        if (!in) throw CliError("cannot open '" + *file + "'", 2);
+        std::ostringstream text;
+        text << in.rdbuf();
+        std::vector<daemon::SpecimenFields> rows;
+        try {
+          rows = daemon::parseSpecimenCsv(text.str(), *file);
+        } catch (const daemon::ApiError& e) {
+          throw CliError(e.what(), 2);
+        }
+        if (rows.empty()) throw CliError(*file + ": no specimens", 2);
+        auto c = connectTo(*target);
+        auto added = daemon::lab::importLabSpecimens(*c, rows);
+        if (ctx.json) {
+          std::cout << nlohmann::json{{"specimens", added}}.dump(2) << std::endl;
+          return;
+        }
+        for (const auto& s : added)
+          std::cout << "registered " << s["label"].get<std::string>() << " lab-wide (lab id "
+                    << s["global_id"] << ")\n";
+        std::cout << added.size() << " specimens registered in " << c->describe() << "\n";
+      });
+    });
+  }
+
   auto* status = lab->add_subcommand("status", "the daemon's replication: connection, lag, last error");
   status->add_flag("--json", ctx.json, "machine-readable JSON on stdout");
   status->callback([&ctx] {
@@ -199,6 +244,16 @@ void registerLabCommands(CLI::App& app, Context& ctx) {
       std::cout << "last error " << text(s["last_error"]);
       if (!s["last_error_at"].is_null()) std::cout << " (at " << text(s["last_error_at"]) << ")";
       std::cout << "\n";
+      const auto& conflicts = s.value("conflicts", nlohmann::json::array());
+      for (const auto& c : conflicts)
+        std::cout << "CONFLICT label '" << c["label"].get<std::string>() << "': specimen " << c["specimen"]
+                  << " here, specimen " << c["other_local_id"] << " of bench '"
+                  << c["other_bench"].get<std::string>() << "' (lab id " << c["other_global_id"]
+                  << ", not pulled)\n";
+      if (s.contains("pulled"))
+        std::cout << "pulled " << s["pulled"].value("specimens", nlohmann::json(0)).dump() << " specimens, "
+                  << s["pulled"].value("calibrations", nlohmann::json(0)).dump() << " calibration states; "
+                  << conflicts.size() << " conflicts\n";
       const auto& lag = s["lag"];
       if (lag.is_null()) {
         std::cout << "lag not measured yet\n";

@@ -1,6 +1,7 @@
 // The lab database's schema and its migrations (daemon/lab/lab_schema.h).
 #include "daemon/lab/lab_schema.h"
 
+#include <algorithm>
 #include <string>
 
 namespace metabench::daemon::lab {
@@ -187,14 +188,72 @@ CREATE VIEW bench_current_runs AS
   LEFT JOIN specimens s ON s.bench = r.bench AND s.local_id = r.specimen_local_id;
 )SQL";
 
+// Version 2: sharing across benches. A run names its specimen by lab-wide id (`specimen_global_id`), so that
+// a run on a specimen pulled from another bench joins the specimen's own row; calibrations get a lab-wide id
+// and a lab-wide state (`lab_state`, set by `calibration activate|retire --lab`, never by a push); the views
+// join runs to specimens by global id, and `lab_conflicts` lists labels registered on more than one bench.
+constexpr const char* kLabSchemaV2 = R"SQL(
+ALTER TABLE runs ADD COLUMN specimen_global_id bigint;
+UPDATE runs r SET specimen_global_id = s.global_id FROM specimens s
+  WHERE s.bench = r.bench AND s.local_id = r.specimen_local_id;
+CREATE INDEX runs_by_specimen_global_id ON runs(specimen_global_id);
+ALTER TABLE calibrations ADD COLUMN global_id bigint GENERATED ALWAYS AS IDENTITY UNIQUE;
+ALTER TABLE calibrations ADD COLUMN lab_state text;   -- active, inactive, retired lab-wide; NULL: never lab-wide
+ALTER TABLE calibrations ADD COLUMN lab_state_at timestamptz;
+CREATE INDEX specimens_by_label ON specimens(label);
+
+DROP VIEW lab_runs;
+DROP VIEW latest_results;
+DROP VIEW runs_per_batch;
+DROP VIEW bench_current_runs;
+CREATE VIEW lab_runs AS
+  SELECT r.global_id, r.bench, r.local_id, r.method, r.state, r.stop_reason, r.source, r.created_at,
+         r.started_at, r.ended_at, r.sample_count, s.global_id AS specimen_global_id,
+         r.specimen_local_id, s.label, s.cell_type, s.model, s.material, s.printer, s.batch,
+         s.bench AS specimen_bench
+  FROM runs r LEFT JOIN specimens s ON s.global_id = r.specimen_global_id;
+CREATE VIEW latest_results AS
+  SELECT DISTINCT ON (s.global_id, res.name, res.source)
+         s.global_id AS specimen_global_id, s.bench, s.label, s.batch, res.name, res.source, res.value,
+         res.unit, r.global_id AS run_global_id, r.local_id AS run_local_id, r.ended_at,
+         r.bench AS run_bench
+  FROM results res
+  JOIN runs r ON r.bench = res.bench AND r.local_id = res.run_local_id
+  JOIN specimens s ON s.global_id = r.specimen_global_id
+  WHERE r.state = 'completed'
+  ORDER BY s.global_id, res.name, res.source, r.ended_at DESC NULLS LAST, r.global_id DESC;
+CREATE VIEW runs_per_batch AS
+  SELECT s.batch, count(*) AS runs, count(*) FILTER (WHERE r.state = 'completed') AS completed,
+         count(DISTINCT s.global_id) AS specimens, array_agg(DISTINCT r.bench ORDER BY r.bench) AS benches,
+         min(r.created_at) AS first_run, max(r.ended_at) AS last_ended
+  FROM runs r JOIN specimens s ON s.global_id = r.specimen_global_id
+  GROUP BY s.batch;
+CREATE VIEW bench_current_runs AS
+  SELECT b.bench, b.name, b.last_seen, r.global_id AS run_global_id, r.local_id AS run_local_id, r.method,
+         r.state, r.started_at, s.label, s.batch
+  FROM benches b
+  LEFT JOIN runs r ON r.bench = b.bench AND r.state IN ('running', 'queued')
+  LEFT JOIN specimens s ON s.global_id = r.specimen_global_id;
+-- Labels registered on more than one bench (or lab-wide and on a bench): one row per label.
+CREATE VIEW lab_conflicts AS
+  SELECT label, count(*) AS specimens, array_agg(bench ORDER BY global_id) AS benches,
+         array_agg(local_id ORDER BY global_id) AS local_ids, array_agg(global_id ORDER BY global_id) AS global_ids
+  FROM specimens GROUP BY label HAVING count(*) > 1;
+-- Every calibration that is or was lab-wide.
+CREATE VIEW lab_calibrations AS
+  SELECT global_id, bench, local_id, cell_type, model, model_version, material, printer, batch, lab_state,
+         lab_state_at, state AS bench_state, residual, unit, created_at, note
+  FROM calibrations WHERE lab_state IS NOT NULL;
+)SQL";
+
 struct LabMigration {
   int to_version;
   const char* sql;
 };
 // The schema versions in order: version 1 creates everything; later ones migrate from the one before.
-constexpr LabMigration kLabMigrations[] = {{1, kLabSchemaV1}};
+constexpr LabMigration kLabMigrations[] = {{1, kLabSchemaV1}, {2, kLabSchemaV2}};
 
-MigrateResult apply(PgConnection& c, bool init) {
+MigrateResult apply(PgConnection& c, bool init, int to_version = kLabSchemaVersion) {
   checkServerVersion(c);
   PgTransaction tx(c);
   // One migrator at a time: a second `lab migrate` waits for the first, then finds nothing to do.
@@ -210,15 +269,16 @@ MigrateResult apply(PgConnection& c, bool init) {
   if (!init && from == 0)
     throw LabSchemaError("the lab database has no lab schema; create it with `metabench lab init`");
   for (const auto& m : kLabMigrations) {
-    if (m.to_version <= from) continue;
+    if (m.to_version <= from || m.to_version > to_version) continue;
     c.exec(m.sql);
   }
+  const int to = std::max(from, to_version);
   c.query(
       "INSERT INTO lab_meta(key, value) VALUES('schema_version', $1) "
       "ON CONFLICT (key) DO UPDATE SET value = excluded.value",
-      {std::to_string(kLabSchemaVersion)});
+      {std::to_string(to)});
   tx.commit();
-  return {from, kLabSchemaVersion};
+  return {from, to};
 }
 
 }  // namespace
@@ -257,8 +317,10 @@ int checkLabSchema(PgConnection& c) {
   return v;
 }
 
-MigrateResult initLabSchema(PgConnection& c) {
-  return apply(c, true);
+MigrateResult initLabSchema(PgConnection& c, int to_version) {
+  if (to_version < 1 || to_version > kLabSchemaVersion)
+    throw LabSchemaError("no lab schema version " + std::to_string(to_version));
+  return apply(c, true, to_version);
 }
 MigrateResult migrateLabSchema(PgConnection& c) {
   return apply(c, false);

@@ -12,7 +12,7 @@
 
 namespace metabench::daemon::lab {
 
-inline constexpr int kLabSchemaVersion = 1;
+inline constexpr int kLabSchemaVersion = 2;       // 2: sharing specimens and calibrations
 inline constexpr int kMinServerVersion = 150000;  // PostgreSQL 15
 
 class LabSchemaError : public std::runtime_error {
@@ -35,7 +35,8 @@ struct MigrateResult {
 // Creates the schema in a database that has none (init) or brings an older one up to kLabSchemaVersion
 // (migrate), in one transaction. `init` refuses a database that has the schema already, `migrate` one
 // that has none; both refuse a newer schema and a server older than 15.
-MigrateResult initLabSchema(PgConnection& c);
+// `to_version` below kLabSchemaVersion creates an older schema (tests of `lab migrate`).
+MigrateResult initLabSchema(PgConnection& c, int to_version = kLabSchemaVersion);
 MigrateResult migrateLabSchema(PgConnection& c);
 
 }  // namespace metabench::daemon::lab

@@ -8,6 +8,7 @@
 #include <cstring>
 #include <random>
 #include <sstream>
+#include <string_view>
 #include <type_traits>
 
 #include <spdlog/spdlog.h>
@@ -37,12 +38,18 @@ struct TableSpec {
   const char* conflict;                                      // the lab primary key after bench
 };
 
+// The "cast" of runs.specimen_global_id: the pulled specimen's lab-wide id as the bench has it, else (a
+// specimen of this bench, NULL locally) the global id the lab database gave this bench's own row ($3 is
+// specimen_local_id).
+constexpr const char* kSpecimenGlobalId = "specimen global id";
+
 const std::vector<TableSpec>& tableSpecs() {
   static const std::vector<TableSpec> specs = {
       {"specimens",
        Key::kId,
+       // Specimens pulled from the lab database are another bench's: never pushed as this bench's own.
        "SELECT id, label, cell_type, model, params, material, printer, batch, notes, design, created_at "
-       "FROM specimens WHERE id=?1",
+       "FROM specimens WHERE id=?1 AND origin_bench IS NULL",
        {{"local_id", ""},
         {"label", ""},
         {"cell_type", ""},
@@ -58,8 +65,8 @@ const std::vector<TableSpec>& tableSpecs() {
       {"runs",
        Key::kId,
        "SELECT id, specimen_id, method, method_params, bench_config, plan, state, error, stop_reason, "
-       "checkpoint, calibration_id, source, source_file, created_at, started_at, ended_at, sample_count "
-       "FROM runs WHERE id=?1",
+       "checkpoint, calibration_id, source, source_file, created_at, started_at, ended_at, sample_count, "
+       "(SELECT global_id FROM specimens WHERE specimens.id = runs.specimen_id) FROM runs WHERE id=?1",
        {{"local_id", ""},
         {"specimen_local_id", ""},
         {"method", ""},
@@ -76,7 +83,8 @@ const std::vector<TableSpec>& tableSpecs() {
         {"created_at", "timestamptz"},
         {"started_at", "timestamptz"},
         {"ended_at", "timestamptz"},
-        {"sample_count", ""}},
+        {"sample_count", ""},
+        {"specimen_global_id", kSpecimenGlobalId}},
        "local_id"},
       {"results",
        Key::kRunNameSource,
@@ -112,7 +120,7 @@ const std::vector<TableSpec>& tableSpecs() {
        Key::kId,
        "SELECT id, cell_type, model, model_version, material, printer, batch, state, params, residual, "
        "residual_start, unit, runs, supersedes, fit, validation, note, created_at FROM calibrations WHERE "
-       "id=?1",
+       "id=?1 AND origin_bench IS NULL",
        {{"local_id", ""},
         {"cell_type", ""},
         {"model", ""},
@@ -142,7 +150,13 @@ std::string upsertSql(const TableSpec& t) {
   for (std::size_t i = 0; i < t.columns.size(); ++i) {
     const auto& [name, cast] = t.columns[i];
     cols += std::string(", ") + name;
-    values += ", $" + std::to_string(i + 2) + (*cast ? std::string("::") + cast : "");
+    const std::string param = "$" + std::to_string(i + 2);
+    if (std::string_view(cast) == kSpecimenGlobalId)
+      values += ", coalesce(" + param +
+                "::bigint, (SELECT global_id FROM specimens WHERE bench = $1 AND "
+                "local_id = $3::bigint))";
+    else
+      values += ", " + param + (*cast ? std::string("::") + cast : "");
     if (!updates.empty()) updates += ", ";
     updates += std::string(name) + " = excluded." + name;
   }
@@ -295,6 +309,8 @@ Replicator::Replicator(ReplicatorOptions options, Storage& storage)
              {"last_error_at", nullptr},
              {"last_push_at", nullptr},
              {"pushed", nlohmann::json::object()},
+             {"pulled", nlohmann::json::object()},
+             {"conflicts", nlohmann::json::array()},
              {"lag", nullptr}};
   thread_ = std::thread([this] { loop(); });
 }
@@ -339,7 +355,9 @@ bool Replicator::pushNow(double timeout_s) {
   const auto deadline = std::chrono::steady_clock::now() + std::chrono::duration<double>(timeout_s);
   while (true) {
     if (passes_ >= target && last_pass_clean_) return true;
-    if (passes_ >= target) push_requested_ = true, wake_.notify_all();
+    // Each pass takes the request it started with: ask again until the target pass has run clean (with a
+    // long push_interval_s nothing else would start the next one).
+    if (!push_requested_) push_requested_ = true, wake_.notify_all();
     if (passed_.wait_until(lock, deadline) == std::cv_status::timeout)
       return passes_ >= target && last_pass_clean_;
   }
@@ -372,6 +390,10 @@ void Replicator::connect() {
       c->query("SELECT run_local_id, last_seq FROM sample_cursors WHERE bench = $1", {options_.bench_id});
   for (int i = 0; i < sc.rows(); ++i) sample_cursors_[sc.integer(i, 0)] = sc.integer(i, 1);
   samples_done_.clear();
+  {
+    LocalQuery q(local_, "SELECT value FROM meta WHERE key='lab_pull_specimens'");
+    pulled_specimens_ = q.step() ? std::stoll(q.text(0)) : 0;
+  }
   const int server = c->serverVersion();
   const std::string where = c->describe();
   pg_ = std::move(c);
@@ -426,6 +448,12 @@ std::size_t Replicator::pushChanges() {
     pg_->query(upserts.at(spec->name), params);
     ++pushed[spec->name];
   }
+  // A batch is upserted newest first, so a run may have gone before its specimen: link it now.
+  if (pushed.count("runs"))
+    pg_->query(
+        "UPDATE runs r SET specimen_global_id = s.global_id FROM specimens s WHERE r.bench = $1 AND "
+        "r.specimen_global_id IS NULL AND s.bench = r.bench AND s.local_id = r.specimen_local_id",
+        {options_.bench_id});
   const std::int64_t last = batch.back().id;
   pg_->query(
       "INSERT INTO replication_cursors(bench, stream, position) VALUES($1, 'changes', $2) "
@@ -529,6 +557,209 @@ std::size_t Replicator::pushSamples() {
   return total;
 }
 
+std::size_t Replicator::pullSpecimens() {
+  auto r = pg_->query(
+      "SELECT global_id, bench, local_id, label, cell_type, model, params::text, material, printer, batch, "
+      "notes, design, to_char(created_at AT TIME ZONE 'UTC', 'YYYY-MM-DD\"T\"HH24:MI:SS.MS\"Z\"') "
+      "FROM specimens WHERE bench <> $1 AND global_id > $2 ORDER BY global_id LIMIT $3",
+      {options_.bench_id, std::to_string(pulled_specimens_), std::to_string(options_.batch_changes)});
+  if (r.rows() == 0) return 0;
+  nlohmann::json rows = nlohmann::json::array();
+  for (int i = 0; i < r.rows(); ++i)
+    rows.push_back({r.integer(i, 0), r.text(i, 1), r.integer(i, 2), r.text(i, 3), r.text(i, 4), r.text(i, 5),
+                    r.text(i, 6), r.text(i, 7), r.text(i, 8), r.text(i, 9), r.text(i, 10),
+                    r.isNull(i, 11) ? nlohmann::json() : nlohmann::json(r.text(i, 11)), r.text(i, 12)});
+  const std::int64_t last = rows.back()[0];
+  // Inserted with the cursor in one local transaction: a specimen is pulled once, even across a crash.
+  auto done =
+      storage_
+          .execute(
+              [&rows, last](sqlite3* db) {
+                Statement have(db, "SELECT 1 FROM specimens WHERE global_id=?");
+                Statement by_label(db,
+                                   "SELECT id, coalesce(origin_bench, ''), global_id FROM specimens "
+                                   "WHERE label=?");
+                Statement ins(db,
+                              "INSERT INTO specimens(label, cell_type, model, params, material, "
+                              "printer, batch, notes, design, created_at, origin_bench, "
+                              "origin_local_id, global_id) VALUES(?,?,?,?,?,?,?,?,?,?,?,?,?)");
+                Statement conflict(db,
+                                   "INSERT OR IGNORE INTO lab_conflicts(label, specimen_id, "
+                                   "other_bench, other_local_id, other_global_id, detected_at) "
+                                   "VALUES(?,?,?,?,?,?)");
+                nlohmann::json conflicts = nlohmann::json::array();
+                std::int64_t pulled = 0;
+                for (const auto& row : rows) {
+                  have.bind(1, row[0].get<std::int64_t>());
+                  const bool known = have.step();
+                  have.reset();
+                  if (known) continue;
+                  by_label.bind(1, row[3].get<std::string>());
+                  if (by_label.step()) {
+                    conflicts.push_back(
+                        {{"label", row[3]},
+                         {"specimen", by_label.integer(0)},
+                         {"specimen_bench", by_label.text(1)},
+                         {"specimen_global_id",
+                          by_label.isNull(2) ? nlohmann::json() : nlohmann::json(by_label.integer(2))},
+                         {"other_bench", row[1]},
+                         {"other_local_id", row[2]},
+                         {"other_global_id", row[0]}});
+                    conflict.bind(1, row[3].get<std::string>()).bind(2, by_label.integer(0));
+                    conflict.bind(3, row[1].get<std::string>()).bind(4, row[2].get<std::int64_t>());
+                    conflict.bind(5, row[0].get<std::int64_t>()).bind(6, nowIso());
+                    conflict.step();
+                    conflict.reset();
+                    by_label.reset();
+                    continue;
+                  }
+                  by_label.reset();
+                  for (int c = 3; c <= 10; ++c) ins.bind(c - 2, row[c].get<std::string>());
+                  if (row[11].is_null())
+                    ins.bindNull(9);
+                  else
+                    ins.bind(9, row[11].get<std::string>());
+                  ins.bind(10, row[12].get<std::string>()).bind(11, row[1].get<std::string>());
+                  ins.bind(12, row[2].get<std::int64_t>()).bind(13, row[0].get<std::int64_t>());
+                  ins.step();
+                  ins.reset();
+                  ++pulled;
+                }
+                Statement cur(db, "INSERT OR REPLACE INTO meta(key, value) VALUES('lab_pull_specimens', ?)");
+                cur.bind(1, std::to_string(last));
+                cur.step();
+                return nlohmann::json{{"pulled", pulled}, {"conflicts", conflicts}};
+              },
+              JobKind::kRequest)
+          .get();
+  pulled_specimens_ = last;
+  for (const auto& c : done["conflicts"]) {
+    // This bench's own row of the label has a lab-wide id too once it is pushed.
+    nlohmann::json mine = c["specimen_global_id"];
+    std::string mine_bench = c["specimen_bench"].get<std::string>();
+    if (mine_bench.empty()) {
+      mine_bench = options_.bench_id;
+      auto g = pg_->query("SELECT global_id FROM specimens WHERE bench = $1 AND local_id = $2",
+                          {options_.bench_id, std::to_string(c["specimen"].get<std::int64_t>())});
+      if (g.rows() > 0) mine = g.integer(0, 0);
+    }
+    spdlog::warn(
+        "lab: specimen label '{}' conflicts: bench '{}' registered it as specimen {} (lab id {}), and this "
+        "bench "
+        "has specimen {} under it (from bench '{}', lab id {}); the other is not pulled and `run --specimen "
+        "{}` is "
+        "refused until one of them is relabelled",
+        c["label"].get<std::string>(), c["other_bench"].get<std::string>(), c["other_local_id"].dump(),
+        c["other_global_id"].dump(), c["specimen"].dump(), mine_bench,
+        mine.is_null() ? "none yet" : mine.dump(), c["label"].get<std::string>());
+  }
+  std::lock_guard lock(mutex_);
+  auto& p = status_["pulled"]["specimens"];
+  p = (p.is_null() ? 0 : p.get<std::int64_t>()) + done["pulled"].get<std::int64_t>();
+  return static_cast<std::size_t>(r.rows());
+}
+
+std::size_t Replicator::pullCalibrations() {
+  // Every calibration that is or was lab-wide: few rows, compared with the local copies each pass.
+  auto r = pg_->query(
+      "SELECT global_id, bench, local_id, cell_type, model, model_version, material, printer, batch, "
+      "lab_state, "
+      "params::text, residual, residual_start, unit, note, "
+      "to_char(created_at AT TIME ZONE 'UTC', 'YYYY-MM-DD\"T\"HH24:MI:SS.MS\"Z\"') FROM calibrations "
+      "WHERE lab_state IS NOT NULL AND cell_type <> 'rigid_stop' ORDER BY global_id");
+  nlohmann::json changes = nlohmann::json::array();
+  for (int i = 0; i < r.rows(); ++i) {
+    const bool own = r.text(i, 1) == options_.bench_id;
+    LocalQuery q(local_,
+                 own ? "SELECT coalesce(lab_state, '') FROM calibrations WHERE id=? AND origin_bench IS NULL"
+                     : "SELECT coalesce(lab_state, '') FROM calibrations WHERE origin_local_id=? AND "
+                       "origin_bench=?");
+    q.bind(1, r.integer(i, 2));
+    if (!own) q.bind(2, r.text(i, 1));
+    const bool found = q.step();
+    if (found && q.text(0) == r.text(i, 9)) continue;
+    if (!found && own) continue;  // not in this bench's database (a bench database replaced under its id)
+    auto opt = [&](int col) { return r.isNull(i, col) ? nlohmann::json() : nlohmann::json(r.real(i, col)); };
+    changes.push_back({{"insert", !found},
+                       {"own", own},
+                       {"global_id", r.integer(i, 0)},
+                       {"bench", r.text(i, 1)},
+                       {"local_id", r.integer(i, 2)},
+                       {"cell_type", r.text(i, 3)},
+                       {"model", r.text(i, 4)},
+                       {"model_version", r.integer(i, 5)},
+                       {"material", r.text(i, 6)},
+                       {"printer", r.text(i, 7)},
+                       {"batch", r.text(i, 8)},
+                       {"lab_state", r.text(i, 9)},
+                       {"params", r.text(i, 10)},
+                       {"residual", opt(11)},
+                       {"residual_start", opt(12)},
+                       {"unit", r.text(i, 13)},
+                       {"note", r.text(i, 14)},
+                       {"created_at", r.text(i, 15)}});
+  }
+  if (changes.empty()) return 0;
+  storage_
+      .execute(
+          [&changes](sqlite3* db) {
+            for (const auto& c : changes) {
+              if (c["own"].get<bool>()) {
+                Statement u(db, "UPDATE calibrations SET lab_state=? WHERE id=? AND origin_bench IS NULL");
+                u.bind(1, c["lab_state"].get<std::string>()).bind(2, c["local_id"].get<std::int64_t>());
+                u.step();
+              } else if (!c["insert"].get<bool>()) {
+                Statement u(db,
+                            "UPDATE calibrations SET lab_state=? WHERE origin_bench=? AND origin_local_id=?");
+                u.bind(1, c["lab_state"].get<std::string>()).bind(2, c["bench"].get<std::string>());
+                u.bind(3, c["local_id"].get<std::int64_t>());
+                u.step();
+              } else {
+                // A local copy, inactive on this bench (it applies through lab_state): its runs and fit
+                // name the other bench's runs and stay there.
+                Statement ins(
+                    db,
+                    "INSERT INTO calibrations(cell_type, model, model_version, material, printer, batch, "
+                    "state, params, residual, residual_start, unit, runs, fit, note, created_at, "
+                    "origin_bench, origin_local_id, origin_global_id, lab_state) "
+                    "VALUES(?,?,?,?,?,?,'inactive',?,?,?,?,'[]','{}',?,?,?,?,?,?)");
+                ins.bind(1, c["cell_type"].get<std::string>()).bind(2, c["model"].get<std::string>());
+                ins.bind(3, c["model_version"].get<std::int64_t>()).bind(4, c["material"].get<std::string>());
+                ins.bind(5, c["printer"].get<std::string>()).bind(6, c["batch"].get<std::string>());
+                ins.bind(7, c["params"].get<std::string>());
+                if (c["residual"].is_null())
+                  ins.bindNull(8);
+                else
+                  ins.bind(8, c["residual"].get<double>());
+                if (c["residual_start"].is_null())
+                  ins.bindNull(9);
+                else
+                  ins.bind(9, c["residual_start"].get<double>());
+                ins.bind(10, c["unit"].get<std::string>());
+                ins.bind(
+                    11,
+                    "lab calibration " + c["global_id"].dump() + ": calibration " + c["local_id"].dump() +
+                        " of bench '" + c["bench"].get<std::string>() + "'" +
+                        (c["note"].get<std::string>().empty() ? "" : "; " + c["note"].get<std::string>()));
+                ins.bind(12, c["created_at"].get<std::string>()).bind(13, c["bench"].get<std::string>());
+                ins.bind(14, c["local_id"].get<std::int64_t>()).bind(15, c["global_id"].get<std::int64_t>());
+                ins.bind(16, c["lab_state"].get<std::string>());
+                ins.step();
+              }
+            }
+            return nlohmann::json();
+          },
+          JobKind::kRequest)
+      .get();
+  for (const auto& c : changes)
+    spdlog::info("lab: calibration {} of bench '{}' (lab id {}) is {} lab-wide", c["local_id"].dump(),
+                 c["bench"].get<std::string>(), c["global_id"].dump(), c["lab_state"].get<std::string>());
+  std::lock_guard lock(mutex_);
+  auto& p = status_["pulled"]["calibrations"];
+  p = (p.is_null() ? 0 : p.get<std::int64_t>()) + static_cast<std::int64_t>(changes.size());
+  return changes.size();
+}
+
 void Replicator::measureLag() {
   nlohmann::json tables = nlohmann::json::object();
   std::int64_t rows = 0;
@@ -562,7 +793,21 @@ void Replicator::measureLag() {
       }
     }
   }
+  nlohmann::json conflicts = nlohmann::json::array();
+  {
+    LocalQuery q(local_,
+                 "SELECT label, specimen_id, other_bench, other_local_id, other_global_id, detected_at FROM "
+                 "lab_conflicts ORDER BY label, other_global_id");
+    while (q.step())
+      conflicts.push_back({{"label", q.text(0)},
+                           {"specimen", q.integer(1)},
+                           {"other_bench", q.text(2)},
+                           {"other_local_id", q.integer(3)},
+                           {"other_global_id", q.integer(4)},
+                           {"detected_at", q.text(5)}});
+  }
   std::lock_guard lock(mutex_);
+  status_["conflicts"] = std::move(conflicts);
   status_["lag"] = {{"rows", rows},
                     {"seconds", seconds},
                     {"tables", tables},
@@ -618,6 +863,12 @@ void Replicator::loop() {
         }
         if (n == 0) break;
       }
+      // Then what other benches share: new specimens, and the lab-wide calibrations' states.
+      while (pullSpecimens() > 0) {
+        std::lock_guard lock(mutex_);
+        if (stopping_) break;
+      }
+      pullCalibrations();
       measureLag();
       pruneLog();
       pause_s = 0;

@@ -1,4 +1,5 @@
-// The replicator: pushes this bench's rows to the lab's PostgreSQL database (README "Many benches").
+// The replicator: pushes this bench's rows to the lab's PostgreSQL database and pulls what other benches
+// share (specimens, lab-wide calibrations) into the bench database (README "Many benches").
 //
 // It runs on its own thread and reads the bench database through its own read-only SQLite connection, so
 // that sampling, safety and local storage never wait on the network: when the lab server is slow or gone
@@ -9,6 +10,11 @@
 // `replication_cursors`; raw samples (samples = "all") are bulk-loaded with COPY in a transaction that
 // moves the run's cursor in `sample_cursors`. A lost connection, a server restart or a bench crash rolls a
 // batch back whole, and the next push starts after the last cursor the lab database holds.
+//
+// Pulling: after each push the thread copies other benches' new specimens (lab global id above the cursor in
+// meta 'lab_pull_specimens', moved in the same local transaction) and the lab-wide calibration states into
+// the bench database through the writer, as requests. A label the bench has already is not pulled but
+// recorded in lab_conflicts and logged with both benches and ids.
 //
 // Threads: the public methods are thread-safe. Errors: nothing throws out of the thread; failures go to
 // status() ("last_error") and the log, and the push is retried with a growing pause (at most 5 s).
@@ -56,7 +62,9 @@ class Replicator {
   Replicator& operator=(const Replicator&) = delete;
 
   // {"configured": true, "bench", "url", "connected", "server_version", "lab_schema_version", "samples",
-  //  "last_error", "last_error_at", "last_push_at", "pushed": {table: rows}, "lag": {"rows", "seconds",
+  //  "last_error", "last_error_at", "last_push_at", "pushed": {table: rows}, "pulled": {"specimens",
+  //  "calibrations"}, "conflicts": [{"label", "specimen", "other_bench", "other_local_id", "other_global_id",
+  //  "detected_at"}], "lag": {"rows", "seconds",
   //  "tables": {table: {"rows", "seconds"}}, "samples": {"rows", "seconds"}}}. The figures of the last pass.
   nlohmann::json status() const;
   // Pushes now instead of at the next interval, and waits until a pass finds nothing left to push (true)
@@ -72,6 +80,11 @@ class Replicator {
   // One batch of the change log; returns the rows pushed.
   std::size_t pushChanges();
   std::size_t pushSamples();
+  // Specimens registered on other benches (or lab-wide) since the last pull, copied in with their origin; a
+  // label this bench has already is recorded in lab_conflicts instead. Returns the lab rows looked at.
+  std::size_t pullSpecimens();
+  // The lab-wide state of every calibration that has one, onto the local copies (made when missing).
+  std::size_t pullCalibrations();
   void measureLag();
   void pruneLog();
 
@@ -82,6 +95,7 @@ class Replicator {
   std::unique_ptr<PgConnection> pg_;                     // replicator thread only
   std::int64_t cursor_ = 0;                              // last change id the lab database holds
   std::int64_t pruned_ = 0;                              // change ids up to this are deleted locally
+  std::int64_t pulled_specimens_ = 0;                    // lab global ids up to this are pulled
   std::map<std::int64_t, std::int64_t> sample_cursors_;  // run -> last seq in the lab database
   std::set<std::int64_t> samples_done_;                  // runs that ended and whose samples are all pushed
 

@@ -14,6 +14,7 @@
 #include "daemon/lab/pg.h"
 #include "tests/fixtures/postgres_server.h"
 #include "tests/system/daemon_process.h"
+#include "tests/system/lab_helpers.h"
 
 using json = nlohmann::json;
 using namespace metabench::testing;
@@ -21,85 +22,14 @@ namespace lab = metabench::daemon::lab;
 
 namespace {
 
-// One server for the whole binary: initdb costs a second or two.
-PostgresServer* server(std::string* why) {
-  static std::unique_ptr<PostgresServer> s;
-  static std::string failure;
-  static bool tried = false;
-  if (!tried) {
-    tried = true;
-    try {
-      s = std::make_unique<PostgresServer>("lab");
-    } catch (const std::exception& e) {
-      failure = e.what();
-    }
-  }
-  if (s && !s->running()) s->start();
-  *why = failure;
-  return s.get();
-}
-
-#define REQUIRE_SERVER(var)                 \
-  std::string why_##var;                    \
-  PostgresServer* var = server(&why_##var); \
-  if (!var) GTEST_SKIP() << "no PostgreSQL 15 server for the lab tests: " << why_##var
-
-std::string cliPath() {
-  return METABENCH_CLI_PATH;
-}
-
-// The simulated bench with [bench] id and [lab] pointing at `url`.
-std::string labConfig(const std::string& time, const std::string& id, const std::string& url,
-                      const std::string& samples) {
-  std::string config = simConfig(time);
-  const std::string name = "name = \"simulated bench\"";
-  config.replace(config.find(name), name.size(),
-                 "name = \"simulated bench " + id + "\"\nid = \"" + id + "\"");
-  const std::string api = "[api]";
-  config.replace(
-      config.find(api), api.size(),
-      "[lab]\nurl = \"" + url + "\"\nsamples = \"" + samples + "\"\npush_interval_s = 0.2\n\n[api]");
-  return config;
-}
-
-struct LabBench {
-  std::filesystem::path dir;
-  std::string db;
-  std::unique_ptr<DaemonProcess> daemon;
-};
-
-LabBench startLabBench(const std::string& name, const std::string& time, const std::string& id,
-                       const std::string& url, const std::string& samples = "all") {
-  LabBench b;
-  b.dir = tempDir(name);
-  b.db = (b.dir / "bench.db").string();
-  writeFile(b.dir / "bench.toml", labConfig(time, id, url, samples));
-  b.daemon = std::make_unique<DaemonProcess>(b.dir, (b.dir / "bench.toml").string(), b.db);
-  return b;
-}
-
-int addSpring(DaemonProcess& d, const std::string& label, const std::string& batch) {
-  auto add = d.cli("specimen add --type bistable_spring --label " + label + " --material PLA --batch " +
-                   batch + " --json");
-  EXPECT_EQ(add.exit_code, 0) << add.out;
-  return json::parse(add.out)["id"];
-}
-
-std::int64_t pgCount(PostgresServer& pg, const std::string& db, const std::string& sql) {
-  const std::string out = pg.psql(db, sql);
-  try {
-    return std::stoll(out);
-  } catch (const std::exception&) {
-    ADD_FAILURE() << "psql: " << out;
-    return -1;
-  }
-}
-
 // Every replicated table of one bench: its rows in the bench database equal its rows in the lab database.
 void expectMirrored(PostgresServer& pg, const std::string& labdb, const LabBench& b, const std::string& id) {
   for (const char* t : {"specimens", "runs", "results", "events", "cycles", "calibrations", "samples"}) {
+    // Specimens and calibrations pulled from other benches are theirs, not this bench's.
+    const bool pulled = std::string(t) == "specimens" || std::string(t) == "calibrations";
     EXPECT_EQ(pgCount(pg, labdb, std::string("SELECT count(*) FROM ") + t + " WHERE bench = '" + id + "'"),
-              scalar(b.db, std::string("SELECT count(*) FROM ") + t))
+              scalar(b.db, std::string("SELECT count(*) FROM ") + t +
+                               (pulled ? " WHERE origin_bench IS NULL" : "")))
         << t << " of " << id;
   }
   // The run rows as they are now (state and sample count change after the first push).
@@ -124,24 +54,26 @@ TEST(LabSchema, InitMigrateAndTheirRefusals) {
   const std::string url = pg->createDatabase("schema_test");
   auto init = runCommand(cliPath() + " lab init --url '" + url + "'");
   ASSERT_EQ(init.exit_code, 0) << init.out;
-  EXPECT_NE(init.out.find("lab schema version 1 created"), std::string::npos) << init.out;
-  EXPECT_EQ(pg->psql("schema_test", "SELECT value FROM lab_meta WHERE key = 'schema_version'"), "1");
+  EXPECT_NE(init.out.find("lab schema version 2 created"), std::string::npos) << init.out;
+  EXPECT_EQ(pg->psql("schema_test", "SELECT value FROM lab_meta WHERE key = 'schema_version'"),
+            std::to_string(lab::kLabSchemaVersion));
   for (const char* t : {"benches", "specimens", "runs", "results", "events", "cycles", "calibrations",
-                        "samples", "latest_results", "runs_per_batch", "bench_current_runs", "lab_runs"})
+                        "samples", "latest_results", "runs_per_batch", "bench_current_runs", "lab_runs",
+                        "lab_conflicts", "lab_calibrations"})
     EXPECT_EQ(pg->psql("schema_test", std::string("SELECT to_regclass('") + t + "') IS NOT NULL"), "t") << t;
 
   auto again = runCommand(cliPath() + " lab init --url '" + url + "' 2>&1");
   EXPECT_EQ(again.exit_code, 1);
-  EXPECT_NE(again.out.find("has the lab schema already (version 1)"), std::string::npos) << again.out;
+  EXPECT_NE(again.out.find("has the lab schema already (version 2)"), std::string::npos) << again.out;
   auto migrate = runCommand(cliPath() + " lab migrate --url '" + url + "'");
   EXPECT_EQ(migrate.exit_code, 0) << migrate.out;
-  EXPECT_NE(migrate.out.find("already at version 1"), std::string::npos) << migrate.out;
+  EXPECT_NE(migrate.out.find("already at version 2"), std::string::npos) << migrate.out;
 
   // A lab schema from a newer metabench is refused, and left as it is.
   pg->psql("schema_test", "UPDATE lab_meta SET value = '99' WHERE key = 'schema_version'");
   auto newer = runCommand(cliPath() + " lab migrate --url '" + url + "' 2>&1");
   EXPECT_EQ(newer.exit_code, 1);
-  EXPECT_NE(newer.out.find("schema version 99, newer than this metabench knows (1)"), std::string::npos)
+  EXPECT_NE(newer.out.find("schema version 99, newer than this metabench knows (2)"), std::string::npos)
       << newer.out;
   EXPECT_EQ(pg->psql("schema_test", "SELECT value FROM lab_meta WHERE key = 'schema_version'"), "99");
 
@@ -154,6 +86,34 @@ TEST(LabSchema, InitMigrateAndTheirRefusals) {
   auto runs = runCommand(cliPath() + " lab runs --url '" + empty + "' 2>&1");
   EXPECT_EQ(runs.exit_code, 1);
   EXPECT_NE(runs.out.find("metabench lab init"), std::string::npos) << runs.out;
+}
+
+TEST(LabSchema, Version1MigratesToVersion2KeepingItsRowsAndLinkingRunsToSpecimensByGlobalId) {
+  REQUIRE_SERVER(pg);
+  const std::string url = pg->createDatabase("schema_v1");
+  {
+    lab::PgConnection c({url, "", 5});
+    EXPECT_EQ(lab::initLabSchema(c, 1).to_version, 1);
+    c.exec(
+        "INSERT INTO specimens(bench, local_id, label, cell_type, model, params, created_at) VALUES"
+        "('bench-a', 4, 'S4', 'bistable_spring', 'bit-cell', '{}', now());"
+        "INSERT INTO runs(bench, local_id, specimen_local_id, method, method_params, bench_config, plan, "
+        "state, "
+        "created_at) VALUES('bench-a', 9, 4, 'spring', '{}', '', '{}', 'completed', now());"
+        "INSERT INTO calibrations(bench, local_id, cell_type, state, params, runs, created_at) VALUES"
+        "('bench-a', 2, 'bistable_spring', 'active', '{}', '[9]', now())");
+  }
+  // A bench of this version refuses the old schema until it is migrated.
+  auto runs = runCommand(cliPath() + " lab runs --url '" + url + "' 2>&1");
+  EXPECT_EQ(runs.exit_code, 1);
+  EXPECT_NE(runs.out.find("run `metabench lab migrate`"), std::string::npos) << runs.out;
+  auto migrate = runCommand(cliPath() + " lab migrate --url '" + url + "'");
+  ASSERT_EQ(migrate.exit_code, 0) << migrate.out;
+  EXPECT_NE(migrate.out.find("migrated from version 1 to 2"), std::string::npos) << migrate.out;
+  EXPECT_EQ(pg->psql("schema_v1", "SELECT label || ':' || local_id FROM lab_runs"), "S4:9");
+  EXPECT_EQ(pg->psql("schema_v1", "SELECT r.specimen_global_id = s.global_id FROM runs r, specimens s"), "t");
+  EXPECT_EQ(pg->psql("schema_v1", "SELECT global_id IS NOT NULL AND lab_state IS NULL FROM calibrations"),
+            "t");
 }
 
 TEST(LabSchema, ConnectionErrorsSayWhatIsWrong) {
@@ -207,7 +167,8 @@ TEST(LabReplication, TwoBenchesReplicateAndALabWideQueryReturnsBoth) {
   ASSERT_TRUE(b.daemon->running()) << b.daemon->stderrText();
   for (int i = 0; i < 2; ++i) {
     for (auto* bench : {&a, &b}) {
-      const int s = addSpring(*bench->daemon, "S" + std::to_string(i), "B7");
+      // Labels are lab-wide: each bench's own (the other bench pulls them).
+      const int s = addSpring(*bench->daemon, (bench == &a ? "A" : "B") + std::to_string(i), "B7");
       auto run = bench->daemon->cli("run spring --specimen " + std::to_string(s) + " --wait --json");
       ASSERT_EQ(run.exit_code, 0) << run.out;
     }

@@ -151,4 +151,5 @@ INSTANTIATE_TEST_SUITE_P(
                    "'some' is not one of: summary, all"},
         LabBadCase{"[bench]\nid = \"Bench A\"\n", "key 'bench.id': a bench id may hold only"},
         LabBadCase{"[bench]\nid = \"\"\n", "a bench id has 1 to 63 characters"},
-        LabBadCase{"[bench]\nid = \"-a\"\n", "starts with a letter or digit"}));
+        LabBadCase{"[bench]\nid = \"-a\"\n", "starts with a letter or digit"},
+        LabBadCase{"[bench]\nid = \"lab\"\n", "'lab' is reserved for what is registered lab-wide"}));

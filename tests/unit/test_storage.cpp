@@ -224,6 +224,63 @@ TEST(Storage, MigratesVersion7AddingCertificatesAndKeepingRuns) {
   EXPECT_EQ(scalar(s, "SELECT count(*) FROM instrument_certificates WHERE serial='SN-1'"), 1);
 }
 
+TEST(Storage, MigratesVersion9AddingTheLabOriginsWithEveryRowItsOwn) {
+  auto path = tempDb("v9.db");
+  {
+    // A version-9 database with a specimen, a run and a calibration of its own.
+    sqlite3* db = nullptr;
+    ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
+    exec(db, kSchemaV1);
+    for (const auto& m : kMigrations) {
+      if (m.to_version <= 9) exec(db, m.sql);
+    }
+    exec(db, "INSERT INTO meta(key, value) VALUES('schema_version', '9')");
+    exec(db,
+         "INSERT INTO specimens(id, label, cell_type, model, params, created_at) VALUES(1, 'S-1', "
+         "'bistable_spring', 'bit-cell', '{}', 'now')");
+    exec(db,
+         "INSERT INTO calibrations(id, cell_type, model, params, runs, created_at) VALUES(1, "
+         "'bistable_spring', "
+         "'bit-cell', '{}', '[]', 'now')");
+    exec(db,
+         "INSERT INTO runs(specimen_id, method, method_params, bench_config, plan, state, created_at, "
+         "calibration_id) VALUES(1, 'spring', '{}', '', '{}', 'completed', 'now', 1)");
+    sqlite3_close(db);
+  }
+  Storage s(path);
+  EXPECT_EQ(scalar(s, "SELECT CAST(value AS INTEGER) FROM meta WHERE key='schema_version'"), kSchemaVersion);
+  EXPECT_EQ(scalar(s, "SELECT count(*) FROM runs WHERE state='completed' AND calibration_id=1"), 1);
+  // What was there is this bench's own: no origin, no lab-wide state.
+  EXPECT_EQ(scalar(s, "SELECT count(*) FROM specimens WHERE origin_bench IS NULL AND global_id IS NULL"), 1);
+  EXPECT_EQ(scalar(s, "SELECT count(*) FROM calibrations WHERE origin_bench IS NULL AND lab_state IS NULL"),
+            1);
+  EXPECT_EQ(scalar(s, "SELECT count(*) FROM lab_conflicts"), 0);
+  // A lab-wide id is one specimen's only; a label conflict names the local specimen.
+  auto insert_pulled = [&s](int global_id, const std::string& label) {
+    return s
+        .execute([global_id, label](sqlite3* db) {
+          Statement q(db,
+                      "INSERT INTO specimens(label, cell_type, model, params, created_at, origin_bench, "
+                      "origin_local_id, global_id) VALUES(?, 'bistable_spring', 'bit-cell', '{}', 'now', "
+                      "'bench-a', 3, ?)");
+          q.bind(1, label).bind(2, static_cast<std::int64_t>(global_id));
+          q.step();
+          return nlohmann::json();
+        })
+        .get();
+  };
+  insert_pulled(7, "P-7");
+  EXPECT_THROW(insert_pulled(7, "P-8"), StorageError);
+  EXPECT_EQ(scalar(s, "SELECT count(*) FROM specimens WHERE global_id=7"), 1);
+  EXPECT_THROW(s.execute([](sqlite3* db) {
+                  exec(db,
+                       "INSERT INTO lab_conflicts(label, specimen_id, other_bench, other_local_id, "
+                       "other_global_id, detected_at) VALUES('S-1', 99, 'bench-b', 1, 9, 'now')");
+                  return nlohmann::json();
+                }).get(),
+               StorageError);  // no specimen 99
+}
+
 TEST(Storage, SamplesAreBatchedAndAllArrive) {
   auto path = tempDb("batch.db");
   Storage s(path, {.synchronous_full = false, .flush_interval_s = 0.02, .batch_rows = 1000});

@@ -1,0 +1,266 @@
+// Pulling from the lab database against a real PostgreSQL 15 (tests/fixtures/postgres_server.h): two
+// simulated benches share specimens and a lab-wide calibration, a label registered on both is reported and
+// refused, specimens are registered lab-wide, and bad requests change nothing. Skipped, with the reason,
+// where the server cannot be started.
+#include <gtest/gtest.h>
+
+#include <set>
+#include <string>
+
+#include <nlohmann/json.hpp>
+
+#include "tests/fixtures/postgres_server.h"
+#include "tests/system/daemon_process.h"
+#include "tests/system/lab_helpers.h"
+
+using json = nlohmann::json;
+using namespace metabench::testing;
+
+namespace {
+
+// The benches push and pull only when asked (`lab push`), so that what each has seen is under the test's
+// control: a bench that is "offline" is one that has not been asked.
+LabBench startBench(const std::string& name, const std::string& id, const std::string& url) {
+  return startLabBench(name, "simulated", id, url, "summary", "3600");
+}
+
+void pushPull(LabBench& b) {
+  auto push = b.daemon->cli("lab push --timeout 60");
+  ASSERT_EQ(push.exit_code, 0) << push.out << b.daemon->stderrText();
+}
+
+// The bench's specimen of this label, from `specimen list --json` (null when it has none).
+json specimenLabelled(DaemonProcess& d, const std::string& label) {
+  auto list = d.cli("specimen list --json");
+  EXPECT_EQ(list.exit_code, 0) << list.out;
+  json found;
+  int count = 0;
+  const json all = json::parse(list.out);
+  for (const auto& s : all["specimens"])
+    if (s["label"] == label) found = s, ++count;
+  EXPECT_LE(count, 1) << "label " << label << " twice on one bench";
+  return found;
+}
+
+int runSpring(DaemonProcess& d, const std::string& specimen) {
+  auto run = d.cli("run spring --specimen " + specimen + " --wait --json");
+  EXPECT_EQ(run.exit_code, 0) << run.out;
+  return run.exit_code == 0 ? json::parse(run.out)["id"].get<int>() : 0;
+}
+
+}  // namespace
+
+TEST(LabPull, ASpecimenOfOneBenchRunsOnTheOtherAndALabCalibrationIsUsedThere) {
+  REQUIRE_SERVER(pg);
+  const std::string url = pg->createDatabase("pull_share");
+  ASSERT_EQ(runCommand(cliPath() + " lab init --url '" + url + "'").exit_code, 0);
+  auto a = startBench("pull-a", "bench-a", url);
+  auto b = startBench("pull-b", "bench-b", url);
+  ASSERT_TRUE(a.daemon->running()) << a.daemon->stderrText();
+  ASSERT_TRUE(b.daemon->running()) << b.daemon->stderrText();
+
+  // Registered and run on A; B pulls it, with its origin.
+  const int on_a = addSpring(*a.daemon, "P1", "B7");
+  ASSERT_GT(runSpring(*a.daemon, std::to_string(on_a)), 0);
+  pushPull(a);
+  pushPull(b);
+  const json pulled = specimenLabelled(*b.daemon, "P1");
+  ASSERT_TRUE(pulled.is_object()) << "B did not pull P1";
+  ASSERT_TRUE(pulled["origin"].is_object()) << pulled.dump();
+  EXPECT_EQ(pulled["origin"]["bench"], "bench-a");
+  EXPECT_EQ(pulled["origin"]["local_id"], on_a);
+  const std::int64_t global = pulled["origin"]["global_id"];
+  EXPECT_EQ(pg->psql("pull_share", "SELECT global_id FROM specimens WHERE bench = 'bench-a' AND local_id = " +
+                                       std::to_string(on_a)),
+            std::to_string(global));
+  auto shown = b.daemon->cli("specimen show " + pulled["id"].dump());
+  EXPECT_NE(shown.out.find("registered on bench 'bench-a' as specimen " + std::to_string(on_a)),
+            std::string::npos)
+      << shown.out;
+
+  // B runs it (by label), and the lab sees both benches' runs of the one specimen; it is not pushed back.
+  ASSERT_GT(runSpring(*b.daemon, "P1"), 0);
+  pushPull(b);
+  EXPECT_EQ(pgCount(*pg, "pull_share", "SELECT count(*) FROM specimens WHERE label = 'P1'"), 1);
+  EXPECT_EQ(
+      pg->psql("pull_share",
+               "SELECT string_agg(DISTINCT bench, ',') || ':' || count(*) || ':' || min(label) FROM lab_runs "
+               "WHERE specimen_global_id = " +
+                   std::to_string(global)),
+      "bench-a,bench-b:2:P1");
+  EXPECT_EQ(pg->psql("pull_share",
+                     "SELECT runs || ':' || array_to_string(benches, ',') FROM runs_per_batch WHERE "
+                     "batch = 'B7'"),
+            "2:bench-a,bench-b");
+  // The lab-wide list through B's daemon: every bench's specimens, with their bench.
+  auto lab_list = b.daemon->cli("specimen list --lab --json");
+  ASSERT_EQ(lab_list.exit_code, 0) << lab_list.out;
+  std::set<std::string> benches;
+  const json lab_specimens = json::parse(lab_list.out);
+  for (const auto& s : lab_specimens["specimens"]) benches.insert(s["bench"].get<std::string>());
+  EXPECT_EQ(benches, (std::set<std::string>{"bench-a"}));  // B registered none of its own
+
+  // A calibration fitted on A from three springs of batch B8, activated lab-wide.
+  const std::vector<std::string> geometry = {"arm_angle_deg=20", "arm_angle_deg=30", "arm_angle_deg=40"};
+  std::string runs;
+  for (std::size_t i = 0; i < geometry.size(); ++i) {
+    auto add = a.daemon->cli("specimen add --type bistable_spring --label C" + std::to_string(i) +
+                             " --material PLA --batch B8 --set " + geometry[i] + " --json");
+    ASSERT_EQ(add.exit_code, 0) << add.out;
+    const int run = runSpring(*a.daemon, json::parse(add.out)["id"].dump());
+    runs += (runs.empty() ? "" : ",") + std::to_string(run);
+  }
+  auto cal = a.daemon->cli("calibrate --model bit-cell --runs " + runs + " --params modulus_factor --json");
+  ASSERT_EQ(cal.exit_code, 0) << cal.out;
+  const int cal_id = json::parse(cal.out)["id"];
+  auto activate = a.daemon->cli("calibration activate " + std::to_string(cal_id) + " --lab --json");
+  ASSERT_EQ(activate.exit_code, 0) << activate.out;
+  EXPECT_EQ(json::parse(activate.out)["lab_state"], "active");
+
+  // B pulls it and predicts a run of its own specimen of that scope with it; the run names it.
+  pushPull(b);
+  const int d1 = addSpring(*b.daemon, "D1", "B8");
+  const int on_b = runSpring(*b.daemon, std::to_string(d1));
+  ASSERT_GT(on_b, 0);
+  auto run_b = json::parse(b.daemon->cli("show " + std::to_string(on_b) + " --json").out);
+  ASSERT_TRUE(run_b["calibration_id"].is_number()) << run_b.dump();
+  ASSERT_TRUE(run_b["calibration_origin"].is_object()) << run_b.dump();
+  EXPECT_EQ(run_b["calibration_origin"]["bench"], "bench-a");
+  EXPECT_EQ(run_b["calibration_origin"]["local_id"], cal_id);
+  auto copy =
+      json::parse(b.daemon->cli("calibration show " + run_b["calibration_id"].dump() + " --json").out);
+  EXPECT_EQ(copy["lab_state"], "active") << copy.dump();
+  EXPECT_EQ(copy["params"]["modulus_factor"]["value"],
+            json::parse(cal.out)["params"]["modulus_factor"]["value"]);
+  // The copy is not pushed back as a calibration of B's.
+  pushPull(b);
+  EXPECT_EQ(pgCount(*pg, "pull_share", "SELECT count(*) FROM calibrations WHERE bench = 'bench-b'"), 0);
+  auto lab_cals = json::parse(b.daemon->cli("calibration list --lab --json").out)["calibrations"];
+  ASSERT_EQ(lab_cals.size(), 1u) << lab_cals.dump();
+  EXPECT_EQ(lab_cals[0]["bench"], "bench-a");
+  EXPECT_EQ(lab_cals[0]["lab_state"], "active");
+
+  // Retired lab-wide (from B, naming its copy): B's next run is predicted with the nominal model again.
+  auto retire = b.daemon->cli("calibration retire " + run_b["calibration_id"].dump() + " --lab --json");
+  ASSERT_EQ(retire.exit_code, 0) << retire.out;
+  EXPECT_EQ(
+      pg->psql("pull_share", "SELECT lab_state FROM calibrations WHERE bench = 'bench-a' AND local_id = " +
+                                 std::to_string(cal_id)),
+      "retired");
+  const int after = runSpring(*b.daemon, std::to_string(d1));
+  auto run_after = json::parse(b.daemon->cli("show " + std::to_string(after) + " --json").out);
+  EXPECT_TRUE(run_after["calibration_id"].is_null()) << run_after.dump();
+}
+
+TEST(LabPull, ALabelRegisteredOnTwoBenchesIsReportedAndRefusedNotMerged) {
+  REQUIRE_SERVER(pg);
+  const std::string url = pg->createDatabase("pull_conflict");
+  ASSERT_EQ(runCommand(cliPath() + " lab init --url '" + url + "'").exit_code, 0);
+  auto a = startBench("conflict-a", "bench-a", url);
+  auto b = startBench("conflict-b", "bench-b", url);
+  ASSERT_TRUE(a.daemon->running()) << a.daemon->stderrText();
+  ASSERT_TRUE(b.daemon->running()) << b.daemon->stderrText();
+  // Both register X1 before either has pushed (offline from each other).
+  const int xa = addSpring(*a.daemon, "X1", "B9");
+  const int xb = addSpring(*b.daemon, "X1", "B9");
+  pushPull(a);
+  pushPull(b);
+  pushPull(a);
+  EXPECT_EQ(pgCount(*pg, "pull_conflict", "SELECT count(*) FROM specimens WHERE label = 'X1'"), 2);
+  EXPECT_EQ(
+      pg->psql("pull_conflict", "SELECT array_to_string(benches, ',') FROM lab_conflicts WHERE label = 'X1'"),
+      "bench-a,bench-b");
+
+  for (auto [bench, mine, other, other_id] :
+       {std::tuple{&a, xa, "bench-b", xb}, std::tuple{&b, xb, "bench-a", xa}}) {
+    // The local specimen stays; the other is not pulled; status lists the conflict.
+    const json local = specimenLabelled(*bench->daemon, "X1");
+    ASSERT_TRUE(local.is_object());
+    EXPECT_EQ(local["id"], mine);
+    EXPECT_TRUE(local["origin"].is_null()) << local.dump();
+    auto status = json::parse(bench->daemon->cli("lab status --json").out);
+    ASSERT_EQ(status["conflicts"].size(), 1u) << status.dump();
+    EXPECT_EQ(status["conflicts"][0]["label"], "X1");
+    EXPECT_EQ(status["conflicts"][0]["other_bench"], other);
+    EXPECT_EQ(status["conflicts"][0]["other_local_id"], other_id);
+    auto text = bench->daemon->cli("lab status");
+    EXPECT_NE(text.out.find("CONFLICT label 'X1'"), std::string::npos) << text.out;
+    // The log (the daemon's stdout) names both benches.
+    const std::string log = readFile(bench->dir / "daemon.out") + bench->daemon->stderrText();
+    EXPECT_NE(log.find("specimen label 'X1' conflicts: bench '" + std::string(other) + "'"),
+              std::string::npos)
+        << log;
+    // Named by label the specimen is refused, naming both; by id it runs.
+    auto refused = bench->daemon->cli("run spring --specimen X1 2>&1");
+    EXPECT_NE(refused.exit_code, 0) << refused.out;
+    EXPECT_NE(refused.out.find("ambiguous"), std::string::npos) << refused.out;
+    EXPECT_NE(refused.out.find(std::string("bench '") + other + "'"), std::string::npos) << refused.out;
+    EXPECT_EQ(scalar(bench->db, "SELECT count(*) FROM runs"), 0);
+  }
+  EXPECT_GT(runSpring(*b.daemon, std::to_string(xb)), 0);
+  auto lab_list = json::parse(a.daemon->cli("specimen list --lab --json").out)["specimens"];
+  ASSERT_EQ(lab_list.size(), 2u) << lab_list.dump();
+  EXPECT_TRUE(lab_list[0]["conflict"].get<bool>());
+}
+
+TEST(LabPull, LabWideSpecimensAndTheRefusals) {
+  REQUIRE_SERVER(pg);
+  const std::string url = pg->createDatabase("pull_import");
+  ASSERT_EQ(runCommand(cliPath() + " lab init --url '" + url + "'").exit_code, 0);
+  auto a = startBench("import-a", "bench-a", url);
+  ASSERT_TRUE(a.daemon->running()) << a.daemon->stderrText();
+  writeFile(a.dir / "lab.csv",
+            "label,type,material,batch,arm_angle_deg\nL1,bistable_spring,PLA,B5,25\n"
+            "L2,bistable_spring,PLA,B5,30\n");
+  const std::string csv = (a.dir / "lab.csv").string();
+  auto imported = runCommand(cliPath() + " lab specimen import " + csv + " --json --url '" + url + "'");
+  ASSERT_EQ(imported.exit_code, 0) << imported.out;
+  EXPECT_EQ(json::parse(imported.out)["specimens"].size(), 2u);
+  EXPECT_EQ(pg->psql("pull_import",
+                     "SELECT string_agg(label, ',' ORDER BY label) FROM specimens WHERE bench = 'lab'"),
+            "L1,L2");
+  // Again: every label is in use, nothing is written.
+  auto again = runCommand(cliPath() + " lab specimen import " + csv + " --url '" + url + "' 2>&1");
+  EXPECT_EQ(again.exit_code, 1) << again.out;
+  EXPECT_NE(again.out.find("labels in use in the lab; nothing was imported"), std::string::npos) << again.out;
+  EXPECT_EQ(pgCount(*pg, "pull_import", "SELECT count(*) FROM specimens"), 2);
+
+  // The bench pulls them, marked lab-wide, and runs one.
+  pushPull(a);
+  const json l1 = specimenLabelled(*a.daemon, "L1");
+  ASSERT_TRUE(l1.is_object());
+  EXPECT_EQ(l1["origin"]["bench"], "lab");
+  EXPECT_DOUBLE_EQ(l1["params"]["arm_angle_deg"].get<double>(), 25.0);
+  ASSERT_GT(runSpring(*a.daemon, "L1"), 0);
+  pushPull(a);
+  EXPECT_EQ(
+      pg->psql("pull_import", "SELECT label || ':' || specimen_bench FROM lab_runs WHERE bench = 'bench-a'"),
+      "L1:lab");
+
+  // Unknown ids, a load-frame calibration, a bench without [lab], and a server that is down.
+  auto unknown = a.daemon->cli("calibration activate 999 --lab 2>&1");
+  EXPECT_NE(unknown.exit_code, 0);
+  EXPECT_NE(unknown.out.find("no calibration 999"), std::string::npos) << unknown.out;
+  auto plain = startSimBench("import-nolab");
+  ASSERT_TRUE(plain.daemon->running()) << plain.daemon->stderrText();
+  for (const char* cmd : {"specimen list --lab", "calibration list --lab"}) {
+    auto r = plain.daemon->cli(std::string(cmd) + " 2>&1");
+    EXPECT_NE(r.exit_code, 0) << cmd;
+    EXPECT_NE(r.out.find("no [lab]"), std::string::npos) << cmd << ": " << r.out;
+  }
+  const std::int64_t before = scalar(a.db, "SELECT count(*) FROM specimens");
+  pg->stop("fast");
+  auto down = a.daemon->cli("specimen list --lab 2>&1");
+  EXPECT_NE(down.exit_code, 0);
+  EXPECT_NE(down.out.find("lab database"), std::string::npos) << down.out;
+  auto down_import = runCommand(cliPath() + " lab specimen import " + csv + " --url '" + url + "' 2>&1");
+  EXPECT_EQ(down_import.exit_code, 3) << down_import.out;
+  pg->start();
+  EXPECT_EQ(scalar(a.db, "SELECT count(*) FROM specimens"), before);
+  // A bad CSV is refused before anything is sent.
+  writeFile(a.dir / "bad.csv", "label,type,nosuch_param\nB1,bistable_spring,3\n");
+  auto bad = runCommand(cliPath() + " lab specimen import " + (a.dir / "bad.csv").string() + " --url '" +
+                        url + "' 2>&1");
+  EXPECT_EQ(bad.exit_code, 2) << bad.out;
+  EXPECT_EQ(pgCount(*pg, "pull_import", "SELECT count(*) FROM specimens"), 2);
+}
