@@ -117,6 +117,7 @@ BenchConfig parseBenchConfig(const std::shared_ptr<Section>& root) {
                                                                                : LabConfig::Samples::kSummary;
     l.push_interval_s = lab->number("push_interval_s", l.push_interval_s, 0.01, 3600);
     l.connect_timeout_s = lab->number("connect_timeout_s", l.connect_timeout_s, 1, 600);
+    l.statement_timeout_s = lab->number("statement_timeout_s", l.statement_timeout_s, 0.1, 3600);
     if (cfg.id.empty())
       throw lab->error("url", "[lab] needs [bench] id, the bench's name in the lab (e.g. id = \"bench-a\")");
     cfg.lab = std::move(l);

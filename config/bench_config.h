@@ -53,6 +53,9 @@ struct LabConfig {
   enum class Samples { kSummary, kAll } samples = Samples::kSummary;  // raw samples replicated or not
   double push_interval_s = 1.0;    // how often the replicator looks for new rows
   double connect_timeout_s = 5.0;  // libpq connect_timeout
+  // The longest any statement on the lab connection may take, lock waits included (the server cancels it):
+  // a table another session holds locked cannot hold the replicator for ever.
+  double statement_timeout_s = 30.0;
 };
 
 // Checks a lab URL: a postgresql:// or postgres:// URL without a password in it. Throws

@@ -64,6 +64,13 @@ PgConnection::PgConnection(const PgConnectOptions& options) {
                                    "keepalives_count", "tcp_user_timeout"};
   std::vector<const char*> values = {
       options.url.c_str(), timeout.c_str(), "metabench", "1", "10", "5", "3", "30000"};
+  const std::string session_options =
+      "-c statement_timeout=" +
+      std::to_string(static_cast<long long>(options.statement_timeout_s * 1000 + 0.5));
+  if (options.statement_timeout_s > 0) {
+    keys.push_back("options");
+    values.push_back(session_options.c_str());
+  }
   if (!options.password_file.empty()) {
     keys.push_back("passfile");
     values.push_back(options.password_file.c_str());

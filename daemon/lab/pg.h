@@ -57,6 +57,10 @@ struct PgConnectOptions {
   std::string url;            // postgresql://...
   std::string password_file;  // libpq passfile; empty: libpq's own (PGPASSFILE, ~/.pgpass)
   double connect_timeout_s = 5;
+  // > 0: the session's statement_timeout (sent as options=-c statement_timeout=..., which replaces any
+  // `options` in the URL); a statement that runs or waits for a lock longer is cancelled by the server and
+  // throws PgError (SQLSTATE 57014). 0: the server's own setting.
+  double statement_timeout_s = 0;
 };
 
 class PgConnection {

@@ -346,7 +346,8 @@ bool Replicator::pushNow(double timeout_s) {
 }
 
 void Replicator::connect() {
-  PgConnectOptions o{options_.lab.url, options_.lab.password_file, options_.lab.connect_timeout_s};
+  PgConnectOptions o{options_.lab.url, options_.lab.password_file, options_.lab.connect_timeout_s,
+                     options_.lab.statement_timeout_s};
   auto c = std::make_unique<PgConnection>(o);
   const int schema = checkLabSchema(*c);
   {

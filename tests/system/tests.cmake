@@ -56,3 +56,7 @@ metabench_test(test_system_certificates LABEL system SOURCES system/test_certifi
 target_compile_definitions(test_system_certificates PRIVATE METABENCHD_PATH="$<TARGET_FILE:metabenchd>"
   METABENCH_CLI_PATH="$<TARGET_FILE:metabench>" METABENCH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(test_system_certificates metabenchd metabench)
+metabench_test(test_system_lab_faults LABEL system SOURCES system/test_lab_faults.cpp LIBS metabench_daemon SQLite::SQLite3 nlohmann_json::nlohmann_json Threads::Threads)
+target_compile_definitions(test_system_lab_faults PRIVATE METABENCHD_PATH="$<TARGET_FILE:metabenchd>"
+  METABENCH_CLI_PATH="$<TARGET_FILE:metabench>" METABENCH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+add_dependencies(test_system_lab_faults metabenchd metabench)
