@@ -285,10 +285,19 @@ void Service::queueResume(Job job, const StoredProgress& progress, const std::st
     Statement mark(db, "UPDATE samples SET discarded=1 WHERE run_id=? AND cycle>=?");
     mark.bind(1, id).bind(2, static_cast<std::int64_t>(next));
     mark.step();
+    const int marked = sqlite3_changes(db);
     std::string full = text;
-    if (sqlite3_changes(db) > 0)
-      full += "; " + std::to_string(sqlite3_changes(db)) +
-              " raw samples of the unfinished cycle kept, marked discarded";
+    if (marked > 0) {
+      full += "; " + std::to_string(marked) + " raw samples of the unfinished cycle kept, marked discarded";
+      // Samples are not in the change log (they are appended, never updated, apart from this mark): the lab
+      // database learns of the mark from a row the replicator applies as the same UPDATE (README "Many
+      // benches"); samples it has not pushed yet go with their mark.
+      Statement log(db,
+                    "INSERT INTO lab_changes(tbl, key1, key2) SELECT 'samples_discarded', ?, ? WHERE "
+                    "(SELECT value FROM meta WHERE key = 'lab_replication') = 'on'");
+      log.bind(1, id).bind(2, static_cast<std::int64_t>(next));
+      log.step();
+    }
     Statement ins(db, "INSERT INTO events(run_id, t_s, kind, detail) VALUES(?,?,'resume',?)");
     ins.bind(1, id).bind(2, t_s).bind(3, full);
     ins.step();

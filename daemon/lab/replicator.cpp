@@ -413,6 +413,16 @@ std::size_t Replicator::pushChanges() {
   for (auto it = batch.rbegin(); it != batch.rend(); ++it) {
     const Change& ch = *it;
     if (!seen.insert({ch.tbl, ch.key1, ch.key2, ch.key3, ch.key4}).second) continue;
+    if (ch.tbl == "samples_discarded") {
+      // A resume marked the samples of run key1 from cycle key2 on discarded (Service::queueResume): the same
+      // mark on those the lab database holds; the rest go with it when they are pushed.
+      pg_->query(
+          "UPDATE samples SET discarded = true WHERE bench = $1 AND run_local_id = $2 AND cycle >= $3 "
+          "AND NOT discarded",
+          {options_.bench_id, std::to_string(ch.key1), std::to_string(ch.key2)});
+      ++pushed["samples_discarded"];
+      continue;
+    }
     const TableSpec* spec = nullptr;
     for (const auto& t : specs)
       if (ch.tbl == t.name) spec = &t;

@@ -237,3 +237,63 @@ TEST(LabFaults, StatementTimeoutFreesTheReplicatorFromALockedTable) {
   ASSERT_EQ(push.exit_code, 0) << push.out << b.daemon->stderrText();
   expectMirrored(*pg, "lab", b, "bench-lock");
 }
+
+TEST(LabFaults, AResumeMarksPushedSamplesDiscardedInTheLabToo) {
+  REQUIRE_SERVER(pg, "resume");
+  const std::string url = pg->createDatabase("lab");
+  ASSERT_EQ(runCommand(cliPath() + " lab init --url '" + url + "'").exit_code, 0);
+  auto b = startBench("lab-resume", "bench-r", "url = \"" + url + "\"");
+  std::string config = readFile(b.dir / "bench.toml");
+  const std::string fatigue = "\nfatigue_life_cycles = ";
+  config.insert(config.find(fatigue) + fatigue.size(), "0 #");  // springs that never wear out
+  writeFile(b.dir / "bench.toml", config);
+  b.daemon->stop(SIGTERM);
+  b.daemon = std::make_unique<DaemonProcess>(b.dir, (b.dir / "bench.toml").string(), b.db);
+  ASSERT_TRUE(b.daemon->running()) << b.daemon->stderrText();
+
+  auto add = b.daemon->cli("specimen add --type bistable_spring --json");
+  ASSERT_EQ(add.exit_code, 0) << add.out;
+  auto submitted =
+      b.daemon->cli("run durability --specimen " + std::to_string(json::parse(add.out)["id"].get<int>()) +
+                    " --set cycles=1000000 --set raw_every=1 --json");  // every cycle's raw samples kept
+  ASSERT_EQ(submitted.exit_code, 0) << submitted.out;
+  const std::string run = std::to_string(json::parse(submitted.out)["id"].get<int>());
+  const std::string cycles_sql = "SELECT coalesce(max(cycle), -1) FROM cycles WHERE run_id = " + run;
+  for (int i = 0; i < 600 && scalar(b.db, cycles_sql) < 30; ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(25));
+  ASSERT_GE(scalar(b.db, cycles_sql), 30);
+  b.daemon->stop(SIGKILL);
+
+  // Back up: everything the crash left, the unfinished cycle's samples included, reaches the lab unmarked.
+  b.daemon = std::make_unique<DaemonProcess>(b.dir, (b.dir / "bench.toml").string(), b.db);
+  ASSERT_TRUE(b.daemon->running()) << b.daemon->stderrText();
+  ASSERT_EQ(b.daemon->cli("lab push --timeout 60").exit_code, 0) << b.daemon->stderrText();
+  const std::int64_t next = scalar(b.db, cycles_sql) + 1;
+  const std::string unfinished = " FROM samples WHERE bench = 'bench-r' AND run_local_id = " + run +
+                                 " AND cycle >= " + std::to_string(next);
+  ASSERT_GT(pgCount(*pg, "lab", "SELECT count(*)" + unfinished), 0) << "the crash left no unfinished cycle";
+  EXPECT_EQ(pgCount(*pg, "lab", "SELECT count(*)" + unfinished + " AND discarded"), 0);
+
+  auto resume = b.daemon->cli("resume " + run);
+  ASSERT_EQ(resume.exit_code, 0) << resume.out;
+  for (int i = 0; i < 600 && scalar(b.db, cycles_sql) < next + 10; ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(25));
+  ASSERT_EQ(b.daemon->cli("abort " + run).exit_code, 0);
+  ASSERT_EQ(b.daemon->cli("lab push --timeout 60").exit_code, 0) << b.daemon->stderrText();
+
+  // The marks in the lab are the bench's, sample for sample.
+  const std::int64_t marked =
+      scalar(b.db, "SELECT count(*) FROM samples WHERE discarded = 1 AND run_id = " + run);
+  EXPECT_GT(marked, 0);
+  EXPECT_EQ(
+      pgCount(*pg, "lab",
+              "SELECT count(*) FROM samples WHERE bench = 'bench-r' AND discarded AND run_local_id = " + run),
+      marked);
+  EXPECT_EQ(
+      pg->psql("lab",
+               "SELECT min(seq) || '-' || max(seq) FROM samples WHERE bench = 'bench-r' AND discarded "
+               "AND run_local_id = " +
+                   run),
+      text(b.db, "SELECT min(seq) || '-' || max(seq) FROM samples WHERE discarded = 1 AND run_id = " + run));
+  expectMirrored(*pg, "lab", b, "bench-r");
+}
