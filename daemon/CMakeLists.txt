@@ -26,6 +26,7 @@ add_library(metabench_daemon
   lab/pg.cpp
   lab/lab_schema.cpp
   lab/replicator.cpp
+  lab/lab_view.cpp
   methods/durability_method.cpp
   methods/fold_method.cpp
   methods/frame_method.cpp

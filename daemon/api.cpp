@@ -319,6 +319,8 @@ struct ApiServer::Impl {
     // Lab replication (README "Many benches").
     get("/api/v1/lab/status",
         [this](const httplib::Request&, httplib::Response& res) { sendJson(res, service.labStatus()); });
+    get("/api/v1/lab/benches",
+        [this](const httplib::Request&, httplib::Response& res) { sendJson(res, service.labBenches()); });
     post("/api/v1/lab/push", [this](const httplib::Request& req, httplib::Response& res) {
       auto body = req.body.empty() ? nlohmann::json::object() : parseBody(req, {"timeout_s"});
       sendJson(res, service.labPush(body.value("timeout_s", 30.0)));

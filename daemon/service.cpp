@@ -13,6 +13,7 @@
 
 #include <spdlog/spdlog.h>
 
+#include "daemon/lab/lab_view.h"
 #include "daemon/methods/spring_method.h"
 #include "daemon/specimen_import.h"
 #include "sim/spring/spring_model.h"
@@ -188,6 +189,12 @@ Service::~Service() {
 nlohmann::json Service::labStatus() {
   if (!replicator_) return {{"configured", false}};
   return replicator_->status();
+}
+
+nlohmann::json Service::labBenches() {
+  const auto& lab = bench_->config().lab;
+  if (!lab) return {{"configured", false}};
+  return lab::labBenches(*lab, 3.0);
 }
 
 nlohmann::json Service::labPush(double timeout_s) {

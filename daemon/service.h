@@ -159,6 +159,9 @@ class Service {
   // and a push now that waits up to timeout_s for the lab database to hold everything.
   nlohmann::json labStatus();
   nlohmann::json labPush(double timeout_s);
+  // The lab's benches and what each runs (daemon/lab/lab_view.h), read over a connection of its own within
+  // about 3 s; {"configured": false} without [lab]. Called on a request thread; never throws.
+  nlohmann::json labBenches();
   // Instrument certificates (daemon/certificates.h, README "Instrument certificates"). add: the body of
   // parseCertificateBody, stored under the serial number of the named device (ApiError 422 bad-input when the
   // device is unknown or has no serial, 409 when that certificate of that serial is stored already).

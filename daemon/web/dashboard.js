@@ -6,6 +6,7 @@
 const csrfToken = document.querySelector('meta[name="csrf-token"]').content;
 const kStatusEveryMs = 1000;
 const kRunsEveryMs = 2000;
+const kLabEveryMs = 5000;
 const kMaxPlotPoints = 4000;  // the browser keeps at most this many points of a live curve
 
 // ---- talking to the daemon ----
@@ -347,6 +348,41 @@ async function refreshRuns() {
   }
 }
 
+// The lab's benches and what each runs (GET /lab/benches; the daemon reads the lab database for it). The
+// card stays hidden on a bench without [lab].
+function renderLab(lab) {
+  const card = $("lab-card");
+  card.hidden = !lab.configured;
+  if (!lab.configured) return;
+  card.dataset.reachable = String(lab.reachable);
+  if (!lab.reachable) {
+    $("lab-note").textContent = "lab unreachable";
+    $("lab-note").className = "bad-text";
+    $("lab-note").title = lab.error || "";
+    return;
+  }
+  $("lab-note").textContent = `${lab.benches.length} benches`;
+  $("lab-note").className = "muted";
+  $("lab-note").title = "";
+  const rows = [];
+  for (const b of lab.benches) {
+    const last = timestamp(b.last_seen);
+    if (!b.runs.length) rows.push([b.bench, b.name, "idle", "", "", "", "", "", last]);
+    for (const r of b.runs)
+      rows.push([b.bench, b.name, `#${r.local_id}`, r.method, stateBadge(r.state), r.label, r.batch,
+                 timestamp(r.started_at), last]);
+  }
+  fillTable($("lab-benches"), rows);
+}
+
+async function refreshLab() {
+  try {
+    renderLab(await api("/lab/benches"));
+  } catch (e) {
+    /* the daemon itself is unreachable: shown by the status line */
+  }
+}
+
 async function every(ms, task) {
   for (;;) {
     await task();
@@ -377,6 +413,7 @@ function startHome() {
   });
   every(kStatusEveryMs, refreshStatus);
   every(kRunsEveryMs, refreshRuns);
+  every(kLabEveryMs, refreshLab);
 }
 
 // ---- a run's page ----

@@ -5,12 +5,15 @@
 #include <httplib.h>
 #include <nlohmann/json.hpp>
 
+#include "tests/fixtures/postgres_server.h"
 #include "tests/system/chromium.h"
 #include "tests/system/daemon_process.h"
 
 using metabench::testing::Chromium;
 using metabench::testing::DaemonProcess;
+using metabench::testing::PostgresServer;
 using metabench::testing::readToken;
+using metabench::testing::runCommand;
 using metabench::testing::simConfig;
 using metabench::testing::tempDir;
 using metabench::testing::writeFile;
@@ -323,4 +326,117 @@ TEST(Dashboard, InHeadlessChromium) {
   EXPECT_EQ(browser.evaluate(stranger, "fetch('/api/v1/status').then(r => r.status)"), 401);
   EXPECT_EQ(browser.evaluate(stranger, "fetch('/api/v1/estop', {method: 'POST'}).then(r => r.status)"), 401);
   EXPECT_FALSE(b.latched());
+}
+
+// The lab view: with [lab] the home page lists the lab's benches and what each runs, read by the daemon from
+// the lab database (GET /api/v1/lab/benches); "lab unreachable" once the lab server is gone, while the rest
+// of the page works on. Saves dashboard-lab.png and dashboard-lab-unreachable.png in the test's folder.
+TEST(Dashboard, LabViewShowsTheBenchesOfTheLabAndWhenItIsUnreachable) {
+  if (!std::filesystem::exists(metabench::testing::kChromiumPath))
+    GTEST_SKIP() << metabench::testing::kChromiumPath << " is missing (Debian package chromium)";
+  std::unique_ptr<PostgresServer> pg;
+  try {
+    pg = std::make_unique<PostgresServer>("dashboard");
+  } catch (const std::exception& e) {
+    GTEST_SKIP() << "no PostgreSQL 15 server for the lab view: " << e.what();
+  }
+  const std::string url = pg->createDatabase("lab");
+  auto init = runCommand(std::string(METABENCH_CLI_PATH) + " lab init --url '" + url + "' 2>&1");
+  ASSERT_EQ(init.exit_code, 0) << init.out;
+  // Without [lab] there is nothing to show.
+  Bench plain("dash-nolab", "simulated");
+  ASSERT_TRUE(plain.daemon->running()) << plain.daemon->stderrText();
+  EXPECT_EQ(Http(plain.daemon->port()).get("/api/v1/lab/benches", plain.auth()).body,
+            json({{"configured", false}}));
+
+  auto labBench = [&url](const std::string& name, const std::string& time, const std::string& id) {
+    auto b = std::make_unique<Bench>(name, time);
+    std::string config = simConfig(time);
+    const std::string bench_name = "name = \"simulated bench\"";
+    config.replace(config.find(bench_name), bench_name.size(),
+                   "name = \"simulated bench " + id + "\"\nid = \"" + id + "\"");
+    config.replace(config.find("[api]"), 5, "[lab]\nurl = \"" + url + "\"\npush_interval_s = 0.2\n\n[api]");
+    writeFile(b->dir / "bench.toml", config);
+    b->daemon->stop(SIGTERM);
+    b->daemon = std::make_unique<DaemonProcess>(b->dir, (b->dir / "bench.toml").string(),
+                                                (b->dir / "bench.db").string());
+    b->bearer = "Bearer " + readToken(b->dir / "bench.db.token");
+    return b;
+  };
+  auto a = labBench("dash-lab-a", "real", "bench-a");
+  auto other = labBench("dash-lab-b", "simulated", "bench-b");
+  ASSERT_TRUE(a->daemon->running()) << a->daemon->stderrText();
+  ASSERT_TRUE(other->daemon->running()) << other->daemon->stderrText();
+  Http http(a->daemon->port());
+  // bench-b has done a run and is idle; bench-a runs a slow one.
+  auto add_b = other->daemon->cli("specimen add --type bistable_spring --label LB-1 --batch B3 --json");
+  ASSERT_EQ(add_b.exit_code, 0) << add_b.out;
+  ASSERT_EQ(other->daemon
+                ->cli("run spring --specimen " + std::to_string(json::parse(add_b.out)["id"].get<int>()) +
+                      " --wait")
+                .exit_code,
+            0);
+  ASSERT_EQ(other->daemon->cli("lab push --timeout 60").exit_code, 0) << other->daemon->stderrText();
+  auto add = http.post("/api/v1/specimens", a->auth(),
+                       R"({"type": "bistable_spring", "label": "LA-1", "batch": "B3"})");
+  ASSERT_EQ(add.status, 201) << add.text;
+  auto run = http.post(
+      "/api/v1/runs", a->auth(),
+      json{{"method", "spring"}, {"specimen", add.body["id"]}, {"params", {{"speed_mm_s", 0.2}}}}.dump());
+  ASSERT_EQ(run.status, 201) << run.text;
+  const int run_id = run.body["id"];
+  ASSERT_EQ(a->daemon->cli("lab push --timeout 60").exit_code, 0) << a->daemon->stderrText();
+
+  json lab;
+  for (int i = 0; i < 100; ++i) {
+    lab = http.get("/api/v1/lab/benches", a->auth()).body;
+    if (lab["reachable"] == true && lab["benches"].size() == 2 && lab["benches"][0]["runs"].size() == 1 &&
+        lab["benches"][0]["runs"][0]["state"] == "running")
+      break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  }
+  ASSERT_EQ(lab["configured"], true) << lab.dump();
+  ASSERT_EQ(lab["reachable"], true) << lab.dump();
+  ASSERT_EQ(lab["benches"].size(), 2u) << lab.dump();
+  EXPECT_EQ(lab["benches"][0]["bench"], "bench-a");
+  ASSERT_EQ(lab["benches"][0]["runs"].size(), 1u) << lab.dump();
+  EXPECT_EQ(lab["benches"][0]["runs"][0]["local_id"], run_id);
+  EXPECT_EQ(lab["benches"][0]["runs"][0]["state"], "running");
+  EXPECT_EQ(lab["benches"][0]["runs"][0]["label"], "LA-1");
+  EXPECT_EQ(lab["benches"][1]["bench"], "bench-b");
+  EXPECT_TRUE(lab["benches"][1]["runs"].empty()) << lab.dump();  // idle
+  EXPECT_TRUE(lab["benches"][1]["last_seen"].is_string());
+
+  Chromium browser(a->dir / "profile", a->dir / "chromium.log");
+  const std::string page = browser.openPage();
+  browser.send("Emulation.setDeviceMetricsOverride",
+               {{"width", 1400}, {"height", 1000}, {"deviceScaleFactor", 1}, {"mobile", false}}, page);
+  auto link = a->daemon->cli("dashboard --no-open --json");
+  ASSERT_EQ(link.exit_code, 0) << link.out;
+  browser.send("Page.navigate", {{"url", json::parse(link.out)["url"]}}, page);
+  const std::string rows = "document.querySelectorAll('#lab-benches tbody tr')";
+  ASSERT_TRUE(browser.waitFor(page,
+                              "!document.getElementById('lab-card').hidden && " + rows + ".length === 2 && " +
+                                  rows + "[0].textContent.includes('running') && " + rows +
+                                  "[0].textContent.includes('LA-1') && " + rows +
+                                  "[1].textContent.includes('idle')",
+                              20))
+      << browser.evaluate(page, "document.getElementById('lab-card').outerHTML").dump();
+  screenshot(browser, page, a->dir / "dashboard-lab.png");
+
+  // The lab server goes away: the endpoint answers within its timeout, the page says so, the run goes on.
+  pg->stop("fast");
+  const auto t0 = std::chrono::steady_clock::now();
+  auto down = http.get("/api/v1/lab/benches", a->auth());
+  EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(), 10);
+  EXPECT_EQ(down.status, 200);
+  EXPECT_EQ(down.body["reachable"], false) << down.text;
+  EXPECT_TRUE(down.body["error"].is_string()) << down.text;
+  EXPECT_TRUE(browser.waitFor(page,
+                              "document.getElementById('lab-card').dataset.reachable === 'false' && "
+                              "document.getElementById('lab-note').textContent === 'lab unreachable'",
+                              20));
+  screenshot(browser, page, a->dir / "dashboard-lab-unreachable.png");
+  EXPECT_EQ(http.get("/api/v1/runs/" + std::to_string(run_id), a->auth()).body["state"], "running");
+  std::printf("lab view screenshots in %s\n", a->dir.c_str());
 }
