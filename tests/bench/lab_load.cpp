@@ -404,8 +404,15 @@ int benches(int argc, char** argv, testing::PostgresServer& server, const std::s
   stop = true;
   for (auto& w : writers) w.join();
   const auto t_end = Clock::now();
-  bool ok = true;
-  for (auto& slot : slots) ok = slot.replicator->pushNow(300) && ok;
+  // Every replicator asked at once: the time until the last of them has pushed everything.
+  std::atomic<bool> all_caught_up{true};
+  std::vector<std::thread> pushes;
+  for (auto& slot : slots)
+    pushes.emplace_back([&slot, &all_caught_up] {
+      if (!slot.replicator->pushNow(300)) all_caught_up = false;
+    });
+  for (auto& p : pushes) p.join();
+  bool ok = all_caught_up.load();
   const double catch_up_s = since(t_end);
   std::printf(
       "%d benches, each %.0f Hz samples (\"all\"), a cycle every 2 s, runs of %.0f s, for %.1f min; "
