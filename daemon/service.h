@@ -171,6 +171,9 @@ class Service {
   // unknown id, 409 without [lab] or when the lab database does not hold it yet, 422 for a load-frame
   // calibration (it belongs to its bench), 503 as above. Nothing changes locally on an error.
   nlohmann::json setLabCalibrationState(std::int64_t id, const std::string& state);
+  // The lab's benches and what each runs (daemon/lab/lab_view.h), read over a connection of its own within
+  // about 3 s; {"configured": false} without [lab]. Called on a request thread; never throws.
+  nlohmann::json labBenches();
   // Instrument certificates (daemon/certificates.h, README "Instrument certificates"). add: the body of
   // parseCertificateBody, stored under the serial number of the named device (ApiError 422 bad-input when the
   // device is unknown or has no serial, 409 when that certificate of that serial is stored already).
