@@ -41,18 +41,23 @@ inline std::string cliPath() {
   return METABENCH_CLI_PATH;
 }
 
-// The simulated bench with [bench] id and [lab] pointing at `url`.
-inline std::string labConfig(const std::string& time, const std::string& id, const std::string& url,
-                             const std::string& samples, const std::string& push_interval_s = "0.2") {
+// The simulated bench with [bench] id and a [lab] table of `lab_keys` (TOML lines).
+inline std::string labConfigWithKeys(const std::string& time, const std::string& id,
+                                     const std::string& lab_keys) {
   std::string config = simConfig(time);
   const std::string name = "name = \"simulated bench\"";
   config.replace(config.find(name), name.size(),
                  "name = \"simulated bench " + id + "\"\nid = \"" + id + "\"");
   const std::string api = "[api]";
-  config.replace(config.find(api), api.size(),
-                 "[lab]\nurl = \"" + url + "\"\nsamples = \"" + samples +
-                     "\"\npush_interval_s = " + push_interval_s + "\n\n[api]");
+  config.replace(config.find(api), api.size(), "[lab]\n" + lab_keys + "\n\n[api]");
   return config;
+}
+
+// The simulated bench with [bench] id and [lab] pointing at `url`.
+inline std::string labConfig(const std::string& time, const std::string& id, const std::string& url,
+                             const std::string& samples, const std::string& push_interval_s = "0.2") {
+  return labConfigWithKeys(
+      time, id, "url = \"" + url + "\"\nsamples = \"" + samples + "\"\npush_interval_s = " + push_interval_s);
 }
 
 struct LabBench {

@@ -14,6 +14,7 @@
 #include "tests/fixtures/old_postgres_server.h"
 #include "tests/fixtures/postgres_server.h"
 #include "tests/system/daemon_process.h"
+#include "tests/system/lab_helpers.h"
 
 using json = nlohmann::json;
 using namespace metabench::testing;
@@ -30,38 +31,19 @@ std::unique_ptr<PostgresServer> startServer(const std::string& name, std::string
   }
 }
 
-#define REQUIRE_SERVER(var, name)                                      \
+#define REQUIRE_OWN_SERVER(var, name)                                  \
   std::string why_##var;                                               \
   std::unique_ptr<PostgresServer> var = startServer(name, &why_##var); \
   if (!var) GTEST_SKIP() << "no PostgreSQL 15 server for the lab tests: " << why_##var
 
-std::string cliPath() {
-  return METABENCH_CLI_PATH;
-}
-
-// The simulated bench with [bench] id and a [lab] table of `lab_keys` (url and the rest).
-std::string labConfig(const std::string& id, const std::string& lab_keys) {
-  std::string config = simConfig("simulated");
-  const std::string name = "name = \"simulated bench\"";
-  config.replace(config.find(name), name.size(),
-                 "name = \"simulated bench " + id + "\"\nid = \"" + id + "\"");
-  const std::string api = "[api]";
-  config.replace(config.find(api), api.size(),
-                 "[lab]\n" + lab_keys + "\nsamples = \"all\"\npush_interval_s = 0.2\n\n[api]");
-  return config;
-}
-
-struct Bench {
-  std::filesystem::path dir;
-  std::string db;
-  std::unique_ptr<DaemonProcess> daemon;
-};
+using Bench = LabBench;
 
 Bench startBench(const std::string& name, const std::string& id, const std::string& lab_keys) {
   Bench b;
   b.dir = tempDir(name);
   b.db = (b.dir / "bench.db").string();
-  writeFile(b.dir / "bench.toml", labConfig(id, lab_keys));
+  writeFile(b.dir / "bench.toml",
+            labConfigWithKeys("simulated", id, lab_keys + "\nsamples = \"all\"\npush_interval_s = 0.2"));
   b.daemon = std::make_unique<DaemonProcess>(b.dir, (b.dir / "bench.toml").string(), b.db);
   return b;
 }
@@ -101,16 +83,6 @@ json waitForError(DaemonProcess& d, double timeout_s) {
   return status;
 }
 
-std::int64_t pgCount(PostgresServer& pg, const std::string& db, const std::string& sql) {
-  const std::string out = pg.psql(db, sql);
-  try {
-    return std::stoll(out);
-  } catch (const std::exception&) {
-    ADD_FAILURE() << "psql: " << out;
-    return -1;
-  }
-}
-
 void expectMirrored(PostgresServer& pg, const std::string& labdb, const Bench& b, const std::string& id) {
   for (const char* t : {"specimens", "runs", "results", "events", "samples"})
     EXPECT_EQ(pgCount(pg, labdb, std::string("SELECT count(*) FROM ") + t + " WHERE bench = '" + id + "'"),
@@ -126,7 +98,7 @@ void writePgpass(const std::filesystem::path& file, int port, const std::string&
 }  // namespace
 
 TEST(LabFaults, PasswordAuthenticationRightAndWrong) {
-  REQUIRE_SERVER(pg, "auth");
+  REQUIRE_OWN_SERVER(pg, "auth");
   // Passwords for every role but the fixture's superuser, over the socket as over TCP.
   pg->psql("postgres", "CREATE ROLE bench_user LOGIN PASSWORD 'right-password'");
   writeFile(
@@ -197,13 +169,16 @@ TEST(LabFaults, ServerOlderThan15IsRefused) {
 }
 
 TEST(LabFaults, StatementTimeoutFreesTheReplicatorFromALockedTable) {
-  REQUIRE_SERVER(pg, "lock");
+  REQUIRE_OWN_SERVER(pg, "lock");
   const std::string url = pg->createDatabase("lab");
   ASSERT_EQ(runCommand(cliPath() + " lab init --url '" + url + "'").exit_code, 0);
   // A bad value is a config error naming the key.
   {
     auto dir = tempDir("lab-timeout-config");
-    writeFile(dir / "bench.toml", labConfig("bench-x", "url = \"" + url + "\"\nstatement_timeout_s = 0"));
+    writeFile(dir / "bench.toml",
+              labConfigWithKeys("simulated", "bench-x",
+                                "url = \"" + url +
+                                    "\"\nstatement_timeout_s = 0\nsamples = \"all\"\npush_interval_s = 0.2"));
     auto check = runCommand("timeout 30 " + std::string(METABENCHD_PATH) + " --config " +
                             (dir / "bench.toml").string() + " --db " + (dir / "x.db").string() + " 2>&1");
     EXPECT_NE(check.exit_code, 0) << check.out;
@@ -239,7 +214,7 @@ TEST(LabFaults, StatementTimeoutFreesTheReplicatorFromALockedTable) {
 }
 
 TEST(LabFaults, AResumeMarksPushedSamplesDiscardedInTheLabToo) {
-  REQUIRE_SERVER(pg, "resume");
+  REQUIRE_OWN_SERVER(pg, "resume");
   const std::string url = pg->createDatabase("lab");
   ASSERT_EQ(runCommand(cliPath() + " lab init --url '" + url + "'").exit_code, 0);
   auto b = startBench("lab-resume", "bench-r", "url = \"" + url + "\"");
