@@ -20,6 +20,8 @@ add_library(metabench_daemon
   run_tracks.cpp
   safety.cpp
   service.cpp
+  service_queue.cpp
+  service_runs.cpp
   lab_service.cpp
   sim_plane.cpp
   specimen_import.cpp
