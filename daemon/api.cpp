@@ -348,8 +348,14 @@ struct ApiServer::Impl {
                    req, {"model", "runs", "params", "scope", "validate_runs", "kfold", "note", "activate"})),
                201);
     });
+    // The frame calibration is a job: accepted once its run is queued, then followed at its location.
     post("/api/v1/calibrations/frame", [this](const httplib::Request& req, httplib::Response& res) {
-      sendJson(res, service.calibrateFrame(parseBody(req, {"params", "stiffness_n_per_mm", "note"})), 201);
+      auto job = service.calibrateFrame(parseBody(req, {"params", "stiffness_n_per_mm", "note"}));
+      res.set_header("Location", job["location"].get<std::string>());
+      sendJson(res, job, 202);
+    });
+    get(R"(/api/v1/calibrations/frame/([^/]+))", [this](const httplib::Request& req, httplib::Response& res) {
+      sendJson(res, service.frameCalibration(pathId(req)));
     });
     get("/api/v1/calibrations", [this](const httplib::Request&, httplib::Response& res) {
       sendJson(res, service.listCalibrations());

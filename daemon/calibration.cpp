@@ -628,6 +628,18 @@ nlohmann::json Service::calibrateFrame(const nlohmann::json& body) {
     if (k != "params" && k != "stiffness_n_per_mm" && k != "note")
       throw ApiError(400, "bad-request", "unknown field '" + k + "'");
   constexpr const char* kLabel = "load-frame-stop";
+  // Everything the request says is checked before the rigid stop is registered or anything moves: the
+  // run's parameters against the frame method's (submitRun checks them again, with the plan).
+  FrameCalibration frame;
+  if (body.contains("note")) frame.note = stringField(body, "note", "");
+  nlohmann::json run_body{{"method", "frame"}, {"specimen", kLabel}};
+  if (body.contains("params")) run_body["params"] = body["params"];
+  const Method* method = findMethod("frame");
+  if (!method) throw ApiError(500, "internal", "the frame method is not registered");
+  checkRunParams(*method, parseRunRequest(run_body));
+  if (body.contains("stiffness_n_per_mm") &&
+      !(body["stiffness_n_per_mm"].is_number() && body["stiffness_n_per_mm"].get<double>() > 0))
+    throw ApiError(422, "bad-parameter", "stiffness_n_per_mm must be a positive number (N/mm)");
   // The rigid stop: the one registered under its label, else a new one.
   std::int64_t specimen = storage_->read([&](sqlite3* db) -> std::int64_t {
     Statement q(db, "SELECT id, cell_type FROM specimens WHERE label=?");
@@ -647,20 +659,84 @@ nlohmann::json Service::calibrateFrame(const nlohmann::json& body) {
       add["params"] = {{"stiffness_n_per_mm", body["stiffness_n_per_mm"]}};
     specimen = addSpecimen(add)["id"];
   }
-  nlohmann::json run_body{{"method", "frame"}, {"specimen", specimen}};
-  if (body.contains("params")) run_body["params"] = body["params"];
-  const std::int64_t run = submitRun(run_body)["id"];
-  const auto done = waitRun(run, 3600);
-  if (done["state"] != "completed")
-    throw ApiError(
-        409, "run-failed",
-        "the frame run " + std::to_string(run) + " ended " + done["state"].get<std::string>() +
-            (done["error"].get<std::string>().empty() ? "" : ": " + done["error"].get<std::string>()) +
-            "; no frame calibration stored");
-  nlohmann::json cal{{"model", sim::kRigidStopModel}, {"runs", {run}}};
-  cal["note"] = body.value("note", std::string("metabench calibrate-frame: run ") + std::to_string(run) +
-                                       " against the rigid stop " + kLabel);
-  return {{"run", getRun(run)}, {"calibration", calibrate(cal)}};
+  run_body["specimen"] = specimen;
+  return frameCalibration(queueRun(run_body, &frame));
+}
+
+namespace {
+
+// Why the frame calibration of `run` (its record, ended but not completed) stores nothing.
+std::string frameRunFailed(const nlohmann::json& run) {
+  const std::string error = run.value("error", std::string());
+  return "the frame run " + run["id"].dump() + " ended " + run["state"].get<std::string>() +
+         (error.empty() ? "" : ": " + error) + "; no frame calibration stored";
+}
+
+}  // namespace
+
+nlohmann::json Service::frameCalibration(std::int64_t run_id) {
+  FrameCalibration frame;
+  {
+    std::lock_guard lock(mutex_);
+    auto it = frame_calibrations_.find(run_id);
+    if (it == frame_calibrations_.end())
+      throw ApiError(404, "not-found",
+                     "no frame calibration with run " + std::to_string(run_id) + " since the daemon started");
+    frame = it->second;
+  }
+  const nlohmann::json run = getRun(run_id);
+  nlohmann::json out{{"run", run},
+                     {"calibration", nullptr},
+                     {"error", nullptr},
+                     {"location", "/api/v1/calibrations/frame/" + std::to_string(run_id)}};
+  const std::string run_state = run["state"];
+  if (frame.done && frame.calibration_id > 0) {
+    out["state"] = "completed";
+    out["calibration"] = getCalibration(frame.calibration_id);
+  } else if (frame.done) {
+    out["state"] = "failed";
+    out["error"] = frame.error;
+  } else if (run_state == "queued" || run_state == "running") {
+    out["state"] = run_state;
+  } else if (run_state == "completed") {
+    out["state"] = "fitting";  // the worker fits it next
+  } else {
+    // Ended otherwise (an abort before it started never reaches the worker).
+    out["state"] = "failed";
+    out["error"] = frameRunFailed(run);
+  }
+  return out;
+}
+
+void Service::finishFrameCalibration(std::int64_t run_id) {
+  std::optional<std::string> note;
+  {
+    std::lock_guard lock(mutex_);
+    auto it = frame_calibrations_.find(run_id);
+    if (it == frame_calibrations_.end()) return;
+    note = it->second.note;
+  }
+  std::int64_t calibration_id = 0;
+  std::string error;
+  try {
+    const nlohmann::json run = getRun(run_id);
+    if (run["state"] != "completed") {
+      error = frameRunFailed(run);
+    } else {
+      nlohmann::json cal{{"model", sim::kRigidStopModel}, {"runs", {run_id}}};
+      cal["note"] = note.value_or("metabench calibrate-frame: run " + std::to_string(run_id) +
+                                  " against the rigid stop load-frame-stop");
+      calibration_id = calibrate(cal)["id"];
+    }
+  } catch (const std::exception& e) {
+    error = "the frame calibration of run " + std::to_string(run_id) + " was not stored: " + e.what();
+  }
+  if (!error.empty()) spdlog::warn("calibrate-frame: {}", error);
+  std::lock_guard lock(mutex_);
+  FrameCalibration& frame = frame_calibrations_[run_id];
+  frame.done = true;
+  frame.calibration_id = calibration_id;
+  frame.error = error;
 }
 
 namespace {

@@ -64,6 +64,9 @@ void insertResults(sqlite3* db, std::int64_t run_id, const std::vector<ResultRow
 // [{"id", "label"}, ...].
 nlohmann::json insertSpecimens(sqlite3* db, const std::vector<SpecimenFields>& rows,
                                const std::function<std::string(int)>& where);
+// The parameters of a run request, those given as words converted by the method, checked against the
+// method's parameters: ApiError 422 bad-parameter names one it does not have or one out of its range.
+sim::ParamValues checkRunParams(const Method& method, const RunRequest& request);
 // ApiError 422 when `method_name` does not test the specimen's cell type (CellType::methods()).
 void checkMethodApplies(const std::string& method_name, const SpecimenInfo& specimen);
 // The samples of a recording as a run's: contact at the first sample reaching 2 % of the peak force
@@ -150,11 +153,17 @@ class Service {
   // runs or of a kind that has no picture.
   nlohmann::json calibrationReportData(std::int64_t id);
   // `metabench calibrate-frame`: {"params": {frame method parameters}, "stiffness_n_per_mm"?, "note"?}.
-  // Registers the rigid stop (specimen `load-frame-stop`, a rigid_stop) if there is none, runs the `frame`
-  // method on it through the usual queue and supervisor, waits for it, fits the load frame's compliance and
-  // stores it as the active frame calibration, which every later run's deflection uses. Returns
-  // {"run", "calibration"}. ApiError as for runs and calibrations; 409 when the run does not complete.
+  // Checks the body (ApiError 400, 422 bad-parameter for a parameter the frame method does not have or out
+  // of its range) before anything is stored or moves, registers the rigid stop (specimen `load-frame-stop`,
+  // a rigid_stop) if there is none and queues the `frame` method's run on it through the usual queue and
+  // supervisor (ApiError as for submitRun). Returns at once, as frameCalibration(run). When the run has
+  // completed, the worker fits the load frame's compliance and stores it as the active frame calibration
+  // (which every run submitted after that uses) before it starts the next queued run.
   nlohmann::json calibrateFrame(const nlohmann::json& body);
+  // A frame calibration by its run's id: {"run" (the run), "state": queued | running | fitting | completed
+  // | failed, "calibration" (when completed, else null), "error" (when failed: why, else null), "location"
+  // (its path below the API)}. ApiError 404 for a run no frame calibration of this daemon's lifetime made.
+  nlohmann::json frameCalibration(std::int64_t run_id);
 
   // Lab replication (README "Many benches"): the replicator's status ({"configured": false} without [lab]),
   // and a push now that waits up to timeout_s for the lab database to hold everything.
@@ -222,6 +231,13 @@ class Service {
     std::int32_t last_cycle = -1;
     double downtime_s = 0;
   };
+  // A frame calibration waiting for its run (calibrateFrame), by run id under mutex_.
+  struct FrameCalibration {
+    std::optional<std::string> note;  // the one given; none: one naming the run
+    bool done = false;                // the worker has fitted it, or found that it cannot be
+    std::int64_t calibration_id = 0;  // once fitted
+    std::string error;                // why it was not
+  };
   SpecimenInfo loadSpecimen(std::int64_t id);
   // The id of the specimen with this label; ApiError 404 when there is none, 409 "ambiguous-label" naming
   // both benches and ids when another bench registered the label too (lab_conflicts).
@@ -242,6 +258,12 @@ class Service {
   void queueResume(Job job, const StoredProgress& progress, const std::string& why);
   // A user's write: fails fast (ApiError 503) while storage is faulted instead of waiting for it.
   nlohmann::json request(std::function<nlohmann::json(sqlite3*)> work);
+  // submitRun without its answer: the run's id. With `frame`, that frame calibration of the run is
+  // registered (frame_calibrations_) as the run is queued.
+  std::int64_t queueRun(const nlohmann::json& body, const FrameCalibration* frame);
+  // On the worker, after run `run_id` ended: the frame calibration waiting for it, if any, is fitted and
+  // stored (or why it cannot be is kept). Never throws.
+  void finishFrameCalibration(std::int64_t run_id);
   void workerLoop();
   void monitorLoop();
   // At start: runs the database still holds as queued are planned again and queued in their order.
@@ -288,7 +310,8 @@ class Service {
   std::thread worker_;
   std::atomic<bool> worker_exited_{false};
   std::thread monitor_;
-  std::unique_ptr<lab::Replicator> replicator_;  // with [lab] only
+  std::unique_ptr<lab::Replicator> replicator_;                  // with [lab] only
+  std::map<std::int64_t, FrameCalibration> frame_calibrations_;  // by run id, under mutex_
 };
 
 }  // namespace metabench::daemon

@@ -185,7 +185,27 @@ void Service::requeueStoredRuns() {
   }
 }
 
+sim::ParamValues checkRunParams(const Method& method, const RunRequest& request) {
+  sim::ParamValues given = request.params;
+  for (const auto& [key, word] : request.words) {
+    auto value = method.paramWord(key, word);
+    if (!value)
+      throw ApiError(422, "bad-parameter", "parameter '" + key + "': '" + word + "' is not a number");
+    given[key] = *value;
+  }
+  try {
+    sim::resolveParams(method.params(), given);  // an unknown or out-of-range parameter is bad input
+  } catch (const sim::ParamError& e) {
+    throw ApiError(422, "bad-parameter", e.what());
+  }
+  return given;
+}
+
 nlohmann::json Service::submitRun(const nlohmann::json& body) {
+  return getRun(queueRun(body, nullptr));
+}
+
+std::int64_t Service::queueRun(const nlohmann::json& body, const FrameCalibration* frame) {
   RunRequest req = parseRunRequest(body);
   const std::string& method_name = req.method;
   const Method* method = findMethod(method_name);
@@ -203,18 +223,7 @@ nlohmann::json Service::submitRun(const nlohmann::json& body) {
                    "the emergency stop is latched (" + bench_->safety().estopReason() +
                        "); nothing was queued. Clear it with `metabench estop --reset` first");
   }
-  sim::ParamValues given = req.params;
-  for (const auto& [key, word] : req.words) {
-    auto value = method->paramWord(key, word);
-    if (!value)
-      throw ApiError(422, "bad-parameter", "parameter '" + key + "': '" + word + "' is not a number");
-    given[key] = *value;
-  }
-  try {
-    sim::resolveParams(method->params(), given);  // an unknown or out-of-range parameter is bad input
-  } catch (const sim::ParamError& e) {
-    throw ApiError(422, "bad-parameter", e.what());
-  }
+  sim::ParamValues given = checkRunParams(*method, req);
   Prepared prepared;
   try {
     prepared = method->prepare(specimen, given, *bench_);
@@ -289,9 +298,10 @@ nlohmann::json Service::submitRun(const nlohmann::json& body) {
   {
     std::lock_guard lock(mutex_);
     queue_.push_back(Job{run_id, method, std::move(specimen), std::move(prepared), std::nullopt, nullptr});
+    if (frame) frame_calibrations_[run_id] = *frame;
   }
   queue_changed_.notify_all();
-  return getRun(run_id);
+  return run_id;
 }
 
 void Service::transition(std::int64_t run_id, RunEvent event, const std::string& error,
@@ -353,6 +363,8 @@ void Service::workerLoop() {
       } catch (...) {
       }
     }
+    // The frame calibration this run was for, if any: fitted before the next run starts.
+    finishFrameCalibration(job.run_id);
     {
       std::lock_guard lock(mutex_);
       active_run_ = 0;

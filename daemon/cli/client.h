@@ -1,7 +1,9 @@
 // A small client of metabenchd's HTTP API with timeouts and readable errors.
 #pragma once
 
+#include <cstdint>
 #include <iostream>
+#include <optional>
 #include <stdexcept>
 #include <string>
 #include <utility>
@@ -76,5 +78,11 @@ class Client {
   bool token_given_ = false;  // the user named the token file (--token-file, METABENCH_TOKEN_FILE)
   std::string token_;
 };
+
+// Waits for run `id` to end, with the progress line unless --json (`run --wait`, `resume --wait`,
+// `calibrate-frame`), and returns its final record. Ctrl-C does not stop the bench: on a terminal the user is
+// asked whether to abort the run (then it waits for the abort to end it); otherwise, or on "no", the run is
+// left on the bench, the command's exit code becomes 130 and the answer is nullopt. Throws CliError.
+std::optional<nlohmann::json> followRun(Context& ctx, Client& client, std::int64_t id);
 
 }  // namespace metabench::cli

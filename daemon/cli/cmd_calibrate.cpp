@@ -1,10 +1,12 @@
 // `metabench calibrate`, `metabench calibration list|show|activate|retire`, `metabench repredict`: fits of a
 // predictor's parameters to stored runs and their versioned records (the daemon fits and stores; README
 // "Calibration").
+#include <chrono>
 #include <cmath>
 #include <iomanip>
 #include <iostream>
 #include <sstream>
+#include <thread>
 
 #include "daemon/cli/client.h"
 #include "daemon/cli/commands.h"
@@ -419,8 +421,23 @@ void registerCalibrationCommands(CLI::App& app, Context& ctx) {
         nlohmann::json body{{"params", params}};
         if (*stiffness > 0) body["stiffness_n_per_mm"] = *stiffness;
         if (!note->empty()) body["note"] = *note;
-        if (!ctx.json) std::cout << "pushing the rigid stop (load-frame-stop) ..." << std::endl;
-        auto out = Client(ctx).post("/calibrations/frame", body, 3600);
+        // Accepted once the run is queued (202); the run is followed like `run --wait`, then the fit.
+        Client client(ctx);
+        auto out = client.post("/calibrations/frame", body);
+        const std::int64_t run = out["run"]["id"];
+        const std::string path = "/calibrations/frame/" + std::to_string(run);
+        if (!ctx.json)
+          std::cout << "pushing the rigid stop (load-frame-stop): run " << run << " queued" << std::endl;
+        if (!followRun(ctx, client, run)) return;  // Ctrl-C: the run goes on, or was aborted
+        const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(60);
+        for (out = client.get(path); out["state"] != "completed" && out["state"] != "failed";
+             out = client.get(path)) {
+          if (std::chrono::steady_clock::now() > deadline)
+            throw CliError("run " + std::to_string(run) + " has ended but its frame calibration is still " +
+                           out["state"].get<std::string>() + " after 60 s; see `metabench calibration list`");
+          std::this_thread::sleep_for(std::chrono::milliseconds(50));
+        }
+        if (out["state"] == "failed") throw CliError(out["error"].get<std::string>());
         if (ctx.json) {
           std::cout << out.dump(2) << std::endl;
           return;

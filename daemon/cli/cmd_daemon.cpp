@@ -321,10 +321,9 @@ nlohmann::json waitForRun(Client& client, std::int64_t id, bool show_progress) {
   return client.get("/runs/" + std::to_string(id));
 }
 
-// Waits for run `id` to end, with the progress line unless --json (`run --wait`, `resume --wait`), and
-// returns its final record. Ctrl-C does not stop the bench: on a terminal the user is asked whether to abort
-// the run (then it waits for the abort to end it); otherwise, or on "no", the run is left on the bench, the
-// command's exit code becomes 130 and the answer is nullopt.
+}  // namespace
+
+// Declared in daemon/cli/client.h.
 std::optional<nlohmann::json> followRun(Context& ctx, Client& client, std::int64_t id) {
   InterruptGuard guard;
   for (bool aborting = false;;) {
@@ -358,6 +357,8 @@ std::optional<nlohmann::json> followRun(Context& ctx, Client& client, std::int64
     aborting = true;
   }
 }
+
+namespace {
 
 // Writes what `write` produces to `path` through PATH.part, renamed when complete (a reader never sees half
 // a file), or to stdout when `path` is empty. Throws CliError when the file cannot be written.

@@ -1,15 +1,19 @@
 // Calibration through the daemon process and the CLI. The goal: ten springs of different geometry from one
 // batch run on the simulated bench, a calibration fitted on five predicts the other five within 2 % (charge
 // and trigger force, stroke, charge and output energy) where the nominal model is 20-30 % off; later runs
-// predict with it and name it; pins, retirement, repredict and bad input.
+// predict with it and name it; pins, retirement, repredict and bad input; the load frame's calibration, a job
+// that the API answers beside and the CLI follows.
 #include <gtest/gtest.h>
 
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <iomanip>
 #include <iostream>
 #include <thread>
+#include <tuple>
 
+#include <httplib.h>
 #include <nlohmann/json.hpp>
 
 #include "tests/system/daemon_process.h"
@@ -434,4 +438,147 @@ TEST(Calibration, TheFrameCalibrationMeasuresTheLoadFrameAndEveryLaterRunUsesIt)
   const double plain_plan = json::parse(
       text(b.db, "SELECT plan FROM runs WHERE id=" + plain["id"].dump()))["frame_compliance_mm_per_n"];
   EXPECT_NEAR(plain_plan, 0.002, 1e-12);
+}
+
+namespace {
+
+// The daemon's HTTP API with its token; answers are {status, JSON body, Location header}.
+struct Answer {
+  int status = 0;
+  json body;
+  std::string location;
+};
+struct FrameApi {
+  httplib::Client http;
+  httplib::Headers auth;
+  FrameApi(const DaemonProcess& d, const std::string& token_file) : http("127.0.0.1", d.port()) {
+    http.set_read_timeout(60, 0);
+    auth = {{"Authorization", "Bearer " + readToken(token_file)}};
+  }
+  static Answer answer(const httplib::Result& r) {
+    if (!r) return {};
+    return {r->status, json::parse(r->body, nullptr, false), r->get_header_value("Location")};
+  }
+  Answer get(const std::string& path) { return answer(http.Get(("/api/v1" + path).c_str(), auth)); }
+  Answer post(const std::string& path, const json& body) {
+    return answer(http.Post(("/api/v1" + path).c_str(), auth, body.dump(), "application/json"));
+  }
+};
+
+double secondsSince(std::chrono::steady_clock::time_point t) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
+}
+
+}  // namespace
+
+TEST(Calibration, TheFrameCalibrationIsAJobThatLeavesTheApiAnsweringAndRefusesBadInputBeforeMoving) {
+  // Real time, so that the push lasts seconds (about ten: a quicker approach and push than the defaults).
+  const auto dir = tempDir("calibration-frame-job");
+  writeFile(dir / "bench.toml", simConfig("real"));
+  const std::string db = (dir / "bench.db").string();
+  DaemonProcess d(dir, (dir / "bench.toml").string(), db);
+  ASSERT_TRUE(d.running()) << d.stderrText();
+  FrameApi api(d, db + ".token");
+  const json quick{{"approach_speed_mm_s", 1.2}, {"speed_mm_s", 0.05}};
+
+  // Bad input is refused with the reason, and nothing is stored or moves.
+  // The stage position as the daemon's idle monitor last read it (NaN until it has).
+  auto position = [&]() -> double {
+    const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(10);
+    for (;;) {
+      const json live = api.get("/status").body.value("live", json());
+      if (live.is_object() && live["position_mm"].is_number()) return live["position_mm"].get<double>();
+      if (std::chrono::steady_clock::now() > until) return NAN;
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    }
+  };
+  const double before_mm = position();
+  ASSERT_TRUE(std::isfinite(before_mm));
+  const std::vector<std::tuple<json, int, std::string>> bad = {
+      {{{"params", {{"max_force_n", 1e7}}}}, 422, "max_force_n"},
+      {{{"params", {{"speed_mm_s", -1.0}}}}, 422, "speed_mm_s"},
+      {{{"params", {{"approach_speed_mm_s", 500.0}}}}, 422, "approach_speed_mm_s"},
+      {{{"params", {{"push_depth_mm", 1.0}}}}, 422, "push_depth_mm"},
+      {{{"params", {{"speed_mm_s", "fast"}}}}, 422, "speed_mm_s"},
+      {{{"stiffness_n_per_mm", -5.0}}, 422, "stiffness_n_per_mm"},
+      {{{"note", 5}}, 400, "note"},
+      {{{"colour", "red"}}, 400, "colour"},
+  };
+  for (const auto& [body, status, names] : bad) {
+    auto r = api.post("/calibrations/frame", body);
+    EXPECT_EQ(r.status, status) << body.dump() << " " << r.body.dump();
+    EXPECT_NE(r.body["error"]["message"].get<std::string>().find(names), std::string::npos) << r.body.dump();
+  }
+  auto cli_bad = d.cli("calibrate-frame --set speed_mm_s=50 --json");
+  EXPECT_NE(cli_bad.exit_code, 0);
+  EXPECT_NE(json::parse(cli_bad.out)["error"].get<std::string>().find("speed_mm_s"), std::string::npos)
+      << cli_bad.out;
+  EXPECT_EQ(scalar(db, "SELECT count(*) FROM runs"), 0);
+  EXPECT_EQ(scalar(db, "SELECT count(*) FROM specimens"), 0);
+  EXPECT_EQ(scalar(db, "SELECT count(*) FROM calibrations"), 0);
+  EXPECT_NEAR(position(), before_mm, 1e-3);
+
+  // Accepted at once (202), with where to follow it, while its run has not even ended.
+  const auto posted = std::chrono::steady_clock::now();
+  auto job = api.post("/calibrations/frame", {{"params", quick}, {"note", "job test"}});
+  const double post_s = secondsSince(posted);
+  ASSERT_EQ(job.status, 202) << job.body.dump();
+  const std::int64_t run = job.body["run"]["id"];
+  const std::string path = "/calibrations/frame/" + std::to_string(run);
+  EXPECT_EQ(job.location, "/api/v1" + path);
+  EXPECT_EQ(job.body["location"], "/api/v1" + path);
+  EXPECT_TRUE(job.body["state"] == "queued" || job.body["state"] == "running") << job.body.dump();
+  EXPECT_TRUE(job.body["calibration"].is_null());
+  EXPECT_LT(post_s, 2.0);
+
+  // While the stage pushes, the API answers at once; recovery moves are refused (the run holds the bench).
+  auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(30);
+  Answer polled = api.get(path);
+  while (polled.body["state"] == "queued" && std::chrono::steady_clock::now() < deadline) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    polled = api.get(path);
+  }
+  ASSERT_EQ(polled.body["state"], "running") << polled.body.dump();
+  for (int i = 0; i < 5; ++i) {
+    const auto t = std::chrono::steady_clock::now();
+    auto status = api.get("/status");
+    EXPECT_LT(secondsSince(t), 1.0) << "GET /status";
+    EXPECT_EQ(status.status, 200);
+    EXPECT_EQ(status.body["active_run"], run);
+    const auto t2 = std::chrono::steady_clock::now();
+    auto runs = api.get("/runs");
+    EXPECT_LT(secondsSince(t2), 1.0) << "GET /runs";
+    ASSERT_EQ(runs.status, 200);
+    ASSERT_FALSE(runs.body.empty());
+    EXPECT_EQ(runs.body[0]["id"], run);
+  }
+  auto jog = api.post("/jog", {{"distance_mm", 1.0}});
+  EXPECT_EQ(jog.status, 409) << jog.body.dump();
+  EXPECT_EQ(api.get(path).body["state"], "running");  // all of the above happened during the push
+
+  // Then it completes: the run and the calibration it stored, active for every later run.
+  deadline = std::chrono::steady_clock::now() + std::chrono::seconds(120);
+  for (polled = api.get(path); polled.body["state"] != "completed" && polled.body["state"] != "failed" &&
+                               std::chrono::steady_clock::now() < deadline;
+       polled = api.get(path))
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  ASSERT_EQ(polled.body["state"], "completed") << polled.body.dump();
+  EXPECT_EQ(polled.body["run"]["state"], "completed");
+  EXPECT_TRUE(polled.body["error"].is_null());
+  const json& c = polled.body["calibration"];
+  EXPECT_EQ(c["cell_type"], "rigid_stop");
+  EXPECT_EQ(c["state"], "active");
+  EXPECT_EQ(c["note"], "job test");
+  EXPECT_EQ(c["runs"], json::array({run}));
+  EXPECT_GT(c["params"]["frame_compliance_mm_per_n"]["value"].get<double>(), 0);
+  EXPECT_EQ(api.get("/calibrations/frame/999").status, 404);
+
+  // The CLI follows the job to its end and shows what was stored.
+  auto cli = d.cli("calibrate-frame --set approach_speed_mm_s=1.2 --set speed_mm_s=0.05");
+  ASSERT_EQ(cli.exit_code, 0) << cli.out;
+  EXPECT_NE(cli.out.find("queued"), std::string::npos) << cli.out;
+  EXPECT_NE(cli.out.find("every later run subtracts"), std::string::npos) << cli.out;
+  EXPECT_EQ(scalar(db, "SELECT count(*) FROM calibrations WHERE cell_type='rigid_stop' AND state='active'"),
+            1);
+  EXPECT_EQ(scalar(db, "SELECT count(*) FROM calibrations WHERE cell_type='rigid_stop'"), 2);
 }
