@@ -581,4 +581,28 @@ TEST(Calibration, TheFrameCalibrationIsAJobThatLeavesTheApiAnsweringAndRefusesBa
   EXPECT_EQ(scalar(db, "SELECT count(*) FROM calibrations WHERE cell_type='rigid_stop' AND state='active'"),
             1);
   EXPECT_EQ(scalar(db, "SELECT count(*) FROM calibrations WHERE cell_type='rigid_stop'"), 2);
+
+  // Aborted mid-push: the job fails, saying so, and stores no calibration.
+  auto doomed = api.post("/calibrations/frame", {{"params", quick}});
+  ASSERT_EQ(doomed.status, 202) << doomed.body.dump();
+  const std::string doomed_run = doomed.body["run"]["id"].dump();
+  const std::string doomed_path = "/calibrations/frame/" + doomed_run;
+  deadline = std::chrono::steady_clock::now() + std::chrono::seconds(30);
+  for (polled = api.get(doomed_path);
+       polled.body["state"] == "queued" && std::chrono::steady_clock::now() < deadline;
+       polled = api.get(doomed_path))
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  ASSERT_EQ(polled.body["state"], "running") << polled.body.dump();
+  EXPECT_EQ(api.post("/runs/" + doomed_run + "/abort", json::object()).status, 200);
+  deadline = std::chrono::steady_clock::now() + std::chrono::seconds(30);
+  for (polled = api.get(doomed_path);
+       polled.body["state"] != "failed" && std::chrono::steady_clock::now() < deadline;
+       polled = api.get(doomed_path))
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  ASSERT_EQ(polled.body["state"], "failed") << polled.body.dump();
+  EXPECT_EQ(polled.body["run"]["state"], "aborted");
+  EXPECT_NE(polled.body["error"].get<std::string>().find("ended aborted"), std::string::npos)
+      << polled.body.dump();
+  EXPECT_TRUE(polled.body["calibration"].is_null());
+  EXPECT_EQ(scalar(db, "SELECT count(*) FROM calibrations WHERE cell_type='rigid_stop'"), 2);
 }
