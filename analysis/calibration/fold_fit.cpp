@@ -1,11 +1,12 @@
 // The fold-row calibration's residuals (fold_fit.h).
 #include "analysis/calibration/fold_fit.h"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
-#include <memory>
 #include <stdexcept>
 
+#include "analysis/calibration/calibration_problem.h"
 #include "sim/fold/fold_cell.h"
 
 namespace metabench::analysis {
@@ -69,23 +70,23 @@ std::vector<double> foldResiduals(const FoldRunData& run, const sim::ParamValues
 FitProblem foldFitProblem(const std::vector<FoldRunData>& runs, const std::vector<std::string>& fit,
                           const sim::ParamValues& fixed) {
   const sim::FoldRowType type;
-  const auto specs = type.calibrationParams("fold-row");
   const sim::ParamValues base = sim::resolveCalibration(type, "fold-row", fixed);
   FitProblem problem;
-  for (const auto& name : fit) {
-    const sim::ParamSpec* spec = nullptr;
-    for (const auto& s : specs)
-      if (s.name == name) spec = &s;
-    if (!spec) throw sim::ParamError("the fold-row predictor has no calibration parameter '" + name + "'");
-    problem.params.push_back({name, base.at(name), spec->min, spec->max, spec->min > 0});
-  }
-  std::size_t end = 0;
-  for (const auto& run : runs) {
-    foldResiduals(run, base);  // checks the folds against the row (throws for bad ones)
-    end += foldResidualCount(run);
-    problem.block_ends.push_back(end);
-  }
-  if (end == 0) throw std::invalid_argument("the runs have no measured folds");
+  problem.params = calibrationFitParameters(type.calibrationParams("fold-row"), base, fit, "fold-row");
+  const std::size_t count = stackRunResiduals(
+      problem, runs,
+      [&base](const FoldRunData& run) {
+        foldResiduals(run, base);  // checks the folds against the row (throws for bad ones)
+        return foldResidualCount(run);
+      },
+      fit, base,
+      // A calibration the model refuses (a hinge offset thinner than a hinge) throws sim::ParamError: not a
+      // point to step to.
+      [](const FoldRunData& run, const sim::ParamValues& calibration, double* out) {
+        const std::vector<double> one = foldResiduals(run, calibration);
+        std::copy(one.begin(), one.end(), out);
+      });
+  if (count == 0) throw std::invalid_argument("the runs have no measured folds");
   if (runs.size() >= fit.size() + 1) {
     problem.clusters_are = "runs (each row one print)";
   } else {
@@ -95,23 +96,6 @@ FitProblem foldFitProblem(const std::vector<FoldRunData>& runs, const std::vecto
         "hinge printed on its own); the errors hold the folds' scatter within these rows, not the scatter "
         "from print to print";
   }
-  auto data = std::make_shared<std::vector<FoldRunData>>(runs);
-  problem.residuals = [data, fit, base, end](const std::vector<double>& x, Eigen::VectorXd& r) {
-    sim::ParamValues calibration = base;
-    for (std::size_t j = 0; j < fit.size(); ++j) calibration[fit[j]] = x[j];
-    r.resize(static_cast<Eigen::Index>(end));
-    Eigen::Index at = 0;
-    for (const auto& run : *data) {
-      std::vector<double> one;
-      try {
-        one = foldResiduals(run, calibration);
-      } catch (const sim::ParamError&) {
-        // A calibration the model refuses (a hinge offset thinner than a hinge): not a point to step to.
-        one.assign(foldResidualCount(run), std::numeric_limits<double>::quiet_NaN());
-      }
-      for (double v : one) r[at++] = v;
-    }
-  };
   return problem;
 }
 

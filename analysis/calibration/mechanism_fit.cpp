@@ -3,9 +3,9 @@
 
 #include <algorithm>
 #include <cmath>
-#include <limits>
 #include <stdexcept>
 
+#include "analysis/calibration/calibration_problem.h"
 #include "sim/mechanism/align.h"
 #include "sim/mechanism/mechanism_cell.h"
 #include "sim/mechanism/slot_calibration.h"
@@ -149,42 +149,25 @@ namespace {
 FitProblem buildProblem(const std::vector<MechanismRunData>& runs, const std::vector<std::string>& fit,
                         const sim::ParamValues& base, double path_scale, double force_scale) {
   const sim::MechanismType type;
-  const auto specs = type.calibrationParams("slot-drive");
   FitProblem problem;
-  for (const auto& name : fit) {
-    const sim::ParamSpec* spec = nullptr;
-    for (const auto& s : specs)
-      if (s.name == name) spec = &s;
-    if (!spec) throw sim::ParamError("the slot-drive predictor has no calibration parameter '" + name + "'");
-    problem.params.push_back({name, base.at(name), spec->min, spec->max, spec->min > 0});
-  }
-  std::size_t end = 0;
-  for (const auto& run : runs) {
-    if (!run.table) throw std::invalid_argument("run " + std::to_string(run.run_id) + " is not prepared");
-    end += mechanismResidualCount(run);
-    problem.block_ends.push_back(end);
-  }
-  if (end == 0) throw std::invalid_argument("the runs have no residuals");
+  problem.params = calibrationFitParameters(type.calibrationParams("slot-drive"), base, fit, "slot-drive");
+  const std::size_t count = stackRunResiduals(
+      problem, runs,
+      [](const MechanismRunData& run) {
+        if (!run.table) throw std::invalid_argument("run " + std::to_string(run.run_id) + " is not prepared");
+        return mechanismResidualCount(run);
+      },
+      fit, base,
+      // A value the predictor refuses (a bound missed by rounding) throws sim::ParamError: not a point to
+      // step to.
+      [path_scale, force_scale](const MechanismRunData& run, const sim::ParamValues& calibration,
+                                double* out) {
+        const std::vector<double> one = mechanismResiduals(run, calibration);
+        const std::size_t paths = 2 * run.observations.size();
+        for (std::size_t k = 0; k < one.size(); ++k) out[k] = one[k] / (k < paths ? path_scale : force_scale);
+      });
+  if (count == 0) throw std::invalid_argument("the runs have no residuals");
   problem.clusters_are = "runs (each mechanism one print)";
-  auto data = std::make_shared<std::vector<MechanismRunData>>(runs);
-  problem.residuals = [data, fit, base, end, path_scale, force_scale](const std::vector<double>& x,
-                                                                      Eigen::VectorXd& r) {
-    sim::ParamValues calibration = base;
-    for (std::size_t j = 0; j < fit.size(); ++j) calibration[fit[j]] = x[j];
-    r.resize(static_cast<Eigen::Index>(end));
-    Eigen::Index at = 0;
-    for (const auto& run : *data) {
-      std::vector<double> one;
-      try {
-        one = mechanismResiduals(run, calibration);
-      } catch (const sim::ParamError&) {
-        // A value the predictor refuses (a bound missed by rounding): not a point to step to.
-        one.assign(mechanismResidualCount(run), std::numeric_limits<double>::quiet_NaN());
-      }
-      const std::size_t paths = 2 * run.observations.size();
-      for (std::size_t k = 0; k < one.size(); ++k) r[at++] = one[k] / (k < paths ? path_scale : force_scale);
-    }
-  };
   return problem;
 }
 

@@ -40,7 +40,8 @@ double profileContactOffsetMm(const sim::VirtualSpring& predictor, const SpringR
 // path shifted by its profiled contact offset (profileContactOffsetMm at these parameters). `fit` names the
 // calibration parameters fitted (in this order, the problem's parameters), `fixed` the values of the others
 // and the starts of the fitted ones (missing: the identity defaults). Positive parameters with a positive
-// lower bound are fitted in log space. Throws sim::ParamError for an unknown name.
+// lower bound are fitted in log space. A calibration the predictor refuses gives non-finite residuals, which
+// the fitter does not step to. Throws sim::ParamError for an unknown name.
 FitProblem springFitProblem(const std::vector<SpringRunData>& runs, const std::vector<std::string>& fit,
                             const sim::ParamValues& fixed);
 

@@ -7,6 +7,7 @@
 #include <cmath>
 #include <random>
 
+#include "analysis/calibration/calibration_problem.h"
 #include "analysis/calibration/fit.h"
 #include "analysis/calibration/spring_fit.h"
 #include "analysis/spring/spring_features.h"
@@ -313,6 +314,63 @@ TEST(SpringCalibrationFit, LateContactsLeaveTheLossWidthAndTheTriggerForceAlone)
   const double predicted =
       virtualSpringTruth(*sim::springPredictorOf(spec), turn_mm, 4000).quantities.trigger_force_n;
   EXPECT_NEAR(predicted / measured, 1, 0.01) << "predicted " << predicted << " N, print " << measured << " N";
+}
+
+// The part of a calibration's problem every cell type shares: its parameters from the type's specs, one
+// block per run in order, the fitted values in the calibration each run sees, a refused calibration NaN.
+TEST(CalibrationProblem, StacksEachRunsResidualsInItsBlock) {
+  const std::vector<sim::ParamSpec> specs = {{"gain_factor", 1, 0.5, 2, ""}, {"offset_mm", 0, -1, 1, ""}};
+  const sim::ParamValues base{{"gain_factor", 1.25}, {"offset_mm", 0.5}};
+  FitProblem p;
+  p.params = calibrationFitParameters(specs, base, {"offset_mm", "gain_factor"}, "test");
+  ASSERT_EQ(p.params.size(), 2u);
+  EXPECT_EQ(p.params[0].name, "offset_mm");
+  EXPECT_EQ(p.params[0].start, 0.5);
+  EXPECT_FALSE(p.params[0].log_space);  // a lower bound that is not positive
+  EXPECT_EQ(p.params[1].min, 0.5);
+  EXPECT_EQ(p.params[1].max, 2);
+  EXPECT_TRUE(p.params[1].log_space);
+  try {
+    calibrationFitParameters(specs, base, {"stiffness"}, "test");
+    ADD_FAILURE() << "accepted an unknown parameter";
+  } catch (const sim::ParamError& e) {
+    EXPECT_EQ(std::string(e.what()), "the test predictor has no calibration parameter 'stiffness'");
+  }
+
+  // Run k has k + 1 residuals: gain * (k + i) + offset; a gain above 1.9 is refused for the last run only.
+  struct Run {
+    int k;
+  };
+  const std::vector<Run> runs = {{0}, {1}, {2}};
+  const std::size_t n = stackRunResiduals(
+      p, runs, [](const Run& run) { return static_cast<std::size_t>(run.k + 1); },
+      {"offset_mm", "gain_factor"}, base,
+      [](const Run& run, const sim::ParamValues& c, double* out) {
+        if (run.k == 2 && c.at("gain_factor") > 1.9) throw sim::ParamError("gain_factor out of range");
+        for (int i = 0; i <= run.k; ++i) out[i] = c.at("gain_factor") * (run.k + i) + c.at("offset_mm");
+      });
+  EXPECT_EQ(n, 6u);
+  EXPECT_EQ(p.block_ends, (std::vector<std::size_t>{1, 3, 6}));
+  Eigen::VectorXd r;
+  p.residuals({0.25, 1.5}, r);
+  ASSERT_EQ(r.size(), 6);
+  const double expected[] = {0.25, 1.75, 3.25, 3.25, 4.75, 6.25};
+  for (int i = 0; i < 6; ++i) EXPECT_EQ(r[i], expected[i]) << i;
+  p.residuals({0.25, 1.95}, r);
+  ASSERT_EQ(r.size(), 6);
+  EXPECT_EQ(r[2], 1.95 * 2 + 0.25);
+  for (int i = 3; i < 6; ++i) EXPECT_TRUE(std::isnan(r[i])) << i;
+  // The fitted values at the fit's point, the others as given.
+  const sim::ParamValues at = calibrationAt(base, {"offset_mm"}, {-0.5});
+  EXPECT_EQ(at.at("offset_mm"), -0.5);
+  EXPECT_EQ(at.at("gain_factor"), 1.25);
+
+  // A run its count refuses: the error passes through.
+  FitProblem q;
+  EXPECT_THROW(stackRunResiduals(
+                   q, runs, [](const Run&) -> std::size_t { throw std::invalid_argument("bad run"); },
+                   {"offset_mm"}, base, [](const Run&, const sim::ParamValues&, double*) {}),
+               std::invalid_argument);
 }
 
 TEST(SpringCalibrationFit, UnknownParameterIsRefusedByName) {
