@@ -78,6 +78,8 @@ add_executable(metabench
   cli/cmd_motion.cpp
   cli/cmd_import.cpp
   cli/cmd_calibrate.cpp
+  cli/calibration_list.cpp
+  cli/text_table.cpp
   cli/cmd_lab.cpp
   cli/cmd_dashboard.cpp
   cli/cmd_instrument.cpp

@@ -6,6 +6,7 @@
 #include <iostream>
 #include <sstream>
 
+#include "daemon/cli/calibration_list.h"
 #include "daemon/cli/client.h"
 #include "daemon/cli/commands.h"
 #include "daemon/cli/output.h"
@@ -73,15 +74,6 @@ std::string pct(const nlohmann::json& v) {
   std::ostringstream out;
   out << std::fixed << std::setprecision(2) << v.get<double>() << " %";
   return out.str();
-}
-
-std::string scopeText(const nlohmann::json& scope) {
-  std::string out;
-  for (const char* k : {"material", "printer", "batch"}) {
-    const std::string v = scope.value(k, "");
-    if (!v.empty()) out += std::string(out.empty() ? "" : ",") + k + "=" + v;
-  }
-  return out.empty() ? "any" : out;
 }
 
 void printErrorTable(const nlohmann::json& errors, const std::string& title) {
@@ -303,18 +295,7 @@ void registerCalibrationCommands(CLI::App& app, Context& ctx) {
             std::cout << nlohmann::json{{"calibrations", all}}.dump(2) << std::endl;
             return;
           }
-          std::cout << std::left << std::setw(8) << "global" << std::setw(14) << "bench" << std::setw(6)
-                    << "id" << std::setw(13) << "model" << std::setw(34) << "scope" << std::setw(10)
-                    << "state" << std::setw(10) << "lab"
-                    << "created\n";
-          for (const auto& c : all)
-            std::cout << std::left << std::setw(8) << c["global_id"].get<std::int64_t>() << std::setw(14)
-                      << c["bench"].get<std::string>() << std::setw(6) << c["local_id"].get<std::int64_t>()
-                      << std::setw(13) << c["model"].get<std::string>() << std::setw(34)
-                      << scopeText(c["scope"]) << std::setw(10) << c["state"].get<std::string>()
-                      << std::setw(10)
-                      << (c["lab_state"].is_string() ? c["lab_state"].get<std::string>() : "-")
-                      << c["created_at"].get<std::string>() << "\n";
+          std::cout << labCalibrationListText(all);
           return;
         }
         auto all = Client(ctx).get("/calibrations");
@@ -322,24 +303,7 @@ void registerCalibrationCommands(CLI::App& app, Context& ctx) {
           std::cout << nlohmann::json{{"calibrations", all}}.dump(2) << std::endl;
           return;
         }
-        std::cout << std::left << std::setw(5) << "id" << std::setw(13) << "model" << std::setw(34) << "scope"
-                  << std::setw(10) << "state" << std::setw(14) << "residual" << std::setw(11) << "supersedes"
-                  << "created\n";
-        for (const auto& c : all) {
-          // A lab-wide state, and where a pulled copy came from, after the creation time.
-          std::string lab;
-          if (c.value("lab_state", nlohmann::json()).is_string())
-            lab += "  lab " + c["lab_state"].get<std::string>();
-          if (c.value("origin", nlohmann::json()).is_object())
-            lab += "  from " + c["origin"]["bench"].get<std::string>() + " #" +
-                   c["origin"]["local_id"].dump() + " (lab " + c["origin"]["global_id"].dump() + ")";
-          std::cout << std::left << std::setw(5) << c["id"].get<std::int64_t>() << std::setw(13)
-                    << c["model"].get<std::string>() << std::setw(34) << scopeText(c["scope"])
-                    << std::setw(10) << c["state"].get<std::string>() << std::setw(14)
-                    << (num(c["residual"]["before"], 3) + "->" + num(c["residual"]["after"], 3))
-                    << std::setw(11) << (c["supersedes"].is_number() ? c["supersedes"].dump() : "-")
-                    << c["created_at"].get<std::string>() << lab << "\n";
-        }
+        std::cout << calibrationListText(all);
       });
     });
     for (const char* what : {"show", "activate", "retire"}) {
