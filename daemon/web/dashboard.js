@@ -121,6 +121,13 @@ class CurvePlot {
     return out;
   }
 
+  // Tick labels with as many decimals as their step needs ("0.2", not "0.2000").
+  static tickLabels(ticks) {
+    const step = ticks.length > 1 ? ticks[1] - ticks[0] : 1;
+    const decimals = Math.min(10, Math.max(0, -Math.floor(Math.log10(step) + 1e-9)));
+    return ticks.map((t) => (Object.is(t, -0) ? 0 : t).toFixed(decimals));
+  }
+
   draw() {
     const canvas = this.canvas;
     const ratio = window.devicePixelRatio || 1;
@@ -131,8 +138,8 @@ class CurvePlot {
     const g = canvas.getContext("2d");
     g.setTransform(ratio, 0, 0, ratio, 0, 0);
     g.clearRect(0, 0, width, height);
-    const left = 58, right = 16, top = 12, bottom = 42;
-    const w = width - left - right, h = height - top - bottom;
+    const right = 16, top = 12, bottom = 42;
+    g.font = "12px system-ui, sans-serif";
 
     let xs = this.points.map((p) => p[0]), ys = this.points.map((p) => p[1]);
     let x0 = Math.min(...xs), x1 = Math.max(...xs), y0 = Math.min(0, ...ys), y1 = Math.max(0, ...ys);
@@ -142,38 +149,47 @@ class CurvePlot {
     const pad = (y1 - y0) * 0.05;
     y0 -= pad;
     y1 += pad;
+    // The y axis's title left of its widest tick label (6 px from the axis), never over it.
+    const yTicks = CurvePlot.ticks(y0, y1, 6), yLabels = CurvePlot.tickLabels(yTicks);
+    const tickWidth = Math.max(0, ...yLabels.map((l) => g.measureText(l).width));
+    const left = Math.max(58, Math.ceil(6 + tickWidth + 10 + 16));
+    const titleX = left - 6 - tickWidth - 10;  // the rotated title's baseline; its glyphs reach ~12 px left
+    const w = width - left - right, h = height - top - bottom;
     const px = (x) => left + ((x - x0) / (x1 - x0)) * w;
     const py = (y) => top + h - ((y - y0) / (y1 - y0)) * h;
 
-    g.font = "12px system-ui, sans-serif";
     g.fillStyle = "#5b6470";
     g.strokeStyle = "#e3e7ec";
     g.lineWidth = 1;
     g.textAlign = "center";
     g.textBaseline = "top";
-    for (const t of CurvePlot.ticks(x0, x1, 8)) {
+    const xTicks = CurvePlot.ticks(x0, x1, 8), xLabels = CurvePlot.tickLabels(xTicks);
+    xTicks.forEach((t, i) => {
       g.beginPath();
       g.moveTo(px(t), top);
       g.lineTo(px(t), top + h);
       g.stroke();
-      g.fillText(number(t), px(t), top + h + 6);
-    }
+      g.fillText(xLabels[i], px(t), top + h + 6);
+    });
     g.textAlign = "right";
     g.textBaseline = "middle";
-    for (const t of CurvePlot.ticks(y0, y1, 6)) {
+    yTicks.forEach((t, i) => {
       g.beginPath();
       g.moveTo(left, py(t));
       g.lineTo(left + w, py(t));
       g.stroke();
-      g.fillText(number(t), left - 6, py(t));
-    }
+      g.fillText(yLabels[i], left - 6, py(t));
+    });
     g.strokeStyle = "#9aa3ad";
     g.strokeRect(left, top, w, h);
     g.textAlign = "center";
     g.textBaseline = "alphabetic";
     g.fillText(this.xLabel, left + w / 2, height - 6);
     g.save();
-    g.translate(14, top + h / 2);
+    // Where the title's glyphs end and the tick labels begin, for the dashboard test.
+    canvas.dataset.yTitleRight = String(titleX + g.measureText(this.yLabel).actualBoundingBoxDescent);
+    canvas.dataset.yTicksLeft = String(left - 6 - tickWidth);
+    g.translate(titleX, top + h / 2);
     g.rotate(-Math.PI / 2);
     g.fillText(this.yLabel, 0, 0);
     g.restore();

@@ -287,6 +287,18 @@ TEST(Dashboard, InHeadlessChromium) {
   // The screenshot once the spring has been pushed past its snap.
   EXPECT_TRUE(browser.waitFor(page, "Math.max(...live.points.map(p => p[0])) > 8.5", 45));
   screenshot(browser, page, b.dir / "dashboard.png");
+  // The force axis's title stays left of its tick labels, with samples and while waiting for them.
+  const std::string title_clear =
+      "+c.dataset.yTitleRight > 0 && +c.dataset.yTitleRight < +c.dataset.yTicksLeft";
+  EXPECT_EQ(browser.evaluate(page, "(c => " + title_clear + ")(document.getElementById('live-plot'))"), true)
+      << browser.evaluate(page, "JSON.stringify(document.getElementById('live-plot').dataset)").dump();
+  EXPECT_EQ(
+      browser.evaluate(page,
+                       "(() => { const c = document.createElement('canvas'); c.style.width = '600px';"
+                       " c.style.height = '300px'; document.body.append(c); new CurvePlot(c).setPoints([]);"
+                       " const clear = " +
+                           title_clear + "; c.remove(); return clear; })()"),
+      true);
 
   // The e-stop on the page: the run stops, the latch shows, and its reset clears it.
   const std::string latch_shown =
