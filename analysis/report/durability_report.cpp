@@ -31,8 +31,7 @@ constexpr double kTableX = 680, kTableW = 400;
 // at cycle 1 right of it.
 constexpr double kZeroSlot = 40, kBreakGap = 16;
 
-const Color kInk{33, 37, 41}, kGrey{108, 117, 125}, kFrameColor{173, 181, 189}, kWhite{255, 255, 255},
-    kRowShade{246, 248, 250}, kHead{233, 236, 239};
+const Color kInk{33, 37, 41}, kGrey{108, 117, 125}, kWhite{255, 255, 255};
 const Color kCharge{13, 71, 161}, kTrigger{0, 137, 123};
 const Color kThreshold{198, 40, 40}, kReference{84, 91, 98};
 const Color kEnergyIn{13, 71, 161}, kEnergyOut{46, 125, 50}, kHysteresis{239, 108, 0};
@@ -450,16 +449,11 @@ void drawSideColumn(Canvas& c, const DurabilityReportData& r) {
     if (r.resumed_at.size() > 3) at += " and " + std::to_string(r.resumed_at.size() - 3) + " more";
     rows.push_back({"resumed", at});
   }
-  constexpr double kRow = 22;
-  const Stroke border{kFrameColor, 1};
-  const double top = y;
-  for (std::size_t i = 0; i < rows.size(); ++i) {
-    if (i % 2 == 1) c.rect(kTableX, y, kTableW, kRow, &kRowShade, nullptr);
-    c.text(kTableX + 8, y + 16, rows[i].first, 12, kInk, Anchor::kStart);
-    c.text(kTableX + kTableW - 8, y + 16, rows[i].second, 12, kInk, Anchor::kEnd, i == 1);
-    y += kRow;
-  }
-  c.rect(kTableX, top, kTableW, y - top, nullptr, &border);
+  // Rows of 20 px under a header: no taller than the 22 px rows without one were.
+  std::vector<std::vector<plot::TableCell>> cells;
+  for (std::size_t i = 0; i < rows.size(); ++i)
+    cells.push_back({{rows[i].first}, {rows[i].second, kInk, i == 1}});
+  plot::drawTable(c, kTableX, y, {{"figure", kTableW / 2}, {"value", kTableW / 2, Anchor::kEnd}}, cells, 20);
 }
 
 Color stopColor(const std::string& reason) {

@@ -64,26 +64,31 @@ void drawPredictionPlot(Canvas& c, const FoldReportData& r) {
 void drawPredictionTable(Canvas& c, const FoldReportData& r) {
   double y = kPlot.y + 4;
   c.text(kTableX, y, "folds in order", 14, kInk, Anchor::kStart, true);
-  y += 24;
-  const std::array<double, 5> col = {kTableX, kTableX + 30, kTableX + 72, kTableX + 140, kTableX + 208};
-  const std::array<const char*, 5> head = {"#", "cell", "hinge", "force", "at"};
-  const std::array<const char*, 5> unit = {"", "", "[mm]", "[N]", "[mm]"};
-  for (std::size_t i = 0; i < col.size(); ++i) {
-    c.text(col[i], y, head[i], 12, kGrey, Anchor::kStart, true);
-    c.text(col[i], y + 15, unit[i], 12, kGrey, Anchor::kStart);
+  y += 12;
+  constexpr double kRowH = 20;
+  if (r.folds.empty()) {
+    c.text(kTableX, y + 14, "no folds", 12, kGrey, Anchor::kStart);
+    return;
   }
-  y += 36;
-  for (std::size_t k = 0; k < r.folds.size(); ++k) {
+  // As many folds as fit above the plot's bottom edge, under the header row.
+  const auto fit = static_cast<std::size_t>(std::max(0.0, (kPlot.bottom() - y) / kRowH - 1));
+  std::vector<std::vector<plot::TableCell>> rows;
+  for (std::size_t k = 0; k < r.folds.size() && k < fit; ++k) {
     const auto& m = r.folds[k];
     const double hinge = m.cell < r.hinge_thickness_mm.size() ? r.hinge_thickness_mm[m.cell] : NAN;
-    const std::array<std::string, 5> cells = {std::to_string(k + 1), std::to_string(m.cell),
-                                              plot::sig3(hinge), plot::sig3(m.force_n),
-                                              plot::sig3(m.position_mm)};
-    for (std::size_t i = 0; i < col.size(); ++i) c.text(col[i], y, cells[i], 12, kInk, Anchor::kStart);
-    y += 18;
-    if (y > kPlot.bottom()) break;
+    rows.push_back({{std::to_string(k + 1)},
+                    {std::to_string(m.cell)},
+                    {plot::sig3(hinge)},
+                    {plot::sig3(m.force_n)},
+                    {plot::sig3(m.position_mm)}});
   }
-  if (r.folds.empty()) c.text(kTableX, y, "no folds", 12, kGrey, Anchor::kStart);
+  plot::drawTable(c, kTableX, y,
+                  {{"#", 22, Anchor::kEnd},
+                   {"cell", 38, Anchor::kEnd},
+                   {"hinge [mm]", 84, Anchor::kEnd},
+                   {"force [N]", 74, Anchor::kEnd},
+                   {"at [mm]", 62, Anchor::kEnd}},
+                  rows, kRowH);
 }
 
 // The comparison of a measured test with its prediction. The plot narrows so that the wider table fits.

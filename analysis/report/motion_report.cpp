@@ -29,8 +29,7 @@ constexpr double kErrorY = 626, kErrorH = 104, kErrorMinW = 420;
 const Frame kForce{862, 104, 354, 214};
 constexpr double kTableX = 800, kTableW = 420, kTableY = 416;
 
-const Color kInk{33, 37, 41}, kGrey{108, 117, 125}, kFrameLine{173, 181, 189}, kHeadFill{233, 236, 239},
-    kRowShade{246, 248, 250}, kWhite{255, 255, 255};
+const Color kInk{33, 37, 41}, kGrey{108, 117, 125}, kWhite{255, 255, 255};
 const Color kRigidFill{221, 228, 238}, kShearFill{253, 236, 204}, kCellLine{150, 160, 172};
 const Color kCoverLine{70, 70, 70};
 const Color kPush{13, 71, 161}, kReturn{0, 137, 123}, kPredicted{232, 123, 74};
@@ -352,52 +351,51 @@ void drawTable(Canvas& c, const MotionReportData& r) {
   double y = kTableY;
   c.text(x, y, "results, measured vs predicted", 14, kInk, Anchor::kStart, true);
   y += 10;
-  const double label_x = x + 8, meas = x + 262, pred = x + 336, truth = x + w - 10;
-  constexpr double kHeadH = 24, kRowH = 20;
-  const double top = y;
-  c.rect(x, y, w, kHeadH, &kHeadFill, nullptr);
-  c.text(label_x, y + 16, "quantity", 12, kInk, Anchor::kStart, true);
-  c.text(meas, y + 16, "measured", 12, kPush, Anchor::kEnd, true);
-  c.text(pred, y + 16, "predicted", 12, kPredicted, Anchor::kEnd, true);
-  c.text(truth, y + 16, "sim truth", 12, kGrey, Anchor::kEnd, true);
-  y += kHeadH;
-  std::size_t row = 0;
-  // `indent`: room before the label (for a marker's colour sample).
-  auto line = [&](const std::string& label, const std::string& m, const std::string& p, const std::string& t,
-                  double indent = 0) {
-    if (row++ % 2 == 1) c.rect(x, y, w, kRowH, &kRowShade, nullptr);
-    const double base = y + 14;
-    c.text(label_x + indent, base, label, 12, kInk, Anchor::kStart);
-    c.text(meas, base, m, 12, m == "not tracked" ? kGrey : kInk, Anchor::kEnd, m == "not tracked");
-    c.text(pred, base, p, 12, kInk, Anchor::kEnd);
-    c.text(truth, base, t, 12, kGrey, Anchor::kEnd);
-    y += kRowH;
-  };
+  // The quantities, then per marker its rms after the alignment beside a sample of its path colour; the
+  // value columns of both tables line up.
+  constexpr double kRowH = 20, kSwatchW = 26, kValueW = 74;
+  const double label_w = w - 3 * kValueW;
+  std::vector<std::vector<plot::TableCell>> rows;
   for (const auto& q : r.quantities) {
     const std::string label = q.unit.empty() ? q.label : q.label + " [" + q.unit + "]";
-    line(label, cellText(q.measured, q.decimals), cellText(q.predicted, q.decimals),
-         cellText(q.truth, q.decimals));
+    rows.push_back({{label},
+                    {cellText(q.measured, q.decimals)},
+                    {cellText(q.predicted, q.decimals)},
+                    {cellText(q.truth, q.decimals), kGrey}});
   }
-  // Per marker: its rms after the alignment, with its path colour.
-  c.rect(x, y, w, kRowH, &kHeadFill, nullptr);
-  c.text(label_x, y + 14, "marker rms after alignment [mm]", 12, kInk, Anchor::kStart, true);
-  y += kRowH;
-  row = 0;
+  y = plot::drawTable(c, x, y,
+                      {{"quantity", label_w},
+                       {"measured", kValueW, Anchor::kEnd, kPush},
+                       {"predicted", kValueW, Anchor::kEnd, kPredicted},
+                       {"sim truth", kValueW, Anchor::kEnd, kGrey}},
+                      rows, kRowH);
   const double bottom = kHeight - 110;  // room for the alignment lines
   std::size_t shown = 0;
-  for (std::size_t m = 0; m < r.markers.size(); ++m) {
-    if (y + kRowH > bottom) break;
-    const auto& mk = r.markers[m];
-    const double ly = y;
-    line(markerName(mk), mk.observations == 0 ? "not tracked" : cellText(mk.rms_mm, -1), "-",
-         cellText(mk.truth_rms_mm, -1), 26);
-    c.polyline({{label_x, ly + 10}, {label_x + 18, ly + 10}}, {markerColor(m), 2.4});
+  rows.clear();
+  for (const auto& mk : r.markers) {
+    if (y + kRowH * (rows.size() + 2) > bottom) break;
+    const bool tracked = mk.observations > 0;
+    rows.push_back({{""},
+                    {markerName(mk)},
+                    {tracked ? cellText(mk.rms_mm, -1) : "not tracked", tracked ? kInk : kGrey, !tracked},
+                    {"-"},
+                    {cellText(mk.truth_rms_mm, -1), kGrey}});
     ++shown;
   }
-  const draw::Stroke border{kFrameLine, 1};
-  c.rect(x, top, w, y - top, nullptr, &border);
+  const double markers_top = y + 8;
+  y = plot::drawTable(c, x, markers_top,
+                      {{"", kSwatchW},
+                       {"marker rms after alignment [mm]", label_w - kSwatchW},
+                       {"", kValueW, Anchor::kEnd},
+                       {"", kValueW, Anchor::kEnd},
+                       {"", kValueW, Anchor::kEnd}},
+                      rows, kRowH);
+  for (std::size_t m = 0; m < shown; ++m) {
+    const double ly = markers_top + kRowH * (m + 1) + kRowH / 2;
+    c.polyline({{x + 8, ly}, {x + 8 + 18, ly}}, {markerColor(m), 2.4});
+  }
   if (shown < r.markers.size()) {
-    c.text(label_x, y + 16, std::to_string(r.markers.size() - shown) + " more markers not listed", 12, kGrey,
+    c.text(x + 8, y + 16, std::to_string(r.markers.size() - shown) + " more markers not listed", 12, kGrey,
            Anchor::kStart);
     y += 20;
   }

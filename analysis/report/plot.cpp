@@ -244,7 +244,8 @@ double drawTable(draw::Canvas& c, double x, double y, const std::vector<TableCol
   const double baseline = row_h / 2 + 0.35 * s.tick_size;
   c.rect(x, y, width, row_h, &head, nullptr);
   for (std::size_t i = 0; i < columns.size(); ++i)
-    c.text(at(i), y + baseline, columns[i].header, s.tick_size, s.ink, columns[i].anchor, true);
+    c.text(at(i), y + baseline, columns[i].header, s.tick_size, columns[i].header_color.value_or(s.ink),
+           columns[i].anchor, true);
   double row_y = y + row_h;
   for (std::size_t r = 0; r < rows.size(); ++r) {
     if (r % 2 == 1) c.rect(x, row_y, width, row_h, &shade, nullptr);

@@ -89,11 +89,13 @@ void drawMarker(draw::Canvas& c, double x, double y, const draw::Color& color);
 // line under it), or hollow (a ring on white) for a point that should read as secondary beside a filled one.
 void drawDot(draw::Canvas& c, double x, double y, const draw::Color& color, bool filled, double r = 4.5);
 
-// A table column: its header, its width in px and how its cells align (numbers: kEnd).
+// A table column: its header, its width in px and how its cells align (numbers: kEnd); the header in the
+// style's ink unless `header_color` is given (the colour of the curve the column is about).
 struct TableColumn {
   std::string header;
   double width;
   draw::Anchor anchor = draw::Anchor::kStart;
+  std::optional<draw::Color> header_color = std::nullopt;
 };
 // One cell: its text, drawn in the style's ink unless `color` is given.
 struct TableCell {

@@ -32,7 +32,7 @@ const Color kInk{33, 37, 41}, kGrey{108, 117, 125}, kGrid{226, 230, 234}, kFrame
 // Measured: blues (push dark, return light); predicted: oranges, dashed.
 const Color kMeasPush{13, 71, 161}, kMeasReturn{66, 165, 245};
 const Color kPredPush{216, 67, 21}, kPredReturn{255, 152, 0};
-const Color kWhite{255, 255, 255}, kRowShade{246, 248, 250};
+const Color kWhite{255, 255, 255};
 
 std::string fmt(const char* f, double v) {
   char buf[64];
@@ -272,34 +272,26 @@ void drawTable(Canvas& c, const ReportData& r) {
   double y = kPlotY;
   c.text(x, y + 4, "Quantities", 15, kInk, Anchor::kStart, true);
   y += 16;
-  const double col1 = x + 8, col2 = x + 190, col3 = x + 262, col4 = x + w - 6;
-  const double rh = 26;
-  Color head{233, 236, 239};
-  c.rect(x, y, w, rh, &head, nullptr);
-  c.text(col1, y + 17, "quantity", 12, kInk, Anchor::kStart, true);
-  c.text(col2, y + 17, "measured", 12, kMeasPush, Anchor::kEnd, true);
-  c.text(col3, y + 17, "predicted", 12, kPredPush, Anchor::kEnd, true);
-  c.text(col4, y + 17, "error", 12, kInk, Anchor::kEnd, true);
-  y += rh;
-  for (std::size_t i = 0; i < r.rows.size(); ++i) {
-    const QuantityRow& row = r.rows[i];
-    if (i % 2 == 1) c.rect(x, y, w, rh, &kRowShade, nullptr);
+  const std::vector<plot::TableColumn> columns = {{"quantity", 130},
+                                                  {"measured", 68, Anchor::kEnd, kMeasPush},
+                                                  {"predicted", 72, Anchor::kEnd, kPredPush},
+                                                  {"error", w - 270, Anchor::kEnd}};
+  std::vector<std::vector<plot::TableCell>> rows;
+  for (const QuantityRow& row : r.rows) {
     const bool flag = row.unit == "yes/no";
     auto value = [&](double v) {
       if (flag) return std::isnan(v) ? std::string("-") : std::string(v > 0.5 ? "yes" : "no");
       return sig3(v);
     };
     const std::string unit = flag || row.unit == "-" ? "" : " [" + row.unit + "]";
-    c.text(col1, y + 17, row.name + unit + (row.footnote.empty() ? "" : " *"), 12, kInk, Anchor::kStart);
-    c.text(col2, y + 17, value(row.measured), 12, kInk, Anchor::kEnd);
-    c.text(col3, y + 17, value(row.predicted), 12, kInk, Anchor::kEnd);
     std::string err = flag ? "-" : plot::relativeErrorPct(row.measured, row.predicted);
     if (err != "-") err += " %";
-    c.text(col4, y + 17, err, 12, kGrey, Anchor::kEnd);
-    y += rh;
+    rows.push_back({{row.name + unit + (row.footnote.empty() ? "" : " *")},
+                    {value(row.measured)},
+                    {value(row.predicted)},
+                    {err, kGrey}});
   }
-  Stroke line{kFrame, 1};
-  c.rect(x, kPlotY + 16, w, y - kPlotY - 16, nullptr, &line);
+  y = plot::drawTable(c, x, y, columns, rows, 26);
   c.text(x, y + 18, "error = (predicted - measured) / |measured|", 11, kGrey, Anchor::kStart);
   c.text(x, y + 34, "energies in mJ = N mm; stroke between the", 11, kGrey, Anchor::kStart);
   c.text(x, y + 48, "two stable zero-force positions", 11, kGrey, Anchor::kStart);
