@@ -95,7 +95,7 @@ void drawPredictionTable(Canvas& c, const FoldReportData& r) {
 const Frame kComparePlot{84, 84, 600, 460};
 constexpr double kCompareTableX = 714, kCompareTableW = 376;
 const Color kMeasured{13, 71, 161}, kPredicted{232, 123, 74}, kFrameLine{173, 181, 189},
-    kHeadFill{233, 236, 239}, kRowShade{246, 248, 250}, kMismatch{183, 28, 28}, kMismatchFill{255, 226, 222};
+    kHeadFill{233, 236, 239}, kMismatch{183, 28, 28}, kMismatchFill{255, 226, 222};
 constexpr double kMeasuredDotR = 4.5, kPredictedRingR = 6.5;
 
 bool comparing(const FoldReportData& r) {
@@ -232,28 +232,35 @@ void drawComparisonTable(Canvas& c, const FoldReportData& r) {
   double y = kComparePlot.y + 4;
   c.text(x, y, "folds, measured vs predicted", 14, kInk, Anchor::kStart, true);
   y += 14;
-  // Right edges of the columns: K, then measured / predicted pairs, the force pair with its error.
-  const double k_end = x + 18, cell_m = x + 64, cell_p = x + 100, force_m = x + 150, force_p = x + 194,
-               err = x + 252, at_m = x + 310, at_p = x + w - 10;
-  constexpr double kHeadH = 40, kRowH = 22;
-  c.rect(x, y, w, kHeadH, &kHeadFill, nullptr);
-  auto group = [&](double from, double to, const char* name) {
-    c.text((from + to) / 2, y + 16, name, 12, kInk, Anchor::kMiddle, true);
+  // K, then measured / predicted pairs, the force pair with its error; over them a band naming the groups.
+  constexpr double kGroupH = 20, kRowH = 22;
+  const std::vector<plot::TableColumn> columns = {{"K", 24, Anchor::kEnd},
+                                                  {"meas.", 44, Anchor::kEnd, kMeasured},
+                                                  {"pred.", 40, Anchor::kEnd, kPredicted},
+                                                  {"meas.", 48, Anchor::kEnd, kMeasured},
+                                                  {"pred.", 44, Anchor::kEnd, kPredicted},
+                                                  {"error %", 56, Anchor::kEnd, kGrey},
+                                                  {"meas.", 58, Anchor::kEnd, kMeasured},
+                                                  {"pred.", w - 314, Anchor::kEnd, kPredicted}};
+  const draw::Stroke line{kFrameLine, 1};
+  c.rect(x, y, w, kGroupH, &kHeadFill, &line);
+  auto group = [&](std::size_t from, std::size_t to, const char* name) {
+    double left = x, right = x;
+    for (std::size_t i = 0; i <= to; ++i) (i < from ? left : right) += columns[i].width;
+    right += left - x;
+    c.text((left + right) / 2, y + 14, name, 11, kInk, Anchor::kMiddle, true);
   };
-  group(k_end + 6, cell_p, "cell");
-  group(cell_p + 10, err, "force [N]");
-  group(err + 6, at_p, "compression [mm]");
-  c.text(k_end, y + 33, "K", 12, kInk, Anchor::kEnd, true);
-  for (double col : {cell_m, force_m, at_m}) c.text(col, y + 33, "meas.", 11, kMeasured, Anchor::kEnd, true);
-  for (double col : {cell_p, force_p, at_p}) c.text(col, y + 33, "pred.", 11, kPredicted, Anchor::kEnd, true);
-  c.text(err, y + 33, "error %", 11, kGrey, Anchor::kEnd, true);
-  y += kHeadH;
+  group(1, 2, "cell");
+  group(3, 5, "force [N]");
+  group(6, 7, "compression [mm]");
+  y += kGroupH;
 
   const std::size_t rows = std::max(r.measured_folds.size(), r.folds.size());
   const double bottom = kComparePlot.bottom() - 60;  // room for the notes under the table
   std::size_t shown = 0, mismatched = 0;
   double abs_err_sum = 0;
   std::size_t err_count = 0;
+  std::vector<std::vector<plot::TableCell>> cells;
   for (std::size_t k = 0; k < rows; ++k) {
     const FoldMark* m = k < r.measured_folds.size() ? &r.measured_folds[k] : nullptr;
     const FoldMark* p = k < r.folds.size() ? &r.folds[k] : nullptr;
@@ -263,26 +270,29 @@ void drawComparisonTable(Canvas& c, const FoldReportData& r) {
       abs_err_sum += std::abs(100 * (p->force_n - m->force_n) / m->force_n);
       ++err_count;
     }
-    if (y + kRowH > bottom) continue;  // counted above, listed as "more" below
+    if (y + kRowH * (cells.size() + 2) > bottom) continue;  // counted above, listed as "more" below
     ++shown;
-    if (k % 2 == 1) c.rect(x, y, w, kRowH, &kRowShade, nullptr);
-    if (differ) c.rect(k_end + 6, y + 2, cell_p - k_end - 2, kRowH - 4, &kMismatchFill, nullptr);
-    const double base = y + 15;
-    auto cell = [](const FoldMark* f) { return f ? std::to_string(f->cell) : std::string("-"); };
-    auto value = [](const FoldMark* f, double FoldMark::*field) { return f ? plot::sig3(f->*field) : "-"; };
-    c.text(k_end, base, std::to_string(k + 1), 12, kInk, Anchor::kEnd);
-    c.text(cell_m, base, cell(m), 12, differ ? kMismatch : kInk, Anchor::kEnd, differ);
-    c.text(cell_p, base, cell(p), 12, differ ? kMismatch : kInk, Anchor::kEnd, differ);
-    c.text(force_m, base, value(m, &FoldMark::force_n), 12, kInk, Anchor::kEnd);
-    c.text(force_p, base, value(p, &FoldMark::force_n), 12, kInk, Anchor::kEnd);
-    c.text(err, base, plot::relativeErrorPct(m ? m->force_n : NAN, p ? p->force_n : NAN), 12, kGrey,
-           Anchor::kEnd);
-    c.text(at_m, base, value(m, &FoldMark::position_mm), 12, kInk, Anchor::kEnd);
-    c.text(at_p, base, value(p, &FoldMark::position_mm), 12, kInk, Anchor::kEnd);
-    y += kRowH;
+    auto cell = [&](const FoldMark* f) {
+      const std::optional<Color> fill = differ ? std::optional<Color>(kMismatchFill) : std::nullopt;
+      return plot::TableCell{f ? std::to_string(f->cell) : std::string("-"), differ ? kMismatch : kInk,
+                             differ, fill};
+    };
+    auto value = [](const FoldMark* f, double FoldMark::*field) {
+      return plot::TableCell{f ? plot::sig3(f->*field) : "-"};
+    };
+    cells.push_back({{std::to_string(k + 1)},
+                     cell(m),
+                     cell(p),
+                     value(m, &FoldMark::force_n),
+                     value(p, &FoldMark::force_n),
+                     {plot::relativeErrorPct(m ? m->force_n : NAN, p ? p->force_n : NAN), kGrey},
+                     value(m, &FoldMark::position_mm),
+                     value(p, &FoldMark::position_mm)});
   }
-  const draw::Stroke line{kFrameLine, 1};
-  c.rect(x, kComparePlot.y + 18, w, y - kComparePlot.y - 18, nullptr, &line);
+  // 11 px text: eight columns in the width beside the plot.
+  plot::Style small;
+  small.tick_size = 11;
+  y = plot::drawTable(c, x, y, columns, cells, kRowH, small);
   if (rows == 0) {
     c.text(x + 8, y + 16, "no folds", 12, kGrey, Anchor::kStart);
     y += 22;

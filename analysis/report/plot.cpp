@@ -251,6 +251,11 @@ double drawTable(draw::Canvas& c, double x, double y, const std::vector<TableCol
     if (r % 2 == 1) c.rect(x, row_y, width, row_h, &shade, nullptr);
     for (std::size_t i = 0; i < columns.size() && i < rows[r].size(); ++i) {
       const TableCell& cell = rows[r][i];
+      if (cell.fill) {
+        double left = x;
+        for (std::size_t j = 0; j < i; ++j) left += columns[j].width;
+        c.rect(left + 2, row_y + 2, columns[i].width - 4, row_h - 4, &*cell.fill, nullptr);
+      }
       c.text(at(i), row_y + baseline, cell.text, s.tick_size, cell.color.value_or(s.ink), columns[i].anchor,
              cell.bold);
     }

@@ -97,11 +97,13 @@ struct TableColumn {
   draw::Anchor anchor = draw::Anchor::kStart;
   std::optional<draw::Color> header_color = std::nullopt;
 };
-// One cell: its text, drawn in the style's ink unless `color` is given.
+// One cell: its text, drawn in the style's ink unless `color` is given, on `fill` where given (a cell to
+// point out).
 struct TableCell {
   std::string text;
   std::optional<draw::Color> color = std::nullopt;
   bool bold = false;
+  std::optional<draw::Color> fill = std::nullopt;
 };
 // A table with its top left corner at (x, y): a shaded header row, the rows (every second one shaded; a row
 // shorter than the columns leaves the rest empty), a frame around it. Returns the y of its bottom edge.

@@ -226,7 +226,8 @@ TEST(FoldReport, CellsThatDifferAreHighlighted) {
   EXPECT_EQ(marked[2].content, "1");
   EXPECT_EQ(marked[3].content, "3");
   for (const auto& t : marked) EXPECT_EQ(t.fill, marked[0].fill);
-  // Behind each of the two rows a rectangle in a fill that the matching report does not have.
+  // Behind each marked cell (the two of each of the two rows) a rectangle in a fill that the matching report
+  // does not have.
   const std::string before_cell =
       differ.substr(0, differ.find("font-weight=\"bold\">" + marked[0].content + "</text>"));
   static const std::regex rect(R"re(<rect [^>]*fill="(#[0-9a-f]+)")re");
@@ -235,7 +236,7 @@ TEST(FoldReport, CellsThatDifferAreHighlighted) {
        it != std::sregex_iterator(); ++it)
     highlight = (*it)[1];
   ASSERT_FALSE(highlight.empty());
-  EXPECT_EQ(rectsFilled(differ, highlight), 2u);
+  EXPECT_EQ(rectsFilled(differ, highlight), 4u);
   EXPECT_EQ(rectsFilled(same, highlight), 0u);
   EXPECT_TRUE(hasText(differ, "cell as predicted: 2 of 4 folds"));
   EXPECT_TRUE(hasText(same, "cell as predicted: 4 of 4 folds"));
