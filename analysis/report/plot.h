@@ -89,17 +89,21 @@ void drawMarker(draw::Canvas& c, double x, double y, const draw::Color& color);
 // line under it), or hollow (a ring on white) for a point that should read as secondary beside a filled one.
 void drawDot(draw::Canvas& c, double x, double y, const draw::Color& color, bool filled, double r = 4.5);
 
-// A table column: its header, its width in px and how its cells align (numbers: kEnd).
+// A table column: its header, its width in px and how its cells align (numbers: kEnd); the header in the
+// style's ink unless `header_color` is given (the colour of the curve the column is about).
 struct TableColumn {
   std::string header;
   double width;
   draw::Anchor anchor = draw::Anchor::kStart;
+  std::optional<draw::Color> header_color = std::nullopt;
 };
-// One cell: its text, drawn in the style's ink unless `color` is given.
+// One cell: its text, drawn in the style's ink unless `color` is given, on `fill` where given (a cell to
+// point out).
 struct TableCell {
   std::string text;
   std::optional<draw::Color> color = std::nullopt;
   bool bold = false;
+  std::optional<draw::Color> fill = std::nullopt;
 };
 // A table with its top left corner at (x, y): a shaded header row, the rows (every second one shaded; a row
 // shorter than the columns leaves the rest empty), a frame around it. Returns the y of its bottom edge.
