@@ -308,14 +308,24 @@ CREATE TABLE IF NOT EXISTS lab_conflicts (
 );
 )SQL";
 
+// Version 11: runs fetched from the lab database (`metabench lab fetch`, README "Many benches"): another
+// bench's run copied in whole (source 'lab') with its origin, attached to this bench's copy of its specimen;
+// never pushed back as this bench's own. A lab-wide id is one run's only: fetching twice copies once.
+inline constexpr const char* kMigrationV11 = R"SQL(
+ALTER TABLE runs ADD COLUMN origin_bench TEXT;        -- the [bench] id it ran on; NULL: it ran here
+ALTER TABLE runs ADD COLUMN origin_local_id INTEGER;  -- its id on that bench
+ALTER TABLE runs ADD COLUMN global_id INTEGER;        -- its lab-wide id
+CREATE UNIQUE INDEX IF NOT EXISTS runs_by_global_id ON runs(global_id) WHERE global_id IS NOT NULL;
+)SQL";
+
 struct Migration {
   int to_version;
   const char* sql;
 };
 // Applied in order to a database whose schema_version is below `to_version`.
 inline constexpr Migration kMigrations[] = {
-    {2, kMigrationV2},  {3, kMigrationV3}, {4, kMigrationV4}, {5, kMigrationV5},
-    {6, kMigrationV6},  {7, kMigrationV7}, {8, kMigrationV8}, {9, kMigrationLabReplication},
-    {10, kMigrationV10}};
+    {2, kMigrationV2},   {3, kMigrationV3},  {4, kMigrationV4}, {5, kMigrationV5},
+    {6, kMigrationV6},   {7, kMigrationV7},  {8, kMigrationV8}, {9, kMigrationLabReplication},
+    {10, kMigrationV10}, {11, kMigrationV11}};
 
 }  // namespace metabench::daemon

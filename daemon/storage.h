@@ -45,7 +45,7 @@ class DatabaseInUse : public StorageError {
   using StorageError::StorageError;
 };
 
-inline constexpr int kSchemaVersion = 10;  // 9: lab replication; 10: pulled from the lab (schema.sql.h)
+inline constexpr int kSchemaVersion = 11;  // 9: lab replication; 10: pulled from the lab; 11: fetched runs
 
 // A prepared statement with RAII; bind by 1-based index.
 class Statement {

@@ -62,11 +62,13 @@ const std::vector<TableSpec>& tableSpecs() {
         {"design", ""},
         {"created_at", "timestamptz"}},
        "local_id"},
+      // Runs fetched from the lab database (`lab fetch`) and their rows are another bench's: never pushed.
       {"runs",
        Key::kId,
        "SELECT id, specimen_id, method, method_params, bench_config, plan, state, error, stop_reason, "
        "checkpoint, calibration_id, source, source_file, created_at, started_at, ended_at, sample_count, "
-       "(SELECT global_id FROM specimens WHERE specimens.id = runs.specimen_id) FROM runs WHERE id=?1",
+       "(SELECT global_id FROM specimens WHERE specimens.id = runs.specimen_id) FROM runs WHERE id=?1 AND "
+       "origin_bench IS NULL",
        {{"local_id", ""},
         {"specimen_local_id", ""},
         {"method", ""},
@@ -88,19 +90,22 @@ const std::vector<TableSpec>& tableSpecs() {
        "local_id"},
       {"results",
        Key::kRunNameSource,
-       "SELECT run_id, name, source, value, unit FROM results WHERE run_id=?1 AND name=?2 AND source=?3",
+       "SELECT run_id, name, source, value, unit FROM results WHERE run_id=?1 AND name=?2 AND source=?3 "
+       "AND NOT EXISTS (SELECT 1 FROM runs WHERE id=?1 AND origin_bench IS NOT NULL)",
        {{"run_local_id", ""}, {"name", ""}, {"source", ""}, {"value", "double precision"}, {"unit", ""}},
        "run_local_id, name, source"},
       {"events",
        Key::kId,
-       "SELECT id, run_id, t_s, kind, detail FROM events WHERE id=?1",
+       "SELECT id, run_id, t_s, kind, detail FROM events WHERE id=?1 AND NOT EXISTS (SELECT 1 FROM runs "
+       "WHERE runs.id = events.run_id AND origin_bench IS NOT NULL)",
        {{"local_id", ""}, {"run_local_id", ""}, {"t_s", "double precision"}, {"kind", ""}, {"detail", ""}},
        "local_id"},
       {"cycles",
        Key::kRunCycle,
        "SELECT run_id, cycle, t_s, charge_force_n, trigger_force_n, stroke_mm, energy_in_mj, energy_out_mj, "
        "hysteresis_mj, snapped, path_rms_mm, path_max_mm, handle_force_max_n, markers_tracked FROM cycles "
-       "WHERE run_id=?1 AND cycle=?2",
+       "WHERE run_id=?1 AND cycle=?2 AND NOT EXISTS (SELECT 1 FROM runs WHERE id=?1 AND origin_bench IS NOT "
+       "NULL)",
        {{"run_local_id", ""},
         {"cycle", ""},
         {"t_s", "double precision"},
@@ -486,7 +491,7 @@ std::size_t Replicator::pushSamples() {
   if (options_.lab.samples != config::LabConfig::Samples::kAll) return 0;
   std::vector<std::pair<std::int64_t, std::string>> runs;
   {
-    LocalQuery q(local_, "SELECT id, state FROM runs ORDER BY id");
+    LocalQuery q(local_, "SELECT id, state FROM runs WHERE origin_bench IS NULL ORDER BY id");
     while (q.step())
       if (!samples_done_.count(q.integer(0))) runs.push_back({q.integer(0), q.text(1)});
   }
@@ -789,7 +794,7 @@ void Replicator::measureLag() {
   std::int64_t sample_rows = 0;
   double sample_seconds = 0;
   if (options_.lab.samples == config::LabConfig::Samples::kAll) {
-    LocalQuery runs(local_, "SELECT id FROM runs ORDER BY id");
+    LocalQuery runs(local_, "SELECT id FROM runs WHERE origin_bench IS NULL ORDER BY id");
     std::vector<std::int64_t> ids;
     while (runs.step())
       if (!samples_done_.count(runs.integer(0))) ids.push_back(runs.integer(0));

@@ -281,6 +281,51 @@ TEST(Storage, MigratesVersion9AddingTheLabOriginsWithEveryRowItsOwn) {
                StorageError);  // no specimen 99
 }
 
+TEST(Storage, MigratesVersion10WithEveryRunItsOwnAndALabRunOnce) {
+  auto path = tempDb("v10.db");
+  {
+    // A version-10 database with a specimen and a run of its own.
+    sqlite3* db = nullptr;
+    ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
+    exec(db, kSchemaV1);
+    for (const auto& m : kMigrations) {
+      if (m.to_version <= 10) exec(db, m.sql);
+    }
+    exec(db, "INSERT INTO meta(key, value) VALUES('schema_version', '10')");
+    exec(db,
+         "INSERT INTO specimens(id, label, cell_type, model, params, created_at) VALUES(1, 'S-1', "
+         "'bistable_spring', 'bit-cell', '{}', 'now')");
+    exec(db,
+         "INSERT INTO runs(specimen_id, method, method_params, bench_config, plan, state, created_at) "
+         "VALUES(1, 'spring', '{}', '', '{}', 'completed', 'now')");
+    sqlite3_close(db);
+  }
+  Storage s(path);
+  EXPECT_EQ(scalar(s, "SELECT CAST(value AS INTEGER) FROM meta WHERE key='schema_version'"), kSchemaVersion);
+  // What was there ran here: no origin.
+  EXPECT_EQ(scalar(s,
+                   "SELECT count(*) FROM runs WHERE source='bench' AND origin_bench IS NULL AND "
+                   "origin_local_id IS NULL AND global_id IS NULL"),
+            1);
+  // A lab-wide run id is one run's only.
+  auto insert_fetched = [&s](int global_id) {
+    return s
+        .execute([global_id](sqlite3* db) {
+          Statement q(db,
+                      "INSERT INTO runs(specimen_id, method, method_params, bench_config, plan, state, "
+                      "created_at, source, origin_bench, origin_local_id, global_id) VALUES(1, 'spring', "
+                      "'{}', '', '{}', 'completed', 'now', 'lab', 'bench-a', 4, ?)");
+          q.bind(1, static_cast<std::int64_t>(global_id));
+          q.step();
+          return nlohmann::json();
+        })
+        .get();
+  };
+  insert_fetched(12);
+  EXPECT_THROW(insert_fetched(12), StorageError);
+  EXPECT_EQ(scalar(s, "SELECT count(*) FROM runs WHERE global_id=12"), 1);
+}
+
 TEST(Storage, SamplesAreBatchedAndAllArrive) {
   auto path = tempDb("batch.db");
   Storage s(path, {.synchronous_full = false, .flush_interval_s = 0.02, .batch_rows = 1000});
