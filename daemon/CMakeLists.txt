@@ -28,6 +28,7 @@ add_library(metabench_daemon
   lab/lab_schema.cpp
   lab/replicator.cpp
   lab/lab_share.cpp
+  lab/lab_fetch.cpp
   lab/lab_view.cpp
   methods/durability_method.cpp
   methods/fold_method.cpp

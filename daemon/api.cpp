@@ -325,6 +325,9 @@ struct ApiServer::Impl {
       auto body = req.body.empty() ? nlohmann::json::object() : parseBody(req, {"timeout_s"});
       sendJson(res, service.labPush(body.value("timeout_s", 30.0)));
     });
+    post("/api/v1/lab/fetch", [this](const httplib::Request& req, httplib::Response& res) {
+      sendJson(res, service.labFetch(parseBody(req, {"runs", "specimen", "batch"})));
+    });
     // What the lab database shares (README "Many benches"), through a short-lived connection of its own.
     get("/api/v1/lab/specimens",
         [this](const httplib::Request&, httplib::Response& res) { sendJson(res, service.labSpecimens()); });

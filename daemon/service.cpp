@@ -1068,8 +1068,8 @@ nlohmann::json Service::runRecord(std::int64_t id) {
     Statement q(
         db,
         "SELECT id, specimen_id, method, method_params, state, error, created_at, started_at, ended_at, "
-        "sample_count, plan, stop_reason, source, source_file, calibration_id, certificates, cert_override "
-        "FROM runs WHERE id=?");
+        "sample_count, plan, stop_reason, source, source_file, calibration_id, certificates, cert_override, "
+        "origin_bench, origin_local_id, global_id FROM runs WHERE id=?");
     q.bind(1, id);
     if (!q.step()) return nlohmann::json();
     nlohmann::json run{{"id", q.integer(0)},
@@ -1087,6 +1087,11 @@ nlohmann::json Service::runRecord(std::int64_t id) {
                        // The calibration its predictions were made with (null: the nominal model).
                        {"calibration_id", q.isNull(14) ? nlohmann::json() : nlohmann::json(q.integer(14))}};
     if (!q.isNull(13)) run["source_file"] = nlohmann::json::parse(q.text(13), nullptr, false);
+    // A run fetched from the lab database (`lab fetch`): where it ran.
+    run["origin"] =
+        q.isNull(17) ? nlohmann::json()
+                     : nlohmann::json{
+                           {"bench", q.text(17)}, {"local_id", q.integer(18)}, {"global_id", q.integer(19)}};
     // A calibration pulled from the lab database: the lab calibration it is a copy of.
     run["calibration_origin"] = nullptr;
     if (!q.isNull(14)) {
@@ -1171,8 +1176,8 @@ nlohmann::json Service::getRun(std::int64_t id) {
 nlohmann::json Service::listRuns(int limit, std::int64_t offset) {
   return storage_->read([limit, offset](sqlite3* db) {
     Statement q(db,
-                "SELECT r.id, r.specimen_id, s.label, r.method, r.state, r.created_at, r.ended_at, r.error "
-                "FROM runs r "
+                "SELECT r.id, r.specimen_id, s.label, r.method, r.state, r.created_at, r.ended_at, r.error, "
+                "r.origin_bench FROM runs r "
                 "JOIN specimens s ON s.id = r.specimen_id ORDER BY r.id DESC LIMIT ? OFFSET ?");
     q.bind(1, static_cast<std::int64_t>(limit)).bind(2, offset);
     nlohmann::json out = nlohmann::json::array();
@@ -1184,7 +1189,8 @@ nlohmann::json Service::listRuns(int limit, std::int64_t offset) {
                      {"state", q.text(4)},
                      {"created_at", q.text(5)},
                      {"ended_at", q.isNull(6) ? nlohmann::json() : nlohmann::json(q.text(6))},
-                     {"error", q.text(7)}});
+                     {"error", q.text(7)},
+                     {"origin_bench", q.isNull(8) ? nlohmann::json() : nlohmann::json(q.text(8))}});
     }
     return out;
   });

@@ -171,6 +171,17 @@ class Service {
   // unknown id, 409 without [lab] or when the lab database does not hold it yet, 422 for a load-frame
   // calibration (it belongs to its bench), 503 as above. Nothing changes locally on an error.
   nlohmann::json setLabCalibrationState(std::int64_t id, const std::string& state);
+  // `metabench lab fetch` (daemon/lab_service.cpp): copies other benches' completed runs with their samples
+  // from the lab database into this bench's as runs with source 'lab' and their origin (bench, run id,
+  // lab-wide id), on this bench's copy of their specimen (pulled first if it is not here yet), one local
+  // transaction per run; never pushed back. Body: exactly one of {"runs": [lab-wide ids]}, {"specimen":
+  // LABEL}, {"batch": B}. A run fetched before is not copied again (listed under "already"). Every run is
+  // checked before any is copied: ApiError 400 for a bad body, 404 for an unknown lab-wide id, 422 for a run
+  // that cannot be fetched (this bench's own, not completed, imported, the load frame's, or its samples
+  // not in the lab database), 409 without [lab] or when its specimen is not here, 503 when the lab server
+  // cannot be read. Returns {"fetched": [{"global_id", "bench", "local_id", "run", "specimen", "samples"}],
+  // "already": [...]}. On the caller's thread over a short-lived connection with [lab]'s timeouts.
+  nlohmann::json labFetch(const nlohmann::json& body);
   // The lab's benches and what each runs (daemon/lab/lab_view.h), read over a connection of its own within
   // about 3 s; {"configured": false} without [lab]. Called on a request thread; never throws.
   nlohmann::json labBenches();

@@ -95,8 +95,19 @@ void printRun(const nlohmann::json& run) {
             << run["sample_count"] << "\n";
   if (!run["error"].get<std::string>().empty())
     std::cout << "  error: " << run["error"].get<std::string>() << "\n";
+  if (const auto& o = run.value("origin", nlohmann::json()); o.is_object())
+    std::cout << "  fetched from the lab: ran on bench '" << o["bench"].get<std::string>() << "' as run "
+              << o["local_id"] << " (lab id " << o["global_id"] << ")\n";
   if (std::string certs = certificateText(run, "\n  "); !certs.empty()) std::cout << "  " << certs << "\n";
-  if (run.contains("calibration_id"))
+  const auto& fetched_from = run.value("origin", nlohmann::json());
+  if (fetched_from.is_object()) {
+    // Its frozen prediction was made on its own bench, with that bench's calibration.
+    const auto cal =
+        run.value("source_file", nlohmann::json::object()).value("calibration_local_id", nlohmann::json());
+    std::cout << "  predicted on bench '" << fetched_from["bench"].get<std::string>() << "' with "
+              << (cal.is_number() ? "its calibration " + cal.dump() : std::string("the nominal model"))
+              << "\n";
+  } else if (run.contains("calibration_id"))
     std::cout << "  predicted with "
               << (run["calibration_id"].is_number() ? "calibration " + run["calibration_id"].dump()
                                                     : std::string("the nominal model (no calibration)"))
@@ -807,13 +818,18 @@ void registerDaemonCommands(CLI::App& app, Context& ctx) {
         return;
       }
       std::cout << std::left << std::setw(6) << "id" << std::setw(10) << "method" << std::setw(14)
-                << "specimen" << std::setw(13) << "state" << std::setw(26) << "created"
+                << "specimen" << std::setw(13) << "state" << std::setw(26) << "created" << std::setw(14)
+                << "ran on"
                 << "error\n";
       for (const auto& r : all) {
+        // A run fetched from the lab database names the bench it ran on; "-": this one.
+        const auto& origin = r.value("origin_bench", nlohmann::json());
         std::cout << std::left << std::setw(6) << r["id"].get<std::int64_t>() << std::setw(10)
                   << r["method"].get<std::string>() << std::setw(14) << r["label"].get<std::string>()
                   << std::setw(13) << r["state"].get<std::string>() << std::setw(26)
-                  << r["created_at"].get<std::string>() << r["error"].get<std::string>() << "\n";
+                  << r["created_at"].get<std::string>() << std::setw(14)
+                  << (origin.is_string() ? origin.get<std::string>() : std::string("-"))
+                  << r["error"].get<std::string>() << "\n";
       }
     });
   });

@@ -1,5 +1,6 @@
 // `metabench lab init|migrate|runs|specimen import` (straight to the lab database) and `metabench lab
-// status|push` (through the daemon, whose replicator they show and wake): README "Many benches".
+// status|push|fetch` (through the daemon: its replicator shown and woken, other benches' runs copied in):
+// README "Many benches".
 #include <fstream>
 #include <iomanip>
 #include <iostream>
@@ -279,6 +280,49 @@ void registerLabCommands(CLI::App& app, Context& ctx) {
       }
     });
   });
+
+  {
+    auto ids = std::make_shared<std::vector<std::int64_t>>();
+    auto specimen = std::make_shared<std::string>();
+    auto batch = std::make_shared<std::string>();
+    auto wait = std::make_shared<double>(300);
+    auto* fetch = lab->add_subcommand(
+        "fetch",
+        "copy other benches' completed runs with their samples from the lab database into this bench's");
+    fetch->add_option("RUN", *ids, "lab-wide run ids (`lab runs` lists them)")->check(CLI::PositiveNumber);
+    fetch->add_option("--specimen", *specimen, "every completed run of this specimen label on other benches");
+    fetch->add_option("--batch", *batch, "every completed run of this print batch on other benches");
+    fetch
+        ->add_option("--timeout", *wait,
+                     "give up waiting for the daemon after this many seconds (default 300)")
+        ->check(CLI::Range(1.0, 3600.0));
+    fetch->add_flag("--json", ctx.json, "machine-readable JSON on stdout");
+    fetch->callback([&ctx, ids, specimen, batch, wait] {
+      guarded(ctx, [&] {
+        const int given = !ids->empty() + !specimen->empty() + !batch->empty();
+        if (given != 1)
+          throw CliError("name the runs: lab-wide RUN ids, or --specimen LABEL, or --batch B", 2);
+        nlohmann::json body;
+        if (!ids->empty()) body["runs"] = *ids;
+        if (!specimen->empty()) body["specimen"] = *specimen;
+        if (!batch->empty()) body["batch"] = *batch;
+        Client client(ctx);
+        auto r = client.post("/lab/fetch", body, *wait);
+        if (ctx.json) {
+          std::cout << r.dump(2) << std::endl;
+          return;
+        }
+        for (const auto& f : r["fetched"])
+          std::cout << "fetched run " << f["global_id"] << " (bench '" << f["bench"].get<std::string>()
+                    << "' run " << f["local_id"] << ") as run " << f["run"] << " of specimen "
+                    << f["specimen"] << ", " << f["samples"] << " samples\n";
+        for (const auto& f : r["already"])
+          std::cout << "run " << f["global_id"] << " (bench '" << f["bench"].get<std::string>() << "' run "
+                    << f["local_id"] << ") is here already as run " << f["run"] << "\n";
+        std::cout << r["fetched"].size() << " runs fetched, " << r["already"].size() << " here already\n";
+      });
+    });
+  }
 
   auto timeout = std::make_shared<double>(60);
   auto* push = lab->add_subcommand("push", "push now and wait until the lab database holds everything");
