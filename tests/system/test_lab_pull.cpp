@@ -1,11 +1,15 @@
 // Pulling from the lab database against a real PostgreSQL 15 (tests/fixtures/postgres_server.h): two
 // simulated benches share specimens and a lab-wide calibration, a label registered on both is reported and
-// refused, specimens are registered lab-wide, and bad requests change nothing. Skipped, with the reason,
-// where the server cannot be started.
+// refused, specimens are registered lab-wide, one bench fetches the other's runs and fits one calibration
+// from both benches' runs that both then predict with, and bad requests change nothing. Skipped, with the
+// reason, where the server cannot be started.
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cmath>
 #include <set>
 #include <string>
+#include <vector>
 
 #include <nlohmann/json.hpp>
 
@@ -46,6 +50,54 @@ int runSpring(DaemonProcess& d, const std::string& specimen) {
   auto run = d.cli("run spring --specimen " + specimen + " --wait --json");
   EXPECT_EQ(run.exit_code, 0) << run.out;
   return run.exit_code == 0 ? json::parse(run.out)["id"].get<int>() : 0;
+}
+
+// A bench that samples = "all" and pushes and pulls only when asked; `frame_compliance_mm_per_n` replaces the
+// shipped config's load-frame compliance (the one every deflection subtracts) when not empty.
+LabBench startFetchBench(const std::string& name, const std::string& id, const std::string& url,
+                         const std::string& samples, const std::string& frame_compliance_mm_per_n = "") {
+  LabBench b;
+  b.dir = tempDir(name);
+  b.db = (b.dir / "bench.db").string();
+  std::string config = labConfig("simulated", id, url, samples, "3600");
+  if (!frame_compliance_mm_per_n.empty()) {
+    const std::string shipped = "frame_compliance_mm_per_n = 0.002";
+    config.replace(config.find(shipped), shipped.size(),
+                   "frame_compliance_mm_per_n = " + frame_compliance_mm_per_n);
+  }
+  writeFile(b.dir / "bench.toml", config);
+  b.daemon = std::make_unique<DaemonProcess>(b.dir, (b.dir / "bench.toml").string(), b.db);
+  return b;
+}
+
+// Registers a spring of batch `batch` with one geometry and runs it; returns the run id.
+int springRun(DaemonProcess& d, const std::string& label, const std::string& batch, const std::string& set) {
+  auto add = d.cli("specimen add --type bistable_spring --label " + label + " --material PLA --batch " +
+                   batch + " --set " + set + " --json");
+  EXPECT_EQ(add.exit_code, 0) << add.out;
+  if (add.exit_code != 0) return 0;
+  return runSpring(d, json::parse(add.out)["id"].dump());
+}
+
+double result(const json& run, const std::string& name, const char* source) {
+  const auto& r = run["results"];
+  if (!r.contains(name) || !r[name].contains(source) || !r[name][source].is_number()) return NAN;
+  return r[name][source].get<double>();
+}
+
+std::string joined(const std::vector<int>& ids, const char* separator) {
+  std::string out;
+  for (int id : ids) out += (out.empty() ? "" : separator) + std::to_string(id);
+  return out;
+}
+
+// What a bench database holds, to tell that a refused request changed nothing.
+std::string contents(const std::string& db) {
+  return text(
+      db,
+      "SELECT (SELECT count(*) FROM runs) || ':' || (SELECT count(*) FROM samples) || ':' || (SELECT "
+      "count(*) FROM results) || ':' || (SELECT count(*) FROM events) || ':' || (SELECT count(*) FROM "
+      "specimens)");
 }
 
 }  // namespace
@@ -263,4 +315,234 @@ TEST(LabPull, LabWideSpecimensAndTheRefusals) {
                         url + "' 2>&1");
   EXPECT_EQ(bad.exit_code, 2) << bad.out;
   EXPECT_EQ(pgCount(*pg, "pull_import", "SELECT count(*) FROM specimens"), 2);
+}
+
+TEST(LabPull, ACalibrationFittedFromBothBenchesRunsIsUsedByBoth) {
+  REQUIRE_SERVER(pg);
+  const std::string url = pg->createDatabase("fetch_both");
+  ASSERT_EQ(runCommand(cliPath() + " lab init --url '" + url + "'").exit_code, 0);
+  // A subtracts the true load-frame compliance of the simulated world ([world] 0.0035 mm/N), B the shipped
+  // config's 0.002 mm/N: each bench's frame calibration belongs to its own runs.
+  auto a = startFetchBench("fetch-a", "bench-a", url, "all", "0.0035");
+  auto b = startFetchBench("fetch-b", "bench-b", url, "all");
+  ASSERT_TRUE(a.daemon->running()) << a.daemon->stderrText();
+  ASSERT_TRUE(b.daemon->running()) << b.daemon->stderrText();
+
+  // Springs of one batch, of different geometry, three run on each bench.
+  const std::vector<std::string> on_a_set = {"arm_angle_deg=20", "arm_angle_deg=30", "arm_angle_deg=40"};
+  const std::vector<std::string> on_b_set = {"arm_angle_deg=25", "arm_angle_deg=35",
+                                             "arm_angle_deg=30 --set thickness_mm=0.16"};
+  std::vector<int> runs_a, runs_b;
+  for (std::size_t i = 0; i < 3; ++i) {
+    runs_a.push_back(springRun(*a.daemon, "FA" + std::to_string(i), "F1", on_a_set[i]));
+    runs_b.push_back(springRun(*b.daemon, "FB" + std::to_string(i), "F1", on_b_set[i]));
+  }
+  for (int id : runs_a) ASSERT_GT(id, 0);
+  for (int id : runs_b) ASSERT_GT(id, 0);
+  pushPull(a);
+  pushPull(b);
+
+  // B fetches A's runs by their lab-wide ids.
+  std::vector<int> globals;
+  for (int id : runs_a)
+    globals.push_back(static_cast<int>(
+        pgCount(*pg, "fetch_both",
+                "SELECT global_id FROM runs WHERE bench = 'bench-a' AND local_id = " + std::to_string(id))));
+  const std::string before_fetch = contents(b.db);
+  auto fetch = b.daemon->cli("lab fetch " + joined(globals, " ") + " --json");
+  ASSERT_EQ(fetch.exit_code, 0) << fetch.out << b.daemon->stderrText();
+  const json fetched = json::parse(fetch.out);
+  ASSERT_EQ(fetched["fetched"].size(), 3u) << fetched.dump();
+  EXPECT_EQ(fetched["already"].size(), 0u);
+  std::vector<int> copies(3, 0);
+  for (const json& f : fetched["fetched"]) {
+    // A's run of this copy (in lab-wide id order: a push gives the newest of a batch the lowest id).
+    const auto it = std::find(runs_a.begin(), runs_a.end(), f["local_id"].get<int>());
+    ASSERT_NE(it, runs_a.end()) << f.dump();
+    const std::size_t i = static_cast<std::size_t>(it - runs_a.begin());
+    EXPECT_EQ(f["global_id"], globals[i]);
+    EXPECT_EQ(f["bench"], "bench-a");
+    const int copy = f["run"];
+    copies[i] = copy;
+    const json shown = json::parse(b.daemon->cli("show " + std::to_string(copy) + " --json").out);
+    EXPECT_EQ(shown["source"], "lab");
+    EXPECT_EQ(shown["state"], "completed");
+    ASSERT_TRUE(shown["origin"].is_object()) << shown.dump();
+    EXPECT_EQ(shown["origin"]["bench"], "bench-a");
+    EXPECT_EQ(shown["origin"]["local_id"], runs_a[i]);
+    EXPECT_EQ(shown["origin"]["global_id"], globals[i]);
+    // On B's copy of A's specimen.
+    const json specimen = specimenLabelled(*b.daemon, "FA" + std::to_string(i));
+    ASSERT_TRUE(specimen.is_object());
+    EXPECT_EQ(shown["specimen"], specimen["id"]);
+    EXPECT_EQ(specimen["origin"]["bench"], "bench-a");
+    // Every sample as A recorded it: its deflections carry A's frame compliance, not B's.
+    const std::string a_run = std::to_string(runs_a[i]), b_run = std::to_string(copy);
+    const std::string digest =
+        "SELECT count(*) || ':' || printf('%.9f', sum(deflection_mm * force_n)) || ':' || printf('%.9f', "
+        "sum(t_s + position_mm)) FROM samples WHERE run_id = ";
+    EXPECT_EQ(text(b.db, digest + b_run), text(a.db, digest + a_run));
+    EXPECT_GT(scalar(b.db, "SELECT count(*) FROM samples WHERE run_id = " + b_run), 100);
+    EXPECT_EQ(
+        text(b.db, "SELECT json_extract(plan, '$.frame_compliance_mm_per_n') FROM runs WHERE id = " + b_run),
+        "0.0035");
+    EXPECT_EQ(
+        result(shown, "charge_force_n", "measured"),
+        result(json::parse(a.daemon->cli("show " + a_run + " --json").out), "charge_force_n", "measured"));
+  }
+  EXPECT_NE(contents(b.db), before_fetch);
+  // `runs` marks where each ran; fetching again (by id or by label) copies nothing.
+  auto listed = b.daemon->cli("runs");
+  EXPECT_NE(listed.out.find("bench-a"), std::string::npos) << listed.out;
+  const std::string after_fetch = contents(b.db);
+  auto again = b.daemon->cli("lab fetch " + joined(globals, " ") + " --json");
+  ASSERT_EQ(again.exit_code, 0) << again.out;
+  EXPECT_EQ(json::parse(again.out)["fetched"].size(), 0u);
+  EXPECT_EQ(json::parse(again.out)["already"].size(), 3u);
+  auto by_label = b.daemon->cli("lab fetch --specimen FA1 --json");
+  ASSERT_EQ(by_label.exit_code, 0) << by_label.out;
+  EXPECT_EQ(json::parse(by_label.out)["already"].size(), 1u);
+  EXPECT_EQ(json::parse(by_label.out)["already"][0]["run"], copies[1]);
+  EXPECT_EQ(contents(b.db), after_fetch);
+  // Never pushed back as B's own: the lab holds B's three runs and their samples only.
+  pushPull(b);
+  EXPECT_EQ(pgCount(*pg, "fetch_both", "SELECT count(*) FROM runs WHERE bench = 'bench-b'"), 3);
+  EXPECT_EQ(
+      pgCount(*pg, "fetch_both", "SELECT count(DISTINCT run_local_id) FROM samples WHERE bench = 'bench-b'"),
+      3);
+  EXPECT_EQ(pgCount(*pg, "fetch_both",
+                    "SELECT count(*) FROM results WHERE bench = 'bench-b' AND run_local_id IN (" +
+                        joined(copies, ",") + ")"),
+            0);
+
+  // B fits one calibration from both benches' runs.
+  std::vector<int> both = runs_b;
+  both.insert(both.end(), copies.begin(), copies.end());
+  auto cal = b.daemon->cli("calibrate --model bit-cell --runs " + joined(both, ",") +
+                           " --params modulus_factor,loss_factor --json");
+  ASSERT_EQ(cal.exit_code, 0) << cal.out;
+  const json c = json::parse(cal.out);
+  const int cal_id = c["id"];
+  EXPECT_EQ(c["scope"]["batch"], "F1");
+  ASSERT_EQ(c["fit"]["per_run"].size(), 6u) << c["fit"].dump();
+  std::set<int> fitted;
+  for (const auto& r : c["fit"]["per_run"]) {
+    fitted.insert(r["run"].get<int>());
+    EXPECT_LT(r["rms_after"].get<double>(), r["rms_before"].get<double>()) << r.dump();
+  }
+  EXPECT_EQ(fitted, std::set<int>(both.begin(), both.end()));
+  // Toward the simulated batch ([world] modulus 1.15, walls 2 % thick: forces about 1.15 * 1.02^3 = 1.22 of
+  // nominal; loss 0.17) from the nominal model (1, no loss).
+  const double modulus = c["params"]["modulus_factor"]["value"], loss = c["params"]["loss_factor"]["value"];
+  std::cout << "fitted from both benches: modulus_factor " << modulus << ", loss_factor " << loss
+            << ", residual " << c["residual"]["before"] << " -> " << c["residual"]["after"] << " N\n";
+  EXPECT_NEAR(modulus, 1.15 * std::pow(1.02, 3), 0.06);
+  EXPECT_NEAR(loss, 0.17, 0.03);
+  EXPECT_LT(c["residual"]["after"].get<double>(), 0.3 * c["residual"]["before"].get<double>());
+
+  // Activated lab-wide; A pulls it.
+  auto activate = b.daemon->cli("calibration activate " + std::to_string(cal_id) + " --lab --json");
+  ASSERT_EQ(activate.exit_code, 0) << activate.out;
+  pushPull(a);
+
+  // A run on each bench of a new spring of the batch is predicted with it and names it.
+  const int new_a = springRun(*a.daemon, "FA9", "F1", "arm_angle_deg=28");
+  const int new_b = springRun(*b.daemon, "FB9", "F1", "arm_angle_deg=32");
+  ASSERT_GT(new_a, 0);
+  ASSERT_GT(new_b, 0);
+  const json run_a = json::parse(a.daemon->cli("show " + std::to_string(new_a) + " --json").out);
+  const json run_b = json::parse(b.daemon->cli("show " + std::to_string(new_b) + " --json").out);
+  ASSERT_TRUE(run_a["calibration_origin"].is_object()) << run_a.dump();
+  EXPECT_EQ(run_a["calibration_origin"]["bench"], "bench-b");
+  EXPECT_EQ(run_a["calibration_origin"]["local_id"], cal_id);
+  EXPECT_EQ(run_b["calibration_id"], cal_id);
+  for (auto [d, run] : {std::pair{&a, run_a}, std::pair{&b, run_b}}) {
+    // The same run predicted with the nominal model, for comparison.
+    const std::string id = run["id"].dump();
+    auto nominal = d->daemon->cli("repredict " + id + " --calibration none --json");
+    ASSERT_EQ(nominal.exit_code, 0) << nominal.out;
+    const json again_shown = json::parse(d->daemon->cli("show " + id + " --json").out);
+    const double measured = result(run, "charge_force_n", "measured");
+    const double calibrated = result(run, "charge_force_n", "predicted");
+    const double plain = again_shown["repredictions"]["0"]["charge_force_n"]["value"];
+    std::cout << "run " << id << ": charge force measured " << measured << " N, calibrated " << calibrated
+              << " N, nominal " << plain << " N\n";
+    EXPECT_GT(std::abs(plain - measured) / measured, 0.15);
+    EXPECT_LT(std::abs(calibrated - measured), 0.5 * std::abs(plain - measured));
+  }
+}
+
+TEST(LabPull, FetchRefusalsChangeNothing) {
+  REQUIRE_SERVER(pg);
+  const std::string url = pg->createDatabase("fetch_bad");
+  ASSERT_EQ(runCommand(cliPath() + " lab init --url '" + url + "'").exit_code, 0);
+  auto a = startFetchBench("fetchbad-a", "bench-a", url, "all");
+  auto b = startFetchBench("fetchbad-b", "bench-b", url, "all");
+  auto summary = startFetchBench("fetchbad-c", "bench-c", url, "summary");
+  for (auto* bench : {&a, &b, &summary}) ASSERT_TRUE(bench->daemon->running()) << bench->daemon->stderrText();
+  const int on_a = springRun(*a.daemon, "GA", "G1", "arm_angle_deg=25");
+  const int on_c = springRun(*summary.daemon, "GC", "G1", "arm_angle_deg=30");
+  const int on_b = springRun(*b.daemon, "GB", "G1", "arm_angle_deg=35");
+  ASSERT_GT(on_a, 0);
+  ASSERT_GT(on_c, 0);
+  ASSERT_GT(on_b, 0);
+  pushPull(a);
+  pushPull(summary);
+  pushPull(b);
+  auto global = [&](const std::string& bench, int local) {
+    return std::to_string(pgCount(
+        *pg, "fetch_bad",
+        "SELECT global_id FROM runs WHERE bench = '" + bench + "' AND local_id = " + std::to_string(local)));
+  };
+  const std::string ga = global("bench-a", on_a), gc = global("bench-c", on_c), gb = global("bench-b", on_b);
+  const std::string before = contents(b.db);
+
+  // An unknown lab-wide id, beside a good one: nothing is fetched.
+  auto unknown = b.daemon->cli("lab fetch " + ga + " 999999 2>&1");
+  EXPECT_NE(unknown.exit_code, 0);
+  EXPECT_NE(unknown.out.find("the lab database has no run 999999"), std::string::npos) << unknown.out;
+  EXPECT_EQ(contents(b.db), before);
+  // A run whose bench pushes summaries only, beside a good one: refused, naming it.
+  auto no_samples = b.daemon->cli("lab fetch " + ga + " " + gc + " 2>&1");
+  EXPECT_NE(no_samples.exit_code, 0);
+  EXPECT_NE(no_samples.out.find("run " + gc + " (bench 'bench-c' run " + std::to_string(on_c) + ")"),
+            std::string::npos)
+      << no_samples.out;
+  EXPECT_NE(no_samples.out.find("samples = \"all\""), std::string::npos) << no_samples.out;
+  EXPECT_EQ(contents(b.db), before);
+  // The batch selection meets the same run.
+  auto batch = b.daemon->cli("lab fetch --batch G1 2>&1");
+  EXPECT_NE(batch.exit_code, 0);
+  EXPECT_NE(batch.out.find("bench 'bench-c'"), std::string::npos) << batch.out;
+  EXPECT_EQ(contents(b.db), before);
+  // This bench's own run, and a request that names nothing or two things.
+  auto own = b.daemon->cli("lab fetch " + gb + " 2>&1");
+  EXPECT_NE(own.exit_code, 0);
+  EXPECT_NE(own.out.find("this bench's own run " + std::to_string(on_b)), std::string::npos) << own.out;
+  EXPECT_EQ(b.daemon->cli("lab fetch 2>&1").exit_code, 2);
+  EXPECT_EQ(b.daemon->cli("lab fetch " + ga + " --batch G1 2>&1").exit_code, 2);
+  EXPECT_EQ(contents(b.db), before);
+
+  // A bench without [lab].
+  auto plain = startSimBench("fetchbad-nolab");
+  ASSERT_TRUE(plain.daemon->running()) << plain.daemon->stderrText();
+  const std::string plain_before = contents(plain.db);
+  auto nolab = plain.daemon->cli("lab fetch " + ga + " 2>&1");
+  EXPECT_NE(nolab.exit_code, 0);
+  EXPECT_NE(nolab.out.find("no [lab]"), std::string::npos) << nolab.out;
+  EXPECT_EQ(contents(plain.db), plain_before);
+
+  // The server down.
+  pg->stop("fast");
+  auto down = b.daemon->cli("lab fetch " + ga + " 2>&1");
+  EXPECT_NE(down.exit_code, 0);
+  EXPECT_NE(down.out.find("lab database"), std::string::npos) << down.out;
+  EXPECT_EQ(contents(b.db), before);
+  pg->start();
+
+  // Back up, the good run alone is fetched.
+  auto good = b.daemon->cli("lab fetch " + ga + " --json");
+  ASSERT_EQ(good.exit_code, 0) << good.out;
+  EXPECT_EQ(json::parse(good.out)["fetched"].size(), 1u);
+  EXPECT_EQ(scalar(b.db, "SELECT count(*) FROM runs WHERE source = 'lab' AND origin_bench = 'bench-a'"), 1);
 }
