@@ -217,24 +217,17 @@ nlohmann::json Service::labFetch(const nlohmann::json& body) {
         nlohmann::json fetched = nlohmann::json::array(), already = nlohmann::json::array();
         for (std::size_t i = 0; i < runs.size(); ++i) {
           const auto& r = runs[i];
-          const bool have = storage_->read([&](sqlite3* db) {
-            Statement q(db, "SELECT 1 FROM runs WHERE global_id=?");
+          const std::int64_t here = storage_->read([&](sqlite3* db) -> std::int64_t {
+            Statement q(db, "SELECT id FROM runs WHERE global_id=?");
             q.bind(1, r.global_id);
-            return q.step();
+            return q.step() ? q.integer(0) : 0;
           });
-          nlohmann::json out;
-          if (!have) {
+          nlohmann::json out{{"run", here}, {"already", true}};
+          if (here == 0) {
             const lab::LabRunCopy copy = lab::readLabRun(c, r);
             const std::int64_t specimen = specimens[i];
             out = request([&copy, specimen](sqlite3* db) { return insertFetchedRun(db, copy, specimen); });
             out["samples"] = copy.samples.size();
-          } else {
-            out = storage_->read([&](sqlite3* db) {
-              Statement q(db, "SELECT id FROM runs WHERE global_id=?");
-              q.bind(1, r.global_id);
-              q.step();
-              return nlohmann::json{{"run", q.integer(0)}, {"already", true}};
-            });
           }
           out["global_id"] = r.global_id;
           out["bench"] = r.bench;

@@ -98,6 +98,10 @@ std::string whyNotFetchable(const LabRunRef& run, const std::string& own_bench) 
   if (run.cell_type == "rigid_stop")
     return name + " measured bench '" + run.bench +
            "''s load frame, which belongs to that bench; it is never fetched";
+  if (run.method == "motion")
+    return name +
+           " is a motion run: its tracked marker paths are not in the lab database, and a mechanism's "
+           "calibration fits them; it is not fetched";
   if (run.sample_count == 0 || run.samples_in_lab < run.sample_count)
     return name + " has " + std::to_string(run.sample_count) + " samples and the lab database holds " +
            std::to_string(run.samples_in_lab) + " of them: bench '" + run.bench +

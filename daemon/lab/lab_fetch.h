@@ -43,7 +43,8 @@ std::vector<LabRunRef> selectLabRuns(PgConnection& c, const FetchSelection& sele
                                      const std::string& own_bench, std::vector<std::int64_t>& missing);
 
 // Why a run cannot be copied into the bench `own_bench` (empty when it can): this bench's own, not
-// completed, an imported recording or dataset, the load frame's, or samples the lab database does not hold.
+// completed, an imported recording or dataset, the load frame's, a motion run (its tracked paths are not in
+// the lab database), or samples the lab database does not hold.
 std::string whyNotFetchable(const LabRunRef& run, const std::string& own_bench);
 
 struct LabSample {

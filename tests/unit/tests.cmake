@@ -3,6 +3,7 @@ metabench_test(test_world LABEL unit SOURCES unit/test_world.cpp LIBS metabench_
 metabench_test(test_run_state LABEL unit SOURCES unit/test_run_state.cpp LIBS metabench_daemon)
 metabench_test(test_safety LABEL unit SOURCES unit/test_safety.cpp LIBS metabench_daemon)
 metabench_test(test_storage LABEL unit SOURCES unit/test_storage.cpp LIBS metabench_daemon)
+metabench_test(test_lab_fetch LABEL unit SOURCES unit/test_lab_fetch.cpp LIBS metabench_daemon)
 metabench_test(test_capture LABEL unit SOURCES unit/test_capture.cpp LIBS metabench_daemon)
 metabench_test(test_safety_rate LABEL unit SOURCES unit/test_safety_rate.cpp LIBS metabench_daemon)
 metabench_test(test_storage_faults LABEL unit SOURCES unit/test_storage_faults.cpp LIBS metabench_daemon)
