@@ -15,7 +15,8 @@ nlohmann::json withLab(const config::BenchConfig& config, F&& body) {
   if (!config.lab)
     throw ApiError(409, "no-lab", "this bench has no [lab] in its config: it knows no lab database");
   try {
-    lab::PgConnection c({config.lab->url, config.lab->password_file, config.lab->connect_timeout_s});
+    lab::PgConnection c({config.lab->url, config.lab->password_file, config.lab->connect_timeout_s,
+                         config.lab->statement_timeout_s});
     return body(c);
   } catch (const lab::LabRefused& e) {
     throw ApiError(e.notFound() ? 409 : 422, e.notFound() ? "not-in-lab" : "refused", e.what());

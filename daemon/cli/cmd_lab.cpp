@@ -52,6 +52,8 @@ std::unique_ptr<daemon::lab::PgConnection> connectTo(const LabTarget& t) {
     o.url = cfg.lab->url;
     o.password_file = t.password_file.empty() ? cfg.lab->password_file : t.password_file;
     o.connect_timeout_s = cfg.lab->connect_timeout_s;
+    // As on the bench: a locked table or a stalled server cancels the statement instead of hanging.
+    o.statement_timeout_s = cfg.lab->statement_timeout_s;
   } else {
     throw CliError("name the lab database: --config BENCH.toml (its [lab] url) or --url URL", 2);
   }

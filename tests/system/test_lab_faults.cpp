@@ -205,6 +205,17 @@ TEST(LabFaults, StatementTimeoutFreesTheReplicatorFromALockedTable) {
   expectRunWhole(b, second);
   EXPECT_GT(status["lag"]["rows"].get<std::int64_t>(), 0) << status.dump();  // nothing of the run got in
 
+  // The CLI's own connections read the timeout from the config too: `lab runs` gives up, it does not hang.
+  {
+    const auto c0 = std::chrono::steady_clock::now();
+    auto runs = runCommand("timeout 60 " + cliPath() + " lab runs --config " +
+                           (b.dir / "bench.toml").string() + " 2>&1");
+    const double cli_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - c0).count();
+    EXPECT_EQ(runs.exit_code, 1) << runs.out;
+    EXPECT_NE(runs.out.find("canceling statement due to statement timeout"), std::string::npos) << runs.out;
+    EXPECT_LT(cli_s, 30);
+  }
+
   // The lock goes; the next push gets everything through, once.
   holder->exec("ROLLBACK");
   holder.reset();
