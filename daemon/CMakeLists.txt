@@ -22,6 +22,7 @@ add_library(metabench_daemon
   service.cpp
   lab_service.cpp
   sim_plane.cpp
+  specimen_edit.cpp
   specimen_import.cpp
   storage.cpp
   lab/pg.cpp
@@ -29,6 +30,7 @@ add_library(metabench_daemon
   lab/replicator.cpp
   lab/lab_share.cpp
   lab/lab_view.cpp
+  lab/specimen_pull.cpp
   methods/durability_method.cpp
   methods/fold_method.cpp
   methods/frame_method.cpp
@@ -79,6 +81,7 @@ add_executable(metabench
   cli/cmd_import.cpp
   cli/cmd_calibrate.cpp
   cli/cmd_lab.cpp
+  cli/cmd_specimen_edit.cpp
   cli/cmd_dashboard.cpp
   cli/cmd_instrument.cpp
 )

@@ -294,6 +294,16 @@ struct ApiServer::Impl {
     get(R"(/api/v1/specimens/([^/]+))", [this](const httplib::Request& req, httplib::Response& res) {
       sendJson(res, service.getSpecimen(pathId(req)));
     });
+    // A specimen's descriptive fields, and its label (README "Many benches": the way out of a conflict).
+    post(R"(/api/v1/specimens/([^/]+)/edit)", [this](const httplib::Request& req, httplib::Response& res) {
+      sendJson(res, service.editSpecimen(pathId(req), parseBody(req, {})));
+    });
+    post(R"(/api/v1/specimens/([^/]+)/relabel)", [this](const httplib::Request& req, httplib::Response& res) {
+      auto body = parseBody(req, {"label"});
+      if (!body.contains("label") || !body["label"].is_string())
+        throw ApiError(400, "bad-request", "the body names the new label: {\"label\": \"...\"}");
+      sendJson(res, service.relabelSpecimen(pathId(req), body["label"].get<std::string>()));
+    });
     get("/api/v1/runs", [this](const httplib::Request& req, httplib::Response& res) {
       auto [limit, offset] = page(req);
       auto list = service.listRuns(limit, offset);
@@ -326,6 +336,8 @@ struct ApiServer::Impl {
       sendJson(res, service.labPush(body.value("timeout_s", 30.0)));
     });
     // What the lab database shares (README "Many benches"), through a short-lived connection of its own.
+    get("/api/v1/lab/conflicts",
+        [this](const httplib::Request&, httplib::Response& res) { sendJson(res, service.labConflicts()); });
     get("/api/v1/lab/specimens",
         [this](const httplib::Request&, httplib::Response& res) { sendJson(res, service.labSpecimens()); });
     get("/api/v1/lab/calibrations", [this](const httplib::Request&, httplib::Response& res) {

@@ -174,6 +174,23 @@ class Service {
   // The lab's benches and what each runs (daemon/lab/lab_view.h), read over a connection of its own within
   // about 3 s; {"configured": false} without [lab]. Called on a request thread; never throws.
   nlohmann::json labBenches();
+  // `specimen edit ID`: {"notes", "batch", "material", "printer"} (strings; at least one) onto a specimen
+  // registered on this bench; the change is replicated and every other bench's copy follows at its next
+  // pull. Geometry, type and model stay what runs were planned and predicted with. ApiError 400 (unknown
+  // key, not a string, nothing to change), 404, 409 "not-owner" for a specimen pulled from another bench
+  // (edit it there). Returns the specimen (daemon/specimen_edit.cpp).
+  nlohmann::json editSpecimen(std::int64_t id, const nlohmann::json& body);
+  // `specimen relabel ID LABEL`: a new label for a specimen registered on this bench, the way out of a
+  // label conflict. Refused (409 "label-in-use") when a specimen here has the label or, with [lab], when
+  // any bench's specimen in the lab database has it (503 when the lab database cannot be read); 409
+  // "not-owner" for a pulled specimen; 422 for a bad label. Pushes (and so pulls) at once with [lab].
+  // Returns the specimen, with "pushed" (daemon/lab_service.cpp).
+  nlohmann::json relabelSpecimen(std::int64_t id, const std::string& label);
+  // `lab conflicts`: {"configured", "conflicts": [this bench's records: {"label", "specimen",
+  // "specimen_bench", "other_bench", "other_local_id", "other_global_id", "detected_at"}], "lab":
+  // {"reachable", "labels": [{"label", "benches", "local_ids", "global_ids"}], "error"}} (the lab view
+  // lab_conflicts, read within about 3 s; never throws for an unreachable lab).
+  nlohmann::json labConflicts();
   // Instrument certificates (daemon/certificates.h, README "Instrument certificates"). add: the body of
   // parseCertificateBody, stored under the serial number of the named device (ApiError 422 bad-input when the
   // device is unknown or has no serial, 409 when that certificate of that serial is stored already).

@@ -92,6 +92,50 @@ std::string seconds(const nlohmann::json& v) {
   return s.str();
 }
 
+// `lab conflicts`: this bench's recorded label conflicts and the lab view of every label more than one bench
+// has.
+void registerLabConflictsCommand(CLI::App* lab, Context& ctx) {
+  auto* cmd = lab->add_subcommand("conflicts", "labels registered on more than one bench, here and lab-wide");
+  cmd->add_flag("--json", ctx.json, "machine-readable JSON on stdout");
+  cmd->callback([&ctx] {
+    guarded(ctx, [&] {
+      Client client(ctx);
+      auto s = client.get("/lab/conflicts");
+      if (ctx.json) {
+        std::cout << s.dump(2) << std::endl;
+        return;
+      }
+      if (!s.value("configured", false)) {
+        std::cout << "no [lab] in the bench config: this bench shares no specimens\n";
+        return;
+      }
+      const auto& mine = s["conflicts"];
+      for (const auto& c : mine)
+        std::cout << "CONFLICT label '" << c["label"].get<std::string>() << "': specimen " << c["specimen"]
+                  << " here (of bench '" << c["specimen_bench"].get<std::string>() << "'), specimen "
+                  << c["other_local_id"] << " of bench '" << c["other_bench"].get<std::string>()
+                  << "' (lab id " << c["other_global_id"] << ", not pulled) since "
+                  << c["detected_at"].get<std::string>() << "\n";
+      std::cout << mine.size() << " conflicts on this bench";
+      if (mine.size() > 0)
+        std::cout << "; `metabench specimen relabel ID NEW_LABEL` on the bench that owns one";
+      std::cout << "\n";
+      if (!s["lab"].value("reachable", false)) {
+        std::cout << "lab database unreachable: " << text(s["lab"]["error"]) << "\n";
+        return;
+      }
+      for (const auto& l : s["lab"]["labels"]) {
+        std::string where;
+        for (std::size_t i = 0; i < l["benches"].size(); ++i)
+          where += (i ? ", " : "") + std::string("bench '") + l["benches"][i].get<std::string>() +
+                   "' specimen " + l["local_ids"][i].dump() + " (lab id " + l["global_ids"][i].dump() + ")";
+        std::cout << "lab: label '" << l["label"].get<std::string>() << "': " << where << "\n";
+      }
+      std::cout << s["lab"]["labels"].size() << " labels on more than one bench in the lab database\n";
+    });
+  });
+}
+
 }  // namespace
 
 void registerLabCommands(CLI::App& app, Context& ctx) {
@@ -281,6 +325,8 @@ void registerLabCommands(CLI::App& app, Context& ctx) {
       }
     });
   });
+
+  registerLabConflictsCommand(lab, ctx);
 
   auto timeout = std::make_shared<double>(60);
   auto* push = lab->add_subcommand("push", "push now and wait until the lab database holds everything");

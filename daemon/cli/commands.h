@@ -26,7 +26,8 @@ void registerMotionCommands(CLI::App& app, Context& ctx);        // jog, retract
 void registerImportCommands(CLI::App& app, Context& ctx);        // import (recordings made elsewhere)
 void registerCalibrationCommands(CLI::App& app, Context& ctx);   // calibrate, calibration, repredict
 void registerLabCommands(CLI::App& app, Context& ctx);           // lab init|migrate|runs|status|push
-void registerDashboardCommands(CLI::App& app, Context& ctx);     // dashboard (a login link)
-void registerInstrumentCommands(CLI::App& app, Context& ctx);    // instrument cert add|list
+void registerSpecimenEditCommands(CLI::App& specimen, Context& ctx);  // specimen edit|relabel
+void registerDashboardCommands(CLI::App& app, Context& ctx);          // dashboard (a login link)
+void registerInstrumentCommands(CLI::App& app, Context& ctx);         // instrument cert add|list
 
 }  // namespace metabench::cli

@@ -32,6 +32,7 @@ int main(int argc, char** argv) {
   auto* sim = app.add_subcommand("sim", "predictions without hardware");
   sim->require_subcommand(1);
   metabench::cli::registerDaemonCommands(app, ctx);
+  metabench::cli::registerSpecimenEditCommands(*app.get_subcommand("specimen"), ctx);
   metabench::cli::registerSimSpringCommands(*sim, ctx);
   metabench::cli::registerSimFoldCommands(*sim, ctx);
   metabench::cli::registerImportCommands(app, ctx);

@@ -246,12 +246,42 @@ CREATE VIEW lab_calibrations AS
   FROM calibrations WHERE lab_state IS NOT NULL;
 )SQL";
 
+// Version 3: specimens edited on their bench reach the others. Every specimen row gets a lab-wide
+// `revision`, taken from one sequence whenever the row is inserted or changes, and `updated_at`; a bench
+// pulls the rows whose revision is above its cursor. The revision is handed out under a transaction-wide
+// advisory lock, so that revisions become visible in the order they were taken: a puller that has seen
+// revision N has seen every revision below it, whichever bench's transaction wrote it.
+constexpr const char* kLabSchemaV3 = R"SQL(
+CREATE SEQUENCE specimen_revisions;
+ALTER TABLE specimens ADD COLUMN revision bigint;
+ALTER TABLE specimens ADD COLUMN updated_at timestamptz;
+UPDATE specimens s SET revision = o.n, updated_at = s.created_at
+  FROM (SELECT bench, local_id, row_number() OVER (ORDER BY global_id) AS n FROM specimens) o
+  WHERE o.bench = s.bench AND o.local_id = s.local_id;
+SELECT setval('specimen_revisions', coalesce((SELECT max(revision) FROM specimens), 0) + 1, false);
+ALTER TABLE specimens ALTER COLUMN revision SET NOT NULL;
+ALTER TABLE specimens ALTER COLUMN updated_at SET NOT NULL;
+CREATE UNIQUE INDEX specimens_by_revision ON specimens(revision);
+CREATE FUNCTION specimens_revise() RETURNS trigger LANGUAGE plpgsql AS $$
+BEGIN
+  IF TG_OP = 'UPDATE' AND NEW IS NOT DISTINCT FROM OLD THEN
+    RETURN NEW;  -- a push of an unchanged row: nothing for the other benches to pull
+  END IF;
+  PERFORM pg_advisory_xact_lock(7143704);
+  NEW.revision := nextval('specimen_revisions');
+  NEW.updated_at := now();
+  RETURN NEW;
+END $$;
+CREATE TRIGGER specimens_revise BEFORE INSERT OR UPDATE ON specimens
+  FOR EACH ROW EXECUTE FUNCTION specimens_revise();
+)SQL";
+
 struct LabMigration {
   int to_version;
   const char* sql;
 };
 // The schema versions in order: version 1 creates everything; later ones migrate from the one before.
-constexpr LabMigration kLabMigrations[] = {{1, kLabSchemaV1}, {2, kLabSchemaV2}};
+constexpr LabMigration kLabMigrations[] = {{1, kLabSchemaV1}, {2, kLabSchemaV2}, {3, kLabSchemaV3}};
 
 MigrateResult apply(PgConnection& c, bool init, int to_version = kLabSchemaVersion) {
   checkServerVersion(c);

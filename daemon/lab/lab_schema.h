@@ -12,7 +12,7 @@
 
 namespace metabench::daemon::lab {
 
-inline constexpr int kLabSchemaVersion = 2;       // 2: sharing specimens and calibrations
+inline constexpr int kLabSchemaVersion = 3;  // 2: sharing specimens and calibrations; 3: specimen revisions
 inline constexpr int kMinServerVersion = 150000;  // PostgreSQL 15
 
 class LabSchemaError : public std::runtime_error {

@@ -15,6 +15,7 @@
 
 #include "daemon/lab/lab_schema.h"
 #include "daemon/lab/pg.h"
+#include "daemon/lab/specimen_pull.h"
 #include "daemon/storage.h"
 
 namespace metabench::daemon {
@@ -392,8 +393,10 @@ void Replicator::connect() {
   for (int i = 0; i < sc.rows(); ++i) sample_cursors_[sc.integer(i, 0)] = sc.integer(i, 1);
   samples_done_.clear();
   {
-    LocalQuery q(local_, "SELECT value FROM meta WHERE key='lab_pull_specimens'");
-    pulled_specimens_ = q.step() ? std::stoll(q.text(0)) : 0;
+    // The lab revision up to which specimens are pulled; without one (a bench database from before lab
+    // schema 3), every specimen is looked at once more, which changes nothing that is up to date.
+    LocalQuery q(local_, "SELECT value FROM meta WHERE key='lab_pull_specimen_revision'");
+    pulled_revision_ = q.step() ? std::stoll(q.text(0)) : 0;
   }
   const int server = c->serverVersion();
   const std::string where = c->describe();
@@ -568,106 +571,109 @@ std::size_t Replicator::pushSamples() {
   return total;
 }
 
-std::size_t Replicator::pullSpecimens() {
-  auto r = pg_->query(
-      "SELECT global_id, bench, local_id, label, cell_type, model, params::text, material, printer, batch, "
-      "notes, design, to_char(created_at AT TIME ZONE 'UTC', 'YYYY-MM-DD\"T\"HH24:MI:SS.MS\"Z\"') "
-      "FROM specimens WHERE bench <> $1 AND global_id > $2 ORDER BY global_id LIMIT $3",
-      {options_.bench_id, std::to_string(pulled_specimens_), std::to_string(options_.batch_changes)});
-  if (r.rows() == 0) return 0;
-  nlohmann::json rows = nlohmann::json::array();
-  for (int i = 0; i < r.rows(); ++i)
-    rows.push_back({r.integer(i, 0), r.text(i, 1), r.integer(i, 2), r.text(i, 3), r.text(i, 4), r.text(i, 5),
-                    r.text(i, 6), r.text(i, 7), r.text(i, 8), r.text(i, 9), r.text(i, 10),
-                    r.isNull(i, 11) ? nlohmann::json() : nlohmann::json(r.text(i, 11)), r.text(i, 12)});
-  const std::int64_t last = rows.back()[0];
-  // Inserted with the cursor in one local transaction: a specimen is pulled once, even across a crash.
-  auto done =
-      storage_
-          .execute(
-              [&rows, last](sqlite3* db) {
-                Statement have(db, "SELECT 1 FROM specimens WHERE global_id=?");
-                Statement by_label(db,
-                                   "SELECT id, coalesce(origin_bench, ''), global_id FROM specimens "
-                                   "WHERE label=?");
-                Statement ins(db,
-                              "INSERT INTO specimens(label, cell_type, model, params, material, "
-                              "printer, batch, notes, design, created_at, origin_bench, "
-                              "origin_local_id, global_id) VALUES(?,?,?,?,?,?,?,?,?,?,?,?,?)");
-                Statement conflict(db,
-                                   "INSERT OR IGNORE INTO lab_conflicts(label, specimen_id, "
-                                   "other_bench, other_local_id, other_global_id, detected_at) "
-                                   "VALUES(?,?,?,?,?,?)");
-                nlohmann::json conflicts = nlohmann::json::array();
-                std::int64_t pulled = 0;
-                for (const auto& row : rows) {
-                  have.bind(1, row[0].get<std::int64_t>());
-                  const bool known = have.step();
-                  have.reset();
-                  if (known) continue;
-                  by_label.bind(1, row[3].get<std::string>());
-                  if (by_label.step()) {
-                    conflicts.push_back(
-                        {{"label", row[3]},
-                         {"specimen", by_label.integer(0)},
-                         {"specimen_bench", by_label.text(1)},
-                         {"specimen_global_id",
-                          by_label.isNull(2) ? nlohmann::json() : nlohmann::json(by_label.integer(2))},
-                         {"other_bench", row[1]},
-                         {"other_local_id", row[2]},
-                         {"other_global_id", row[0]}});
-                    conflict.bind(1, row[3].get<std::string>()).bind(2, by_label.integer(0));
-                    conflict.bind(3, row[1].get<std::string>()).bind(4, row[2].get<std::int64_t>());
-                    conflict.bind(5, row[0].get<std::int64_t>()).bind(6, nowIso());
-                    conflict.step();
-                    conflict.reset();
-                    by_label.reset();
-                    continue;
-                  }
-                  by_label.reset();
-                  for (int c = 3; c <= 10; ++c) ins.bind(c - 2, row[c].get<std::string>());
-                  if (row[11].is_null())
-                    ins.bindNull(9);
-                  else
-                    ins.bind(9, row[11].get<std::string>());
-                  ins.bind(10, row[12].get<std::string>()).bind(11, row[1].get<std::string>());
-                  ins.bind(12, row[2].get<std::int64_t>()).bind(13, row[0].get<std::int64_t>());
-                  ins.step();
-                  ins.reset();
-                  ++pulled;
-                }
-                Statement cur(db, "INSERT OR REPLACE INTO meta(key, value) VALUES('lab_pull_specimens', ?)");
-                cur.bind(1, std::to_string(last));
-                cur.step();
-                return nlohmann::json{{"pulled", pulled}, {"conflicts", conflicts}};
-              },
-              JobKind::kRequest)
-          .get();
-  pulled_specimens_ = last;
-  for (const auto& c : done["conflicts"]) {
-    // This bench's own row of the label has a lab-wide id too once it is pushed.
-    nlohmann::json mine = c["specimen_global_id"];
-    std::string mine_bench = c["specimen_bench"].get<std::string>();
-    if (mine_bench.empty()) {
-      mine_bench = options_.bench_id;
-      auto g = pg_->query("SELECT global_id FROM specimens WHERE bench = $1 AND local_id = $2",
-                          {options_.bench_id, std::to_string(c["specimen"].get<std::int64_t>())});
-      if (g.rows() > 0) mine = g.integer(0, 0);
+namespace {
+
+// The columns of a lab specimen row as LabSpecimen reads them (rowSpecimen).
+constexpr const char* kLabSpecimenColumns =
+    "global_id, bench, local_id, label, cell_type, model, params::text, material, printer, batch, notes, "
+    "design, "
+    "to_char(created_at AT TIME ZONE 'UTC', 'YYYY-MM-DD\"T\"HH24:MI:SS.MS\"Z\"'), revision";
+
+LabSpecimen rowSpecimen(const PgResult& r, int i) {
+  LabSpecimen s;
+  s.global_id = r.integer(i, 0);
+  s.bench = r.text(i, 1);
+  s.local_id = r.integer(i, 2);
+  s.label = r.text(i, 3);
+  s.cell_type = r.text(i, 4);
+  s.model = r.text(i, 5);
+  s.params = r.text(i, 6);
+  s.material = r.text(i, 7);
+  s.printer = r.text(i, 8);
+  s.batch = r.text(i, 9);
+  s.notes = r.text(i, 10);
+  if (!r.isNull(i, 11)) s.design = r.text(i, 11);
+  s.created_at = r.text(i, 12);
+  s.revision = r.integer(i, 13);
+  return s;
+}
+
+}  // namespace
+
+void Replicator::applySpecimens(const std::vector<LabSpecimen>& rows, std::int64_t cursor) {
+  // The lab-wide ids of this bench's own specimens under these labels, for the conflict messages.
+  std::map<std::string, std::int64_t> own;
+  {
+    std::string labels = "{";
+    for (const auto& s : rows) {
+      labels += (labels.size() > 1 ? "," : "") + std::string("\"");
+      for (char ch : s.label) {
+        if (ch == '"' || ch == '\\') labels += '\\';
+        labels += ch;
+      }
+      labels += '"';
     }
-    spdlog::warn(
-        "lab: specimen label '{}' conflicts: bench '{}' registered it as specimen {} (lab id {}), and this "
-        "bench "
-        "has specimen {} under it (from bench '{}', lab id {}); the other is not pulled and `run --specimen "
-        "{}` is "
-        "refused until one of them is relabelled",
-        c["label"].get<std::string>(), c["other_bench"].get<std::string>(), c["other_local_id"].dump(),
-        c["other_global_id"].dump(), c["specimen"].dump(), mine_bench,
-        mine.is_null() ? "none yet" : mine.dump(), c["label"].get<std::string>());
+    labels += "}";
+    auto g = pg_->query("SELECT label, global_id FROM specimens WHERE bench = $1 AND label = ANY($2::text[])",
+                        {options_.bench_id, labels});
+    for (int i = 0; i < g.rows(); ++i) own[g.text(i, 0)] = g.integer(i, 1);
   }
+  // Written with the cursor in one local transaction: a revision is applied once, even across a crash.
+  const std::string bench_id = options_.bench_id;
+  PullOutcome done;
+  storage_
+      .execute(
+          [&](sqlite3* db) {
+            done = applyLabSpecimens(db, rows, bench_id, own);
+            if (cursor > 0) {
+              Statement cur(
+                  db, "INSERT OR REPLACE INTO meta(key, value) VALUES('lab_pull_specimen_revision', ?)");
+              cur.bind(1, std::to_string(cursor));
+              cur.step();
+            }
+            return nlohmann::json();
+          },
+          JobKind::kRequest)
+      .get();
+  if (cursor > 0) pulled_revision_ = cursor;
+  for (const auto& c : done.conflicts) spdlog::warn("lab: {}", c["message"].get<std::string>());
+  for (const auto& c : done.cleared) spdlog::info("lab: {}", c["message"].get<std::string>());
+  if (done.updated > 0) spdlog::info("lab: {} pulled specimens updated to their origin's edit", done.updated);
   std::lock_guard lock(mutex_);
   auto& p = status_["pulled"]["specimens"];
-  p = (p.is_null() ? 0 : p.get<std::int64_t>()) + done["pulled"].get<std::int64_t>();
-  return static_cast<std::size_t>(r.rows());
+  p = (p.is_null() ? 0 : p.get<std::int64_t>()) + done.inserted;
+  auto& u = status_["pulled"]["specimen_updates"];
+  u = (u.is_null() ? 0 : u.get<std::int64_t>()) + done.updated;
+}
+
+std::size_t Replicator::pullSpecimens() {
+  // Every specimen of another bench inserted or changed since the last pull, in revision order.
+  auto r = pg_->query(
+      std::string("SELECT ") + kLabSpecimenColumns +
+          " FROM specimens WHERE bench <> $1 AND revision > $2 ORDER BY revision LIMIT $3",
+      {options_.bench_id, std::to_string(pulled_revision_), std::to_string(options_.batch_changes)});
+  if (r.rows() == 0) return 0;
+  std::vector<LabSpecimen> rows;
+  for (int i = 0; i < r.rows(); ++i) rows.push_back(rowSpecimen(r, i));
+  applySpecimens(rows, rows.back().revision);
+  return rows.size();
+}
+
+void Replicator::recheckConflicts() {
+  // A recorded conflict ends when this bench no longer has the label under another specimen (it was
+  // relabelled here, or its copy followed a relabel on its own bench): the other specimen is pulled then.
+  std::string ids;
+  {
+    LocalQuery q(local_, "SELECT other_global_id FROM lab_conflicts ORDER BY other_global_id");
+    while (q.step()) ids += (ids.empty() ? "" : ",") + std::to_string(q.integer(0));
+  }
+  if (ids.empty()) return;
+  auto r = pg_->query(std::string("SELECT ") + kLabSpecimenColumns +
+                          " FROM specimens WHERE global_id = ANY($1::bigint[]) ORDER BY revision",
+                      {"{" + ids + "}"});
+  std::vector<LabSpecimen> rows;
+  for (int i = 0; i < r.rows(); ++i) rows.push_back(rowSpecimen(r, i));
+  applySpecimens(rows, 0);
 }
 
 std::size_t Replicator::pullCalibrations() {
@@ -879,6 +885,7 @@ void Replicator::loop() {
         std::lock_guard lock(mutex_);
         if (stopping_) break;
       }
+      recheckConflicts();
       pullCalibrations();
       measureLag();
       pruneLog();

@@ -11,10 +11,12 @@
 // moves the run's cursor in `sample_cursors`. A lost connection, a server restart or a bench crash rolls a
 // batch back whole, and the next push starts after the last cursor the lab database holds.
 //
-// Pulling: after each push the thread copies other benches' new specimens (lab global id above the cursor in
-// meta 'lab_pull_specimens', moved in the same local transaction) and the lab-wide calibration states into
-// the bench database through the writer, as requests. A label the bench has already is not pulled but
-// recorded in lab_conflicts and logged with both benches and ids.
+// Pulling: after each push the thread copies other benches' new and edited specimens (lab revision above the
+// cursor in meta 'lab_pull_specimen_revision', moved in the same local transaction) and the lab-wide
+// calibration states into the bench database through the writer, as requests. A label the bench has under
+// another specimen is not pulled but recorded in lab_conflicts, as an event and in the log with both benches
+// and ids; each pass looks again at the recorded conflicts and pulls the other specimen once the label is
+// free here.
 //
 // Threads: the public methods are thread-safe. Errors: nothing throws out of the thread; failures go to
 // status() ("last_error") and the log, and the push is retried with a growing pause (at most 5 s).
@@ -29,6 +31,7 @@
 #include <set>
 #include <string>
 #include <thread>
+#include <vector>
 
 #include <nlohmann/json.hpp>
 
@@ -43,6 +46,7 @@ class Storage;
 namespace metabench::daemon::lab {
 
 class PgConnection;
+struct LabSpecimen;
 
 struct ReplicatorOptions {
   config::LabConfig lab;
@@ -80,9 +84,16 @@ class Replicator {
   // One batch of the change log; returns the rows pushed.
   std::size_t pushChanges();
   std::size_t pushSamples();
-  // Specimens registered on other benches (or lab-wide) since the last pull, copied in with their origin; a
-  // label this bench has already is recorded in lab_conflicts instead. Returns the lab rows looked at.
+  // Specimens registered or edited on other benches (or lab-wide) since the last pull (lab revision above
+  // the cursor), copied in with their origin or onto their copy; a label this bench has under another
+  // specimen is recorded in lab_conflicts instead. Returns the lab rows looked at.
   std::size_t pullSpecimens();
+  // The other specimens of the recorded conflicts, applied again: a conflict whose label is free here now
+  // is cleared and its specimen pulled.
+  void recheckConflicts();
+  // Writes lab rows through the writer (lab/specimen_pull.h) and, when `cursor` > 0, moves the pull cursor
+  // to it in the same transaction.
+  void applySpecimens(const std::vector<LabSpecimen>& rows, std::int64_t cursor);
   // The lab-wide state of every calibration that has one, onto the local copies (made when missing).
   std::size_t pullCalibrations();
   void measureLag();
@@ -95,7 +106,7 @@ class Replicator {
   std::unique_ptr<PgConnection> pg_;                     // replicator thread only
   std::int64_t cursor_ = 0;                              // last change id the lab database holds
   std::int64_t pruned_ = 0;                              // change ids up to this are deleted locally
-  std::int64_t pulled_specimens_ = 0;                    // lab global ids up to this are pulled
+  std::int64_t pulled_revision_ = 0;                     // lab specimen revisions up to this are pulled
   std::map<std::int64_t, std::int64_t> sample_cursors_;  // run -> last seq in the lab database
   std::set<std::int64_t> samples_done_;                  // runs that ended and whose samples are all pushed
 

@@ -54,7 +54,8 @@ TEST(LabSchema, InitMigrateAndTheirRefusals) {
   const std::string url = pg->createDatabase("schema_test");
   auto init = runCommand(cliPath() + " lab init --url '" + url + "'");
   ASSERT_EQ(init.exit_code, 0) << init.out;
-  EXPECT_NE(init.out.find("lab schema version 2 created"), std::string::npos) << init.out;
+  const std::string version = std::to_string(lab::kLabSchemaVersion);
+  EXPECT_NE(init.out.find("lab schema version " + version + " created"), std::string::npos) << init.out;
   EXPECT_EQ(pg->psql("schema_test", "SELECT value FROM lab_meta WHERE key = 'schema_version'"),
             std::to_string(lab::kLabSchemaVersion));
   for (const char* t : {"benches", "specimens", "runs", "results", "events", "cycles", "calibrations",
@@ -64,16 +65,18 @@ TEST(LabSchema, InitMigrateAndTheirRefusals) {
 
   auto again = runCommand(cliPath() + " lab init --url '" + url + "' 2>&1");
   EXPECT_EQ(again.exit_code, 1);
-  EXPECT_NE(again.out.find("has the lab schema already (version 2)"), std::string::npos) << again.out;
+  EXPECT_NE(again.out.find("has the lab schema already (version " + version + ")"), std::string::npos)
+      << again.out;
   auto migrate = runCommand(cliPath() + " lab migrate --url '" + url + "'");
   EXPECT_EQ(migrate.exit_code, 0) << migrate.out;
-  EXPECT_NE(migrate.out.find("already at version 2"), std::string::npos) << migrate.out;
+  EXPECT_NE(migrate.out.find("already at version " + version), std::string::npos) << migrate.out;
 
   // A lab schema from a newer metabench is refused, and left as it is.
   pg->psql("schema_test", "UPDATE lab_meta SET value = '99' WHERE key = 'schema_version'");
   auto newer = runCommand(cliPath() + " lab migrate --url '" + url + "' 2>&1");
   EXPECT_EQ(newer.exit_code, 1);
-  EXPECT_NE(newer.out.find("schema version 99, newer than this metabench knows (2)"), std::string::npos)
+  EXPECT_NE(newer.out.find("schema version 99, newer than this metabench knows (" + version + ")"),
+            std::string::npos)
       << newer.out;
   EXPECT_EQ(pg->psql("schema_test", "SELECT value FROM lab_meta WHERE key = 'schema_version'"), "99");
 
@@ -88,7 +91,7 @@ TEST(LabSchema, InitMigrateAndTheirRefusals) {
   EXPECT_NE(runs.out.find("metabench lab init"), std::string::npos) << runs.out;
 }
 
-TEST(LabSchema, Version1MigratesToVersion2KeepingItsRowsAndLinkingRunsToSpecimensByGlobalId) {
+TEST(LabSchema, Version1MigratesKeepingItsRowsAndLinkingRunsToSpecimensByGlobalId) {
   REQUIRE_SERVER(pg);
   const std::string url = pg->createDatabase("schema_v1");
   {
@@ -109,11 +112,45 @@ TEST(LabSchema, Version1MigratesToVersion2KeepingItsRowsAndLinkingRunsToSpecimen
   EXPECT_NE(runs.out.find("run `metabench lab migrate`"), std::string::npos) << runs.out;
   auto migrate = runCommand(cliPath() + " lab migrate --url '" + url + "'");
   ASSERT_EQ(migrate.exit_code, 0) << migrate.out;
-  EXPECT_NE(migrate.out.find("migrated from version 1 to 2"), std::string::npos) << migrate.out;
+  EXPECT_NE(migrate.out.find("migrated from version 1 to " + std::to_string(lab::kLabSchemaVersion)),
+            std::string::npos)
+      << migrate.out;
   EXPECT_EQ(pg->psql("schema_v1", "SELECT label || ':' || local_id FROM lab_runs"), "S4:9");
   EXPECT_EQ(pg->psql("schema_v1", "SELECT r.specimen_global_id = s.global_id FROM runs r, specimens s"), "t");
   EXPECT_EQ(pg->psql("schema_v1", "SELECT global_id IS NOT NULL AND lab_state IS NULL FROM calibrations"),
             "t");
+}
+
+TEST(LabSchema, Version2MigratesToVersion3NumberingSpecimenRevisionsThatChangeWithTheRow) {
+  REQUIRE_SERVER(pg);
+  const std::string url = pg->createDatabase("schema_v2");
+  {
+    lab::PgConnection c({url, "", 5});
+    EXPECT_EQ(lab::initLabSchema(c, 2).to_version, 2);
+    c.exec(
+        "INSERT INTO specimens(bench, local_id, label, cell_type, model, params, created_at) VALUES"
+        "('bench-a', 1, 'S1', 'bistable_spring', 'bit-cell', '{}', now()),"
+        "('bench-b', 1, 'S2', 'bistable_spring', 'bit-cell', '{}', now())");
+  }
+  auto migrate = runCommand(cliPath() + " lab migrate --url '" + url + "'");
+  ASSERT_EQ(migrate.exit_code, 0) << migrate.out;
+  EXPECT_NE(migrate.out.find("migrated from version 2 to 3"), std::string::npos) << migrate.out;
+  // Numbered in global id order; the rows keep everything else.
+  EXPECT_EQ(pg->psql("schema_v2",
+                     "SELECT string_agg(label || '=' || revision, ',' ORDER BY global_id) FROM specimens"),
+            "S1=1,S2=2");
+  // A new row and a changed row take the next revisions; an upsert of the same values takes none.
+  pg->psql("schema_v2",
+           "INSERT INTO specimens(bench, local_id, label, cell_type, model, params, created_at) VALUES"
+           "('bench-a', 2, 'S3', 'bistable_spring', 'bit-cell', '{}', now())");
+  EXPECT_EQ(pg->psql("schema_v2", "SELECT revision FROM specimens WHERE label = 'S3'"), "3");
+  pg->psql("schema_v2", "UPDATE specimens SET notes = 'edited' WHERE label = 'S1'");
+  EXPECT_EQ(
+      pg->psql("schema_v2",
+               "SELECT revision || ':' || (updated_at >= created_at) FROM specimens WHERE label = 'S1'"),
+      "4:true");
+  pg->psql("schema_v2", "UPDATE specimens SET notes = 'edited' WHERE label = 'S1'");
+  EXPECT_EQ(pg->psql("schema_v2", "SELECT max(revision) FROM specimens"), "4");
 }
 
 TEST(LabSchema, ConnectionErrorsSayWhatIsWrong) {

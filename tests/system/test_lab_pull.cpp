@@ -1,8 +1,10 @@
 // Pulling from the lab database against a real PostgreSQL 15 (tests/fixtures/postgres_server.h): two
 // simulated benches share specimens and a lab-wide calibration, a label registered on both is reported and
-// refused, specimens are registered lab-wide, and bad requests change nothing. Skipped, with the reason,
-// where the server cannot be started.
+// refused and then resolved by a relabel, a specimen edited on its bench reaches the other, specimens are
+// registered lab-wide, and bad requests change nothing. Skipped, with the reason, where the server cannot be
+// started.
 #include <gtest/gtest.h>
+#include <httplib.h>
 
 #include <set>
 #include <string>
@@ -40,6 +42,15 @@ json specimenLabelled(DaemonProcess& d, const std::string& label) {
     if (s["label"] == label) found = s, ++count;
   EXPECT_LE(count, 1) << "label " << label << " twice on one bench";
   return found;
+}
+
+// GET of the daemon's API with its token; the status and the JSON body.
+std::pair<int, json> apiGet(const LabBench& b, const std::string& path) {
+  httplib::Client http("127.0.0.1", b.daemon->port());
+  http.set_read_timeout(30, 0);
+  auto r = http.Get(("/api/v1" + path).c_str(), {{"Authorization", "Bearer " + readToken(b.db + ".token")}});
+  if (!r) return {0, json()};
+  return {r->status, json::parse(r->body, nullptr, false)};
 }
 
 int runSpring(DaemonProcess& d, const std::string& specimen) {
@@ -263,4 +274,156 @@ TEST(LabPull, LabWideSpecimensAndTheRefusals) {
                         url + "' 2>&1");
   EXPECT_EQ(bad.exit_code, 2) << bad.out;
   EXPECT_EQ(pgCount(*pg, "pull_import", "SELECT count(*) FROM specimens"), 2);
+}
+
+TEST(LabPull, AnEditOnTheOriginBenchReachesTheOtherBenchAtItsNextPull) {
+  REQUIRE_SERVER(pg);
+  const std::string url = pg->createDatabase("pull_edit");
+  ASSERT_EQ(runCommand(cliPath() + " lab init --url '" + url + "'").exit_code, 0);
+  auto a = startBench("edit-a", "bench-a", url);
+  auto b = startBench("edit-b", "bench-b", url);
+  ASSERT_TRUE(a.daemon->running()) << a.daemon->stderrText();
+  ASSERT_TRUE(b.daemon->running()) << b.daemon->stderrText();
+
+  const int on_a = addSpring(*a.daemon, "E1", "B1");
+  pushPull(a);
+  pushPull(b);
+  const json copy = specimenLabelled(*b.daemon, "E1");
+  ASSERT_TRUE(copy.is_object()) << "B did not pull E1";
+  EXPECT_EQ(copy["batch"], "B1");
+  // A run on B's copy before the edit: what it recorded stays as it was.
+  const int run_b = runSpring(*b.daemon, copy["id"].dump());
+  ASSERT_GT(run_b, 0);
+  const std::string run_sql =
+      "SELECT method_params || '|' || plan || '|' || (SELECT group_concat(name || '=' || "
+      "value, ',') FROM results WHERE run_id = " +
+      std::to_string(run_b) + ") FROM runs WHERE id = " + std::to_string(run_b);
+  const std::string run_before = text(b.db, run_sql);
+  const std::string revision_sql =
+      "SELECT revision FROM specimens WHERE bench = 'bench-a' AND local_id = " + std::to_string(on_a);
+  const std::int64_t revision_before = pgCount(*pg, "pull_edit", revision_sql);
+
+  // Edited on A: batch and notes.
+  auto edit = a.daemon->cli("specimen edit " + std::to_string(on_a) +
+                            " --batch B2 --notes 'reprinted support' --json");
+  ASSERT_EQ(edit.exit_code, 0) << edit.out;
+  EXPECT_EQ(json::parse(edit.out)["batch"], "B2");
+  EXPECT_EQ(json::parse(edit.out)["material"], "PLA");  // untouched
+  pushPull(a);
+  EXPECT_GT(pgCount(*pg, "pull_edit", revision_sql), revision_before);
+  EXPECT_EQ(pg->psql("pull_edit",
+                     "SELECT batch || ':' || notes || ':' || (updated_at > created_at) FROM "
+                     "specimens WHERE label = 'E1'"),
+            "B2:reprinted support:true");
+  // B's copy follows at its next pull; the one row, not a second.
+  pushPull(b);
+  const json after = specimenLabelled(*b.daemon, "E1");
+  ASSERT_TRUE(after.is_object());
+  EXPECT_EQ(after["id"], copy["id"]);
+  EXPECT_EQ(after["batch"], "B2");
+  EXPECT_EQ(after["notes"], "reprinted support");
+  EXPECT_EQ(after["params"], copy["params"]);
+  EXPECT_EQ(text(b.db, run_sql), run_before);
+  EXPECT_EQ(json::parse(b.daemon->cli("lab status --json").out)["pulled"]["specimen_updates"], 1);
+  // A pull with nothing new changes nothing.
+  pushPull(b);
+  EXPECT_EQ(json::parse(b.daemon->cli("lab status --json").out)["pulled"]["specimen_updates"], 1);
+
+  // The copy belongs to A: B may not edit or relabel it; nor may a field runs depend on be edited.
+  auto not_owner = b.daemon->cli("specimen edit " + after["id"].dump() + " --notes x 2>&1");
+  EXPECT_EQ(not_owner.exit_code, 1) << not_owner.out;
+  EXPECT_NE(not_owner.out.find("registered on bench 'bench-a'"), std::string::npos) << not_owner.out;
+  auto relabel = b.daemon->cli("specimen relabel " + after["id"].dump() + " E9 2>&1");
+  EXPECT_EQ(relabel.exit_code, 1) << relabel.out;
+  EXPECT_NE(relabel.out.find("relabel it there"), std::string::npos) << relabel.out;
+  auto nothing = a.daemon->cli("specimen edit " + std::to_string(on_a) + " 2>&1");
+  EXPECT_EQ(nothing.exit_code, 2) << nothing.out;
+  EXPECT_EQ(text(b.db, "SELECT notes FROM specimens WHERE id = " + after["id"].dump()), "reprinted support");
+}
+
+TEST(LabPull, AConflictIsRecordedListedAndClearedOnBothBenchesByARelabel) {
+  REQUIRE_SERVER(pg);
+  const std::string url = pg->createDatabase("pull_relabel");
+  ASSERT_EQ(runCommand(cliPath() + " lab init --url '" + url + "'").exit_code, 0);
+  auto a = startBench("relabel-a", "bench-a", url);
+  auto b = startBench("relabel-b", "bench-b", url);
+  ASSERT_TRUE(a.daemon->running()) << a.daemon->stderrText();
+  ASSERT_TRUE(b.daemon->running()) << b.daemon->stderrText();
+  const int xa = addSpring(*a.daemon, "X1", "B9");
+  const int xb = addSpring(*b.daemon, "X1", "B9");
+  addSpring(*b.daemon, "Y1", "B9");
+  pushPull(a);
+  pushPull(b);
+  pushPull(a);
+  pushPull(b);  // a pass more: nothing new is recorded twice
+
+  for (auto [bench, mine, other, other_id] :
+       {std::tuple{&a, xa, "bench-b", xb}, std::tuple{&b, xb, "bench-a", xa}}) {
+    // One event per conflict, naming both benches and ids.
+    EXPECT_EQ(scalar(bench->db, "SELECT count(*) FROM events WHERE kind = 'lab_conflict' AND run_id = 0"), 1);
+    const std::string event = text(bench->db, "SELECT detail FROM events WHERE kind = 'lab_conflict'");
+    EXPECT_NE(event.find("bench '" + std::string(other) + "' registered it as specimen " +
+                         std::to_string(other_id)),
+              std::string::npos)
+        << event;
+    EXPECT_NE(event.find("this bench has specimen " + std::to_string(mine)), std::string::npos) << event;
+    // The CLI and the API list it, with the lab's view.
+    auto listed = bench->daemon->cli("lab conflicts --json");
+    ASSERT_EQ(listed.exit_code, 0) << listed.out;
+    const json l = json::parse(listed.out);
+    ASSERT_EQ(l["conflicts"].size(), 1u) << l.dump();
+    EXPECT_EQ(l["conflicts"][0]["label"], "X1");
+    EXPECT_EQ(l["conflicts"][0]["specimen"], mine);
+    EXPECT_EQ(l["conflicts"][0]["other_bench"], other);
+    EXPECT_EQ(l["conflicts"][0]["other_local_id"], other_id);
+    ASSERT_EQ(l["lab"]["labels"].size(), 1u) << l.dump();
+    EXPECT_EQ(l["lab"]["labels"][0]["benches"], json({"bench-a", "bench-b"}));
+    auto [status, api] = apiGet(*bench, "/lab/conflicts");
+    EXPECT_EQ(status, 200);
+    EXPECT_EQ(api["conflicts"], l["conflicts"]);
+    auto human = bench->daemon->cli("lab conflicts");
+    EXPECT_NE(human.out.find("CONFLICT label 'X1'"), std::string::npos) << human.out;
+  }
+
+  // A's X1 is relabelled: not to a label in use here (Y1, pulled from B), in the lab (Z1, which B has pushed
+  // and A not pulled yet), or a number.
+  addSpring(*b.daemon, "Z1", "B9");
+  pushPull(b);
+  for (auto [label, why] :
+       {std::pair{"X1", "labelled 'X1' already"}, std::pair{"Y1", "on this bench"},
+        std::pair{"Z1", "of bench 'bench-b' in the lab database"}, std::pair{"42", "is a number"}}) {
+    auto refused = a.daemon->cli("specimen relabel " + std::to_string(xa) + " " + label + " 2>&1");
+    EXPECT_NE(refused.exit_code, 0) << label;
+    EXPECT_NE(refused.out.find(why), std::string::npos) << refused.out;
+  }
+  auto relabel = a.daemon->cli("specimen relabel " + std::to_string(xa) + " X2 --json");
+  ASSERT_EQ(relabel.exit_code, 0) << relabel.out;
+  EXPECT_EQ(json::parse(relabel.out)["label"], "X2");
+  EXPECT_TRUE(json::parse(relabel.out)["pushed"].get<bool>()) << relabel.out;
+  EXPECT_EQ(pg->psql("pull_relabel", "SELECT label FROM specimens WHERE bench = 'bench-a' AND local_id = " +
+                                         std::to_string(xa)),
+            "X2");
+  pushPull(b);
+  pushPull(a);
+
+  // Gone on both benches and in the lab; each has pulled the other's specimen.
+  EXPECT_EQ(pg->psql("pull_relabel", "SELECT count(*) FROM lab_conflicts"), "0");
+  for (auto* bench : {&a, &b}) {
+    EXPECT_EQ(scalar(bench->db, "SELECT count(*) FROM lab_conflicts"), 0);
+    const json l = json::parse(bench->daemon->cli("lab conflicts --json").out);
+    EXPECT_TRUE(l["conflicts"].empty()) << l.dump();
+    EXPECT_TRUE(l["lab"]["labels"].empty()) << l.dump();
+    EXPECT_EQ(scalar(bench->db, "SELECT count(*) FROM events WHERE kind = 'lab_conflict_cleared'"), 1);
+  }
+  const json x1_on_a = specimenLabelled(*a.daemon, "X1");
+  ASSERT_TRUE(x1_on_a.is_object());
+  EXPECT_EQ(x1_on_a["origin"]["bench"], "bench-b");
+  EXPECT_EQ(x1_on_a["origin"]["local_id"], xb);
+  const json x2_on_b = specimenLabelled(*b.daemon, "X2");
+  ASSERT_TRUE(x2_on_b.is_object());
+  EXPECT_EQ(x2_on_b["origin"]["bench"], "bench-a");
+  EXPECT_EQ(x2_on_b["origin"]["local_id"], xa);
+  // And the label names one specimen on each bench again.
+  EXPECT_GT(runSpring(*b.daemon, "X1"), 0);
+  EXPECT_GT(runSpring(*a.daemon, "X1"), 0);
 }

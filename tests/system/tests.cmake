@@ -48,7 +48,7 @@ metabench_test(test_system_lab LABEL system SOURCES system/test_lab.cpp LIBS met
 target_compile_definitions(test_system_lab PRIVATE METABENCHD_PATH="$<TARGET_FILE:metabenchd>"
   METABENCH_CLI_PATH="$<TARGET_FILE:metabench>" METABENCH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(test_system_lab metabenchd metabench)
-metabench_test(test_system_lab_pull LABEL system SOURCES system/test_lab_pull.cpp LIBS SQLite::SQLite3 nlohmann_json::nlohmann_json Threads::Threads)
+metabench_test(test_system_lab_pull LABEL system SOURCES system/test_lab_pull.cpp LIBS SQLite::SQLite3 nlohmann_json::nlohmann_json PkgConfig::HTTPLIB Threads::Threads)
 target_compile_definitions(test_system_lab_pull PRIVATE METABENCHD_PATH="$<TARGET_FILE:metabenchd>"
   METABENCH_CLI_PATH="$<TARGET_FILE:metabench>" METABENCH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(test_system_lab_pull metabenchd metabench)
