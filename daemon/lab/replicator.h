@@ -67,9 +67,9 @@ class Replicator {
 
   // {"configured": true, "bench", "url", "connected", "server_version", "lab_schema_version", "samples",
   //  "last_error", "last_error_at", "last_push_at", "pushed": {table: rows}, "pulled": {"specimens",
-  //  "calibrations"}, "conflicts": [{"label", "specimen", "other_bench", "other_local_id", "other_global_id",
-  //  "detected_at"}], "lag": {"rows", "seconds",
-  //  "tables": {table: {"rows", "seconds"}}, "samples": {"rows", "seconds"}}}. The figures of the last pass.
+  //  "specimen_updates", "calibrations"}, "conflicts": [{"label", "specimen", "other_bench",
+  //  "other_local_id", "other_global_id", "detected_at"}], "lag": {"rows", "seconds", "tables": {table:
+  //  {"rows", "seconds"}}, "samples": {"rows", "seconds"}}}. The figures of the last pass.
   nlohmann::json status() const;
   // Pushes now instead of at the next interval, and waits until a pass finds nothing left to push (true)
   // or `timeout_s` passes (false).
