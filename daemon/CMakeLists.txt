@@ -24,6 +24,7 @@ add_library(metabench_daemon
   service_runs.cpp
   lab_service.cpp
   sim_plane.cpp
+  specimen_edit.cpp
   specimen_import.cpp
   storage.cpp
   lab/pg.cpp
@@ -32,6 +33,7 @@ add_library(metabench_daemon
   lab/lab_share.cpp
   lab/lab_fetch.cpp
   lab/lab_view.cpp
+  lab/specimen_pull.cpp
   methods/durability_method.cpp
   methods/fold_method.cpp
   methods/frame_method.cpp
@@ -84,6 +86,7 @@ add_executable(metabench
   cli/calibration_list.cpp
   cli/text_table.cpp
   cli/cmd_lab.cpp
+  cli/cmd_specimen_edit.cpp
   cli/cmd_dashboard.cpp
   cli/cmd_instrument.cpp
 )
