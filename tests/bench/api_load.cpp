@@ -22,6 +22,7 @@
 
 #include <httplib.h>
 
+#include "tests/fixtures/scratch_dir.h"
 #include "tests/system/loopback.h"
 
 namespace {
@@ -46,8 +47,7 @@ int main(int argc, char** argv) {
   int idle = argc > 1 ? std::atoi(argv[1]) : 32;
   int half = argc > 2 ? std::atoi(argv[2]) : 100;
   int trials = argc > 3 ? std::atoi(argv[3]) : 200;
-  auto dir = std::filesystem::temp_directory_path() / ("metabench-api-load-" + std::to_string(::getpid()));
-  std::filesystem::create_directories(dir);
+  metabench::testing::ScratchDir dir("api-load");  // kept when the daemon does not answer
   std::string config = std::string(METABENCH_SOURCE_DIR) + "/config/bench.sim.toml";
   std::string db = (dir / "bench.db").string();
   pid_t pid = ::fork();
@@ -114,8 +114,10 @@ int main(int argc, char** argv) {
     if (fd >= 0) ::close(fd);
   ::kill(pid, SIGTERM);
   ::waitpid(pid, nullptr, 0);
-  std::filesystem::remove_all(dir);
-  if (status_ms.empty()) return 1;
+  if (status_ms.empty()) {
+    dir.keep();
+    return 1;
+  }
   summary("GET /status", status_ms);
   summary("POST /estop", estop_ms);
   return 0;

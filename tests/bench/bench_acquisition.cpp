@@ -21,6 +21,7 @@
 #include "daemon/service.h"
 #include "daemon/storage.h"
 #include "tests/fixtures/linear_specimen.h"
+#include "tests/fixtures/scratch_dir.h"
 
 #include <spdlog/spdlog.h>
 
@@ -187,7 +188,7 @@ int main(int argc, char** argv) {
   double rate = 5000, minutes = 10;
   std::int64_t memory_samples = 10000000;
   int trips = 2000;
-  std::string dir = std::filesystem::temp_directory_path() / "metabench-bench";
+  std::string dir;  // --dir DIR keeps the databases there; without, a scratch folder removed at the end
   for (int i = 1; i + 1 < argc; i += 2) {
     if (!std::strcmp(argv[i], "--rate"))
       rate = std::stod(argv[i + 1]);
@@ -199,6 +200,11 @@ int main(int argc, char** argv) {
       trips = std::stoi(argv[i + 1]);
     else if (!std::strcmp(argv[i], "--dir"))
       dir = argv[i + 1];
+  }
+  metabench::testing::ScratchDir scratch;
+  if (dir.empty()) {
+    scratch = metabench::testing::ScratchDir("bench-acquisition");
+    dir = scratch.string();
   }
   std::filesystem::create_directories(dir);
 

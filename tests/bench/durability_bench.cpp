@@ -20,6 +20,7 @@
 #include "config/section.h"
 #include "daemon/bench.h"
 #include "daemon/service.h"
+#include "tests/fixtures/scratch_dir.h"
 
 using namespace metabench;
 using Clock = std::chrono::steady_clock;
@@ -84,10 +85,15 @@ std::int64_t scalar(const std::string& db, const std::string& sql) {
 
 int main(int argc, char** argv) {
   std::int64_t cycles = 1000000;
-  std::string dir = "/tmp";
+  std::string dir;  // --dir DIR keeps the database there; without, a scratch folder removed at the end
   for (int i = 1; i + 1 < argc; i += 2) {
     if (!std::strcmp(argv[i], "--cycles")) cycles = std::stoll(argv[i + 1]);
     if (!std::strcmp(argv[i], "--dir")) dir = argv[i + 1];
+  }
+  metabench::testing::ScratchDir scratch;
+  if (dir.empty()) {
+    scratch = metabench::testing::ScratchDir("bench-durability");
+    dir = scratch.string();
   }
   spdlog::set_level(spdlog::level::warn);
   const std::string db = dir + "/bench_durability.db";

@@ -17,6 +17,7 @@
 #include "daemon/bench.h"
 #include "daemon/service.h"
 #include "daemon/specimen_import.h"
+#include "tests/fixtures/scratch_dir.h"
 
 using namespace metabench;
 using Clock = std::chrono::steady_clock;
@@ -45,10 +46,7 @@ std::string csvRows(int rows) {
 int main(int argc, char** argv) {
   const int rows = argc > 1 ? std::atoi(argv[1]) : 200000;
   spdlog::set_level(spdlog::level::warn);
-  auto dir =
-      std::filesystem::temp_directory_path() / ("metabench-import-bench-" + std::to_string(::getpid()));
-  std::filesystem::remove_all(dir);
-  std::filesystem::create_directories(dir);
+  metabench::testing::ScratchDir dir("import-bench");  // kept when a check fails
   const std::string config_path = std::string(METABENCH_SOURCE_DIR) + "/config/bench.sim.toml";
   std::ifstream in(config_path);
   std::stringstream text;
@@ -109,6 +107,6 @@ int main(int argc, char** argv) {
 
   server.stop();
   serving.join();
-  std::filesystem::remove_all(dir);
+  if (failures) dir.keep();
   return failures ? 1 : 0;
 }

@@ -26,6 +26,7 @@
 #include "drivers/camera/sim_camera.h"
 #include "sim/mechanism/mechanism_cell.h"
 #include "sim/mechanism/slot.h"
+#include "tests/fixtures/scratch_dir.h"
 #include "tests/fixtures/sim_plane_calibration.h"
 
 using namespace metabench;
@@ -68,10 +69,14 @@ std::string writeCalibration(const std::filesystem::path& dir) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  std::filesystem::path dir =
-      std::filesystem::temp_directory_path() / ("bench-motion-" + std::to_string(::getpid()));
+  std::filesystem::path dir;  // --dir DIR keeps the files there; without, a scratch folder removed at the end
   for (int i = 1; i < argc; ++i) {
     if (!std::strcmp(argv[i], "--dir") && i + 1 < argc) dir = argv[++i];
+  }
+  metabench::testing::ScratchDir scratch;
+  if (dir.empty()) {
+    scratch = metabench::testing::ScratchDir("bench-motion");
+    dir = scratch.path();
   }
   std::filesystem::create_directories(dir);
   spdlog::set_level(spdlog::level::warn);

@@ -8,8 +8,18 @@ build=${1:-build-fuzz}
 seconds=${2:-5}
 artifacts="$build/fuzz-artifacts"
 mkdir -p "$artifacts"
-scratch=$(mktemp -d)
-trap 'rm -rf "$scratch"' EXIT
+# The scratch folder (new inputs, each target's log) goes at the end, unless a target failed or
+# METABENCH_KEEP_TEST_DIRS=1 (tests/system/README.md, "Test folders").
+scratch=$(mktemp -d "${TMPDIR:-/tmp}/metabench-fuzz-XXXXXX")
+keep=${METABENCH_KEEP_TEST_DIRS:-0}
+cleanup() {
+  if [ "$keep" = 1 ]; then
+    echo "fuzz: kept scratch folder $scratch" >&2
+  else
+    rm -rf "$scratch"
+  fi
+}
+trap cleanup EXIT
 
 failed=()
 for corpus in tests/drivers/fuzz/corpus/* tests/fuzz/corpus/*; do
@@ -32,6 +42,7 @@ for corpus in tests/drivers/fuzz/corpus/* tests/fuzz/corpus/*; do
   fi
 done
 if [ ${#failed[@]} -gt 0 ]; then
+  keep=1
   echo "fuzz: ${#failed[@]} target(s) failed: ${failed[*]}" >&2
   exit 1
 fi

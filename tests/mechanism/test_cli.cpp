@@ -9,6 +9,8 @@
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
+#include "tests/fixtures/test_dir.h"
+
 #ifndef METABENCH_CLI
 #error "METABENCH_CLI must name the metabench executable"
 #endif
@@ -67,7 +69,8 @@ TEST(MechanismCli, HumanSummary) {
 }
 
 TEST(MechanismCli, InvalidFileIsReported) {
-  const std::string path = testing::TempDir() + "/bad_mechanism.json";
+  const metabench::testing::TestDir dir("mechanism-cli-invalid");
+  const std::string path = (dir / "bad_mechanism.json").string();
   FILE* f = fopen(path.c_str(), "w");
   ASSERT_NE(f, nullptr);
   fputs(R"({"cells": ["SS", "S"], "anchors": [[0,0]], "handle": [1,1], "path": [[1,1]]})", f);
@@ -127,9 +130,10 @@ TEST(MechanismCli, UnreachableTargetIsNotAFailure) {
 // 100 x 100 shear cells took 22 s and 563 MB and then misreported; 300 x 300 ended in bad_alloc. Both are
 // refused at once with exit 2 (bad input) and the bound.
 TEST(MechanismCli, GridsBeyondTheSizeBoundAreRefusedAtOnce) {
+  const metabench::testing::TestDir dir("mechanism-cli-grids");
   for (int n : {100, 300}) {
     SCOPED_TRACE(n);
-    const std::string path = testing::TempDir() + "/shear_" + std::to_string(n) + ".json";
+    const std::string path = (dir / ("shear_" + std::to_string(n) + ".json")).string();
     {
       std::ofstream f(path);
       f << R"({"cells": [)";

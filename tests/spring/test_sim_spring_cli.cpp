@@ -8,6 +8,8 @@
 
 #include <nlohmann/json.hpp>
 
+#include "tests/fixtures/test_dir.h"
+
 namespace {
 
 struct Run {
@@ -77,14 +79,11 @@ TEST(SimSpringCli, HumanOutputHasUnits) {
 }
 
 TEST(SimSpringCli, ReportAndSweepFiles) {
-  const auto dir = std::filesystem::temp_directory_path() / "metabench_cli_spring_test";
-  std::filesystem::remove_all(dir);
-  std::filesystem::create_directories(dir);
+  const metabench::testing::TestDir dir("cli-spring");
   ASSERT_EQ(run("sim spring --virtual 2 -o " + (dir / "r.png").string()).status, 0);
   EXPECT_GT(std::filesystem::file_size(dir / "r.png"), 10000u);
   ASSERT_EQ(run("sim spring-sweep -o " + (dir / "sweep").string()).status, 0);
   for (const char* f : {"spring_sweep.md", "spring_sweep.csv", "spring_sweep.svg", "spring_sweep.png"}) {
     EXPECT_TRUE(std::filesystem::exists(dir / "sweep" / f)) << f;
   }
-  std::filesystem::remove_all(dir);
 }

@@ -11,6 +11,7 @@
 
 #include "analysis/report/spring_report.h"
 #include "sim/spring/virtual_spring.h"
+#include "tests/fixtures/test_dir.h"
 
 using namespace metabench;
 
@@ -82,8 +83,7 @@ TEST(SpringReport, PngDecodesToTheScaledSize) {
 }
 
 TEST(SpringReport, FileFormatFollowsTheExtension) {
-  const auto dir = std::filesystem::temp_directory_path() / "metabench_report_test";
-  std::filesystem::create_directories(dir);
+  const metabench::testing::TestDir dir("spring-report");
   const auto svg = (dir / "r.SVG").string(), png = (dir / "r.png").string();
   analysis::writeForceDisplacementReport(report(), svg);
   analysis::writeForceDisplacementReport(report(), png);
@@ -98,7 +98,6 @@ TEST(SpringReport, FileFormatFollowsTheExtension) {
                std::invalid_argument);
   EXPECT_THROW(analysis::writeForceDisplacementReport(report(), "/nonexistent-dir/x/r.svg"),
                std::runtime_error);
-  std::filesystem::remove_all(dir);
 }
 
 TEST(SweepReport, TablesAndGridCoverAllSprings) {

@@ -18,16 +18,14 @@
 #include <thread>
 #include <vector>
 
+#include "tests/fixtures/test_dir.h"
 #include "tests/system/loopback.h"
 
 namespace metabench::testing {
 
-inline std::filesystem::path tempDir(const std::string& name) {
-  auto dir =
-      std::filesystem::temp_directory_path() / ("metabench-" + name + "-" + std::to_string(::getpid()));
-  std::filesystem::remove_all(dir);
-  std::filesystem::create_directories(dir);
-  return dir;
+// TEMP/metabench-NAME-PID, empty; removed when it goes out of scope unless the test failed.
+inline TestDir tempDir(const std::string& name) {
+  return TestDir(name);
 }
 
 inline void writeFile(const std::filesystem::path& path, const std::string& text) {
@@ -195,7 +193,7 @@ class DaemonProcess {
 
 // A daemon on a fresh simulated bench (simulated time) in its own folder.
 struct SimBench {
-  std::filesystem::path dir;
+  TestDir dir;  // declared first: it goes last, after the daemon
   std::string db;
   std::unique_ptr<DaemonProcess> daemon;
 };

@@ -22,7 +22,7 @@ inline PostgresServer* server(std::string* why) {
   if (!tried) {
     tried = true;
     try {
-      s = std::make_unique<PostgresServer>("lab");
+      s = std::make_unique<PostgresServer>("lab", &testFailed);
     } catch (const std::exception& e) {
       failure = e.what();
     }
@@ -61,7 +61,7 @@ inline std::string labConfig(const std::string& time, const std::string& id, con
 }
 
 struct LabBench {
-  std::filesystem::path dir;
+  TestDir dir;  // declared first: it goes last, after the daemon
   std::string db;
   std::unique_ptr<DaemonProcess> daemon;
 };

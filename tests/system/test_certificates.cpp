@@ -19,7 +19,7 @@ struct Cli {
 };
 
 struct CertBench {
-  std::filesystem::path dir;
+  metabench::testing::TestDir dir;  // declared first: it goes last, after the daemon
   std::string db;
   std::unique_ptr<DaemonProcess> daemon;
 

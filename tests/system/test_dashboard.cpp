@@ -53,7 +53,7 @@ struct Http {
 
 // A daemon on the simulated bench with its bearer token.
 struct Bench {
-  std::filesystem::path dir;
+  metabench::testing::TestDir dir;  // declared first: it goes last, after the daemon
   std::unique_ptr<DaemonProcess> daemon;
   std::string bearer;
   Bench(const std::string& name, const std::string& time) : dir(tempDir(name)) {
@@ -240,7 +240,8 @@ TEST(Dashboard, ARunPageShowsTheReportPicture) {
 
 // The dashboard in a real browser: login through the link, the bench status, a run's live curve growing, the
 // e-stop pressed on the page stopping the run and showing its latch, and a browser without the session
-// refused. Saves a screenshot of the live run as dashboard.png in the test's folder.
+// refused. Saves a screenshot of the live run as dashboard.png in the test's folder (kept when the test fails
+// or with METABENCH_KEEP_TEST_DIRS=1).
 TEST(Dashboard, InHeadlessChromium) {
   if (!std::filesystem::exists(metabench::testing::kChromiumPath))
     GTEST_SKIP() << metabench::testing::kChromiumPath << " is missing (Debian package chromium)";
@@ -330,13 +331,14 @@ TEST(Dashboard, InHeadlessChromium) {
 
 // The lab view: with [lab] the home page lists the lab's benches and what each runs, read by the daemon from
 // the lab database (GET /api/v1/lab/benches); "lab unreachable" once the lab server is gone, while the rest
-// of the page works on. Saves dashboard-lab.png and dashboard-lab-unreachable.png in the test's folder.
+// of the page works on. Saves dashboard-lab.png and dashboard-lab-unreachable.png in the test's folder (kept
+// when the test fails or with METABENCH_KEEP_TEST_DIRS=1).
 TEST(Dashboard, LabViewShowsTheBenchesOfTheLabAndWhenItIsUnreachable) {
   if (!std::filesystem::exists(metabench::testing::kChromiumPath))
     GTEST_SKIP() << metabench::testing::kChromiumPath << " is missing (Debian package chromium)";
   std::unique_ptr<PostgresServer> pg;
   try {
-    pg = std::make_unique<PostgresServer>("dashboard");
+    pg = std::make_unique<PostgresServer>("dashboard", &metabench::testing::testFailed);
   } catch (const std::exception& e) {
     GTEST_SKIP() << "no PostgreSQL 15 server for the lab view: " << e.what();
   }
@@ -438,5 +440,5 @@ TEST(Dashboard, LabViewShowsTheBenchesOfTheLabAndWhenItIsUnreachable) {
                               20));
   screenshot(browser, page, a->dir / "dashboard-lab-unreachable.png");
   EXPECT_EQ(http.get("/api/v1/runs/" + std::to_string(run_id), a->auth()).body["state"], "running");
-  std::printf("lab view screenshots in %s\n", a->dir.c_str());
+  std::printf("lab view screenshots in %s\n", a->dir.path().c_str());
 }

@@ -130,7 +130,7 @@ double livePosition(Api& api) {
 // A simulated bench in real time, with the fault shim preloaded into the daemon (control file and the
 // database's folder as the prefix of the files whose writes it can fail).
 struct ShimmedBench {
-  std::filesystem::path dir;
+  metabench::testing::TestDir dir;  // declared first: it goes last, after the daemon
   std::string db;
   std::filesystem::path control;
   std::unique_ptr<DaemonProcess> daemon;
@@ -488,7 +488,7 @@ namespace {
 // a Mark-10 gauge and a Zaber or GRBL stage. The emulators share a spring: the force follows the stage,
 // 2 N/mm beyond 2 mm; the stage starts at 1.5 mm.
 struct EmulatedBench {
-  std::filesystem::path dir;
+  metabench::testing::TestDir dir;  // declared first: it goes last, after the daemon
   std::string db;
   Mark10Emulator gauge{metabench::drivers::mark10::Unit::kN};
   std::unique_ptr<ZaberEmulator> zaber;

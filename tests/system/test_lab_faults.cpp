@@ -24,7 +24,7 @@ namespace {
 
 std::unique_ptr<PostgresServer> startServer(const std::string& name, std::string* why) {
   try {
-    return std::make_unique<PostgresServer>(name);
+    return std::make_unique<PostgresServer>(name, &testFailed);
   } catch (const std::exception& e) {
     *why = e.what();
     return nullptr;

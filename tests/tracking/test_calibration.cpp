@@ -10,6 +10,7 @@
 #include "analysis/tracking/aruco_backend.h"
 #include "analysis/tracking/calibration.h"
 #include "sim/camera/marker_renderer.h"
+#include "tests/fixtures/test_dir.h"
 
 using namespace metabench;
 namespace at = analysis::tracking;
@@ -17,8 +18,7 @@ namespace at = analysis::tracking;
 namespace {
 
 std::string tempPath(const std::string& name) {
-  auto dir = std::filesystem::temp_directory_path() / ("metabench_calib_" + std::to_string(::getpid()));
-  std::filesystem::create_directories(dir);
+  static const metabench::testing::TestDir dir("calib");
   return (dir / name).string();
 }
 

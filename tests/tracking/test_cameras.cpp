@@ -25,6 +25,7 @@
 #include "sim/fold/virtual_fold_row.h"
 #include "sim/world.h"
 #include "tests/fixtures/charuco_plane.h"
+#include "tests/fixtures/test_dir.h"
 
 using namespace metabench;
 namespace at = analysis::tracking;
@@ -32,13 +33,9 @@ namespace fs = std::filesystem;
 
 namespace {
 
-fs::path tempDir() {
-  static fs::path dir = [] {
-    fs::path d = fs::temp_directory_path() / ("metabench_cameras_" + std::to_string(::getpid()));
-    fs::create_directories(d);
-    return d;
-  }();
-  return dir;
+const fs::path& tempDir() {
+  static const metabench::testing::TestDir dir("cameras");
+  return dir.path();
 }
 
 // A short MJPG AVI and a PNG sequence of a synthetic marker sequence, written once.

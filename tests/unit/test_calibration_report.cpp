@@ -14,6 +14,7 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "analysis/report/calibration_report.h"
+#include "tests/fixtures/test_dir.h"
 
 using namespace metabench;
 using analysis::CalibrationReportData;
@@ -169,10 +170,9 @@ CalibrationReportData mechanismData() {
   return r;
 }
 
-std::filesystem::path outDir() {
-  auto dir = std::filesystem::temp_directory_path() / "metabench-calibration-report";
-  std::filesystem::create_directories(dir);
-  return dir;
+const std::filesystem::path& outDir() {
+  static const metabench::testing::TestDir dir("calibration-report");
+  return dir.path();
 }
 
 std::string slurp(const std::filesystem::path& p) {

@@ -18,6 +18,7 @@
 #include "daemon/executor.h"
 #include "daemon/service.h"
 #include "daemon/storage.h"
+#include "tests/fixtures/test_dir.h"
 
 using namespace metabench;
 
@@ -61,10 +62,8 @@ daemon::Step hold(double seconds) {
 }  // namespace
 
 TEST(Capture, TracksFollowTheStageOnTheRunClock) {
-  auto dir = std::filesystem::temp_directory_path() / ("metabench-capture-" + std::to_string(::getpid()));
-  std::filesystem::create_directories(dir);
+  const metabench::testing::TestDir dir("capture");
   std::string db_path = (dir / "c.db").string();
-  std::filesystem::remove(db_path);
   auto root = config::Section::parse(kBench, "bench.toml");
   daemon::Bench bench(config::parseBenchConfig(root), kBench);
   ASSERT_TRUE(bench.tracking().enabled);

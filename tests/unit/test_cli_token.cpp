@@ -7,6 +7,7 @@
 #include <fstream>
 
 #include "daemon/cli/client.h"
+#include "tests/fixtures/test_dir.h"
 
 using metabench::cli::kServiceTokenFile;
 using metabench::cli::readFirstToken;
@@ -14,8 +15,7 @@ using metabench::cli::readFirstToken;
 namespace {
 
 std::filesystem::path scratch(const char* name) {
-  auto dir = std::filesystem::temp_directory_path() / ("metabench-token-" + std::to_string(::getpid()));
-  std::filesystem::create_directories(dir);
+  static const metabench::testing::TestDir dir("token");
   auto p = dir / name;
   std::filesystem::remove(p);
   return p;

@@ -18,6 +18,8 @@
 #include <httplib.h>
 #include <nlohmann/json.hpp>
 
+#include "tests/fixtures/test_dir.h"
+
 namespace {
 
 using nlohmann::json;
@@ -254,14 +256,9 @@ std::string readFile(const std::filesystem::path& p) {
 class DurabilityCli : public ::testing::Test {
  protected:
   void SetUp() override {
-    dir_ = std::filesystem::temp_directory_path() /
-           ("durability_cli_" + std::to_string(::getpid()) + "_" +
-            ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    std::filesystem::remove_all(dir_);
-    std::filesystem::create_directories(dir_);
+    dir_ = metabench::testing::TestDir(metabench::testing::testDirName("durability-cli"));
     std::ofstream(dir_ / "token") << "fake-token\n";
   }
-  void TearDown() override { std::filesystem::remove_all(dir_); }
 
   // Runs the CLI against the fake daemon with `args` (shell words); stdout and stderr captured apart.
   Result run(const std::string& args) {
@@ -279,7 +276,7 @@ class DurabilityCli : public ::testing::Test {
   }
 
   FakeDaemon daemon_;
-  std::filesystem::path dir_;
+  metabench::testing::TestDir dir_;  // removed when the test passes
 };
 
 std::vector<std::string> lines(const std::string& text) {

@@ -16,6 +16,7 @@
 
 #include "analysis/report/durability_report.h"
 #include "analysis/report/plot.h"
+#include "tests/fixtures/test_dir.h"
 
 using namespace metabench;
 using analysis::DurabilityCycle;
@@ -116,13 +117,8 @@ std::string readFile(const std::filesystem::path& p) {
 class DurabilityReportFiles : public ::testing::Test {
  protected:
   void SetUp() override {
-    dir_ = std::filesystem::temp_directory_path() /
-           ("durability_report_" + std::to_string(::testing::UnitTest::GetInstance()->random_seed()) + "_" +
-            ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    std::filesystem::remove_all(dir_);
-    std::filesystem::create_directories(dir_);
+    dir_ = metabench::testing::TestDir(metabench::testing::testDirName("durability-report"));
   }
-  void TearDown() override { std::filesystem::remove_all(dir_); }
   // Writes `r` as PNG and SVG and checks both files: the PNG signature and its decoded size, a well-formed
   // SVG document. Returns the SVG text.
   std::string writeBoth(const analysis::DurabilityReportData& r) {
@@ -145,7 +141,7 @@ class DurabilityReportFiles : public ::testing::Test {
     EXPECT_TRUE(tagsBalanced(text));
     return text;
   }
-  std::filesystem::path dir_;
+  metabench::testing::TestDir dir_;  // removed when the test passes
 };
 
 }  // namespace

@@ -15,6 +15,7 @@
 #include "daemon/bench.h"
 #include "daemon/service.h"
 #include "drivers/sim/sim_gauge.h"
+#include "tests/fixtures/test_dir.h"
 
 using namespace metabench;
 using daemon::ApiError;
@@ -31,8 +32,7 @@ std::string config(const std::string& fatigue_life = "0") {
 }
 
 std::string tempDb(const std::string& name) {
-  auto dir = std::filesystem::temp_directory_path() / ("metabench-dursvc-" + std::to_string(::getpid()));
-  std::filesystem::create_directories(dir);
+  static const metabench::testing::TestDir dir("dursvc");
   std::string path = (dir / (name + ".db")).string();
   for (const char* ext : {"", "-wal", "-shm", ".lock"}) std::filesystem::remove(path + ext);
   return path;

@@ -15,6 +15,7 @@
 #include "daemon/bench.h"
 #include "daemon/methods/fold_method.h"
 #include "daemon/service.h"
+#include "tests/fixtures/test_dir.h"
 
 using namespace metabench;
 using daemon::ApiError;
@@ -36,8 +37,7 @@ const char* kCamera =
     "[tracking]\ndictionary = \"4x4_50\"\nmarker_size_mm = 6\n";
 
 std::string tempDb(const std::string& name) {
-  auto dir = std::filesystem::temp_directory_path() / ("metabench-fold-" + std::to_string(::getpid()));
-  std::filesystem::create_directories(dir);
+  static const metabench::testing::TestDir dir("fold");
   std::string path = (dir / (name + ".db")).string();
   for (const char* ext : {"", "-wal", "-shm", ".lock"}) std::filesystem::remove(path + ext);
   return path;

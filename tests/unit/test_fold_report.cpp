@@ -16,6 +16,7 @@
 
 #include "analysis/report/fold_report.h"
 #include "analysis/report/plot.h"
+#include "tests/fixtures/test_dir.h"
 
 using namespace metabench;
 using analysis::CurvePoint;
@@ -291,14 +292,9 @@ TEST(FoldReport, LabelsOfCloseFoldsDoNotOverlap) {
 class FoldReportFiles : public ::testing::Test {
  protected:
   void SetUp() override {
-    dir_ = std::filesystem::temp_directory_path() /
-           ("fold_report_" + std::to_string(::testing::UnitTest::GetInstance()->random_seed()) + "_" +
-            ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    std::filesystem::remove_all(dir_);
-    std::filesystem::create_directories(dir_);
+    dir_ = metabench::testing::TestDir(metabench::testing::testDirName("fold-report"));
   }
-  void TearDown() override { std::filesystem::remove_all(dir_); }
-  std::filesystem::path dir_;
+  metabench::testing::TestDir dir_;  // removed when the test passes
 };
 
 TEST_F(FoldReportFiles, PngAndSvgByExtension) {

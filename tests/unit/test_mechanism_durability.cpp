@@ -26,6 +26,7 @@
 #include "daemon/service.h"
 #include "drivers/camera/sim_camera.h"
 #include "sim/mechanism/align.h"
+#include "tests/fixtures/test_dir.h"
 
 using namespace metabench;
 using namespace metabench::daemon;
@@ -320,10 +321,9 @@ TEST(MechanismCycleObserver, ARestoredObserverDecidesLikeOneThatNeverStopped) {
 
 namespace {
 
-std::filesystem::path tempDir() {
-  auto dir = std::filesystem::temp_directory_path() / ("metabench-mechdur-" + std::to_string(::getpid()));
-  std::filesystem::create_directories(dir);
-  return dir;
+const std::filesystem::path& tempDir() {
+  static const metabench::testing::TestDir dir("mechdur");
+  return dir.path();
 }
 
 // The bench of test_motion_method (four-bar in view, a carried marker), with hinges that wear out quickly.

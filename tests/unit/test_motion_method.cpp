@@ -23,16 +23,16 @@
 #include "daemon/service.h"
 #include "drivers/camera/sim_camera.h"
 #include "tests/fixtures/sim_plane_calibration.h"
+#include "tests/fixtures/test_dir.h"
 
 using namespace metabench;
 using daemon::ApiError;
 
 namespace {
 
-std::filesystem::path tempDir() {
-  auto dir = std::filesystem::temp_directory_path() / ("metabench-motion-" + std::to_string(::getpid()));
-  std::filesystem::create_directories(dir);
-  return dir;
+const std::filesystem::path& tempDir() {
+  static const metabench::testing::TestDir dir("motion");
+  return dir.path();
 }
 
 const std::string kBase =

@@ -17,6 +17,7 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "analysis/report/motion_report.h"
+#include "tests/fixtures/test_dir.h"
 
 using namespace metabench;
 using analysis::MotionPathPoint;
@@ -358,14 +359,9 @@ TEST(MotionReport, ARunWithoutTracksSaysSo) {
 class MotionReportFiles : public ::testing::Test {
  protected:
   void SetUp() override {
-    dir_ = std::filesystem::temp_directory_path() /
-           ("motion_report_" + std::to_string(::testing::UnitTest::GetInstance()->random_seed()) + "_" +
-            ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    std::filesystem::remove_all(dir_);
-    std::filesystem::create_directories(dir_);
+    dir_ = metabench::testing::TestDir(metabench::testing::testDirName("motion-report"));
   }
-  void TearDown() override { std::filesystem::remove_all(dir_); }
-  std::filesystem::path dir_;
+  metabench::testing::TestDir dir_;  // removed when the test passes
 };
 
 TEST_F(MotionReportFiles, PngAndSvgByExtension) {

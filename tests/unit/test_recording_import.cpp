@@ -14,6 +14,7 @@
 #include "daemon/bench.h"
 #include "daemon/service.h"
 #include "daemon/specimen_import.h"
+#include "tests/fixtures/test_dir.h"
 
 using namespace metabench;
 using daemon::ApiError;
@@ -27,8 +28,7 @@ const char* kConfig =
     "max_mm = 50\nmax_speed_mm_s = 20\naccel_mm_s2 = 200\nstop_decel_mm_s2 = 2000\n[world]\ncontact_mm = 5\n";
 
 std::unique_ptr<daemon::Service> service(const std::string& name) {
-  auto dir = std::filesystem::temp_directory_path() / ("metabench-recimport-" + std::to_string(::getpid()));
-  std::filesystem::create_directories(dir);
+  static const metabench::testing::TestDir dir("recimport");
   std::string db = (dir / (name + ".db")).string();
   for (const char* ext : {"", "-wal", "-shm", ".lock"}) std::filesystem::remove(db + ext);
   auto bench = std::make_unique<daemon::Bench>(

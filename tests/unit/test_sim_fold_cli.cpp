@@ -10,6 +10,8 @@
 
 #include <nlohmann/json.hpp>
 
+#include "tests/fixtures/test_dir.h"
+
 namespace {
 
 struct Run {
@@ -75,14 +77,11 @@ TEST(SimFoldCli, BadInputExitsWithTwo) {
 }
 
 TEST(SimFoldCli, TableAndPicture) {
-  const auto dir = std::filesystem::temp_directory_path() / "metabench_cli_fold_test";
-  std::filesystem::remove_all(dir);
-  std::filesystem::create_directories(dir);
+  const metabench::testing::TestDir dir("cli-fold");
   const auto r = run("sim fold --set hinge_thickness_mm=0.6,0.8,0.4,1.0 -o " + (dir / "row.png").string());
   ASSERT_EQ(r.status, 0);
   EXPECT_NE(r.out.find("force [N]"), std::string::npos);
   EXPECT_GT(std::filesystem::file_size(dir / "row.png"), 10000u);
   ASSERT_EQ(run("sim fold --set hinge_thickness_mm=0.6,0.8 -o " + (dir / "row.svg").string()).status, 0);
   EXPECT_GT(std::filesystem::file_size(dir / "row.svg"), 1000u);
-  std::filesystem::remove_all(dir);
 }

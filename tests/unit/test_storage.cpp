@@ -9,14 +9,14 @@
 
 #include "daemon/schema.sql.h"
 #include "daemon/storage.h"
+#include "tests/fixtures/test_dir.h"
 
 using namespace metabench::daemon;
 
 namespace {
 
 std::string tempDb(const char* name) {
-  auto dir = std::filesystem::temp_directory_path() / ("metabench-test-" + std::to_string(::getpid()));
-  std::filesystem::create_directories(dir);
+  static const metabench::testing::TestDir dir("storage");
   auto path = dir / name;
   std::filesystem::remove(path);
   std::filesystem::remove(path.string() + "-wal");

@@ -16,6 +16,7 @@
 #include "daemon/service.h"
 #include "daemon/storage.h"
 #include "tests/fixtures/linear_specimen.h"
+#include "tests/fixtures/test_dir.h"
 
 using namespace metabench;
 using namespace metabench::daemon;
@@ -23,8 +24,7 @@ using namespace metabench::daemon;
 namespace {
 
 std::string tempDb(const char* name) {
-  auto dir = std::filesystem::temp_directory_path() / ("metabench-faults-" + std::to_string(::getpid()));
-  std::filesystem::create_directories(dir);
+  static const metabench::testing::TestDir dir("faults");
   auto path = dir / name;
   for (const char* suffix : {"", "-wal", "-shm", ".lock"}) std::filesystem::remove(path.string() + suffix);
   return path.string();

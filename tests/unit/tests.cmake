@@ -49,3 +49,4 @@ metabench_test(test_web_access LABEL unit SOURCES unit/test_web_access.cpp LIBS 
 metabench_test(test_cli_token LABEL unit SOURCES unit/test_cli_token.cpp ${PROJECT_SOURCE_DIR}/daemon/cli/client.cpp
   LIBS nlohmann_json::nlohmann_json PkgConfig::HTTPLIB Threads::Threads)
 metabench_test(test_certificates LABEL unit SOURCES unit/test_certificates.cpp LIBS metabench_daemon)
+metabench_test(test_scratch_dir LABEL unit SOURCES unit/test_scratch_dir.cpp)

@@ -27,6 +27,7 @@
 #include "sim/camera/marker_sequence.h"
 #include "sim/world.h"
 #include "tests/fixtures/charuco_plane.h"
+#include "tests/fixtures/scratch_dir.h"
 
 using namespace metabench;
 namespace at = metabench::analysis::tracking;
@@ -341,8 +342,9 @@ int main(int argc, char** argv) {
       return 2;
     }
   }
-  std::string dir =
-      keep.empty() ? (std::filesystem::temp_directory_path() / "metabench_tracking_bench").string() : keep;
+  metabench::testing::ScratchDir scratch;  // without --keep, the frames go with it at the end
+  if (keep.empty()) scratch = metabench::testing::ScratchDir("tracking-bench");
+  const std::string dir = keep.empty() ? scratch.string() : keep;
   std::filesystem::create_directories(dir);
 
   std::vector<Scenario> all;
@@ -378,6 +380,5 @@ int main(int argc, char** argv) {
   for (auto& s : all)
     if (which == "all" || which == s.name) runScenario(s, dir);
   if (which == "all" || which == "bench-mm") runBenchMm(20);
-  if (keep.empty()) std::filesystem::remove_all(dir);
   return 0;
 }
