@@ -15,7 +15,8 @@
 #include "daemon/lab/pg.h"
 #include "daemon/lab/replicator.h"
 #include "daemon/storage.h"
-#include "tests/fixtures/postgres_server.h"
+#include "tests/fixtures/lab_database.h"
+#include "tests/fixtures/scratch_dir.h"
 
 using namespace metabench;
 using Clock = std::chrono::steady_clock;
@@ -23,22 +24,10 @@ using Clock = std::chrono::steady_clock;
 int main(int argc, char** argv) {
   const std::int64_t samples = argc > 1 ? std::atoll(argv[1]) : 2000000;
   spdlog::set_level(spdlog::level::warn);
-  std::unique_ptr<testing::PostgresServer> pg;
-  try {
-    pg = std::make_unique<testing::PostgresServer>("bench");
-  } catch (const std::exception& e) {
-    std::fprintf(stderr, "bench_lab: no PostgreSQL server: %s\n", e.what());
-    return 2;
-  }
-  const std::string url = pg->createDatabase("lab");
-  {
-    daemon::lab::PgConnection c({url, "", 5});
-    daemon::lab::initLabSchema(c);
-  }
-  const auto dir =
-      std::filesystem::temp_directory_path() / ("metabench-lab-bench-" + std::to_string(::getpid()));
-  std::filesystem::remove_all(dir);
-  std::filesystem::create_directories(dir);
+  const auto lab_db = testing::startLabDatabase("bench_lab", "bench");
+  if (!lab_db) return 2;
+  const std::string& url = lab_db->url();
+  testing::ScratchDir dir("lab-bench");  // kept when the benchmark fails
   daemon::Storage storage((dir / "bench.db").string());
   storage
       .execute([](sqlite3* db) {
@@ -96,7 +85,7 @@ int main(int argc, char** argv) {
                                  .integer(0, 0);
   std::printf("lab database: %lld samples in %.2f s = %.0f samples/s (COPY, 50,000 per transaction)\n",
               static_cast<long long>(rows), seconds, rows / seconds);
-  std::filesystem::remove_all(dir);
+  if (wrong != 0 || !caught_up || rows != samples || distinct != samples) dir.keep();
   if (wrong != 0) {
     std::fprintf(stderr, "bench_lab: %lld samples differ from what the bench database holds\n",
                  static_cast<long long>(wrong));

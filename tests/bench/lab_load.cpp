@@ -34,7 +34,8 @@
 #include "daemon/lab/pg.h"
 #include "daemon/lab/replicator.h"
 #include "daemon/storage.h"
-#include "tests/fixtures/postgres_server.h"
+#include "tests/fixtures/lab_database.h"
+#include "tests/fixtures/scratch_dir.h"
 
 using namespace metabench;
 using Clock = std::chrono::steady_clock;
@@ -485,31 +486,20 @@ int main(int argc, char** argv) {
   std::setvbuf(stdout, nullptr, _IOLBF, 0);  // progress shows when piped to a file
   spdlog::set_level(spdlog::level::err);
   std::printf("command: %s\nload at the start: %s\n", commandLine(argc, argv).c_str(), uptime().c_str());
-  std::unique_ptr<testing::PostgresServer> pg;
-  try {
-    pg = std::make_unique<testing::PostgresServer>("load");
-  } catch (const std::exception& e) {
-    std::fprintf(stderr, "bench_lab_load: no PostgreSQL server: %s\n", e.what());
-    return 2;
-  }
-  const std::string url = pg->createDatabase("lab");
-  {
-    daemon::lab::PgConnection c({url, "", 5});
-    daemon::lab::initLabSchema(c);
-  }
-  const auto dir =
-      std::filesystem::temp_directory_path() / ("metabench-lab-load-" + std::to_string(::getpid()));
-  std::filesystem::remove_all(dir);
-  std::filesystem::create_directories(dir);
+  const auto lab_db = testing::startLabDatabase("bench_lab_load", "load");
+  if (!lab_db) return 2;
+  testing::PostgresServer& pg = lab_db->server();
+  const std::string& url = lab_db->url();
+  testing::ScratchDir dir("lab-load");
   int rc = 1;
   try {
-    if (mode == "rate") rc = rate(argc, argv, *pg, url, dir);
-    if (mode == "benches") rc = benches(argc, argv, *pg, url, dir);
-    if (mode == "outage") rc = outage(argc, argv, *pg, url, dir);
+    if (mode == "rate") rc = rate(argc, argv, pg, url, dir);
+    if (mode == "benches") rc = benches(argc, argv, pg, url, dir);
+    if (mode == "outage") rc = outage(argc, argv, pg, url, dir);
   } catch (const std::exception& e) {
     std::fprintf(stderr, "bench_lab_load: %s\n", e.what());
     rc = 1;
   }
-  std::filesystem::remove_all(dir);
+  if (rc != 0) dir.keep();
   return rc;
 }
