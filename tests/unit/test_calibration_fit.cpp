@@ -152,10 +152,29 @@ TEST(CalibrationFit, RefusesProblemsItCannotSolve) {
   EXPECT_THROW(fitLeastSquares(p), std::invalid_argument);  // not finite at the start
 }
 
+// A bistable spring of `geometry`, resolved as the cell registry resolves a specimen.
+sim::CellSpec springSpec(const sim::ParamValues& geometry) {
+  return sim::BistableSpringType().resolve({"bistable_spring", "", "", geometry, {}, "", {}});
+}
+
+// A printed batch's deviation from the design: stiffness, thickness and loss (eta, turn-round width), with
+// neither viscous loss nor fatigue.
+sim::SpringDeviation batchDeviation(double youngs_factor, double thickness_factor, double hysteresis_eta,
+                                    double hysteresis_width_mm) {
+  sim::SpringDeviation d;
+  d.youngs_factor = youngs_factor;
+  d.thickness_factor = thickness_factor;
+  d.hysteresis_eta = hysteresis_eta;
+  d.hysteresis_width_mm = hysteresis_width_mm;
+  d.viscous_n_s_per_mm = 0;
+  d.fatigue_life_cycles = 0;
+  return d;
+}
+
 // A virtual print pushed to its travel and back, quasi-statically, as a run's samples.
 SpringRunData printedRun(const sim::ParamValues& geometry, const sim::SpringDeviation& deviation,
                          double noise_n, std::uint32_t seed) {
-  sim::CellSpec spec = sim::BistableSpringType().resolve({"bistable_spring", "", "", geometry, {}, "", {}});
+  const sim::CellSpec spec = springSpec(geometry);
   sim::VirtualSpring print(spec.model, spec.params, deviation);
   auto [push, back] = print.quasiStaticStroke(print.trueModel().travelMm(), 1500);
   std::mt19937 rng(seed);
@@ -172,13 +191,7 @@ SpringRunData printedRun(const sim::ParamValues& geometry, const sim::SpringDevi
 }
 
 TEST(SpringCalibrationFit, RecoversStiffnessGeometryAndLossOfAPrintedBatch) {
-  sim::SpringDeviation truth;
-  truth.youngs_factor = 1.17;
-  truth.thickness_factor = 1.03;
-  truth.hysteresis_eta = 0.16;
-  truth.hysteresis_width_mm = 0.06;
-  truth.viscous_n_s_per_mm = 0;
-  truth.fatigue_life_cycles = 0;
+  const sim::SpringDeviation truth = batchDeviation(1.17, 1.03, 0.16, 0.06);
   std::vector<SpringRunData> runs;
   const double angles[] = {20, 30, 40};
   const double lengths[] = {0.45, 0.65, 0.85};
@@ -206,7 +219,7 @@ TEST(SpringCalibrationFit, RecoversStiffnessGeometryAndLossOfAPrintedBatch) {
 // `late_mm` after the true one (recorded = true − late_mm), with the gauge's noise and 1 mN resolution.
 SpringRunData lateContactRun(const sim::ParamValues& geometry, const sim::SpringDeviation& deviation,
                              double late_mm, std::uint32_t seed) {
-  sim::CellSpec spec = sim::BistableSpringType().resolve({"bistable_spring", "", "", geometry, {}, "", {}});
+  const sim::CellSpec spec = springSpec(geometry);
   sim::VirtualSpring print(spec.model, spec.params, deviation);
   const double travel_mm = print.trueModel().travelMm();
   const SpringPrediction full = virtualSpringTruth(print, travel_mm, 4000);
@@ -234,19 +247,13 @@ SpringRunData lateContactRun(const sim::ParamValues& geometry, const sim::Spring
   return run;
 }
 
-sim::SpringDeviation batchDeviation() {
-  sim::SpringDeviation d;
-  d.youngs_factor = 1.22;
-  d.thickness_factor = 1.02;
-  d.hysteresis_eta = 0.14;
-  d.hysteresis_width_mm = 0.05;
-  d.viscous_n_s_per_mm = 0;
-  d.fatigue_life_cycles = 0;
-  return d;
+// The batch whose contacts were taken late.
+sim::SpringDeviation lateBatchDeviation() {
+  return batchDeviation(1.22, 1.02, 0.14, 0.05);
 }
 
 TEST(SpringCalibrationFit, ProfilesTheOffsetOfALateContact) {
-  const sim::SpringDeviation d = batchDeviation();
+  const sim::SpringDeviation d = lateBatchDeviation();
   const SpringRunData run = lateContactRun({{"arm_angle_deg", 35}}, d, 0.002, 3);
   sim::CellSpec spec = run.spec;
   spec.calibration = {{"modulus_factor", d.youngs_factor},
@@ -276,7 +283,7 @@ TEST(SpringCalibrationFit, LateContactsLeaveTheLossWidthAndTheTriggerForceAlone)
   // Five prints of a batch (each with its own 0.25 % modulus and thickness scatter) whose contacts were taken
   // 1.8-2.2 µm late, as the simulated bench's approach at 2 mm/s and 1 kHz takes them: the loss's turn-round
   // width is recovered, and with it the pull valley just past the push's turn.
-  const sim::SpringDeviation d = batchDeviation();
+  const sim::SpringDeviation d = lateBatchDeviation();
   const std::vector<sim::ParamValues> geometries = {
       {{"arm_angle_deg", 20}},
       {{"arm_angle_deg", 20}, {"bridge_thickness_factor", 1.45}, {"bridge_buckle_ratio", 0.24}},

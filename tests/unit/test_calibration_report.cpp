@@ -5,6 +5,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <iterator>
 #include <regex>
 #include <stdexcept>
@@ -33,24 +34,48 @@ std::vector<CurvePoint> lobe(double k, double shift) {
   return out;
 }
 
-CalibrationReportData springData() {
+// A report of `kind` headed `title`, its calibrated model named `calibrated_label` in the legend.
+CalibrationReportData reportData(CalibrationReportKind kind, const std::string& title,
+                                 const std::string& calibrated_label) {
   CalibrationReportData r;
-  r.kind = CalibrationReportKind::kSpring;
-  r.title = "calibration 4   bit-cell (bistable_spring)";
+  r.kind = kind;
+  r.title = title;
+  r.calibrated_label = calibrated_label;
+  return r;
+}
+
+// One set of curves of a panel: the force scale k (the nominal model is 1) and how far below the push the
+// return runs.
+struct Curves {
+  double k, loss;
+};
+
+// A run's force panel: the measured push and return, and the nominal and calibrated predictions along them,
+// each drawn by `curve(k, loss, back)`.
+analysis::CalibrationCurvePanel curvePanel(
+    const std::string& title, bool validation,
+    const std::function<std::vector<CurvePoint>(double k, double loss, bool back)>& curve, Curves measured,
+    Curves nominal, Curves calibrated) {
+  analysis::CalibrationCurvePanel p;
+  p.title = title;
+  p.validation = validation;
+  p.measured_push = curve(measured.k, measured.loss, false);
+  p.measured_return = curve(measured.k, measured.loss, true);
+  p.nominal_push = curve(nominal.k, nominal.loss, false);
+  p.nominal_return = curve(nominal.k, nominal.loss, true);
+  p.calibrated_push = curve(calibrated.k, calibrated.loss, false);
+  p.calibrated_return = curve(calibrated.k, calibrated.loss, true);
+  return p;
+}
+
+CalibrationReportData springData() {
+  CalibrationReportData r = reportData(CalibrationReportKind::kSpring,
+                                       "calibration 4   bit-cell (bistable_spring)", "calibration 4");
   r.subtitle = "scope material=PLA,batch=B1   active   fitted on runs 2-4, validated on runs 5-6";
-  r.calibrated_label = "calibration 4";
-  for (int i = 0; i < 5; ++i) {
-    analysis::CalibrationCurvePanel p;
-    p.title = "run " + std::to_string(i + 2) + "  CAL-" + std::to_string(i);
-    p.validation = i >= 3;
-    p.measured_push = lobe(1.2, 0);
-    p.measured_return = lobe(1.2, 0.2);
-    p.nominal_push = lobe(1.0, 0);
-    p.nominal_return = lobe(1.0, 0);
-    p.calibrated_push = lobe(1.19, 0);
-    p.calibrated_return = lobe(1.19, 0.19);
-    r.panels.push_back(p);
-  }
+  const auto spring = [](double k, double loss, bool back) { return lobe(k, back ? loss : 0); };
+  for (int i = 0; i < 5; ++i)
+    r.panels.push_back(curvePanel("run " + std::to_string(i + 2) + "  CAL-" + std::to_string(i), i >= 3,
+                                  spring, {1.2, 0.2}, {1.0, 0}, {1.19, 0.19}));
   r.params = {{"modulus_factor", 1.2154, 0.011, "", "fitted"},
               {"thickness_factor", 1.0187, 0.004, "", "fitted"},
               {"loss_factor", 0.1403, 0.002, "", "fitted"},
@@ -67,10 +92,8 @@ CalibrationReportData springData() {
 }
 
 CalibrationReportData foldData() {
-  CalibrationReportData r;
-  r.kind = CalibrationReportKind::kFold;
-  r.title = "calibration 9   fold-row (fold_row)";
-  r.calibrated_label = "calibration 9";
+  CalibrationReportData r =
+      reportData(CalibrationReportKind::kFold, "calibration 9   fold-row (fold_row)", "calibration 9");
   const double forces[] = {3.6, 6.4, 3.0, 8.1};
   for (int run = 0; run < 3; ++run) {
     for (int k = 0; k < 4; ++k) {
@@ -96,10 +119,8 @@ CalibrationReportData foldData() {
 }
 
 CalibrationReportData frameData() {
-  CalibrationReportData r;
-  r.kind = CalibrationReportKind::kFrame;
-  r.title = "calibration 1   load-frame (rigid_stop)";
-  r.calibrated_label = "calibration 1";
+  CalibrationReportData r =
+      reportData(CalibrationReportKind::kFrame, "calibration 1   load-frame (rigid_stop)", "calibration 1");
   analysis::CalibrationFrameRun run;
   run.label = "run 1";
   run.fit_from_n = 4;
@@ -125,20 +146,15 @@ std::vector<CurvePoint> handleForce(double k, double friction, bool back) {
 }
 
 CalibrationReportData mechanismData() {
-  CalibrationReportData r;
-  r.kind = CalibrationReportKind::kMechanism;
-  r.title = "calibration 3   slot-drive (mechanism)";
-  r.calibrated_label = "calibration 3";
+  CalibrationReportData r = reportData(CalibrationReportKind::kMechanism,
+                                       "calibration 3   slot-drive (mechanism)", "calibration 3");
+  const auto handle = [](double k, double friction, bool back) {
+    return handleForce(k, back ? friction : 0, back);
+  };
   for (int i = 0; i < 4; ++i) {
     analysis::CalibrationMechanismPanel m;
-    m.force.title = "run " + std::to_string(i + 5) + "  FB-" + std::to_string(i);
-    m.force.validation = i == 3;
-    m.force.measured_push = handleForce(1.3, 0, false);
-    m.force.measured_return = handleForce(1.3, 0.12, true);
-    m.force.nominal_push = handleForce(1.0, 0, false);
-    m.force.nominal_return = handleForce(1.0, 0, true);
-    m.force.calibrated_push = handleForce(1.29, 0, false);
-    m.force.calibrated_return = handleForce(1.29, 0.12, true);
+    m.force = curvePanel("run " + std::to_string(i + 5) + "  FB-" + std::to_string(i), i == 3, handle,
+                         {1.3, 0.12}, {1.0, 0}, {1.29, 0.12});
     // Two markers on arcs; the nominal prediction 4 % too small, the calibrated one within 0.05 mm.
     for (int marker : {7, 21}) {
       for (int k = 0; k <= 40; ++k) {

@@ -6,6 +6,8 @@
 #include <unistd.h>
 
 #include <filesystem>
+#include <initializer_list>
+#include <string>
 
 #include "daemon/schema.sql.h"
 #include "daemon/storage.h"
@@ -47,6 +49,29 @@ void addRun(Storage& s, const char* state) {
    }).get();
 }
 
+// The rows of a bench's first specimen and of a finished run of it, as every schema version stores them.
+constexpr const char* kSpecimen =
+    "INSERT INTO specimens(id, label, cell_type, model, params, created_at) VALUES(1, 'S-1', "
+    "'bistable_spring', 'bit-cell', '{}', 'now')";
+constexpr const char* kCompletedRun =
+    "INSERT INTO runs(specimen_id, method, method_params, bench_config, plan, state, created_at) "
+    "VALUES(1, 'spring', '{}', '', '{}', 'completed', 'now')";
+
+// Writes at `path` a database as version `version` left it: the version-1 schema, every migration up to
+// `version` and that version number, then `rows` (SQL statements).
+void writeOldDatabase(const std::string& path, int version, std::initializer_list<const char*> rows) {
+  sqlite3* db = nullptr;
+  ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
+  exec(db, kSchemaV1);
+  for (const auto& m : kMigrations) {
+    if (m.to_version <= version) exec(db, m.sql);
+  }
+  exec(db,
+       ("INSERT INTO meta(key, value) VALUES('schema_version', '" + std::to_string(version) + "')").c_str());
+  for (const char* sql : rows) exec(db, sql);
+  sqlite3_close(db);
+}
+
 }  // namespace
 
 TEST(Storage, CreatesVersionedSchemaInWalMode) {
@@ -68,23 +93,12 @@ TEST(Storage, CreatesVersionedSchemaInWalMode) {
 
 TEST(Storage, MigratesAVersion1DatabaseKeepingItsRuns) {
   auto path = tempDb("v1.db");
-  {
-    // A database as version 1 wrote it: the version-1 schema, one finished run with its results.
-    sqlite3* db = nullptr;
-    ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
-    exec(db, kSchemaV1);
-    exec(db, "INSERT INTO meta(key, value) VALUES('schema_version', '1')");
-    exec(db,
-         "INSERT INTO specimens(id, label, cell_type, model, params, created_at) VALUES(1, 'S-1', "
-         "'bistable_spring', 'bit-cell', '{}', 'now')");
-    exec(db,
-         "INSERT INTO runs(specimen_id, method, method_params, bench_config, plan, state, created_at) "
-         "VALUES(1, 'spring', '{}', '', '{}', 'completed', 'now')");
-    exec(db,
-         "INSERT INTO results(run_id, name, source, value, unit) VALUES(1, 'charge_force_n', 'predicted', "
-         "12.5, 'N')");
-    sqlite3_close(db);
-  }
+  // A database as version 1 wrote it: the version-1 schema, one finished run with its results.
+  ASSERT_NO_FATAL_FAILURE(writeOldDatabase(
+      path, 1,
+      {kSpecimen, kCompletedRun,
+       "INSERT INTO results(run_id, name, source, value, unit) VALUES(1, 'charge_force_n', 'predicted', "
+       "12.5, 'N')"}));
   {
     Storage s(path);
     EXPECT_EQ(scalar(s, "SELECT CAST(value AS INTEGER) FROM meta WHERE key='schema_version'"),
@@ -138,21 +152,12 @@ TEST(Storage, MigratesAVersion1DatabaseKeepingItsRuns) {
 
 TEST(Storage, MigratesVersion5CyclesKeepingEveryRow) {
   auto path = tempDb("v5.db");
-  {
-    // A version-5 database with a spring's durability cycles.
-    sqlite3* db = nullptr;
-    ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
-    exec(db, kSchemaV1);
-    for (const auto& m : kMigrations) {
-      if (m.to_version <= 5) exec(db, m.sql);
-    }
-    exec(db, "INSERT INTO meta(key, value) VALUES('schema_version', '5')");
-    exec(db,
-         "INSERT INTO cycles(run_id, cycle, t_s, charge_force_n, trigger_force_n, stroke_mm, energy_in_mj, "
-         "energy_out_mj, hysteresis_mj, snapped) VALUES(7, 0, 1.5, 2.5, NULL, 3.1, 4, 3, 1, 1), "
-         "(7, 1, 3.0, 2.4, 0.9, 3.0, 4, 3, 1, 0)");
-    sqlite3_close(db);
-  }
+  // A version-5 database with a spring's durability cycles.
+  ASSERT_NO_FATAL_FAILURE(writeOldDatabase(
+      path, 5,
+      {"INSERT INTO cycles(run_id, cycle, t_s, charge_force_n, trigger_force_n, stroke_mm, energy_in_mj, "
+       "energy_out_mj, hysteresis_mj, snapped) VALUES(7, 0, 1.5, 2.5, NULL, 3.1, 4, 3, 1, 1), "
+       "(7, 1, 3.0, 2.4, 0.9, 3.0, 4, 3, 1, 0)"}));
   Storage s(path);
   EXPECT_EQ(scalar(s, "SELECT CAST(value AS INTEGER) FROM meta WHERE key='schema_version'"), kSchemaVersion);
   EXPECT_EQ(scalar(s, "SELECT count(*) FROM cycles WHERE run_id=7"), 2);
@@ -182,23 +187,8 @@ TEST(Storage, MigratesVersion5CyclesKeepingEveryRow) {
 
 TEST(Storage, MigratesVersion7AddingCertificatesAndKeepingRuns) {
   auto path = tempDb("v7.db");
-  {
-    // A version-7 database with a finished run and a calibration.
-    sqlite3* db = nullptr;
-    ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
-    exec(db, kSchemaV1);
-    for (const auto& m : kMigrations) {
-      if (m.to_version <= 7) exec(db, m.sql);
-    }
-    exec(db, "INSERT INTO meta(key, value) VALUES('schema_version', '7')");
-    exec(db,
-         "INSERT INTO specimens(id, label, cell_type, model, params, created_at) VALUES(1, 'S-1', "
-         "'bistable_spring', 'bit-cell', '{}', 'now')");
-    exec(db,
-         "INSERT INTO runs(specimen_id, method, method_params, bench_config, plan, state, created_at) "
-         "VALUES(1, 'spring', '{}', '', '{}', 'completed', 'now')");
-    sqlite3_close(db);
-  }
+  // A version-7 database with a finished run and a calibration.
+  ASSERT_NO_FATAL_FAILURE(writeOldDatabase(path, 7, {kSpecimen, kCompletedRun}));
   Storage s(path);
   EXPECT_EQ(scalar(s, "SELECT CAST(value AS INTEGER) FROM meta WHERE key='schema_version'"), kSchemaVersion);
   EXPECT_EQ(scalar(s, "SELECT count(*) FROM runs WHERE state='completed'"), 1);
@@ -226,27 +216,14 @@ TEST(Storage, MigratesVersion7AddingCertificatesAndKeepingRuns) {
 
 TEST(Storage, MigratesVersion9AddingTheLabOriginsWithEveryRowItsOwn) {
   auto path = tempDb("v9.db");
-  {
-    // A version-9 database with a specimen, a run and a calibration of its own.
-    sqlite3* db = nullptr;
-    ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
-    exec(db, kSchemaV1);
-    for (const auto& m : kMigrations) {
-      if (m.to_version <= 9) exec(db, m.sql);
-    }
-    exec(db, "INSERT INTO meta(key, value) VALUES('schema_version', '9')");
-    exec(db,
-         "INSERT INTO specimens(id, label, cell_type, model, params, created_at) VALUES(1, 'S-1', "
-         "'bistable_spring', 'bit-cell', '{}', 'now')");
-    exec(db,
-         "INSERT INTO calibrations(id, cell_type, model, params, runs, created_at) VALUES(1, "
-         "'bistable_spring', "
-         "'bit-cell', '{}', '[]', 'now')");
-    exec(db,
-         "INSERT INTO runs(specimen_id, method, method_params, bench_config, plan, state, created_at, "
-         "calibration_id) VALUES(1, 'spring', '{}', '', '{}', 'completed', 'now', 1)");
-    sqlite3_close(db);
-  }
+  // A version-9 database with a specimen, a run and a calibration of its own.
+  ASSERT_NO_FATAL_FAILURE(writeOldDatabase(
+      path, 9,
+      {kSpecimen,
+       "INSERT INTO calibrations(id, cell_type, model, params, runs, created_at) VALUES(1, "
+       "'bistable_spring', 'bit-cell', '{}', '[]', 'now')",
+       "INSERT INTO runs(specimen_id, method, method_params, bench_config, plan, state, created_at, "
+       "calibration_id) VALUES(1, 'spring', '{}', '', '{}', 'completed', 'now', 1)"}));
   Storage s(path);
   EXPECT_EQ(scalar(s, "SELECT CAST(value AS INTEGER) FROM meta WHERE key='schema_version'"), kSchemaVersion);
   EXPECT_EQ(scalar(s, "SELECT count(*) FROM runs WHERE state='completed' AND calibration_id=1"), 1);
