@@ -43,7 +43,7 @@ void checkModel(SpecimenFields& s, const sim::ParamValues& given, const sim::Par
   if (!type->needsDesign() && !s.design.empty())
     throw ApiError(422, "bad-parameter", "a " + s.type + " specimen takes no design document");
   try {
-    sim::CellSpec spec{s.type, s.model, s.material, given, lists, s.design};
+    sim::CellSpec spec{s.type, s.model, s.material, given, lists, s.design, {}};
     spec = type->resolve(std::move(spec));
     s.model = spec.model;
     if (!type->materials().empty()) s.material = spec.material;

@@ -123,7 +123,8 @@ int runFold(const FoldOptions& o, const Context& ctx) {
     parseSets(o.sets, scalars, lists);
     // Checked as a fold_row specimen is (the cell-type registry), then the row model of that spec with the
     // calibration, as a run of such a specimen pinned to it predicts.
-    sim::CellSpec spec = sim::cellType("fold_row").resolve({"fold_row", "", o.material, scalars, lists, ""});
+    sim::CellSpec spec =
+        sim::cellType("fold_row").resolve({"fold_row", "", o.material, scalars, lists, "", {}});
     const sim::ParamValues calibration = storedFoldCalibration(o.calibration, ctx, calibration_id);
     if (calibration_id > 0)
       spec.calibration = sim::resolveCalibration(sim::cellType("fold_row"), spec.model, calibration);

@@ -44,11 +44,13 @@ Similarity alignSimilarity(const std::vector<Eigen::Vector2d>& from, const std::
   }
   // Umeyama (1991): R = U S V^T with S = diag(1, sign(det U det V)), c = tr(D S) / var(from). S is what
   // keeps R a rotation where the best orthogonal map would mirror the set.
-  Eigen::JacobiSVD<Eigen::Matrix2d> svd(cov, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  const Eigen::JacobiSVD<Eigen::Matrix2d> svd(cov, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  const Eigen::Matrix2d u = svd.matrixU(), v = svd.matrixV();
+  const Eigen::Vector2d sigma = svd.singularValues();
   Eigen::Vector2d s(1, 1);
-  if (svd.matrixU().determinant() * svd.matrixV().determinant() < 0) s(1) = -1;
-  t.rotation = svd.matrixU() * s.asDiagonal() * svd.matrixV().transpose();
-  t.scale = svd.singularValues().dot(s) / varFrom;
+  if (u.determinant() * v.determinant() < 0) s(1) = -1;
+  t.rotation = u * s.asDiagonal() * v.transpose();
+  t.scale = sigma.dot(s) / varFrom;
   t.translation = mt - t.scale * (t.rotation * mf);
   return t;
 }

@@ -80,7 +80,7 @@ PathResult acquisitionPath(const std::string& db_path, double rate_hz, double se
   auto bench =
       std::make_unique<daemon::Bench>(config::parseBenchConfig(config::Section::parse(text, "bench")), text);
   bench->world()->mount(std::make_shared<LinearSpecimen>(1.0), 5.0);
-  daemon::Storage storage(db_path, {.synchronous_full = true});
+  daemon::Storage storage(db_path, {.synchronous_full = true, .inject_fault = nullptr});
   storage
       .execute([](sqlite3* db) {
         daemon::exec(db,

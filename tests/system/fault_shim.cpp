@@ -128,10 +128,9 @@ int clock_gettime(clockid_t clock, struct timespec* tp) {
 int gettimeofday(struct timeval* tv, void*) {
   struct timespec t {};
   int rc = clock_gettime(CLOCK_REALTIME, &t);
-  if (tv) {
-    tv->tv_sec = t.tv_sec;
-    tv->tv_usec = t.tv_nsec / 1000;
-  }
+  // glibc declares `tv` nonnull: a caller must pass one, so a null check would be dead code.
+  tv->tv_sec = t.tv_sec;
+  tv->tv_usec = t.tv_nsec / 1000;
   return rc;
 }
 

@@ -27,11 +27,6 @@ std::string configWith(const std::vector<std::pair<std::string, std::string>>& k
   return text;
 }
 
-std::string stopReason(DaemonProcess& d, int run) {
-  auto r = json::parse(d.cli("show " + std::to_string(run) + " --json").out);
-  return r["stop_reason"].is_string() ? r["stop_reason"].get<std::string>() : "";
-}
-
 json waitEnded(DaemonProcess& d, int run, int tries = 1200) {
   json r;
   for (int i = 0; i < tries; ++i) {
@@ -140,7 +135,9 @@ TEST(Durability, EachStopReasonTripsOnASpringMadeToTripIt) {
       // Past the lost snap (stop off), until the charge force fell below 20 % of the predicted one.
       EXPECT_GT(scalar(db, "SELECT count(*) FROM cycles WHERE run_id=" + id + " AND snapped=0"), 0);
     }
-    if (c.reason == "cycles_done") EXPECT_EQ(lastCycle(db, run), 25);
+    if (c.reason == "cycles_done") {
+      EXPECT_EQ(lastCycle(db, run), 25);
+    }
     EXPECT_EQ(text(db, "PRAGMA integrity_check"), "ok");
   }
 }
@@ -211,7 +208,9 @@ TEST(Durability, AKilledRunResumesWithoutAGapOrADuplicateCycle) {
     for (const auto& e : r["events"]) {
       resumes += e["kind"] == "resume";
       contacts += e["kind"] == "contact";
-      if (e["kind"] == "resume") EXPECT_NE(e["detail"].get<std::string>().find("s down"), std::string::npos);
+      if (e["kind"] == "resume") {
+        EXPECT_NE(e["detail"].get<std::string>().find("s down"), std::string::npos);
+      }
     }
     EXPECT_EQ(resumes, 2);
     EXPECT_EQ(contacts, 3);  // re-approached each time

@@ -102,33 +102,39 @@ TEST_P(CameraContract, LifecycleFramesAndTimestamps) {
 
 INSTANTIATE_TEST_SUITE_P(
     Cameras, CameraContract,
-    ::testing::Values(
-        CameraCase{"video_file",
-                   [](sim::Clock& c, sim::World&) -> std::unique_ptr<drivers::Camera> {
-                     return std::make_unique<drivers::VideoCamera>(
-                         "cam", drivers::VideoCameraConfig{.source = (tempDir() / "clip.avi").string()}, c);
-                   }},
-        CameraCase{"image_sequence",
-                   [](sim::Clock& c, sim::World&) -> std::unique_ptr<drivers::Camera> {
-                     return std::make_unique<drivers::VideoCamera>(
-                         "cam",
-                         drivers::VideoCameraConfig{
-                             .source = (tempDir() / "frame_%04d.png").string(), .fps = 10, .grey = true},
-                         c);
-                   }},
-        CameraCase{"sim_camera",
-                   [](sim::Clock&, sim::World& w) -> std::unique_ptr<drivers::Camera> {
-                     drivers::SimCameraConfig cfg;
-                     cfg.width = 320, cfg.height = 240;
-                     cfg.markers = {{0, 0, 0, true}};
-                     return std::make_unique<drivers::SimCamera>("cam", cfg, w);
-                   }}),
+    ::testing::Values(CameraCase{"video_file",
+                                 [](sim::Clock& c, sim::World&) -> std::unique_ptr<drivers::Camera> {
+                                   return std::make_unique<drivers::VideoCamera>(
+                                       "cam",
+                                       drivers::VideoCameraConfig{.source = (tempDir() / "clip.avi").string(),
+                                                                  .exposure = std::nullopt},
+                                       c);
+                                 }},
+                      CameraCase{"image_sequence",
+                                 [](sim::Clock& c, sim::World&) -> std::unique_ptr<drivers::Camera> {
+                                   return std::make_unique<drivers::VideoCamera>(
+                                       "cam",
+                                       drivers::VideoCameraConfig{
+                                           .source = (tempDir() / "frame_%04d.png").string(),
+                                           .fps = 10,
+                                           .exposure = std::nullopt,
+                                           .grey = true},
+                                       c);
+                                 }},
+                      CameraCase{"sim_camera",
+                                 [](sim::Clock&, sim::World& w) -> std::unique_ptr<drivers::Camera> {
+                                   drivers::SimCameraConfig cfg;
+                                   cfg.width = 320, cfg.height = 240;
+                                   cfg.markers = {{0, 0, 0, true}};
+                                   return std::make_unique<drivers::SimCamera>("cam", cfg, w);
+                                 }}),
     [](const auto& info) { return info.param.name; });
 
 TEST(VideoCamera, EndOfStreamAndUnreadableSources) {
   const auto& frames = sourceFrames();
   sim::RealClock clock;
-  drivers::VideoCamera cam("cam", {.source = (tempDir() / "clip.avi").string(), .grey = true}, clock);
+  drivers::VideoCamera cam(
+      "cam", {.source = (tempDir() / "clip.avi").string(), .exposure = std::nullopt, .grey = true}, clock);
   cam.open();
   EXPECT_EQ(cam.frameCount(), static_cast<long long>(frames.size()));
   for (size_t i = 0; i < frames.size(); ++i) {
@@ -143,10 +149,12 @@ TEST(VideoCamera, EndOfStreamAndUnreadableSources) {
   EXPECT_EQ(end.error().code, drivers::Errc::kIo);
   EXPECT_EQ(end.error().detail, "end of stream");
 
-  drivers::VideoCamera missing("cam", {.source = (tempDir() / "nope.avi").string()}, clock);
+  drivers::VideoCamera missing("cam", {.source = (tempDir() / "nope.avi").string(), .exposure = std::nullopt},
+                               clock);
   EXPECT_THROW(missing.open(), drivers::DeviceSetupError);
   std::ofstream(tempDir() / "junk.avi") << "this is not a video";
-  drivers::VideoCamera junk("cam", {.source = (tempDir() / "junk.avi").string()}, clock);
+  drivers::VideoCamera junk("cam", {.source = (tempDir() / "junk.avi").string(), .exposure = std::nullopt},
+                            clock);
   EXPECT_THROW(junk.open(), drivers::DeviceSetupError);
   EXPECT_EQ(drivers::classifyVideoSource("0"), drivers::VideoSourceKind::kDevice);
   EXPECT_EQ(drivers::classifyVideoSource("/dev/video2"), drivers::VideoSourceKind::kDevice);
@@ -564,7 +572,7 @@ TEST(VideoCamera, StreamSourceKeepsNewestFrameAndReportsTheEnd) {
   sim::RealClock clock;
   std::string url = "file://" + (tempDir() / "clip.avi").string();
   ASSERT_EQ(drivers::classifyVideoSource(url), drivers::VideoSourceKind::kStream);
-  drivers::VideoCamera cam("cam", {.source = url, .timeout_s = 2.0}, clock);
+  drivers::VideoCamera cam("cam", {.source = url, .exposure = std::nullopt, .timeout_s = 2.0}, clock);
   cam.open();
   long long last = -1;
   int got = 0;

@@ -67,7 +67,7 @@ TEST(Capture, TracksFollowTheStageOnTheRunClock) {
   auto root = config::Section::parse(kBench, "bench.toml");
   daemon::Bench bench(config::parseBenchConfig(root), kBench);
   ASSERT_TRUE(bench.tracking().enabled);
-  daemon::Storage storage(db_path, {.synchronous_full = false});
+  daemon::Storage storage(db_path, {.synchronous_full = false, .inject_fault = nullptr});
   daemon::RecordBus bus;
   daemon::StorageSubscriber sub(storage);
   bus.subscribe(&sub);
@@ -201,7 +201,9 @@ TEST(Capture, RealTimeCaptureRunsBesideTheSampler) {
   EXPECT_EQ(collector.truth.size(), collector.tracks.size());
   for (const auto& t : collector.truth) {
     for (const auto& m : collector.tracks) {
-      if (m.frame == t.frame && m.marker_id == t.marker_id) EXPECT_NEAR(m.x_px, t.x_px, 1.0) << t.frame;
+      if (m.frame == t.frame && m.marker_id == t.marker_id) {
+        EXPECT_NEAR(m.x_px, t.x_px, 1.0) << t.frame;
+      }
     }
   }
   // In order on the run clock, at the camera's rate over the run (a late grab only shifts one frame).

@@ -16,7 +16,8 @@ namespace {
 
 CellSpec spec(std::string type, std::string model, std::string material, ParamValues params,
               ParamLists lists) {
-  return {std::move(type), std::move(model), std::move(material), std::move(params), std::move(lists), ""};
+  return {
+      std::move(type), std::move(model), std::move(material), std::move(params), std::move(lists), "", {}};
 }
 
 TEST(CellTypes, RegistryHoldsEveryTypeOnceByName) {

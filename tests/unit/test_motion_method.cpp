@@ -164,8 +164,12 @@ TEST(MotionMethod, ACoveredMarkerIsAnEventNeverAWrongPosition) {
   for (const auto& r : tracks["rows"]) {
     if (r[6] != "measured" || r[3].is_null()) continue;
     ++seen[r[2].get<int>()];
-    if (r[2] == 7) EXPECT_EQ(r[3], "4_3");
-    if (r[2] == 24) EXPECT_EQ(r[3], "4_1");
+    if (r[2] == 7) {
+      EXPECT_EQ(r[3], "4_3");
+    }
+    if (r[2] == 24) {
+      EXPECT_EQ(r[3], "4_1");
+    }
   }
   ASSERT_EQ(seen.size(), 4u);
   EXPECT_LT(seen[24], 0.95 * seen[21]);

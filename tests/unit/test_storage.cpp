@@ -260,7 +260,10 @@ TEST(Storage, MigratesVersion9AddingTheLabOriginsWithEveryRowItsOwn) {
 
 TEST(Storage, SamplesAreBatchedAndAllArrive) {
   auto path = tempDb("batch.db");
-  Storage s(path, {.synchronous_full = false, .flush_interval_s = 0.02, .batch_rows = 1000});
+  Storage s(path, {.synchronous_full = false,
+                   .flush_interval_s = 0.02,
+                   .batch_rows = 1000,
+                   .inject_fault = nullptr});  // no injected faults
   addRun(s, "running");
   std::vector<SampleRecord> rows(25000);
   for (std::size_t i = 0; i < rows.size(); ++i)

@@ -298,7 +298,7 @@ TEST(MechanismType, ResolvesPredictsAndBuildsTheVirtualPrint) {
   const metabench::sim::CellType& t = cellType("mechanism");
   EXPECT_TRUE(t.needsDesign());
   EXPECT_EQ(t.methods(), std::vector<std::string>({"motion", "durability"}));
-  CellSpec given{"mechanism", "", "", {{"cell_size_mm", 10}}, {}, readFile(kFourBar)};
+  CellSpec given{"mechanism", "", "", {{"cell_size_mm", 10}}, {}, readFile(kFourBar), {}};
   const CellSpec s = t.resolve(given);
   EXPECT_EQ(s.params.at("hinge_stiffness_nmm"), 5);
   EXPECT_EQ(s.params.at("direction_from_path"), 1);
@@ -319,15 +319,16 @@ TEST(MechanismType, ResolvesPredictsAndBuildsTheVirtualPrint) {
 TEST(MechanismType, MarkerIdsAreListedPerTrackedVertexOrCountedFromTheBase) {
   const metabench::sim::CellType& t = cellType("mechanism");
   const MechanismSpec m = loadMechanism(kFourBar);
-  const CellSpec based = t.resolve({"mechanism", "", "", {{"marker_id_base", 30}}, {}, readFile(kFourBar)});
+  const CellSpec based =
+      t.resolve({"mechanism", "", "", {{"marker_id_base", 30}}, {}, readFile(kFourBar), {}});
   EXPECT_EQ(markerIdsOf(based, m), (std::vector<int>{30, 31, 32, 33}));
   const CellSpec listed =
-      t.resolve({"mechanism", "", "", {}, {{"markers", {7, 3, 12, 40}}}, readFile(kFourBar)});
+      t.resolve({"mechanism", "", "", {}, {{"markers", {7, 3, 12, 40}}}, readFile(kFourBar), {}});
   EXPECT_EQ(markerIdsOf(listed, m), (std::vector<int>{7, 3, 12, 40}));
   EXPECT_EQ(t.virtualSpecimen(listed, {}, 1, 1)->markers()[2].id, 12);
   auto refused = [&](ParamValues params, ParamLists lists, const char* why) {
     try {
-      t.resolve({"mechanism", "", "", params, lists, readFile(kFourBar)});
+      t.resolve({"mechanism", "", "", params, lists, readFile(kFourBar), {}});
       ADD_FAILURE() << "accepted, expected: " << why;
     } catch (const ParamError& e) {
       EXPECT_NE(std::string(e.what()).find(why), std::string::npos) << e.what();
@@ -352,15 +353,15 @@ TEST(MechanismType, RefusesBadFilesWithTheSimulatorsMessage) {
   }
   ASSERT_FALSE(simulator.empty());
   try {
-    t.resolve({"mechanism", "", "", {}, {}, bad});
+    t.resolve({"mechanism", "", "", {}, {}, bad, {}});
     FAIL() << "expected ParamError";
   } catch (const ParamError& e) {
     EXPECT_EQ(std::string(e.what()), simulator);
   }
-  EXPECT_THROW(t.resolve({"mechanism", "", "", {}, {}, ""}), ParamError);
+  EXPECT_THROW(t.resolve({"mechanism", "", "", {}, {}, "", {}}), ParamError);
   // A stage axis the handle cannot move along (the four-bar's handle moves along x at rest).
   try {
-    t.resolve({"mechanism", "", "", {{"direction_deg", 90}, {"stroke_mm", 2}}, {}, readFile(kFourBar)});
+    t.resolve({"mechanism", "", "", {{"direction_deg", 90}, {"stroke_mm", 2}}, {}, readFile(kFourBar), {}});
     FAIL() << "expected ParamError";
   } catch (const ParamError& e) {
     EXPECT_NE(std::string(e.what()).find("cannot move along the stage axis"), std::string::npos) << e.what();
@@ -370,9 +371,11 @@ TEST(MechanismType, RefusesBadFilesWithTheSimulatorsMessage) {
                           "",
                           {{"direction_deg", 180}, {"direction_from_path", 1}},
                           {},
-                          readFile(kFourBar)}),
+                          readFile(kFourBar),
+                          {}}),
                ParamError);
-  const CellSpec along = t.resolve({"mechanism", "", "", {{"direction_deg", 180}}, {}, readFile(kFourBar)});
+  const CellSpec along =
+      t.resolve({"mechanism", "", "", {{"direction_deg", 180}}, {}, readFile(kFourBar), {}});
   EXPECT_EQ(along.params.at("direction_from_path"), 0);
 }
 
