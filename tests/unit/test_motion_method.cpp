@@ -23,16 +23,16 @@
 #include "daemon/service.h"
 #include "drivers/camera/sim_camera.h"
 #include "tests/fixtures/sim_plane_calibration.h"
+#include "tests/fixtures/test_dir.h"
 
 using namespace metabench;
 using daemon::ApiError;
 
 namespace {
 
-std::filesystem::path tempDir() {
-  auto dir = std::filesystem::temp_directory_path() / ("metabench-motion-" + std::to_string(::getpid()));
-  std::filesystem::create_directories(dir);
-  return dir;
+const std::filesystem::path& tempDir() {
+  static const metabench::testing::TestDir dir("motion");
+  return dir.path();
 }
 
 const std::string kBase =
@@ -164,8 +164,12 @@ TEST(MotionMethod, ACoveredMarkerIsAnEventNeverAWrongPosition) {
   for (const auto& r : tracks["rows"]) {
     if (r[6] != "measured" || r[3].is_null()) continue;
     ++seen[r[2].get<int>()];
-    if (r[2] == 7) EXPECT_EQ(r[3], "4_3");
-    if (r[2] == 24) EXPECT_EQ(r[3], "4_1");
+    if (r[2] == 7) {
+      EXPECT_EQ(r[3], "4_3");
+    }
+    if (r[2] == 24) {
+      EXPECT_EQ(r[3], "4_1");
+    }
   }
   ASSERT_EQ(seen.size(), 4u);
   EXPECT_LT(seen[24], 0.95 * seen[21]);

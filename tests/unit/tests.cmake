@@ -53,3 +53,4 @@ metabench_test(test_certificates LABEL unit SOURCES unit/test_certificates.cpp L
 metabench_test(test_calibration_list LABEL unit SOURCES unit/test_calibration_list.cpp
   ${PROJECT_SOURCE_DIR}/daemon/cli/calibration_list.cpp ${PROJECT_SOURCE_DIR}/daemon/cli/text_table.cpp
   LIBS nlohmann_json::nlohmann_json)
+metabench_test(test_scratch_dir LABEL unit SOURCES unit/test_scratch_dir.cpp)
